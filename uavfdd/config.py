@@ -1,0 +1,118 @@
+"""Settings loading: one frozen dataclass per component, resolved once as CLI > env > file > default.
+
+A TOML file holds one table per component (``[estimator]``, ``[alerts]``, ``[ingest]``, ``[zenoh]``,
+``[mcap]`` …). Environment variables are ``UAVFDD_<SECTION>_<FIELD>`` (upper case). Nothing is read
+at import time: callers build their settings explicitly with :func:`load`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import sys
+import typing
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any, TypeVar
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+T = TypeVar("T")
+
+
+class ConfigError(ValueError):
+    """A setting could not be parsed; the message names the section, field and value."""
+
+
+def read_file(path: str | Path | None) -> dict[str, Any]:
+    """Parse a TOML settings file (``{}`` for ``None``)."""
+    if path is None:
+        return {}
+    p = Path(path)
+    try:
+        with p.open("rb") as fh:
+            return tomllib.load(fh)
+    except FileNotFoundError as exc:
+        raise ConfigError(f"config file not found: {p}") from exc
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"config file {p} is not valid TOML: {exc}") from exc
+
+
+def _coerce(tp: Any, value: Any, where: str) -> Any:
+    origin = typing.get_origin(tp)
+    args = typing.get_args(tp)
+    if origin is typing.Union or (origin is not None and str(origin) == "types.UnionType"):
+        if value is None or (isinstance(value, str) and value.lower() in ("none", "")):
+            if type(None) in args:
+                return None
+        non_none = [a for a in args if a is not type(None)]
+        last: Exception | None = None
+        for a in non_none:
+            try:
+                return _coerce(a, value, where)
+            except ConfigError as exc:
+                last = exc
+        raise last or ConfigError(f"{where}: cannot parse {value!r}")
+    if origin in (tuple, list):
+        if isinstance(value, str):
+            value = [v.strip() for v in value.split(",") if v.strip()]
+        if not isinstance(value, (list, tuple)):
+            raise ConfigError(f"{where}: expected a list, got {value!r}")
+        inner = args[0] if args else Any
+        items = [_coerce(inner, v, where) for v in value] if inner is not Any and inner is not Ellipsis else list(value)
+        return tuple(items) if origin is tuple else items
+    if tp is bool:
+        if isinstance(value, bool):
+            return value
+        if isinstance(value, str) and value.lower() in ("1", "true", "yes", "on"):
+            return True
+        if isinstance(value, str) and value.lower() in ("0", "false", "no", "off"):
+            return False
+        raise ConfigError(f"{where}: expected true/false, got {value!r}")
+    if tp in (int, float):
+        try:
+            return tp(value)
+        except (TypeError, ValueError) as exc:
+            raise ConfigError(f"{where}: expected {tp.__name__}, got {value!r}") from exc
+    if tp is str:
+        return str(value)
+    return value
+
+
+def load(
+    cls: type[T],
+    section: str,
+    file_data: Mapping[str, Any] | None = None,
+    overrides: Mapping[str, Any] | None = None,
+    environ: Mapping[str, str] | None = None,
+) -> T:
+    """Build the frozen dataclass ``cls`` from defaults < file ``[section]`` < env < ``overrides``.
+
+    ``overrides`` are the CLI values; entries that are ``None`` mean "not given" and are skipped.
+    Unknown keys in the file section raise :class:`ConfigError` so typos do not pass silently.
+    """
+    environ = os.environ if environ is None else environ
+    hints = typing.get_type_hints(cls)
+    fields = {f.name: f for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
+    values: dict[str, Any] = {}
+    table = dict((file_data or {}).get(section, {}) or {})
+    unknown = set(table) - set(fields)
+    if unknown:
+        raise ConfigError(f"[{section}]: unknown setting(s) {sorted(unknown)}; known: {sorted(fields)}")
+    for name, v in table.items():
+        values[name] = _coerce(hints[name], v, f"[{section}].{name}")
+    prefix = f"UAVFDD_{section.upper()}_"
+    for name in fields:
+        key = prefix + name.upper()
+        if key in environ:
+            values[name] = _coerce(hints[name], environ[key], key)
+    for name, v in (overrides or {}).items():
+        if v is None:
+            continue
+        if name not in fields:
+            raise ConfigError(f"{section}: unknown setting {name!r}")
+        values[name] = _coerce(hints[name], v, f"--{name.replace('_', '-')}")
+    return cls(**values)

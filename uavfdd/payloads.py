@@ -1,0 +1,107 @@
+"""JSON payloads shared by Zenoh and MCAP (SPEC §7), with their JSON schemas.
+
+Payloads are plain ``dict``s of JSON types: SI units (m/s, rad), times in seconds, ``t_boot`` on the
+vehicle clock. The same dict is published on ``uavfdd/<vehicle>/<kind>`` and written to
+``/uavfdd/<kind>`` in MCAP. Schemas allow extra properties so payloads can grow compatibly.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from typing import Any
+
+SENSORS = ("airspeed", "aoa", "sideslip")
+STATE_KEYS = ("V", "alpha", "beta", "phi", "theta", "psi")
+FAULT_KEYS = ("V", "alpha", "beta")
+SENSOR_OF_FAULT = dict(zip(FAULT_KEYS, SENSORS, strict=True))
+FAULT_OF_SENSOR = dict(zip(SENSORS, FAULT_KEYS, strict=True))
+
+_num = {"type": ["number", "null"]}
+_fault_obj = {"type": "object", "properties": {k: _num for k in FAULT_KEYS}}
+
+ALERT_SCHEMA: dict[str, Any] = {
+    "title": "uavfdd.Alert",
+    "type": "object",
+    "properties": {
+        "vehicle": {"type": "string"},
+        "t_boot": {"type": "number", "description": "vehicle clock, s"},
+        "sensor": {"type": "string", "enum": list(SENSORS)},
+        "state": {"type": "string", "enum": ["raised", "cleared"]},
+        "bias": {"type": "number", "description": "estimated fault, m/s or rad"},
+        "bias_sigma": {"type": "number"},
+        "p_fault": {"type": "number"},
+        "method": {"type": "string"},
+        "message": {"type": "string"},
+    },
+    "required": ["vehicle", "t_boot", "sensor", "state", "bias", "bias_sigma", "p_fault", "method", "message"],
+}
+
+ESTIMATE_SCHEMA: dict[str, Any] = {
+    "title": "uavfdd.Estimate",
+    "type": "object",
+    "properties": {
+        "vehicle": {"type": "string"},
+        "t_boot": {"type": "number"},
+        "active": {"type": "boolean", "description": "estimator running (airborne and initialised)"},
+        "p_nf": {"type": "number"},
+        "p_af": {"type": "number"},
+        "fault": {"type": "boolean", "description": "raw p_af > p_nf"},
+        "x": {"type": "object", "properties": {k: _num for k in STATE_KEYS}},
+        "f": _fault_obj,
+        "f_sigma": _fault_obj,
+        "f_weighted": _fault_obj,
+        "qd0": {"type": "array", "items": {"type": "number"}, "minItems": 3, "maxItems": 3},
+        "method": {"type": "string"},
+    },
+    "required": ["vehicle", "t_boot", "active", "p_nf", "p_af", "fault", "x", "f", "f_sigma", "f_weighted", "qd0", "method"],
+}
+
+STATUS_SCHEMA: dict[str, Any] = {
+    "title": "uavfdd.Status",
+    "type": "object",
+    "properties": {
+        "vehicle": {"type": "string"},
+        "t_boot": {"type": "number"},
+        "state": {"type": "string"},
+        "message": {"type": "string"},
+        "method": {"type": "string"},
+        "counters": {"type": "object"},
+        "sources": {"type": "object"},
+        "active_alerts": {"type": "array", "items": {"type": "string"}},
+    },
+    "required": ["vehicle", "t_boot", "state"],
+}
+
+SCHEMAS = {"alert": ALERT_SCHEMA, "estimate": ESTIMATE_SCHEMA, "status": STATUS_SCHEMA}
+
+
+def vehicle_name(sysid: int) -> str:
+    """Default vehicle name, SPEC §7: ``sys<MAVLink system id>``."""
+    return f"sys{int(sysid)}"
+
+
+def finite(v: float) -> float | None:
+    """JSON has no NaN: non-finite numbers become ``null``."""
+    v = float(v)
+    return v if math.isfinite(v) else None
+
+
+def dumps(payload: dict[str, Any]) -> bytes:
+    """Canonical encoding used on every transport (compact UTF-8 JSON, no NaN)."""
+    return json.dumps(payload, separators=(",", ":"), allow_nan=False).encode()
+
+
+def validate(kind: str, payload: dict[str, Any]) -> None:
+    """Minimal structural check of a payload against its schema (required keys and enums).
+
+    Raises ``ValueError`` naming the first problem. Used by tests and by sinks in debug mode;
+    it is not a full JSON-schema validator.
+    """
+    schema = SCHEMAS[kind]
+    for key in schema["required"]:
+        if key not in payload:
+            raise ValueError(f"{schema['title']}: missing {key!r}")
+    for key, spec in schema["properties"].items():
+        if key in payload and "enum" in spec and payload[key] not in spec["enum"]:
+            raise ValueError(f"{schema['title']}.{key}: {payload[key]!r} not in {spec['enum']}")

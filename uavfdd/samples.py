@@ -1,0 +1,136 @@
+"""Typed telemetry samples: the contract between the ingester and the estimator.
+
+Everything here is in SI units (m/s, m/s², rad, rad/s, Pa, K) on the *vehicle* clock:
+``t`` is seconds since the vehicle booted (``time_boot_ms`` / ``time_usec``), never host time.
+The ingester converts MAVLink at the boundary; the estimator imports only this module.
+``sysid`` keeps several vehicles on one link apart.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal
+
+Channel = Literal["airspeed", "aoa", "sideslip"]
+AIR_DATA_CHANNELS: tuple[Channel, ...] = ("airspeed", "aoa", "sideslip")
+
+
+@dataclass(frozen=True, slots=True)
+class Imu:
+    """Specific force (body x fwd, y right, z down; level at rest reads az ≈ −g) and body rates."""
+
+    t: float
+    sysid: int
+    ax: float
+    ay: float
+    az: float
+    p: float
+    q: float
+    r: float
+    source: str = ""
+
+
+@dataclass(frozen=True, slots=True)
+class Attitude:
+    """Euler angles roll φ, pitch θ, yaw ψ (rad), ψ in (−π, π]."""
+
+    t: float
+    sysid: int
+    roll: float
+    pitch: float
+    yaw: float
+    source: str = ""
+
+
+@dataclass(frozen=True, slots=True)
+class Airspeed:
+    """True airspeed (m/s), converted at the boundary from the indicated/equivalent value.
+
+    ``indicated`` is what the source reported (EAS for ArduPilot, IAS/CAS for PX4);
+    ``conversion`` says how TAS was obtained: ``"pressure"`` (static pressure and temperature),
+    ``"isa"`` (ISA at the reported altitude), ``"none"`` (source already TAS, or no information).
+    """
+
+    t: float
+    sysid: int
+    tas: float
+    indicated: float = float("nan")
+    conversion: str = "none"
+    source: str = ""
+
+
+@dataclass(frozen=True, slots=True)
+class AngleOfAttack:
+    t: float
+    sysid: int
+    alpha: float
+    source: str = ""
+
+
+@dataclass(frozen=True, slots=True)
+class Sideslip:
+    t: float
+    sysid: int
+    beta: float
+    source: str = ""
+
+
+@dataclass(frozen=True, slots=True)
+class GroundVelocity:
+    """GNSS / EKF ground velocity in NED (m/s) and altitude (m AMSL)."""
+
+    t: float
+    sysid: int
+    vn: float
+    ve: float
+    vd: float
+    alt: float = float("nan")
+    source: str = ""
+
+
+@dataclass(frozen=True, slots=True)
+class Heartbeat:
+    t: float
+    sysid: int
+    vehicle_type: int
+    autopilot: int
+    armed: bool
+    source: str = "HEARTBEAT"
+
+
+@dataclass(frozen=True, slots=True)
+class Text:
+    """STATUSTEXT or other records kept for the log."""
+
+    t: float
+    sysid: int
+    severity: int
+    text: str
+    source: str = "STATUSTEXT"
+
+
+@dataclass(frozen=True, slots=True)
+class Reboot:
+    """Vehicle boot time went backwards: the estimator must reset."""
+
+    t: float
+    sysid: int
+    previous_t: float
+    source: str = ""
+
+
+@dataclass(frozen=True, slots=True)
+class RawMessage:
+    """A decoded MAVLink message kept for the record (MCAP ``/mavlink/<NAME>``).
+
+    ``t`` is the vehicle time assigned to it, ``host_time`` the tlog ``_timestamp`` or arrival time.
+    """
+
+    t: float
+    sysid: int
+    name: str
+    fields: dict = field(default_factory=dict)
+    host_time: float = float("nan")
+
+
+Sample = Imu | Attitude | Airspeed | AngleOfAttack | Sideslip | GroundVelocity | Heartbeat | Text | Reboot
