@@ -1,0 +1,714 @@
+"""MAVLink / DataFlash records → typed SI samples on the vehicle clock, with counted bad input.
+
+Time: a sample's ``t`` is the message's ``time_boot_ms`` / ``time_usec`` (DataFlash ``TimeUS``) in
+seconds. ``time_usec`` values ≥ 1e15 µs are Unix epoch times (GPS_RAW_INT on ArduPilot) and are not
+vehicle time. A message without a vehicle time takes the latest vehicle time seen from its sysid
+(data messages arriving before any vehicle time are dropped as ``no_time``). Boot time going back by
+more than ``reboot_tolerance_s`` is a reboot (a :class:`~uavfdd.samples.Reboot` is emitted and the
+timing state reset); a smaller step back is ``out_of_order`` and an exact repeat of
+(message, instance, time) is a ``duplicate``: both are dropped, so no channel ever goes back in time
+and every yielded sample comes from exactly one new message.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import defaultdict
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass, field
+from typing import Any
+
+from .. import atmosphere as atm
+from ..samples import (
+    Airspeed,
+    AngleOfAttack,
+    Attitude,
+    GroundVelocity,
+    Heartbeat,
+    Imu,
+    RawMessage,
+    Reboot,
+    Sample,
+    Sideslip,
+    Text,
+)
+from .frames import BadData, Event, Frame, LinkEvent
+from .settings import AUTO_PRIORITY, CHANNEL_NAMES, IngestSettings
+
+G0 = atm.G0
+DEG = math.pi / 180.0
+MG = G0 * 1e-3  # milli-g → m/s²
+EPOCH_USEC = 1e15  # time_usec at or above this is Unix time, not boot time
+MAV_TYPE_GCS = 6
+MAV_AUTOPILOT_INVALID = 8
+MAV_MODE_FLAG_SAFETY_ARMED = 128
+# MAV_TYPEs that are never the vehicle itself (GCS, gimbal, ADSB, camera, companion, servo, …)
+NON_VEHICLE_TYPES = frozenset({6, 18, 26, 27, 30, 31, 36, 37, 38, 39, 40, 41, 42, 43})
+COUNTER_KEYS = (
+    "frames",
+    "samples",
+    "raw",
+    "bad_crc",
+    "corrupt",
+    "junk",
+    "junk_bytes",
+    "truncated",
+    "unknown_id",
+    "nan",
+    "absurd",
+    "duplicate",
+    "out_of_order",
+    "reboot",
+    "no_time",
+    "not_selected",
+    "filtered_sysid",
+    "other_component",
+    "gcs_heartbeat",
+    "source_switch",
+    "lost_frames",
+    "link_lost",
+    "link_regained",
+    "invalid",
+)
+
+
+def wrap_pi(a: float) -> float:
+    """Wrap an angle to (−π, π]."""
+    w = math.pi - math.fmod(math.pi - a, 2.0 * math.pi)
+    if w <= -math.pi:
+        w += 2.0 * math.pi
+    elif w > math.pi:
+        w -= 2.0 * math.pi
+    return w
+
+
+def quaternion_to_euler(w: float, x: float, y: float, z: float) -> tuple[float, float, float]:
+    """ZYX Euler angles (roll, pitch, yaw) from a unit quaternion (normalised first)."""
+    n = math.sqrt(w * w + x * x + y * y + z * z)
+    if not n > 0 or not math.isfinite(n):
+        return (math.nan, math.nan, math.nan)
+    w, x, y, z = w / n, x / n, y / n, z / n
+    roll = math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
+    pitch = math.asin(max(-1.0, min(1.0, 2.0 * (w * y - z * x))))
+    yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+    return roll, pitch, wrap_pi(yaw)
+
+
+def json_safe(value: Any) -> Any:
+    """Field values for the record: bytes → str, non-finite floats → None, arrays → lists."""
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, (bytes, bytearray)):
+        return bytes(value).decode("utf-8", errors="replace")
+    if isinstance(value, (list, tuple)) or type(value).__name__ == "array":
+        return [json_safe(v) for v in value]
+    if isinstance(value, (int, str, bool)) or value is None:
+        return value
+    return str(value)
+
+
+def message_time(msg: Any) -> float | None:
+    """Vehicle (boot) time of a MAVLink message in seconds, or None if it carries none."""
+    tb = getattr(msg, "time_boot_ms", None)
+    if tb is not None:
+        return tb * 1e-3
+    tu = getattr(msg, "time_usec", None)
+    if tu is not None and 0 <= tu < EPOCH_USEC:
+        return tu * 1e-6
+    return None
+
+
+@dataclass
+class _Vehicle:
+    latest_t: float | None = None
+    msg_last: dict[str, float] = field(default_factory=dict)
+    untimed_last: dict[str, tuple[float, bytes]] = field(default_factory=dict)
+    chan_last: dict[str, float] = field(default_factory=dict)
+    sources: dict[str, str] = field(default_factory=dict)
+    autopilot_compid: int | None = None
+    vehicle_type: int | None = None
+    autopilot: int | None = None
+    armed: bool = False
+    pressure: tuple[float, float, float] | None = None  # (t, p Pa, T K)
+    altitude: tuple[float, float] | None = None  # (t, alt m AMSL)
+    sp_has_diff: bool = False
+    conversion: str = ""
+    airspeed_flags: dict[str, int] = field(default_factory=dict)
+    seq: dict[int, int] = field(default_factory=dict)
+
+    def reset_timing(self) -> None:
+        self.latest_t = None
+        self.msg_last.clear()
+        self.untimed_last.clear()
+        self.chan_last.clear()
+        self.pressure = None
+        self.altitude = None
+
+
+class IngestStats:
+    """Counters for everything seen, dropped or chosen; ``as_dict()`` feeds status payloads."""
+
+    def __init__(self) -> None:
+        self.counters: dict[str, int] = dict.fromkeys(COUNTER_KEYS, 0)
+        self.per_message: dict[str, int] = defaultdict(int)
+        self.dropped: dict[str, int] = defaultdict(int)  # "<reason>:<message>"
+        self.link_up: bool | None = None
+        self.link: dict[str, Any] = {}
+        self._vehicles: dict[int, _Vehicle] = {}
+
+    def count(self, key: str, n: int = 1) -> None:
+        self.counters[key] = self.counters.get(key, 0) + n
+
+    @property
+    def vehicles(self) -> dict[int, dict[str, Any]]:
+        """Autopilots seen by heartbeat: ``{sysid: {type, autopilot, compid, armed}}``."""
+        return {
+            s: {"type": v.vehicle_type, "autopilot": v.autopilot, "compid": v.autopilot_compid, "armed": v.armed}
+            for s, v in sorted(self._vehicles.items())
+            if v.vehicle_type is not None
+        }
+
+    def sources(self, sysid: int | None = None) -> dict[str, str]:
+        """Chosen source per channel for ``sysid`` (default: the first vehicle with any)."""
+        v = self._pick(sysid)
+        return dict(v.sources) if v else {}
+
+    def airspeed_conversion(self, sysid: int | None = None) -> str:
+        """``"pressure"``, ``"isa"`` or ``"none"`` as last used for ``sysid``; ``""`` before any airspeed."""
+        v = self._pick(sysid)
+        return v.conversion if v else ""
+
+    def _pick(self, sysid: int | None) -> _Vehicle | None:
+        if sysid is not None:
+            return self._vehicles.get(sysid)
+        for _, v in sorted(self._vehicles.items()):
+            if v.sources:
+                return v
+        return None
+
+    def as_dict(self, sysid: int | None = None) -> dict[str, Any]:
+        """JSON-ready summary. With ``sysid``: that vehicle's sources; else sources per ``sys<id>``."""
+        out: dict[str, Any] = {
+            "counters": dict(self.counters),
+            "per_message": dict(sorted(self.per_message.items())),
+            "dropped": dict(sorted(self.dropped.items())),
+            "vehicles": {str(k): v for k, v in self.vehicles.items()},
+            "link_up": self.link_up,
+            "link": dict(self.link),
+        }
+        if sysid is not None:
+            v = self._vehicles.get(sysid)
+            out["sources"] = dict(v.sources) if v else {}
+            out["airspeed_conversion"] = v.conversion if v else ""
+            out["airspeed_flags"] = dict(v.airspeed_flags) if v else {}
+        else:
+            out["sources"] = {f"sys{k}": dict(v.sources) for k, v in sorted(self._vehicles.items()) if v.sources}
+            out["airspeed_conversion"] = {
+                f"sys{k}": v.conversion for k, v in sorted(self._vehicles.items()) if v.conversion
+            }
+        return out
+
+
+def _key(name: str, instance: int | None) -> str:
+    return name if not instance else f"{name}[{instance}]"
+
+
+def _rank(channel: str, key: str) -> tuple[int, int]:
+    name, _, inst = key.partition("[")
+    prio = AUTO_PRIORITY[channel]
+    return (prio.index(name) if name in prio else len(prio), int(inst.rstrip("]")) if inst else 0)
+
+
+class Ingester:
+    """Turns decoded records into samples; one instance per link (it keeps per-vehicle state).
+
+    ``samples(source)`` iterates a source's events; ``process(event)``, ``feed(msg)`` and
+    ``feed_dataflash(record)`` do the same for one record (used in-process and in tests).
+    """
+
+    def __init__(self, settings: IngestSettings | None = None) -> None:
+        self.settings = settings or IngestSettings()
+        self.stats = IngestStats()
+        s = self.settings
+        self._acc_lim = s.max_accel_g * G0
+        self._ang_lim = s.max_angle_deg * DEG
+        self._mav_handlers = {
+            "HEARTBEAT": self._heartbeat,
+            "STATUSTEXT": self._statustext,
+            "SCALED_IMU": self._scaled_imu,
+            "SCALED_IMU2": self._scaled_imu,
+            "SCALED_IMU3": self._scaled_imu,
+            "RAW_IMU": self._scaled_imu,
+            "HIGHRES_IMU": self._highres_imu,
+            "ATTITUDE": self._attitude,
+            "ATTITUDE_QUATERNION": self._attitude_q,
+            "AIRSPEED": self._airspeed_msg,
+            "SCALED_PRESSURE": self._scaled_pressure,
+            "VFR_HUD": self._vfr_hud,
+            "AOA_SSA": self._aoa_ssa,
+            "NAMED_VALUE_FLOAT": self._named_value,
+            "GLOBAL_POSITION_INT": self._global_position,
+            "GPS_RAW_INT": self._gps_raw,
+        }
+        self._df_handlers = {
+            "IMU": self._df_imu,
+            "ATT": self._df_att,
+            "ARSP": self._df_arsp,
+            "AOA": self._df_aoa,
+            "BARO": self._df_baro,
+            "GPS": self._df_gps,
+            "MSG": self._df_msg,
+        }
+
+    # ------------------------------------------------------------------ entry points
+    def samples(self, source: Any) -> Iterator[Sample | RawMessage]:
+        """Every sample (and, with ``keep_raw``, every record) from ``source.events()``.
+
+        ``stats.link`` becomes the source's live ``info`` dict (transport, rate request, heartbeat).
+        """
+        info = getattr(source, "info", None)
+        if isinstance(info, dict):
+            self.stats.link = info
+        for ev in source.events():
+            yield from self.process(ev)
+
+    def process(self, ev: Event) -> list[Sample | RawMessage]:
+        if isinstance(ev, Frame):
+            if ev.kind == "dataflash":
+                return self.feed_dataflash(ev.msg)
+            return self.feed(ev.msg, ev.host_time)
+        if isinstance(ev, BadData):
+            self.stats.count(ev.kind)
+            if ev.kind == "junk":
+                self.stats.count("junk_bytes", ev.size)
+            return []
+        if isinstance(ev, LinkEvent):
+            if ev.kind == "lost":
+                self.stats.count("link_lost")
+                self.stats.link_up = False
+            elif ev.kind in ("regained", "connected"):
+                if ev.kind == "regained":
+                    self.stats.count("link_regained")
+                self.stats.link_up = True
+            return []
+        raise TypeError(f"not an ingest event: {ev!r}")
+
+    def process_all(self, events: Iterable[Event]) -> Iterator[Sample | RawMessage]:
+        for ev in events:
+            yield from self.process(ev)
+
+    # ------------------------------------------------------------------ MAVLink
+    def _vehicle(self, sysid: int) -> _Vehicle:
+        v = self.stats._vehicles.get(sysid)
+        if v is None:
+            v = self.stats._vehicles[sysid] = _Vehicle()
+        return v
+
+    def feed(self, msg: Any, host_time: float = float("nan")) -> list[Sample | RawMessage]:
+        """One decoded pymavlink message → samples (never raises on bad content)."""
+        st = self.stats
+        try:
+            name = msg.get_type()
+            sysid = int(msg.get_srcSystem())
+            compid = int(msg.get_srcComponent())
+        except Exception:
+            st.count("invalid")
+            return []
+        st.count("frames")
+        st.per_message[name] += 1
+        if self.settings.sysid is not None and sysid != self.settings.sysid:
+            st.count("filtered_sysid")
+            return []
+        v = self._vehicle(sysid)
+        self._track_seq(v, compid, msg)
+        try:
+            return self._feed(msg, name, sysid, compid, v, host_time)
+        except Exception as exc:  # a malformed field must never end the stream
+            st.count("invalid")
+            st.dropped[f"invalid:{name}"] += 1
+            st.link["last_error"] = f"{name}: {type(exc).__name__}: {exc}"
+            return []
+
+    def _track_seq(self, v: _Vehicle, compid: int, msg: Any) -> None:
+        try:
+            seq = int(msg.get_seq())
+        except Exception:
+            return
+        last = v.seq.get(compid)
+        if last is not None:
+            gap = (seq - last - 1) % 256
+            if 0 < gap < 128:
+                self.stats.count("lost_frames", gap)
+        v.seq[compid] = seq
+
+    def _feed(
+        self, msg: Any, name: str, sysid: int, compid: int, v: _Vehicle, host_time: float
+    ) -> list[Sample | RawMessage]:
+        st = self.stats
+        out: list[Sample | RawMessage] = []
+        if name == "HEARTBEAT":
+            mtype, ap = int(msg.type), int(msg.autopilot)
+            if mtype in NON_VEHICLE_TYPES or ap == MAV_AUTOPILOT_INVALID:
+                st.count("gcs_heartbeat")
+                return self._raw(out, msg, name, sysid, v.latest_t, host_time)
+            if v.autopilot_compid is None:
+                v.autopilot_compid = compid
+        data_msg = name not in ("HEARTBEAT", "STATUSTEXT")
+        if data_msg and v.autopilot_compid is not None and compid != v.autopilot_compid:
+            st.count("other_component")
+            st.dropped[f"other_component:{name}"] += 1
+            return self._raw(out, msg, name, sysid, v.latest_t, host_time)
+        if name == "HEARTBEAT" and compid != v.autopilot_compid:
+            st.count("other_component")
+            return self._raw(out, msg, name, sysid, v.latest_t, host_time)
+
+        t_msg = message_time(msg)
+        inst = getattr(msg, "id", None) if name in ("RAW_IMU", "HIGHRES_IMU", "AIRSPEED") else None
+        key = _key(name, inst)
+        if t_msg is not None:
+            if not math.isfinite(t_msg):
+                st.count("invalid")
+                return out
+            if v.latest_t is not None and t_msg < v.latest_t - self.settings.reboot_tolerance_s:
+                prev = v.latest_t
+                v.reset_timing()
+                st.count("reboot")
+                out.append(Reboot(t=t_msg, sysid=sysid, previous_t=prev, source=name))
+            last = v.msg_last.get(key)
+            if last is not None and t_msg <= last:
+                reason = "duplicate" if t_msg == last else "out_of_order"
+                st.count(reason)
+                st.dropped[f"{reason}:{name}"] += 1
+                return out
+            v.msg_last[key] = t_msg
+            v.latest_t = t_msg if v.latest_t is None else max(v.latest_t, t_msg)
+            t = t_msg
+        else:
+            t = v.latest_t
+            payload = getattr(msg, "_payload", None)
+            if t is not None and payload is not None and name not in ("HEARTBEAT",):
+                prev_u = v.untimed_last.get(key)
+                if prev_u is not None and prev_u[0] == t and prev_u[1] == bytes(payload):
+                    st.count("duplicate")
+                    st.dropped[f"duplicate:{name}"] += 1
+                    return out
+                v.untimed_last[key] = (t, bytes(payload))
+        self._raw(out, msg, name, sysid, t, host_time)
+        handler = self._mav_handlers.get(name)
+        if handler is not None:
+            handler(msg, name, key, sysid, t, v, out)
+        return out
+
+    def _raw(
+        self, out: list, msg: Any, name: str, sysid: int, t: float | None, host_time: float
+    ) -> list[Sample | RawMessage]:
+        if self.settings.keep_raw:
+            try:
+                d = msg.to_dict()
+            except Exception:
+                d = {}
+            d.pop("mavpackettype", None)
+            fields = {k: json_safe(val) for k, val in d.items()}
+            out.append(
+                RawMessage(
+                    t=float("nan") if t is None else t, sysid=sysid, name=name, fields=fields, host_time=host_time
+                )
+            )
+            self.stats.count("raw")
+        return out
+
+    # ------------------------------------------------------------------ selection and checks
+    def _selected(self, channel: str, key: str, v: _Vehicle) -> bool:
+        want = getattr(self.settings, channel)
+        if want != "auto":
+            if want == key or (want.endswith("[0]") and want[:-3] == key):
+                v.sources[channel] = want
+                return True
+            return False
+        cur = v.sources.get(channel)
+        if cur == key:
+            return True
+        if cur is None or _rank(channel, key) < _rank(channel, cur):
+            if cur is not None:
+                self.stats.count("source_switch")
+            v.sources[channel] = key
+            return True
+        return False
+
+    def _emit(
+        self,
+        channel: str,
+        key: str,
+        sample: Sample,
+        values: tuple[float, ...],
+        limit: float | tuple[float, ...],
+        v: _Vehicle,
+        out: list,
+        t: float | None,
+        lower: float | None = None,
+    ) -> None:
+        """Select, time-check and range-check one channel sample, then append it."""
+        st = self.stats
+        name = key.partition("[")[0]
+        if t is None:
+            st.count("no_time")
+            st.dropped[f"no_time:{name}"] += 1
+            return
+        if not self._selected(channel, key, v):
+            st.count("not_selected")
+            return
+        if not all(math.isfinite(x) for x in values):
+            st.count("nan")
+            st.dropped[f"nan:{name}"] += 1
+            return
+        lims = limit if isinstance(limit, tuple) else (limit,) * len(values)
+        if any(abs(x) > lim for x, lim in zip(values, lims, strict=True)) or (
+            lower is not None and any(x < lower for x in values)
+        ):
+            st.count("absurd")
+            st.dropped[f"absurd:{name}"] += 1
+            return
+        last = v.chan_last.get(channel)
+        if last is not None and t < last:
+            st.count("out_of_order")
+            st.dropped[f"out_of_order:{name}"] += 1
+            return
+        v.chan_last[channel] = t
+        st.count("samples")
+        out.append(sample)
+
+    # ------------------------------------------------------------------ handlers (MAVLink)
+    def _heartbeat(self, msg: Any, name: str, key: str, sysid: int, t: float | None, v: _Vehicle, out: list) -> None:
+        v.vehicle_type = int(msg.type)
+        v.autopilot = int(msg.autopilot)
+        v.armed = bool(int(msg.base_mode) & MAV_MODE_FLAG_SAFETY_ARMED)
+        self.stats.count("samples")
+        out.append(Heartbeat(t=0.0 if t is None else t, sysid=sysid, vehicle_type=v.vehicle_type,
+                             autopilot=v.autopilot, armed=v.armed))
+
+    def _statustext(self, msg: Any, name: str, key: str, sysid: int, t: float | None, v: _Vehicle, out: list) -> None:
+        text = msg.text if isinstance(msg.text, str) else json_safe(msg.text)
+        self.stats.count("samples")
+        out.append(Text(t=0.0 if t is None else t, sysid=sysid, severity=int(msg.severity), text=text))
+
+    def _imu(self, key: str, sysid: int, t: float | None, v: _Vehicle, out: list, vals: tuple[float, ...]) -> None:
+        a, g = self._acc_lim, self.settings.max_gyro
+        sample = None if t is None else Imu(t, sysid, *vals, source=key)
+        self._emit("imu", key, sample, vals, (a, a, a, g, g, g), v, out, t)  # type: ignore[arg-type]
+
+    def _scaled_imu(self, msg: Any, name: str, key: str, sysid: int, t: float | None, v: _Vehicle, out: list) -> None:
+        # SCALED_IMU*, and RAW_IMU as ArduPilot fills it: mg and mrad/s, body FRD, level at rest zacc ≈ −1000
+        vals = (msg.xacc * MG, msg.yacc * MG, msg.zacc * MG, msg.xgyro * 1e-3, msg.ygyro * 1e-3, msg.zgyro * 1e-3)
+        self._imu(key, sysid, t, v, out, vals)
+
+    def _highres_imu(self, msg: Any, name: str, key: str, sysid: int, t: float | None, v: _Vehicle, out: list) -> None:
+        upd = int(getattr(msg, "fields_updated", 0) or 0)
+        if upd and (upd & 0x3F) != 0x3F:
+            self.stats.dropped["not_updated:HIGHRES_IMU"] += 1
+            return
+        vals = (float(msg.xacc), float(msg.yacc), float(msg.zacc), float(msg.xgyro), float(msg.ygyro), float(msg.zgyro))
+        self._imu(key, sysid, t, v, out, vals)
+
+    def _att(self, key: str, sysid: int, t: float | None, v: _Vehicle, out: list, r: float, p: float, y: float) -> None:
+        y = wrap_pi(y) if math.isfinite(y) else y
+        sample = None if t is None else Attitude(t, sysid, r, p, y, source=key)
+        self._emit("attitude", key, sample, (r, p, y), (math.pi, math.pi / 2 + 1e-6, math.pi), v, out, t)  # type: ignore[arg-type]
+
+    def _attitude(self, msg: Any, name: str, key: str, sysid: int, t: float | None, v: _Vehicle, out: list) -> None:
+        self._att(key, sysid, t, v, out, float(msg.roll), float(msg.pitch), float(msg.yaw))
+
+    def _attitude_q(self, msg: Any, name: str, key: str, sysid: int, t: float | None, v: _Vehicle, out: list) -> None:
+        r, p, y = quaternion_to_euler(float(msg.q1), float(msg.q2), float(msg.q3), float(msg.q4))
+        self._att(key, sysid, t, v, out, r, p, y)
+
+    def _airspeed(self, key: str, sysid: int, t: float | None, v: _Vehicle, out: list, eas: float) -> None:
+        sample = None
+        if t is not None and math.isfinite(eas):
+            tas, conv = self._tas(v, t, eas)
+            sample = Airspeed(t, sysid, tas=tas, indicated=eas, conversion=conv, source=key)
+            values: tuple[float, ...] = (eas, tas)
+        else:
+            values = (eas,)
+            conv = ""
+        n_before = len(out)
+        lim = self.settings.max_airspeed
+        self._emit("airspeed", key, sample, values, (lim,) * len(values), v, out, t, lower=-1.0)  # type: ignore[arg-type]
+        if len(out) > n_before:
+            v.conversion = conv
+
+    def _tas(self, v: _Vehicle, t: float, eas: float) -> tuple[float, str]:
+        age = self.settings.atmosphere_max_age_s
+        if v.pressure is not None and abs(t - v.pressure[0]) <= age:
+            _, p, temp = v.pressure
+            if self.settings.tas_temperature == "isa" or not 150.0 <= temp <= 350.0:
+                temp = float(atm.isa_temperature(atm.pressure_altitude(p)))
+            return float(atm.eas_to_tas(eas, p, temp)), "pressure"
+        if v.altitude is not None and abs(t - v.altitude[0]) <= age:
+            p, temp, _ = atm.isa(atm.geopotential_altitude(v.altitude[1]))
+            return float(atm.eas_to_tas(eas, p, temp)), "isa"
+        return eas, "none"
+
+    def _set_pressure(self, v: _Vehicle, t: float | None, p: float, temp: float) -> None:
+        if t is not None and math.isfinite(p) and math.isfinite(temp) and 1000.0 <= p <= 120000.0:
+            v.pressure = (t, p, temp)
+
+    def _set_altitude(self, v: _Vehicle, t: float | None, alt: float) -> None:
+        if t is not None and math.isfinite(alt) and -1000.0 <= alt <= 30000.0:
+            v.altitude = (t, alt)
+
+    def _airspeed_msg(self, msg: Any, name: str, key: str, sysid: int, t: float | None, v: _Vehicle, out: list) -> None:
+        flags = int(getattr(msg, "flags", 0) or 0)
+        v.airspeed_flags[key] = flags
+        self._airspeed(key, sysid, t, v, out, float(msg.airspeed))
+
+    def _scaled_pressure(self, msg: Any, name: str, key: str, sysid: int, t: float | None, v: _Vehicle, out: list) -> None:
+        self._set_pressure(v, t, float(msg.press_abs) * 100.0, float(msg.temperature) * 0.01 + 273.15)
+        diff = float(msg.press_diff)
+        if diff != 0.0 and math.isfinite(diff):
+            v.sp_has_diff = True
+        if v.sp_has_diff or self.settings.airspeed == "SCALED_PRESSURE":
+            eas = float(atm.eas_from_dynamic_pressure(diff * 100.0, self.settings.pitot_ratio)) if math.isfinite(diff) else diff
+            self._airspeed(key, sysid, t, v, out, eas)
+
+    def _vfr_hud(self, msg: Any, name: str, key: str, sysid: int, t: float | None, v: _Vehicle, out: list) -> None:
+        self._set_altitude(v, t, float(msg.alt))
+        self._airspeed(key, sysid, t, v, out, float(msg.airspeed))
+
+    def _angles(self, key: str, sysid: int, t: float | None, v: _Vehicle, out: list,
+                alpha: float | None, beta: float | None) -> None:
+        lim = self._ang_lim
+        if alpha is not None:
+            s = None if t is None else AngleOfAttack(t, sysid, alpha, source=key)
+            self._emit("aoa", key, s, (alpha,), lim, v, out, t)  # type: ignore[arg-type]
+        if beta is not None:
+            s = None if t is None else Sideslip(t, sysid, beta, source=key)
+            self._emit("sideslip", key, s, (beta,), lim, v, out, t)  # type: ignore[arg-type]
+
+    def _aoa_ssa(self, msg: Any, name: str, key: str, sysid: int, t: float | None, v: _Vehicle, out: list) -> None:
+        self._angles(key, sysid, t, v, out, float(msg.AOA) * DEG, float(msg.SSA) * DEG)
+
+    def _named_value(self, msg: Any, name: str, key: str, sysid: int, t: float | None, v: _Vehicle, out: list) -> None:
+        nm = msg.name if isinstance(msg.name, str) else json_safe(msg.name)
+        scale = DEG if self.settings.named_value_degrees else 1.0
+        value = float(msg.value) * scale
+        if nm == self.settings.aoa_name:
+            self._angles(key, sysid, t, v, out, value, None)
+        elif nm == self.settings.sideslip_name:
+            self._angles(key, sysid, t, v, out, None, value)
+
+    def _gv(self, key: str, sysid: int, t: float | None, v: _Vehicle, out: list,
+            vn: float, ve: float, vd: float, alt: float, check: tuple[float, ...]) -> None:
+        s = None if t is None else GroundVelocity(t, sysid, vn, ve, vd, alt, source=key)
+        self._emit("ground_velocity", key, s, check, self.settings.max_ground_speed, v, out, t)  # type: ignore[arg-type]
+
+    def _global_position(self, msg: Any, name: str, key: str, sysid: int, t: float | None, v: _Vehicle, out: list) -> None:
+        alt = msg.alt * 1e-3
+        self._set_altitude(v, t, alt)
+        vn, ve, vd = msg.vx * 0.01, msg.vy * 0.01, msg.vz * 0.01
+        self._gv(key, sysid, t, v, out, vn, ve, vd, alt, (vn, ve, vd))
+
+    def _gps_raw(self, msg: Any, name: str, key: str, sysid: int, t: float | None, v: _Vehicle, out: list) -> None:
+        if int(msg.fix_type) < 3 or msg.vel == 65535 or msg.cog == 65535:
+            self.stats.dropped["no_fix:GPS_RAW_INT"] += 1
+            return
+        spd, cog = msg.vel * 0.01, msg.cog * 0.01 * DEG
+        vn, ve = spd * math.cos(cog), spd * math.sin(cog)
+        self._gv(key, sysid, t, v, out, vn, ve, math.nan, msg.alt * 1e-3, (vn, ve))
+
+    # ------------------------------------------------------------------ DataFlash
+    def feed_dataflash(self, rec: Any) -> list[Sample | RawMessage]:
+        """One pymavlink DFReader record (``IMU``, ``ATT``, ``ARSP``, ``AOA``, ``BARO``, ``GPS``, ``MSG``)."""
+        st = self.stats
+        try:
+            name = rec.get_type()
+        except Exception:
+            st.count("invalid")
+            return []
+        st.count("frames")
+        st.per_message[name] += 1
+        sysid = self.settings.sysid or self.settings.dataflash_sysid
+        v = self._vehicle(sysid)
+        out: list[Sample | RawMessage] = []
+        try:
+            tus = getattr(rec, "TimeUS", None)
+            if tus is None:
+                if self.settings.keep_raw and name not in ("FMT", "FMTU", "UNIT", "MULT"):
+                    self._raw_df(out, rec, name, sysid, v.latest_t)
+                if name == "MSG":
+                    self._df_msg(rec, name, name, sysid, v.latest_t, v, out)
+                return out
+            t = float(tus) * 1e-6
+            inst = getattr(rec, "I", None) if name in ("IMU", "ARSP", "BARO", "GPS") else None
+            try:
+                inst = int(inst) if inst is not None else None
+            except (TypeError, ValueError):
+                inst = None
+            key = _key(name, inst)
+            if v.latest_t is not None and t < v.latest_t - self.settings.reboot_tolerance_s:
+                prev = v.latest_t
+                v.reset_timing()
+                st.count("reboot")
+                out.append(Reboot(t=t, sysid=sysid, previous_t=prev, source=name))
+            last = v.msg_last.get(key)
+            if last is not None and t <= last:
+                reason = "duplicate" if t == last else "out_of_order"
+                st.count(reason)
+                st.dropped[f"{reason}:{name}"] += 1
+                return out
+            v.msg_last[key] = t
+            v.latest_t = t if v.latest_t is None else max(v.latest_t, t)
+            if self.settings.keep_raw:
+                self._raw_df(out, rec, name, sysid, t)
+            handler = self._df_handlers.get(name)
+            if handler is not None:
+                handler(rec, name, key, sysid, t, v, out)
+        except Exception as exc:
+            st.count("invalid")
+            st.dropped[f"invalid:{name}"] += 1
+            st.link["last_error"] = f"{name}: {type(exc).__name__}: {exc}"
+        return out
+
+    def _raw_df(self, out: list, rec: Any, name: str, sysid: int, t: float | None) -> None:
+        try:
+            d = rec.to_dict()
+        except Exception:
+            d = {}
+        d.pop("mavpackettype", None)
+        out.append(RawMessage(t=float("nan") if t is None else t, sysid=sysid, name=name,
+                              fields={k: json_safe(x) for k, x in d.items()}))
+        self.stats.count("raw")
+
+    def _df_imu(self, rec: Any, name: str, key: str, sysid: int, t: float, v: _Vehicle, out: list) -> None:
+        vals = tuple(float(getattr(rec, f)) for f in ("AccX", "AccY", "AccZ", "GyrX", "GyrY", "GyrZ"))
+        self._imu(key, sysid, t, v, out, vals)
+
+    def _df_att(self, rec: Any, name: str, key: str, sysid: int, t: float, v: _Vehicle, out: list) -> None:
+        self._att(key, sysid, t, v, out, float(rec.Roll) * DEG, float(rec.Pitch) * DEG, float(rec.Yaw) * DEG)
+
+    def _df_arsp(self, rec: Any, name: str, key: str, sysid: int, t: float, v: _Vehicle, out: list) -> None:
+        self._airspeed(key, sysid, t, v, out, float(rec.Airspeed))
+
+    def _df_aoa(self, rec: Any, name: str, key: str, sysid: int, t: float, v: _Vehicle, out: list) -> None:
+        self._angles(key, sysid, t, v, out, float(rec.AOA) * DEG, float(rec.SSA) * DEG)
+
+    def _df_baro(self, rec: Any, name: str, key: str, sysid: int, t: float, v: _Vehicle, out: list) -> None:
+        if key == "BARO":
+            self._set_pressure(v, t, float(rec.Press), float(rec.Temp) + 273.15)
+
+    def _df_gps(self, rec: Any, name: str, key: str, sysid: int, t: float, v: _Vehicle, out: list) -> None:
+        if int(getattr(rec, "Status", 3)) < 3:
+            self.stats.dropped["no_fix:GPS"] += 1
+            return
+        spd, crs = float(rec.Spd), float(rec.GCrs) * DEG
+        vn, ve, vd = spd * math.cos(crs), spd * math.sin(crs), float(rec.VZ)
+        alt = float(rec.Alt)
+        if key == "GPS":
+            self._set_altitude(v, t, alt)
+        self._gv(key, sysid, t, v, out, vn, ve, vd, alt, (vn, ve, vd))
+
+    def _df_msg(self, rec: Any, name: str, key: str, sysid: int, t: float | None, v: _Vehicle, out: list) -> None:
+        self.stats.count("samples")
+        out.append(Text(t=0.0 if t is None else t, sysid=sysid, severity=6, text=str(getattr(rec, "Message", ""))))
+
+
+__all__ = ["Ingester", "IngestStats", "quaternion_to_euler", "message_time", "wrap_pi", "CHANNEL_NAMES"]
