@@ -1,0 +1,630 @@
+"""Simulated MAVLink vehicle (issue 3): flies a truth flight and emits ArduPilot-like telemetry.
+
+Sensors are modelled as channels sampled on a common grid (the least common multiple of the message
+rates); each message type takes the samples at its own rate, so noise is independent from one message
+sample to the next, and messages coming from the same sensor (VFR_HUD, SCALED_PRESSURE and AIRSPEED
+all carry the airspeed sensor; AOA_SSA carries both vanes) carry the same reading:
+
+* IMU: ``u + w`` (eq. 20); SCALED_IMU carries int16 mG and mrad/s (quantised like ArduPilot),
+  HIGHRES_IMU float SI. ATTITUDE carries ``φ, θ, ψ + ν`` and the IMU's gyro rates.
+* airspeed sensor: ``TAS_m = V + ν_V + f_V`` (faults in TAS, m/s), reported as EAS
+  ``TAS_m √(ρ/ρ₀)`` (ISA density at the current altitude) when the profile says so;
+  ``press_diff = ½ ρ₀ EAS_m |EAS_m|`` (hPa) is consistent with the *faulty* EAS.
+* vanes: ``α_m = α + ν_α + f_α``, ``β_m = β + ν_β + f_β``, AOA_SSA in degrees.
+
+``time_boot_ms = 1000 (boot_offset_s + t)``; ``t`` is the flight time of the truth file. The
+``.tlog`` has every frame preceded by its 8-byte big-endian host timestamp in µs (as MAVProxy
+writes it); for a file-only run the host clock is ``unix_start + t``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import select
+import socket
+import struct
+import time
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .. import atmosphere
+from ..estimator.model import wrap_angle
+from .faults import Fault, apply_channel
+from .truth import Profile, Truth, generate_truth, get_profile
+from .turbulence import resolve_turbulence
+
+EARTH_RADIUS = 6378137.0
+"""WGS-84 equatorial radius, for the flat-earth lat/lon of GLOBAL_POSITION_INT (m)."""
+MG = 9.80665e-3
+"""1 mG in m/s² (SCALED_IMU)."""
+
+# HEARTBEAT of an armed ArduPlane in AUTO
+MAV_TYPE_FIXED_WING = 1
+MAV_AUTOPILOT_ARDUPILOTMEGA = 3
+BASE_MODE_ARMED_AUTO = 1 | 4 | 8 | 16 | 128  # custom mode, auto, guided, stabilize, safety armed
+PLANE_MODE_AUTO = 10
+MAV_STATE_ACTIVE = 4
+
+MESSAGE_ORDER = (
+    "HEARTBEAT",
+    "SYSTEM_TIME",
+    "SCALED_IMU",
+    "HIGHRES_IMU",
+    "ATTITUDE",
+    "GLOBAL_POSITION_INT",
+    "SCALED_PRESSURE",
+    "AIRSPEED",
+    "VFR_HUD",
+    "AOA_SSA",
+)
+"""Messages the vehicle can emit, in the order used for equal timestamps."""
+
+
+def _mavlink_module() -> Any:
+    from pymavlink.dialects.v20 import ardupilotmega
+
+    return ardupilotmega
+
+
+@dataclass(frozen=True)
+class SimSettings:
+    """Everything a simulated flight needs.
+
+    ``turbulence``: level name, Table I case (``"1"``…``"4"``) or ``None``; ``faults``: SI faults;
+    ``out``: ``.tlog`` path (the truth file goes beside it as ``NAME.truth.json``), ``None`` for
+    none; ``connection``: ``udpout:HOST:PORT``, ``tcpin:HOST:PORT`` (listen like SITL, waits up to
+    ``tcp_wait_s`` for the first client) or ``tcp:HOST:PORT`` (connect), ``None`` for no link;
+    ``speed``: flight seconds per wall second when streaming; ``fast``: no pacing at all.
+    ``rates``: overrides of the profile's message rates (Hz; 0 disables a message).
+    """
+
+    profile: str = "uav"
+    turbulence: str | None = None
+    duration: float = 60.0
+    seed: int = 0
+    faults: tuple[Fault, ...] = ()
+    out: str | None = None
+    connection: str | None = None
+    speed: float = 1.0
+    fast: bool = False
+    manoeuvres: bool = True
+    boot_offset_s: float = 30.0
+    sysid: int = 1
+    compid: int = 1
+    unix_start: float = 1_750_000_000.0
+    home_lat: float = -35.363261
+    home_lon: float = 149.165230
+    home_alt: float = 0.0
+    tcp_wait_s: float = 60.0
+    rates: tuple[tuple[str, float], ...] = ()
+
+    def __post_init__(self) -> None:
+        get_profile(self.profile)
+        resolve_turbulence(self.turbulence)
+        if not (math.isfinite(self.duration) and self.duration > 0):
+            raise ValueError(f"duration must be positive, got {self.duration}")
+        if not (math.isfinite(self.speed) and self.speed > 0):
+            raise ValueError(f"speed must be positive, got {self.speed}")
+        if not (1 <= self.sysid <= 255 and 0 <= self.compid <= 255):
+            raise ValueError(f"bad MAVLink ids sysid={self.sysid} compid={self.compid}")
+        for name, r in self.rates:
+            if name not in MESSAGE_ORDER:
+                raise ValueError(f"unknown message {name!r} in rates; known: {MESSAGE_ORDER}")
+            if not (r >= 0 and math.isfinite(r)):
+                raise ValueError(f"rate of {name} must be >= 0 Hz, got {r}")
+
+    def message_rates(self) -> dict[str, float]:
+        rates = dict(get_profile(self.profile).rates)
+        rates.update(dict(self.rates))
+        return {k: float(v) for k, v in rates.items() if v > 0}
+
+
+@dataclass(frozen=True)
+class SimResult:
+    """What a run produced: paths (or ``None``), message counts by type, link statistics."""
+
+    tlog: str | None
+    truth_file: str | None
+    messages: int
+    counts: dict[str, int]
+    duration: float
+    bytes_sent: int = 0
+    commands: dict[str, int] = field(default_factory=dict)
+    wall_time_s: float = 0.0
+    interrupted: bool = False
+
+
+@dataclass(frozen=True, eq=False)
+class Flight:
+    """A truth flight plus the sensor channels the messages are cut from (common grid ``truth.t``)."""
+
+    settings: SimSettings
+    profile: Profile
+    truth: Truth
+    imu: np.ndarray  # (n, 6) measured input, float SI
+    attitude: np.ndarray  # (n, 3) φ, θ, ψ measured
+    tas: np.ndarray  # (n,) airspeed sensor TAS, faulty
+    airspeed: np.ndarray  # (n,) what the sensor reports: EAS or TAS, faulty
+    aoa: np.ndarray  # (n,) faulty
+    ssa: np.ndarray  # (n,) faulty
+    rates: dict[str, float]
+
+
+def grid_rate(base_rate: float, rates: Sequence[float]) -> int:
+    """Least common multiple of the base rate and all message rates (all must be whole Hz)."""
+    values = [base_rate, *rates]
+    ints = []
+    for r in values:
+        if abs(r - round(r)) > 1e-9 or round(r) <= 0:
+            raise ValueError(f"message rates must be whole numbers of Hz, got {r}")
+        ints.append(int(round(r)))
+    return math.lcm(*ints)
+
+
+def build_flight(settings: SimSettings) -> Flight:
+    """Truth on the common grid and the noisy, faulty sensor channels (deterministic in ``seed``)."""
+    prof = get_profile(settings.profile)
+    rates = settings.message_rates()
+    rate = grid_rate(prof.base_rate_hz, list(rates.values()))
+    truth = generate_truth(
+        prof, settings.duration, settings.turbulence, seed=settings.seed, manoeuvres=settings.manoeuvres, rate_hz=rate
+    )
+    rng = np.random.default_rng([settings.seed, 1])
+    n = len(truth)
+    qn = np.asarray(prof.input_noise_std)
+    rn = np.asarray(prof.meas_noise_std)
+    imu = truth.u + rng.standard_normal((n, 6)) * qn
+    if prof.imu_quant is not None and prof.imu_message != "SCALED_IMU":
+        imu[:, :3] = np.round(imu[:, :3] / prof.imu_quant[0]) * prof.imu_quant[0]
+        imu[:, 3:] = np.round(imu[:, 3:] / prof.imu_quant[1]) * prof.imu_quant[1]
+    att = truth.x[:, 3:] + rng.standard_normal((n, 3)) * rn[3:]
+    att[:, 2] = wrap_angle(att[:, 2])
+    air = truth.x[:, :3] + rng.standard_normal((n, 3)) * rn[:3]
+    frng = np.random.default_rng([settings.seed, 2])
+    faults = list(settings.faults)
+    tas = apply_channel(truth.t, air[:, 0], "airspeed", faults, frng)
+    aoa = apply_channel(truth.t, air[:, 1], "aoa", faults, frng)
+    ssa = apply_channel(truth.t, air[:, 2], "sideslip", faults, frng)
+    reported = tas * np.sqrt(truth.density / atmosphere.RHO0) if prof.airspeed_eas else tas.copy()
+    return Flight(settings, prof, truth, imu, att, tas, reported, aoa, ssa, rates)
+
+
+def _schedule(flight: Flight) -> list[tuple[int, int, str]]:
+    """``(sample index, order, message name)`` for every message, sorted by time then order."""
+    grid = flight.truth.rate_hz
+    n = len(flight.truth)
+    out = []
+    for name, r in flight.rates.items():
+        if name not in MESSAGE_ORDER:
+            continue
+        step = int(round(grid / r))
+        order = MESSAGE_ORDER.index(name)
+        out += [(int(k), order, name) for k in range(0, n, step)]
+    out.sort()
+    return out
+
+
+class _Encoder:
+    """Builds the MAVLink messages for one flight (one ``MAVLink`` instance: one sequence counter)."""
+
+    def __init__(self, flight: Flight) -> None:
+        self.f = flight
+        self.m = _mavlink_module()
+        s = flight.settings
+        self.mav = self.m.MAVLink(None, srcSystem=s.sysid, srcComponent=s.compid)
+        lat0 = math.radians(s.home_lat)
+        self.dlat = 1.0 / EARTH_RADIUS
+        self.dlon = 1.0 / (EARTH_RADIUS * math.cos(lat0))
+
+    def boot_ms(self, k: int) -> int:
+        return int(round((self.f.settings.boot_offset_s + self.f.truth.t[k]) * 1000.0))
+
+    def boot_us(self, k: int) -> int:
+        return int(round((self.f.settings.boot_offset_s + self.f.truth.t[k]) * 1e6))
+
+    def encode(self, name: str, k: int) -> Any:
+        f, tr, m, s = self.f, self.f.truth, self.mav, self.f.settings
+        if name == "HEARTBEAT":
+            return m.heartbeat_encode(
+                MAV_TYPE_FIXED_WING, MAV_AUTOPILOT_ARDUPILOTMEGA, BASE_MODE_ARMED_AUTO, PLANE_MODE_AUTO, MAV_STATE_ACTIVE
+            )
+        if name == "SYSTEM_TIME":
+            return m.system_time_encode(int(round((s.unix_start + tr.t[k]) * 1e6)), self.boot_ms(k))
+        if name == "SCALED_IMU":
+            a = np.clip(np.round(f.imu[k, :3] / MG), -32767, 32767).astype(int)
+            g = np.clip(np.round(f.imu[k, 3:] * 1000.0), -32767, 32767).astype(int)
+            temp = int(round((tr.temperature[k] - 273.15) * 100.0))
+            return m.scaled_imu_encode(self.boot_ms(k), *map(int, a), *map(int, g), 0, 0, 0, temp)
+        if name == "HIGHRES_IMU":
+            u = f.imu[k]
+            return m.highres_imu_encode(
+                self.boot_us(k),
+                *map(float, u[:3]),
+                *map(float, u[3:]),
+                0.0,
+                0.0,
+                0.0,
+                float(tr.pressure[k] / 100.0),
+                float(self._q(k) / 100.0),
+                float(tr.alt[k]),
+                float(tr.temperature[k] - 273.15),
+                0x1E3F,  # fields_updated: acc, gyro, abs/diff pressure, pressure alt, temperature
+                0,
+            )
+        if name == "ATTITUDE":
+            a, g = f.attitude[k], f.imu[k, 3:]
+            return m.attitude_encode(self.boot_ms(k), *map(float, a), *map(float, g))
+        if name == "GLOBAL_POSITION_INT":
+            pos, vel = tr.pos_ned[k], tr.vel_ned[k]
+            lat = s.home_lat + math.degrees(pos[0] * self.dlat)
+            lon = s.home_lon + math.degrees(pos[1] * self.dlon)
+            v = np.clip(np.round(vel * 100.0), -32767, 32767).astype(int)
+            hdg = int(round(math.degrees(tr.x[k, 5]) * 100.0)) % 36000
+            return m.global_position_int_encode(
+                self.boot_ms(k),
+                int(round(lat * 1e7)),
+                int(round(lon * 1e7)),
+                int(round(tr.alt[k] * 1000.0)),
+                int(round((tr.alt[k] - s.home_alt) * 1000.0)),
+                *map(int, v),
+                hdg,
+            )
+        if name == "SCALED_PRESSURE":
+            temp = int(round((tr.temperature[k] - 273.15) * 100.0))
+            return m.scaled_pressure_encode(self.boot_ms(k), float(tr.pressure[k] / 100.0), float(self._q(k) / 100.0), temp, temp)
+        if name == "AIRSPEED":
+            temp = int(round((tr.temperature[k] - 273.15) * 100.0))
+            return m.airspeed_encode(0, float(f.airspeed[k]), temp, float(self._q(k) / 100.0), self.m.AIRSPEED_SENSOR_USING)
+        if name == "VFR_HUD":
+            vel = tr.vel_ned[k]
+            hdg = int(round(math.degrees(tr.x[k, 5]))) % 360
+            return m.vfr_hud_encode(
+                float(f.airspeed[k]), float(math.hypot(vel[0], vel[1])), hdg, 50, float(tr.alt[k]), float(-vel[2])
+            )
+        if name == "AOA_SSA":
+            return m.aoa_ssa_encode(self.boot_us(k), float(math.degrees(f.aoa[k])), float(math.degrees(f.ssa[k])))
+        raise ValueError(f"cannot encode {name}")
+
+    def _q(self, k: int) -> float:
+        """Differential pressure (Pa) consistent with the reported (faulty) EAS: ``½ ρ₀ EAS |EAS|``."""
+        eas = self.f.tas[k] * math.sqrt(self.f.truth.density[k] / atmosphere.RHO0)
+        return 0.5 * atmosphere.RHO0 * eas * abs(eas)
+
+    def pack(self, msg: Any) -> bytes:
+        return msg.pack(self.mav)
+
+
+def iter_messages(flight: Flight | SimSettings) -> Iterator[tuple[float, Any]]:
+    """``(t_flight, message)`` in time order, each message packed (``get_msgbuf()`` gives its bytes)."""
+    if isinstance(flight, SimSettings):
+        flight = build_flight(flight)
+    enc = _Encoder(flight)
+    for k, _, name in _schedule(flight):
+        msg = enc.encode(name, k)
+        enc.pack(msg)
+        yield float(flight.truth.t[k]), msg
+
+
+def truth_file_path(tlog: str | Path) -> Path:
+    """``NAME.tlog`` → ``NAME.truth.json``."""
+    p = Path(tlog)
+    stem = p.name[: -len(".tlog")] if p.name.endswith(".tlog") else p.name
+    return p.with_name(stem + ".truth.json")
+
+
+def truth_document(settings: SimSettings) -> dict[str, Any]:
+    """Contents of ``NAME.truth.json``: times in s since the start of the flight, magnitudes SI."""
+    turb = resolve_turbulence(settings.turbulence)
+    prof = get_profile(settings.profile)
+    return {
+        "boot_offset_s": settings.boot_offset_s,
+        "profile": prof.name,
+        "turbulence": settings.turbulence,
+        "turbulence_params": None if turb is None else {"L": turb[0], "sigma": turb[1]},
+        "seed": settings.seed,
+        "duration_s": settings.duration,
+        "manoeuvres": settings.manoeuvres,
+        "sysid": settings.sysid,
+        "vehicle": f"sys{settings.sysid}",
+        "airspeed_eas": prof.airspeed_eas,
+        "rates": settings.message_rates(),
+        "unix_start": settings.unix_start,
+        "home": {"lat": settings.home_lat, "lon": settings.home_lon, "alt": settings.home_alt},
+        "faults": [f.to_json() for f in settings.faults],
+    }
+
+
+# ---------------------------------------------------------------------------------------------
+# links
+
+
+class _Link:
+    """A MAVLink byte link: ``send`` frames, ``poll`` returns decoded incoming messages and their replier."""
+
+    def __init__(self, url: str, wait_s: float) -> None:
+        kind, _, rest = url.partition(":")
+        host, _, port_s = rest.rpartition(":")
+        if kind not in ("udpout", "udp", "tcpin", "tcp") or not host or not port_s.isdigit():
+            raise ValueError(f"connection {url!r} must be udpout:HOST:PORT, tcpin:HOST:PORT or tcp:HOST:PORT")
+        self.kind, self.addr = kind, (host, int(port_s))
+        self.parsers: dict[Any, Any] = {}
+        self.clients: list[socket.socket] = []
+        self.server: socket.socket | None = None
+        self.sock: socket.socket | None = None
+        if kind in ("udpout", "udp"):
+            self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+            self.sock.setblocking(False)
+        elif kind == "tcpin":
+            self.server = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+            self.server.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+            self.server.bind(self.addr)
+            self.server.listen(4)
+            self.server.settimeout(wait_s)
+            try:
+                conn, _ = self.server.accept()
+            except TimeoutError:
+                self.server.close()
+                raise TimeoutError(f"no client connected to {url} within {wait_s} s") from None
+            self._add_client(conn)
+            self.server.setblocking(False)
+        else:
+            conn = socket.create_connection(self.addr, timeout=wait_s)
+            self._add_client(conn)
+
+    def _add_client(self, conn: socket.socket) -> None:
+        conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        conn.setblocking(False)
+        self.clients.append(conn)
+
+    def _parser(self, key: Any) -> Any:
+        if key not in self.parsers:
+            p = _mavlink_module().MAVLink(None)
+            p.robust_parsing = True
+            self.parsers[key] = p
+        return self.parsers[key]
+
+    def send(self, data: bytes) -> int:
+        if self.sock is not None:
+            try:
+                return self.sock.sendto(data, self.addr)
+            except (BlockingIOError, ConnectionRefusedError):
+                return 0  # nobody listening yet, or buffer full: UDP drops it, like a radio
+        sent = 0
+        for c in list(self.clients):
+            try:
+                c.sendall(data)
+                sent += len(data)
+            except BlockingIOError:
+                c.setblocking(True)
+                try:
+                    c.sendall(data)
+                    sent += len(data)
+                except OSError:
+                    self._drop(c)
+                finally:
+                    c.setblocking(False)
+            except OSError:
+                self._drop(c)
+        return sent
+
+    def _drop(self, c: socket.socket) -> None:
+        if c in self.clients:
+            self.clients.remove(c)
+        c.close()
+
+    def poll(self) -> list[tuple[Any, Callable[[bytes], None]]]:
+        """Incoming messages with a function that replies to their sender."""
+        out: list[tuple[Any, Callable[[bytes], None]]] = []
+        if self.server is not None:
+            try:
+                conn, _ = self.server.accept()
+                self._add_client(conn)
+            except (BlockingIOError, TimeoutError):
+                pass
+        if self.sock is not None:
+            while True:
+                try:
+                    data, src = self.sock.recvfrom(65536)
+                except (BlockingIOError, ConnectionRefusedError, OSError):
+                    break
+                for msg in self._parse(src, data):
+                    out.append((msg, lambda b, s=src: self._reply_udp(b, s)))
+            return out
+        readable = select.select(self.clients, [], [], 0)[0] if self.clients else []
+        for c in readable:
+            try:
+                data = c.recv(65536)
+            except OSError:
+                self._drop(c)
+                continue
+            if not data:
+                self._drop(c)
+                continue
+            for msg in self._parse(c, data):
+                out.append((msg, lambda b: self.send(b)))
+        return out
+
+    def _reply_udp(self, data: bytes, src: Any) -> None:
+        assert self.sock is not None
+        try:
+            self.sock.sendto(data, src)
+        except OSError:
+            pass
+
+    def _parse(self, key: Any, data: bytes) -> list[Any]:
+        try:
+            msgs = self._parser(key).parse_buffer(data) or []
+        except Exception:  # noqa: BLE001 - a malformed frame must never stop the vehicle
+            return []
+        return [m for m in msgs if m.get_type() != "BAD_DATA"]
+
+    def close(self) -> None:
+        for c in list(self.clients):
+            self._drop(c)
+        for s in (self.sock, self.server):
+            if s is not None:
+                s.close()
+
+
+class _CommandHandler:
+    """Answers MAV_CMD_SET_MESSAGE_INTERVAL / MAV_CMD_REQUEST_MESSAGE; tolerates everything else.
+
+    A requested interval can only slow a message down (the simulator's native rate is its maximum,
+    as ArduPilot rejects rates above its loop limit): slower requests decimate the stream and are
+    ACCEPTED, faster ones DENIED, ``−1`` disables, ``0`` restores the default.
+    """
+
+    def __init__(self, enc: _Encoder, rates: dict[str, float]) -> None:
+        self.enc, self.rates = enc, rates
+        self.m = enc.m
+        self.decimate: dict[str, int] = {}
+        self.counter: dict[str, int] = {}
+        self.last: dict[str, Any] = {}
+        self.counts: dict[str, int] = {}
+        self.name_of_id = {cls.id: cls.msgname for cls in self.m.mavlink_map.values()}
+
+    def want(self, name: str) -> bool:
+        k = self.decimate.get(name, 1)
+        c = self.counter.get(name, 0)
+        self.counter[name] = c + 1
+        return k > 0 and c % k == 0
+
+    def handle(self, msg: Any, reply: Callable[[bytes], None], send: Callable[[Any], None]) -> None:
+        kind = msg.get_type()
+        self.counts[kind] = self.counts.get(kind, 0) + 1
+        s = self.enc.f.settings
+        if kind == "REQUEST_DATA_STREAM":
+            return  # tolerated: the rates are fixed by the profile
+        if kind != "COMMAND_LONG" or msg.target_system not in (0, s.sysid):
+            return
+        cmd = msg.command
+        if cmd == self.m.MAV_CMD_SET_MESSAGE_INTERVAL:
+            result = self._set_interval(int(msg.param1), float(msg.param2))
+        elif cmd == self.m.MAV_CMD_REQUEST_MESSAGE:
+            name = self.name_of_id.get(int(msg.param1))
+            if name in self.last:
+                send(self.last[name])
+                result = self.m.MAV_RESULT_ACCEPTED
+            else:
+                result = self.m.MAV_RESULT_DENIED
+        else:
+            result = self.m.MAV_RESULT_UNSUPPORTED
+        ack = self.enc.mav.command_ack_encode(
+            cmd, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent()
+        )
+        reply(self.enc.pack(ack))
+        self.counts["COMMAND_ACK"] = self.counts.get("COMMAND_ACK", 0) + 1
+
+    def _set_interval(self, msg_id: int, interval_us: float) -> int:
+        name = self.name_of_id.get(msg_id)
+        if name is None or name not in self.rates:
+            return self.m.MAV_RESULT_DENIED
+        if interval_us == 0:
+            self.decimate.pop(name, None)
+            return self.m.MAV_RESULT_ACCEPTED
+        if interval_us < 0:
+            self.decimate[name] = 0
+            return self.m.MAV_RESULT_ACCEPTED
+        wanted = 1e6 / interval_us
+        native = self.rates[name]
+        if wanted > native * 1.001:
+            return self.m.MAV_RESULT_DENIED
+        self.decimate[name] = max(1, int(round(native / wanted)))
+        return self.m.MAV_RESULT_ACCEPTED
+
+
+def simulate(settings: SimSettings) -> SimResult:
+    """Fly ``settings``: write the ``.tlog`` and truth file and/or stream over the link.
+
+    File-only runs are as fast as the encoder. With a link, frames are paced to ``speed`` × real time
+    (or not at all with ``fast``) and incoming commands are answered between frames. A
+    ``KeyboardInterrupt`` ends the run cleanly (files closed, ``interrupted=True``).
+    """
+    flight = build_flight(settings)
+    enc = _Encoder(flight)
+    handler = _CommandHandler(enc, flight.rates)
+    tlog_path = truth_path = None
+    fh = None
+    if settings.out is not None:
+        tlog_path = Path(settings.out)
+        tlog_path.parent.mkdir(parents=True, exist_ok=True)
+        truth_path = truth_file_path(tlog_path)
+        truth_path.write_text(json.dumps(truth_document(settings), indent=2) + "\n")
+        fh = tlog_path.open("wb")
+    link = _Link(settings.connection, settings.tcp_wait_s) if settings.connection else None
+    counts: dict[str, int] = {}
+    sent = 0
+    n_msgs = 0
+    interrupted = False
+    wall0 = time.monotonic()
+    host_now: Callable[[float], float] = (
+        (lambda t: settings.unix_start + t) if link is None else (lambda t: time.time())
+    )
+
+    def emit(t: float, msg: Any) -> None:
+        nonlocal sent, n_msgs
+        buf = msg.get_msgbuf()
+        if fh is not None:
+            fh.write(struct.pack(">Q", int(round(host_now(t) * 1e6))) + buf)
+        if link is not None:
+            sent += link.send(buf)
+        name = msg.get_type()
+        counts[name] = counts.get(name, 0) + 1
+        n_msgs += 1
+
+    def service() -> None:
+        if link is None:
+            return
+        for msg, reply in link.poll():
+
+            def reply_and_log(b: bytes, reply: Callable[[bytes], None] = reply) -> None:
+                reply(b)
+                if fh is not None:
+                    fh.write(struct.pack(">Q", int(round(time.time() * 1e6))) + b)
+
+            handler.handle(msg, reply_and_log, lambda m: emit(t_now, m))
+
+    t_now = 0.0
+    try:
+        for k, _, name in _schedule(flight):
+            t_now = float(flight.truth.t[k])
+            if link is not None and not settings.fast:
+                target = wall0 + t_now / settings.speed
+                while True:
+                    service()
+                    delay = target - time.monotonic()
+                    if delay <= 0:
+                        break
+                    time.sleep(min(delay, 0.005))
+            elif link is not None and n_msgs % 32 == 0:
+                service()
+            msg = enc.encode(name, k)
+            enc.pack(msg)
+            handler.last[name] = msg
+            if link is not None and not handler.want(name):
+                continue
+            emit(t_now, msg)
+        service()
+    except KeyboardInterrupt:
+        interrupted = True
+    finally:
+        if fh is not None:
+            fh.close()
+        if link is not None:
+            link.close()
+    return SimResult(
+        tlog=None if tlog_path is None else str(tlog_path),
+        truth_file=None if truth_path is None else str(truth_path),
+        messages=n_msgs,
+        counts=counts,
+        duration=settings.duration,
+        bytes_sent=sent,
+        commands=dict(handler.counts),
+        wall_time_s=time.monotonic() - wall0,
+        interrupted=interrupted,
+    )
