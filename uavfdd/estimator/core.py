@@ -1,0 +1,178 @@
+"""Stateful DMAE estimator around the fused kernel: what the live monitor and replay drive.
+
+``Dmae(params)`` holds the state arrays; ``reset(x0)`` initialises (SPEC §6: ``x₀`` = first
+measurement, ``P₀``), then per IMU sample ``predict(u, dt)``, per measurement set
+``update(y, mask)``, and once per air-data epoch ``decide()`` (SPEC §8). ``run(...)`` runs a whole
+array of steps in one compiled call (the paper's 100 Hz every-channel case, benchmarks, replay).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import kernel as K
+from .params import DmaeParams
+from .ukf import RK2_MAX_DT, ukf_weights
+
+
+@dataclass(frozen=True)
+class DecisionOut:
+    t: float
+    p_nf: float
+    p_af: float
+    i_max: int
+    x: np.ndarray
+    f: np.ndarray
+    f_sigma: np.ndarray
+    qd0: np.ndarray
+
+
+def pack_params(params: DmaeParams) -> tuple[np.ndarray, np.ndarray]:
+    """Parameter array ``Pm`` and the static part of ``I`` for the kernel."""
+    Pm = np.zeros(K.P_SIZE)
+    Pm[K.P_Q:K.P_Q + 6] = params.Q
+    Pm[K.P_R:K.P_R + 6] = params.R
+    qf = params.qf()
+    p0f = params.p0f()
+    for k, c in enumerate(params.fault_channels):
+        Pm[K.P_QF + k] = qf[c]
+        Pm[K.P_P0F + k] = p0f[c]
+    Pm[K.P_X0F] = params.x0_f
+    Pm[K.P_PMIN] = params.p_min
+    Pm[K.P_PMAX] = params.p_max
+    Pm[K.P_ADAPT] = 1.0 if params.adaptive else 0.0
+    for off, n in ((K.P_WNF, 6), (K.P_WAF, 6 + params.n_f)):
+        w = ukf_weights(n, params.ut_alpha, params.ut_beta, params.ut_kappa)
+        Pm[off:off + 4] = (w.lam, w.Wm[0], w.Wc[0], w.Wm[1])
+    c = params.angle_var_cap
+    Pm[K.P_CAPS:K.P_CAPS + 6] = (50.0**2, c, c, c, c, np.pi**2)
+    Pm[K.P_ORDER_DT] = float(params.extra.get("rk2_max_dt", RK2_MAX_DT))
+    I = np.zeros(K.I_SIZE, dtype=np.int64)
+    I[K.I_NF] = params.n_f
+    I[K.I_FC:K.I_FC + 3] = -1
+    I[K.I_SLOT:K.I_SLOT + 3] = -1
+    for k, ch in enumerate(params.fault_channels):
+        I[K.I_FC + k] = ch
+        I[K.I_SLOT + ch] = k
+    I[K.I_WINN] = params.window
+    return Pm, I
+
+
+class Dmae:
+    """Double-model adaptive estimator (no-fault UKF + fault-augmented UKF), SPEC §3–5."""
+
+    def __init__(self, params: DmaeParams | None = None):
+        self.params = params or DmaeParams()
+        self.Pm, self._I0 = pack_params(self.params)
+        self.S = np.zeros(K.S_SIZE)
+        self.Pn = np.eye(6)
+        self.Pa = np.eye(9)
+        self.I = self._I0.copy()
+        self.initialized = False
+
+    # ---- lifecycle ---------------------------------------------------------------------------
+    def reset(self, x0: np.ndarray, t: float = 0.0) -> None:
+        """Start both filters from ``x0`` with ``P₀`` and the priors ``p_nf = 0.9, p_af = 0.1``."""
+        x0 = np.asarray(x0, dtype=float)
+        if x0.shape != (6,) or not np.all(np.isfinite(x0)):
+            raise ValueError(f"x0 must be 6 finite numbers, got {x0!r}")
+        self.S[:] = 0.0
+        self.I[:] = self._I0
+        self.S[K.LOGP] = np.log1p(-self.params.p0_af)
+        self.S[K.LOGP + 1] = np.log(self.params.p0_af)
+        self.S[K.T] = t
+        K.init_state(self.S, self.Pn, self.Pa, self.I, self.Pm, x0, np.asarray(self.params.P0, dtype=float))
+        self.S[K.XOUT:K.XOUT + 6] = self.S[K.XNF:K.XNF + 6]
+        self.S[K.FOUT:K.FOUT + 3] = np.nan
+        self.S[K.FSOUT:K.FSOUT + 3] = np.nan
+        self.initialized = True
+
+    def snapshot(self) -> tuple[np.ndarray, ...]:
+        return (self.S.copy(), self.Pn.copy(), self.Pa.copy(), self.I.copy())
+
+    def restore(self, snap: tuple[np.ndarray, ...]) -> None:
+        S, Pn, Pa, I = snap
+        self.S[:] = S
+        self.Pn[:] = Pn
+        self.Pa[:] = Pa
+        self.I[:] = I
+        self.initialized = True
+
+    # ---- steps -------------------------------------------------------------------------------
+    def predict(self, u: np.ndarray, dt: float) -> bool:
+        """Time update over ``dt`` seconds with the measured input ``u`` (eq. 41)."""
+        return bool(K.predict1(self.S, self.Pn, self.Pa, self.I, self.Pm, np.asarray(u, dtype=float), float(dt)))
+
+    def update(self, y: np.ndarray, mask: np.ndarray) -> bool:
+        """Measurement update with the channels flagged in ``mask`` (bool[6]) of ``y``."""
+        return bool(K.update1(self.S, self.Pn, self.Pa, self.I, self.Pm, np.asarray(y, dtype=float),
+                                  np.asarray(mask, dtype=np.bool_)))
+
+    def decide(self) -> DecisionOut:
+        """Hypothesis update, adaptation and selective reinitialisation (once per air-data epoch)."""
+        K.decide_step(self.S, self.Pn, self.Pa, self.I, self.Pm)
+        return self.last_decision()
+
+    def run(self, dt: np.ndarray, U: np.ndarray, Y: np.ndarray, M: np.ndarray | None = None,
+            D: np.ndarray | None = None) -> np.ndarray:
+        """Run ``len(dt)`` steps in one compiled call; returns ``(T, kernel.OUT_COLS)`` rows."""
+        T = len(dt)
+        M = np.ones((T, 6), dtype=np.bool_) if M is None else np.asarray(M, dtype=np.bool_)
+        D = np.ones(T, dtype=np.bool_) if D is None else np.asarray(D, dtype=np.bool_)
+        out = np.empty((T, K.OUT_COLS))
+        K.run_batch(self.S, self.Pn, self.Pa, self.I, self.Pm, np.ascontiguousarray(dt, dtype=float),
+                    np.ascontiguousarray(U, dtype=float), np.ascontiguousarray(Y, dtype=float), M, D, out)
+        return out
+
+    # ---- views -------------------------------------------------------------------------------
+    def last_decision(self) -> DecisionOut:
+        S = self.S
+        p_nf = float(np.exp(S[K.LOGP]))
+        return DecisionOut(
+            t=float(S[K.T]),
+            p_nf=p_nf,
+            p_af=float(np.exp(S[K.LOGP + 1])),
+            i_max=int(self.I[K.I_IMAX]),
+            x=S[K.XOUT:K.XOUT + 6].copy(),
+            f=S[K.FOUT:K.FOUT + 3].copy(),
+            f_sigma=S[K.FSOUT:K.FSOUT + 3].copy(),
+            qd0=S[K.QD0:K.QD0 + 3].copy(),
+        )
+
+    @property
+    def t(self) -> float:
+        return float(self.S[K.T])
+
+    @property
+    def x_nf(self) -> np.ndarray:
+        return self.S[K.XNF:K.XNF + 6].copy()
+
+    @property
+    def x_af(self) -> np.ndarray:
+        return self.S[K.XAF:K.XAF + 6 + self.params.n_f].copy()
+
+    @property
+    def P_nf(self) -> np.ndarray:
+        return self.Pn.copy()
+
+    @property
+    def P_af(self) -> np.ndarray:
+        n = 6 + self.params.n_f
+        return self.Pa[:n, :n].copy()
+
+    @property
+    def qd_rate(self) -> np.ndarray:
+        return self.S[K.QDR:K.QDR + 3].copy()
+
+    def innovations(self) -> dict[str, np.ndarray]:
+        """Last innovations and their variances per channel (NaN where not updated)."""
+        S = self.S
+        return {"gamma_nf": S[K.GNF:K.GNF + 6].copy(), "gamma_af": S[K.GAF:K.GAF + 6].copy(),
+                "S_nf": S[K.SNF:K.SNF + 6].copy(), "S_af": S[K.SAF:K.SAF + 6].copy()}
+
+    @property
+    def counters(self) -> dict[str, int]:
+        return {"cholesky_failures": int(self.I[K.I_CHOLFAIL]), "decisions": int(self.I[K.I_NDECIDE]),
+                "updates": int(self.I[K.I_NUPDATE]), "predictions": int(self.I[K.I_NPREDICT])}
