@@ -93,6 +93,22 @@ class FrameParser:
             out.append(BadData("junk", self._junk))
             self._junk = 0
 
+    def _valid_frame_within(self, buf: bytearray, lo: int, hi: int) -> bool:
+        """Does a CRC-checked known frame start in ``buf[lo:hi]``? (then a span claimed as unknown is junk)"""
+        n = len(buf)
+        for m in _MAGIC_RE.finditer(buf, lo, hi):
+            k = m.start()
+            length = frame_length(buf, k)
+            if length is None or k + length > n:
+                continue
+            try:
+                msg = self._mav.decode(bytearray(buf[k : k + length]))
+            except Exception:
+                continue
+            if not isinstance(msg, mavlink.MAVLink_unknown):
+                return True
+        return False
+
     def feed(self, data: bytes | bytearray, final: bool = False) -> list[Event]:
         out: list[Event] = []
         if data:
@@ -146,7 +162,10 @@ class FrameParser:
             if isinstance(msg, mavlink.MAVLink_unknown):
                 # no CRC_EXTRA to check: accept only if it is followed by another record or the end
                 nxt = end + pre
-                if nxt < n and buf[nxt] in (MAGIC_V1, MAGIC_V2) or end == n:
+                if nxt >= n and not final:
+                    break  # decide when the next bytes arrive
+                followed = (nxt < n and buf[nxt] in (MAGIC_V1, MAGIC_V2)) or end == n
+                if followed and not self._valid_frame_within(buf, j + 1, end):
                     self._flush_junk(out)
                     out.append(BadData("unknown_id", length, msg.get_type()))
                     i = end
