@@ -27,6 +27,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from types import MappingProxyType
 
 import numpy as np
 
@@ -96,7 +97,7 @@ PROFILES: dict[str, Profile] = {
         meas_noise_std=(1e-1,) + (float(np.sqrt(3e-6)),) * 2 + (float(np.sqrt(3e-8)),) * 3,
         imu_quant=None,
         airspeed_eas=True,
-        rates={
+        rates=MappingProxyType({
             "HIGHRES_IMU": 100.0,
             "ATTITUDE": 100.0,
             "VFR_HUD": 100.0,
@@ -106,7 +107,7 @@ PROFILES: dict[str, Profile] = {
             "GLOBAL_POSITION_INT": 100.0,
             "HEARTBEAT": 1.0,
             "SYSTEM_TIME": 1.0,
-        },
+        }),
         manoeuvre=ManoeuvreSettings(
             bank_deg=20.0, pitch_deg=2.0, speed_delta=10.0, alpha_trim_deg=2.0, period_s=60.0, transition_s=2.0
         ),
@@ -123,7 +124,7 @@ PROFILES: dict[str, Profile] = {
         meas_noise_std=(0.35, 0.25 * DEG, 0.25 * DEG, 0.2 * DEG, 0.2 * DEG, 1.0 * DEG),
         imu_quant=(_MG, 1e-3),
         airspeed_eas=True,
-        rates={
+        rates=MappingProxyType({
             "SCALED_IMU": 50.0,
             "ATTITUDE": 50.0,
             "VFR_HUD": 10.0,
@@ -133,7 +134,7 @@ PROFILES: dict[str, Profile] = {
             "GLOBAL_POSITION_INT": 5.0,
             "HEARTBEAT": 1.0,
             "SYSTEM_TIME": 1.0,
-        },
+        }),
         manoeuvre=ManoeuvreSettings(),
         wind_ned=(3.0, 1.5, 0.0),
         turbulence_cutoff_hz=5.0,
