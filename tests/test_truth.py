@@ -34,8 +34,9 @@ def test_no_turbulence_matches_f_bar(profile):
 @pytest.mark.parametrize("profile,turb", [("uav", "moderate"), ("paper", 3)])
 def test_turbulence_matches_eq21(profile, turb):
     # With turbulence (smoothed Dryden, C² path): |FD − (f̄ + E d)| < 1 % of max |f̄ + E d| per
-    # component at 1 kHz; without the E d term the residual is large (> 20 %): d matters.
-    tr = generate_truth(profile, 30.0, turb, seed=3, rate_hz=1000.0)
+    # component at 2 kHz (measured: ≤ 0.1 % uav, ≤ 0.27 % paper);
+    # without the E d term the residual is large (> 20 %): d matters.
+    tr = generate_truth(profile, 30.0, turb, seed=3, rate_hz=2000.0)
     f = f_with_turbulence(tr.x[1:-1], tr.u[1:-1], tr.d[1:-1])
     fd = _central_diff(tr)
     scale = np.abs(f).max(axis=0)
