@@ -603,6 +603,8 @@ class LiveSource(Source):
                 raise IngestTimeout(self._timeout_message(timeout))
             self._pending.extend(self._pump(min(POLL_S, left)))
         self._last_rx = time.monotonic()
+        self._last_gcs_hb = 0.0
+        self._send_gcs_heartbeat(self._last_rx)  # a udpin peer is known only now
         self._pending.appendleft(LinkEvent("connected", self.transport.description))
         if self.settings.request_rates:
             self.request_rates()
