@@ -158,6 +158,7 @@ class FakeVehicle:
         self.enc = Encoder(sysid=sysid)
         self.received = Received()
         self._stop = threading.Event()
+        self.paused = threading.Event()
         self.sent_ticks = 0
         self.t_boot = 1.0
         self.conn: socket.socket | None = None
@@ -223,6 +224,10 @@ class FakeVehicle:
     def _run(self) -> None:
         next_hb = 0.0
         while not self._stop.is_set():
+            if self.paused.is_set():  # radio silence
+                self._recv()
+                time.sleep(self.period / 2)
+                continue
             now = time.monotonic()
             if now >= next_hb:
                 next_hb = now + 0.25

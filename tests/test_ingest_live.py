@@ -164,3 +164,56 @@ def test_serial_pseudo_terminal():
     c.stop()
     os.close(master)
     os.close(slave)
+
+
+def test_udp_silence_is_link_lost_then_regained():
+    port = free_port()
+    veh = FakeVehicle("udpout", port).start()
+    try:
+        settings = IngestSettings(heartbeat_timeout_s=0.3, rate_ack_timeout_s=0.3)
+        src = open_source(f"udpin:127.0.0.1:{port}", settings)
+        c = Consumer(src, settings)
+        assert wait_for(lambda: c.count(Attitude) >= 5)
+        veh.paused.set()
+        assert wait_for(lambda: c.ing.stats.counters["link_lost"] == 1)
+        assert c.ing.stats.link_up is False and c.thread.is_alive()
+        veh.paused.clear()
+        assert wait_for(lambda: c.ing.stats.counters["link_regained"] == 1)
+        c.stop()
+    finally:
+        veh.stop()
+
+
+def test_udpout_sends_first_and_receives_replies():
+    vehicle = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    vehicle.bind(("127.0.0.1", 0))
+    vehicle.settimeout(0.05)
+    port = vehicle.getsockname()[1]
+    enc = Encoder(sysid=4)
+    stop = threading.Event()
+    seen: list[tuple[str, int]] = []
+
+    def serve():  # reply to whoever talks to us, like a vehicle with a udpclient output
+        while not stop.is_set():
+            try:
+                _, addr = vehicle.recvfrom(2048)
+            except (TimeoutError, OSError):
+                continue
+            seen.append(addr)
+            vehicle.sendto(enc.heartbeat() + enc.msg("attitude", 4242, 0.1, 0, 0, 0, 0, 0), addr)
+
+    th = threading.Thread(target=serve, daemon=True)
+    th.start()
+    try:
+        settings = IngestSettings(request_rates=False, **FAST)
+        src = open_source(f"udpout:127.0.0.1:{port}", settings)
+        c = Consumer(src, settings)
+        assert wait_for(lambda: c.count(Attitude) >= 1)
+        c.stop()
+        assert seen
+        raw_hosts = [x for x in c.items if isinstance(x, Attitude)]
+        assert raw_hosts[0].sysid == 4
+    finally:
+        stop.set()
+        th.join(2)
+        vehicle.close()

@@ -144,3 +144,23 @@ def test_epoch_time_usec_is_not_boot_time():
     (gv,) = [x for x in items if type(x).__name__ == "GroundVelocity"]
     assert gv.t == 5.0 and abs(gv.vn) < 1e-9 and abs(gv.ve - 10.0) < 1e-9 and math.isnan(gv.vd)
     assert ing.stats.counters["reboot"] == 0
+
+
+def test_zero_time_means_unknown_not_reboot():
+    enc = Encoder()
+    frames = [att(enc, 50_000), enc.msg("gps_raw_int", 0, 3, 0, 0, 0, 0, 0, 500, 0, 8, 0, 0, 0, 0, 0, 0), att(enc, 50_020)]
+    items, ing = run(frames)
+    assert ing.stats.counters["reboot"] == 0
+    assert [x.t for x in items if type(x).__name__ == "GroundVelocity"] == [50.0]
+
+
+def test_settings_from_config_loader():
+    from uavfdd.config import ConfigError, load
+
+    s = load(IngestSettings, "ingest", {"ingest": {"airspeed": "AIRSPEED", "rates_hz": ["ATTITUDE:40"]}},
+             overrides={"sysid": 3}, environ={"UAVFDD_INGEST_KEEP_RAW": "true", "UAVFDD_INGEST_AOA_NAME": "VANE_A"})
+    assert (s.airspeed, s.rates(), s.sysid, s.keep_raw, s.aoa_name) == ("AIRSPEED", {"ATTITUDE": 40.0}, 3, True, "VANE_A")
+    import pytest
+
+    with pytest.raises(ConfigError):
+        load(IngestSettings, "ingest", {"ingest": {"airpseed": "x"}})

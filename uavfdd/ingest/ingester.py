@@ -108,12 +108,13 @@ def json_safe(value: Any) -> Any:
 
 
 def message_time(msg: Any) -> float | None:
-    """Vehicle (boot) time of a MAVLink message in seconds, or None if it carries none."""
+    """Vehicle (boot) time of a MAVLink message in seconds, or None if it carries none (or 0)."""
     tb = getattr(msg, "time_boot_ms", None)
     if tb is not None:
-        return tb * 1e-3
+        return tb * 1e-3 if tb > 0 else None
     tu = getattr(msg, "time_usec", None)
-    if tu is not None and 0 <= tu < EPOCH_USEC:
+    # 0 means "unknown" (ArduPilot's GPS_RAW_INT before GPS time); ≥ 1e15 µs is Unix epoch time
+    if tu is not None and 0 < tu < EPOCH_USEC:
         return tu * 1e-6
     return None
 

@@ -572,8 +572,10 @@ class LiveSource(Source):
                 out.append(LinkEvent("lost", detail))
             return out
         if data:
+            arrival = time.time()
             for ev in self.parser.feed(data):
                 if isinstance(ev, Frame):
+                    ev = Frame(ev.msg, arrival)
                     self._last_rx = time.monotonic()
                     self._on_frame(ev.msg)
                     if not self._link_up:
