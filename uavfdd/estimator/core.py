@@ -49,6 +49,7 @@ def pack_params(params: DmaeParams) -> tuple[np.ndarray, np.ndarray]:
     c = params.angle_var_cap
     Pm[K.P_CAPS:K.P_CAPS + 6] = (50.0**2, c, c, c, c, np.pi**2)
     Pm[K.P_ORDER_DT] = float(params.extra.get("rk2_max_dt", RK2_MAX_DT))
+    Pm[K.P_WARMUP] = params.warmup
     I = np.zeros(K.I_SIZE, dtype=np.int64)
     I[K.I_NF] = params.n_f
     I[K.I_FC:K.I_FC + 3] = -1

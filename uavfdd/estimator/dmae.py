@@ -116,6 +116,7 @@ class ReferenceDmae:
         self.updated = np.zeros(3, dtype=bool)
         self.dt_ch = np.zeros(3)
         self.gqg_ch = np.zeros(3)
+        self.n_decisions = 0
 
     def _Qc(self, x6: np.ndarray, dt: float, n_f: int) -> np.ndarray:
         Gm = G_matrix(x6)
@@ -169,7 +170,12 @@ class ReferenceDmae:
     def decide(self) -> Decision:
         """Once per air-data epoch: eq. (26), adaptation (33)–(34), selective reinitialisation (Fig. 2)."""
         p = self.params
+        if self.n_decisions < p.warmup:
+            self.ll[:] = 0.0
         self.logp, i_max = hypothesis_update(self.logp, self.ll, p.p_min, p.p_max)
+        if self.n_decisions < p.warmup:
+            i_max = NF
+        self.n_decisions += 1
         self.ll[:] = 0.0
         xa, Pa = self.x[AF], self.P[AF]
         f = np.full(3, np.nan)

@@ -70,7 +70,8 @@ P_WNF = 22  # lam, wm0, wc0, wi
 P_WAF = 26
 P_CAPS = 30  # 6
 P_ORDER_DT = 36  # dt above which RK4 is used instead of Heun (RK2)
-P_SIZE = 37
+P_WARMUP = 37  # decisions after a reset during which the hypotheses are held at their priors
+P_SIZE = 38
 
 G0 = 9.81
 V_MIN = 1.0
@@ -537,12 +538,17 @@ def decide_step(S, Pn, Pa, I, Pm):
 
     Returns the index of the winning hypothesis (0 = nf, 1 = af).
     """
+    warm = I[I_NDECIDE] < Pm[P_WARMUP]
+    if warm:
+        # warm-up: the filters converge from P0 and the adaptation window fills; no decision yet
+        S[LL] = 0.0
+        S[LL + 1] = 0.0
     a0 = S[LOGP] + S[LL]
     a1 = S[LOGP + 1] + S[LL + 1]
     mx = a0 if a0 > a1 else a1
     lse = mx + math.log(math.exp(a0 - mx) + math.exp(a1 - mx))
     p0 = math.exp(a0 - lse)
-    i_max = 0 if a0 >= a1 else 1
+    i_max = 0 if (a0 >= a1 or warm) else 1
     pmin = Pm[P_PMIN]
     pmax = Pm[P_PMAX]
     if p0 < pmin:

@@ -36,6 +36,10 @@ class DmaeParams:
     p_min: float = 0.001
     p_max: float = 0.999
     window: int = 40
+    warmup: int = 0
+    """Decisions after a (re)start during which the hypotheses stay at their priors and the fault
+    filter is reinitialised from the no-fault filter: lets the filters converge from ``P₀`` and the
+    adaptation window fill before anything is decided. 0 = decide from the first step (the paper)."""
     ut_alpha: float = 0.8
     ut_beta: float = 2.0
     ut_kappa: float = 0.0

@@ -1,0 +1,149 @@
+"""Per-sensor alerts on top of the raw DMAE decision (SPEC §7 ``uavfdd.Alert``).
+
+The raw detector ``p_af > p_nf`` says *that* something is wrong; isolation says *which* sensor:
+sensor ``i`` is a candidate while the fault hypothesis wins **and** its fault estimate is both
+statistically and practically significant, ``|f̂_i| ≥ max(z·σ_i, floor_i)``. A candidate must hold
+for ``confirm_s`` of vehicle time before one ``raised`` event, and be absent for ``clear_s`` before
+one ``cleared`` event, so a sensor never flickers.
+
+Defaults and why:
+- ``z = 3``: a fault-free channel's estimate exceeds 3σ in 0.27 % of epochs; with confirmation that
+  alone never raises.
+- floors 1.0 m/s (airspeed), 0.5° (AoA, sideslip): below these a bias is not operationally relevant,
+  and they stop a well-converged fault filter (tiny σ) from isolating noise.
+- ``confirm_s = 0.2``: 20 epochs at 100 Hz, 2 at 10 Hz — short against the faults the paper studies,
+  long against single-epoch turbulence spikes.
+- ``clear_s = 1.0``: a fault that flickers off for less than a second is the same fault.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..payloads import SENSORS
+
+UNITS = {"airspeed": "m/s", "aoa": "deg", "sideslip": "deg"}
+
+
+@dataclass(frozen=True)
+class AlertSettings:
+    z: float = 3.0
+    floor_airspeed: float = 1.0
+    """m/s"""
+    floor_aoa_deg: float = 0.5
+    floor_sideslip_deg: float = 0.5
+    confirm_s: float = 0.2
+    clear_s: float = 1.0
+
+    def floors(self) -> np.ndarray:
+        return np.array([self.floor_airspeed, math.radians(self.floor_aoa_deg), math.radians(self.floor_sideslip_deg)])
+
+
+def isolate(fault: bool, f: np.ndarray, f_sigma: np.ndarray, z: float, floors: np.ndarray) -> np.ndarray:
+    """Per-sensor candidates: ``fault ∧ |f̂_i| ≥ max(z σ_i, floor_i)`` (NaN channels are never candidates)."""
+    f = np.asarray(f, dtype=float)
+    s = np.asarray(f_sigma, dtype=float)
+    with np.errstate(invalid="ignore"):
+        c = np.abs(f) >= np.maximum(z * s, floors)
+    return np.logical_and(bool(fault), np.nan_to_num(c, nan=0.0).astype(bool) & np.isfinite(f))
+
+
+def describe(sensor: str, state: str, bias: float, sigma: float) -> str:
+    """Human text, e.g. ``airspeed fault: reads +4.8 ± 0.3 m/s high``."""
+    if sensor == "airspeed":
+        b, s, unit = bias, sigma, "m/s"
+    else:
+        b, s, unit = math.degrees(bias), math.degrees(sigma), "deg"
+    if state == "raised":
+        word = "high" if b >= 0 else "low"
+        return f"{sensor} fault: reads {b:+.2f} ± {s:.2f} {unit} {word}"
+    return f"{sensor} fault cleared (mean bias {b:+.2f} ± {s:.2f} {unit})"
+
+
+@dataclass
+class _Track:
+    active: bool = False
+    since: float = math.nan  # first time of the current candidate / non-candidate run
+    sum_f: float = 0.0
+    sum_s2: float = 0.0
+    n: int = 0
+
+
+@dataclass
+class AlertTracker:
+    """Confirmation/clearing state machine per sensor; ``update`` returns new events (dicts)."""
+
+    settings: AlertSettings = field(default_factory=AlertSettings)
+    vehicle: str = "sys1"
+    method: str = "dmae-ca"
+
+    def __post_init__(self) -> None:
+        self._floors = self.settings.floors()
+        self._tracks = [_Track() for _ in SENSORS]
+
+    @property
+    def active(self) -> list[str]:
+        return [s for s, tr in zip(SENSORS, self._tracks, strict=True) if tr.active]
+
+    def reset(self, t: float) -> list[dict]:
+        """Estimator restarted: clear every active alert (reported, not silently dropped)."""
+        out = []
+        for i, tr in enumerate(self._tracks):
+            if tr.active:
+                out.append(self._event(i, "cleared", t, tr, p_fault=math.nan, note=" (estimator reset)"))
+            self._tracks[i] = _Track()
+        return out
+
+    def update(self, t: float, fault: bool, f: np.ndarray, f_sigma: np.ndarray, p_af: float) -> list[dict]:
+        cand = isolate(fault, f, f_sigma, self.settings.z, self._floors)
+        out: list[dict] = []
+        for i, tr in enumerate(self._tracks):
+            c = bool(cand[i])
+            if not tr.active:
+                if c:
+                    if math.isnan(tr.since):
+                        tr.since = t
+                    tr.sum_f += float(f[i])
+                    tr.sum_s2 += float(f_sigma[i]) ** 2
+                    tr.n += 1
+                    if t - tr.since >= self.settings.confirm_s - 1e-9:
+                        tr.active = True
+                        tr.since = math.nan
+                        out.append(self._event(i, "raised", t, tr, p_af, bias=float(f[i]), sigma=float(f_sigma[i])))
+                else:
+                    self._tracks[i] = _Track()
+            else:
+                if c:
+                    tr.since = math.nan
+                    tr.sum_f += float(f[i])
+                    tr.sum_s2 += float(f_sigma[i]) ** 2
+                    tr.n += 1
+                else:
+                    if math.isnan(tr.since):
+                        tr.since = t
+                    if t - tr.since >= self.settings.clear_s - 1e-9:
+                        out.append(self._event(i, "cleared", t, tr, p_af))
+                        self._tracks[i] = _Track()
+        return out
+
+    def _event(self, i: int, state: str, t: float, tr: _Track, p_fault: float, bias: float | None = None,
+               sigma: float | None = None, note: str = "") -> dict:
+        sensor = SENSORS[i]
+        if bias is None:
+            bias = tr.sum_f / tr.n if tr.n else math.nan
+            sigma = math.sqrt(tr.sum_s2 / tr.n) if tr.n else math.nan
+        assert sigma is not None
+        return {
+            "vehicle": self.vehicle,
+            "t_boot": float(t),
+            "sensor": sensor,
+            "state": state,
+            "bias": float(bias),
+            "bias_sigma": float(sigma),
+            "p_fault": float(p_fault) if math.isfinite(p_fault) else 0.0,
+            "method": self.method,
+            "message": describe(sensor, state, bias, sigma) + note,
+        }

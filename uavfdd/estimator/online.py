@@ -1,0 +1,380 @@
+"""Online estimator for one vehicle: typed samples in, estimate / alert / status payloads out.
+
+Fusion of multi-rate telemetry (SPEC §8, issue 3 "Time and rates"):
+- every piece of vehicle time is integrated exactly once: an IMU sample at ``t`` propagates the
+  filters from the filter time to ``t`` with that sample's input; a measurement ahead of the filter
+  time first propagates to its own time with the latest input held;
+- each measurement is used once, when it arrives (a held value is never reused);
+- attitude updates run as they come; the hypothesis update and reinitialisation happen once per
+  **air-data epoch**: an airspeed sample opens a decision at its time, and the decision is taken
+  when time moves past it, so channels stamped with the same time are fused into one epoch.
+  AoA/sideslip without airspeed for ``epoch_timeout_s`` decide on their own.
+- gating: the estimator runs only while airborne (measured airspeed above a floor, and armed where a
+  heartbeat says so); it resets on reboot, on an IMU gap, or on a numerical failure — each counted.
+
+The class never imports pymavlink, zenoh or mcap: it sees :mod:`uavfdd.samples` only.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from ..payloads import FAULT_KEYS, STATE_KEYS, finite, vehicle_name
+from ..samples import Airspeed, AngleOfAttack, Attitude, Heartbeat, Imu, Reboot, Sideslip
+from .alerts import AlertSettings, AlertTracker
+from .core import Dmae
+from .params import Q_REF, R_REF, DmaeParams
+
+DEG = math.pi / 180.0
+
+NOISE_PROFILES: dict[str, tuple[tuple[float, ...], tuple[float, ...]]] = {
+    # SPEC §6 reference values (Q used as in eq. 41: G Q Gᵀ Δt)
+    "paper": (Q_REF, R_REF),
+    # MEMS-grade small UAV at 50 Hz: accelerometer ~0.08 m/s², gyro ~0.005 rad/s per sample
+    # (Q = σ²·Δt so that G Q Gᵀ Δt is the per-step variance), vane/pitot/AHRS noise as measured values
+    "uav": ((2e-4, 2e-4, 2e-4, 1e-6, 1e-6, 1e-6),
+            (0.35**2, (0.25 * DEG) ** 2, (0.25 * DEG) ** 2, (0.2 * DEG) ** 2, (0.2 * DEG) ** 2, (1.0 * DEG) ** 2)),
+}
+
+
+@dataclass(frozen=True)
+class EstimatorSettings:
+    """Estimator settings (``[estimator]`` in the config file)."""
+
+    method: str = "dmae-ca"
+    profile: str = "uav"
+    """Noise profile: ``uav`` (MEMS, 10–50 Hz telemetry) or ``paper`` (SPEC §6 reference)."""
+    Q: tuple[float, ...] | None = None
+    """Override of the input-noise diagonal (6)."""
+    R: tuple[float, ...] | None = None
+    """Override of the measurement-noise diagonal (6)."""
+    window: int = 40
+    warmup_s: float = 5.0
+    """After each (re)start, hold decisions this long (filters converge from P₀, the adaptation
+    window fills); alerts cannot be raised during it."""
+    airspeed_floor: float = 8.0
+    """m/s: below this the vehicle is considered on the ground and the estimator idles."""
+    require_armed: bool = True
+    max_imu_gap_s: float = 1.0
+    late_tolerance_s: float = 0.1
+    epoch_timeout_s: float = 0.5
+    startup_s: float = 0.5
+    """Telemetry seen before the first start, so every air-data channel present is in the fault vector."""
+    status_period_s: float = 1.0
+    estimate_every: int = 1
+    """Emit every k-th estimate (decisions still run every epoch)."""
+
+    def noise(self) -> tuple[tuple[float, ...], tuple[float, ...]]:
+        if self.profile not in NOISE_PROFILES:
+            raise ValueError(f"unknown noise profile {self.profile!r}; choose one of {sorted(NOISE_PROFILES)}")
+        Q, R = NOISE_PROFILES[self.profile]
+        return (tuple(self.Q) if self.Q else Q), (tuple(self.R) if self.R else R)
+
+    def dmae_params(self, fault_channels: tuple[int, ...], epoch_rate_hz: float = 10.0) -> DmaeParams:
+        Q, R = self.noise()
+        return DmaeParams(method=self.method, Q=Q, R=R, fault_channels=fault_channels, window=self.window,
+                          warmup=max(self.window, int(round(self.warmup_s * epoch_rate_hz))))
+
+
+Output = tuple[str, dict[str, Any]]
+
+
+@dataclass
+class Counters:
+    samples: int = 0
+    imu: int = 0
+    measurements: int = 0
+    skipped_nonfinite: int = 0
+    skipped_late: int = 0
+    skipped_backwards: int = 0
+    resets: int = 0
+    reboots: int = 0
+    imu_gaps: int = 0
+    numerical_failures: int = 0
+    epochs: int = 0
+    alerts: int = 0
+    extra: dict = field(default_factory=dict)
+
+    def as_dict(self) -> dict[str, int]:
+        d = {k: v for k, v in self.__dict__.items() if k != "extra"}
+        d.update(self.extra)
+        return d
+
+
+class VehicleEstimator:
+    """Everything the monitor does for one vehicle (one MAVLink system id)."""
+
+    def __init__(self, sysid: int = 1, settings: EstimatorSettings | None = None,
+                 alert_settings: AlertSettings | None = None, vehicle: str | None = None):
+        self.sysid = sysid
+        self.vehicle = vehicle or vehicle_name(sysid)
+        self.settings = settings or EstimatorSettings()
+        self.settings.noise()  # validate the profile early
+        self.alerts = AlertTracker(alert_settings or AlertSettings(), self.vehicle, self.settings.method)
+        self.counters = Counters()
+        self.dmae: Dmae | None = None
+        self.fault_channels: tuple[int, ...] = ()
+        self.state = "waiting"
+        self.message = "waiting for telemetry"
+        self.armed: bool | None = None
+        self.t_filter = math.nan
+        self.t_last = -math.inf  # latest vehicle time seen
+        self.t_first = math.nan
+        self.u_last: np.ndarray | None = None
+        self.t_imu = math.nan
+        self.latest: dict[int, tuple[float, float]] = {}  # channel -> (t, value) for init / gating
+        self.seen_channels: set[int] = set()
+        self.pending_t = math.nan  # time of an open air-data epoch
+        self.pending_any = False
+        self.t_last_decision = -math.inf
+        self.t_last_status = -math.inf
+        self.n_decisions = 0
+        self.last_estimate: dict[str, Any] | None = None
+        self._air_times: list[float] = []
+        self._y = np.zeros(6)
+        self._mask = np.zeros(6, dtype=np.bool_)
+
+    # ---- public -------------------------------------------------------------------------------
+    def feed(self, sample: Any) -> list[Output]:
+        """Process one sample; return the payloads it produced, in order."""
+        out: list[Output] = []
+        self.counters.samples += 1
+        t = float(getattr(sample, "t", math.nan))
+        if isinstance(sample, Reboot):
+            self.counters.reboots += 1
+            self._stop(out, t, "vehicle rebooted: estimator reset")
+            self.t_last = t
+            self.t_imu = math.nan
+            self.t_first = math.nan
+            self.latest.clear()
+            return out
+        if isinstance(sample, Heartbeat):
+            if self.armed is not sample.armed:
+                self.armed = bool(sample.armed)
+                self._gate(out, t)
+            return out
+        if not math.isfinite(t):
+            self.counters.skipped_nonfinite += 1
+            return out
+        if isinstance(sample, Imu):
+            self._on_imu(sample, out)
+        elif isinstance(sample, Attitude):
+            self._on_measurement(t, (3, 4, 5), (sample.roll, sample.pitch, sample.yaw), out)
+        elif isinstance(sample, Airspeed):
+            self._on_measurement(t, (0,), (sample.tas,), out)
+        elif isinstance(sample, AngleOfAttack):
+            self._on_measurement(t, (1,), (sample.alpha,), out)
+        elif isinstance(sample, Sideslip):
+            self._on_measurement(t, (2,), (sample.beta,), out)
+        else:
+            return out
+        if t > self.t_last:
+            self.t_last = t
+        if self.t_last - self.t_last_status >= self.settings.status_period_s:
+            out.append(("status", self.status()))
+        return out
+
+    def flush(self) -> list[Output]:
+        """End of data: take the pending decision and report status."""
+        out: list[Output] = []
+        if self.dmae is not None and self.pending_any:
+            self._decide(out)
+        out.append(("status", self.status()))
+        return out
+
+    def status(self, **extra: Any) -> dict[str, Any]:
+        t = self.t_last if math.isfinite(self.t_last) else 0.0
+        self.t_last_status = t
+        return {
+            "vehicle": self.vehicle,
+            "t_boot": float(t),
+            "state": self.state,
+            "message": self.message,
+            "method": self.settings.method,
+            "armed": self.armed,
+            "channels": [("airspeed", "aoa", "sideslip")[c] for c in self.fault_channels],
+            "counters": {**self.counters.as_dict(), **(self.dmae.counters if self.dmae else {})},
+            "active_alerts": self.alerts.active,
+            **extra,
+        }
+
+    # ---- internals ----------------------------------------------------------------------------
+    def _airborne(self) -> bool:
+        v = self.latest.get(0)
+        if v is None or not v[1] > self.settings.airspeed_floor:
+            return False
+        return not (self.settings.require_armed and self.armed is False)
+
+    def _gate(self, out: list[Output], t: float) -> None:
+        if self.dmae is not None and not self._airborne():
+            self._stop(out, t, "on the ground (airspeed below floor or disarmed): estimator idle", state="grounded")
+
+    def _stop(self, out: list[Output], t: float, message: str, state: str = "waiting") -> None:
+        if self.dmae is not None:
+            if self.pending_any:
+                self._decide(out)
+            self.counters.resets += 1
+        for a in self.alerts.reset(t):
+            out.append(("alert", a))
+        self.dmae = None
+        self.pending_any = False
+        self.pending_t = math.nan
+        changed = state != self.state or message != self.message
+        self.state = state
+        self.message = message
+        if changed:
+            out.append(("status", self.status()))
+
+    def _try_start(self, out: list[Output], t: float) -> None:
+        if math.isnan(self.t_first):
+            self.t_first = t
+        if self.u_last is None or 0 not in self.latest or 3 not in self.latest:
+            return
+        if t - self.t_first < self.settings.startup_s:
+            return
+        if not self._airborne():
+            if self.state != "grounded":
+                self.state = "grounded"
+                self.message = "on the ground (airspeed below floor or disarmed): estimator idle"
+                out.append(("status", self.status()))
+            return
+        recent = {c for c, (tc, _) in self.latest.items() if t - tc <= 1.0}
+        if 0 not in recent or 3 not in recent:
+            return
+        self.fault_channels = tuple(c for c in (0, 1, 2) if c in self.seen_channels)
+        self.dmae = Dmae(self.settings.dmae_params(self.fault_channels, self._airspeed_rate()))
+        x0 = np.array([self.latest[c][1] if c in self.latest else 0.0 for c in range(6)])
+        self.dmae.reset(x0, t)
+        self.t_filter = t
+        self.pending_any = False
+        self.state = "active"
+        self.message = "estimating (" + ", ".join(("airspeed", "aoa", "sideslip")[c] for c in self.fault_channels) + ")"
+        out.append(("status", self.status()))
+
+    def _propagate_to(self, t: float, u: np.ndarray, out: list[Output]) -> None:
+        assert self.dmae is not None
+        dt = t - self.t_filter
+        if dt <= 1e-9:
+            return
+        if self.pending_any and t > self.pending_t + 1e-9:
+            self._decide(out)
+            if self.dmae is None:
+                return
+        if not self.dmae.predict(u, dt):
+            self.counters.numerical_failures += 1
+            self._stop(out, t, "numerical failure (covariance not positive definite): restarting")
+            return
+        self.t_filter = t
+
+    def _on_imu(self, s: Imu, out: list[Output]) -> None:
+        u = np.array([s.ax, s.ay, s.az, s.p, s.q, s.r], dtype=float)
+        if not np.all(np.isfinite(u)):
+            self.counters.skipped_nonfinite += 1
+            return
+        self.counters.imu += 1
+        t = s.t
+        if math.isfinite(self.t_imu):
+            if t <= self.t_imu:
+                self.counters.skipped_backwards += 1
+                return
+            if t - self.t_imu > self.settings.max_imu_gap_s and self.dmae is not None:
+                self.counters.imu_gaps += 1
+                self.t_imu = t
+                self.u_last = u
+                self._stop(out, t, f"IMU gap > {self.settings.max_imu_gap_s:g} s: estimator restarted")
+                return
+        self.t_imu = t
+        self.u_last = u
+        if self.dmae is None:
+            self._try_start(out, t)
+            return
+        self._propagate_to(t, u, out)
+
+    def _on_measurement(self, t: float, rows: tuple[int, ...], values: tuple[float, ...], out: list[Output]) -> None:
+        vals = [float(v) for v in values]
+        if not all(math.isfinite(v) for v in vals):
+            self.counters.skipped_nonfinite += 1
+            return
+        self.counters.measurements += 1
+        for r, v in zip(rows, vals, strict=True):
+            self.latest[r] = (t, v)
+            self.seen_channels.add(r)
+        if rows[0] == 0:
+            self._air_times.append(t)
+            del self._air_times[:-10]
+            self._gate(out, t)
+        if self.dmae is None:
+            self._try_start(out, t)
+            return
+        if rows[0] < 3 and rows[0] not in self.fault_channels:
+            # a new air-data channel appeared: restart with the larger fault vector
+            self._stop(out, t, "new air-data channel: estimator restarted")
+            self._try_start(out, t)
+            return
+        if t < self.t_filter - self.settings.late_tolerance_s:
+            self.counters.skipped_late += 1
+            return
+        if t > self.t_filter and self.u_last is not None:
+            self._propagate_to(t, self.u_last, out)
+            if self.dmae is None:
+                return
+        y, m = self._y, self._mask
+        m[:] = False
+        for r, v in zip(rows, vals, strict=True):
+            y[r] = v
+            m[r] = True
+        if not self.dmae.update(y, m):
+            self.counters.numerical_failures += 1
+            self._stop(out, t, "numerical failure (innovation covariance): restarting")
+            return
+        if rows[0] == 0 or (rows[0] < 3 and 0 not in self._recent(t)):
+            # airspeed opens the epoch; AoA/sideslip fold into the next airspeed epoch, unless the
+            # airspeed has been silent for epoch_timeout_s (then they decide on their own)
+            self.pending_any = True
+            self.pending_t = max(t, self.t_filter)
+
+    def _airspeed_rate(self) -> float:
+        """Air-data epoch rate (Hz) from the recent airspeed sample times (10 Hz if unknown)."""
+        ts = self._air_times
+        if len(ts) < 3:
+            return 10.0
+        d = float(np.median(np.diff(ts)))
+        return 1.0 / d if d > 1e-3 else 10.0
+
+    def _recent(self, t: float) -> set[int]:
+        return {c for c, (tc, _) in self.latest.items() if t - tc <= self.settings.epoch_timeout_s}
+
+    def _decide(self, out: list[Output]) -> None:
+        assert self.dmae is not None
+        d = self.dmae.decide()
+        self.pending_any = False
+        t = self.pending_t if math.isfinite(self.pending_t) else self.t_filter
+        self.t_last_decision = t
+        self.counters.epochs += 1
+        fault = d.p_af > d.p_nf
+        alerts = self.alerts.update(t, fault, d.f, d.f_sigma, d.p_af)
+        self.n_decisions += 1
+        est = {
+            "vehicle": self.vehicle,
+            "t_boot": float(t),
+            "active": True,
+            "p_nf": d.p_nf,
+            "p_af": d.p_af,
+            "fault": bool(fault),
+            "x": {k: finite(v) for k, v in zip(STATE_KEYS, d.x, strict=True)},
+            "f": {k: finite(v) for k, v in zip(FAULT_KEYS, d.f, strict=True)},
+            "f_sigma": {k: finite(v) for k, v in zip(FAULT_KEYS, d.f_sigma, strict=True)},
+            "f_weighted": {k: finite(d.p_af * v) for k, v in zip(FAULT_KEYS, d.f, strict=True)},
+            "qd0": [float(v) for v in d.qd0],
+            "method": self.settings.method,
+        }
+        self.last_estimate = est
+        if self.n_decisions % max(1, self.settings.estimate_every) == 0:
+            out.append(("estimate", est))
+        for a in alerts:
+            self.counters.alerts += 1
+            out.append(("alert", a))
