@@ -1,0 +1,286 @@
+"""Human-readable output on a terminal: alert lines, a live status line, and a progress bar.
+
+On a TTY, :class:`ConsoleSink` keeps one ``\\r``-updated status line (vehicle, t_boot, estimate rate,
+queue depth, p_af, active alerts) and prints every alert as a full line above it. When the stream is
+not a terminal (a pipe, a log file, a test's ``StringIO``) it prints only the alert lines, one per
+raised/cleared event. :class:`ProgressBar` (for ``replay --fast``) is silent when not on a TTY.
+
+The formatting functions are shared with ``uavfdd subscribe``.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from collections.abc import Callable
+from typing import IO, Any
+
+from ..pipeline import BaseSink
+
+_UNITS = {"airspeed": ("m/s", 1.0), "aoa": ("deg", 180.0 / math.pi), "sideslip": ("deg", 180.0 / math.pi)}
+
+
+def _num(v: Any) -> float:
+    try:
+        return float(v)
+    except (TypeError, ValueError):
+        return math.nan
+
+
+def _fmt(v: Any, spec: str) -> str:
+    x = _num(v)
+    return format(x, spec) if math.isfinite(x) else "?"
+
+
+def format_alert(payload: dict[str, Any]) -> str:
+    """One readable line, e.g. ``12.34 s sys1 RAISED airspeed bias +4.8 ± 0.3 m/s (p=0.99)``.
+
+    Angle biases (aoa, sideslip) are shown in degrees. Missing or non-numeric values show as ``?``.
+    """
+    sensor = str(payload.get("sensor", "?"))
+    unit, scale = _UNITS.get(sensor, ("", 1.0))
+    bias = _num(payload.get("bias")) * scale
+    sigma = _num(payload.get("bias_sigma")) * scale
+    line = (
+        f"{_fmt(payload.get('t_boot'), '.2f')} s {payload.get('vehicle', '?')} "
+        f"{str(payload.get('state', '?')).upper()} {sensor} bias {_fmt(bias, '+.1f')} ± {_fmt(sigma, '.1f')} "
+        f"{unit} (p={_fmt(payload.get('p_fault'), '.2f')})"
+    )
+    return " ".join(line.split())
+
+
+def format_estimate(payload: dict[str, Any]) -> str:
+    """One readable line for an estimate: state, probabilities and fault estimate (angles in degrees)."""
+    x = payload.get("x") or {}
+    f = payload.get("f") or {}
+    deg = 180.0 / math.pi
+    return (
+        f"{_fmt(payload.get('t_boot'), '.2f')} s {payload.get('vehicle', '?')} estimate "
+        f"{'active' if payload.get('active') else 'idle'} V={_fmt(x.get('V'), '.1f')} m/s "
+        f"α={_fmt(_num(x.get('alpha')) * deg, '.1f')}° β={_fmt(_num(x.get('beta')) * deg, '.1f')}° "
+        f"p_af={_fmt(payload.get('p_af'), '.2f')}{' FAULT' if payload.get('fault') else ''} "
+        f"f=[{_fmt(f.get('V'), '+.2f')} m/s, {_fmt(_num(f.get('alpha')) * deg, '+.2f')}°, "
+        f"{_fmt(_num(f.get('beta')) * deg, '+.2f')}°]"
+    )
+
+
+def format_status(payload: dict[str, Any]) -> str:
+    """One readable line for a status payload (missing counters are simply left out)."""
+    counters = payload.get("counters") or {}
+    parts = [f"{_fmt(payload.get('t_boot'), '.2f')} s", str(payload.get("vehicle", "?")), "status"]
+    parts.append(str(payload.get("state", "?")))
+    if "rate_hz" in counters:
+        parts.append(f"{_fmt(counters['rate_hz'], '.1f')} Hz")
+    if "queue_depth" in counters:
+        parts.append(f"queue {counters['queue_depth']}")
+    if counters.get("dropped"):
+        parts.append(f"dropped {counters['dropped']}")
+    alerts = payload.get("active_alerts") or []
+    if alerts:
+        parts.append("ALERTS " + ",".join(map(str, alerts)))
+    if payload.get("message"):
+        parts.append(f"– {payload['message']}")
+    return " ".join(parts)
+
+
+def _isatty(stream: IO[str]) -> bool:
+    try:
+        return bool(stream.isatty())
+    except (AttributeError, ValueError, OSError):
+        return False
+
+
+class ConsoleSink(BaseSink):
+    """Alerts as lines, plus a live status line when ``stream`` is a terminal.
+
+    ``interval_s`` limits how often the status line is redrawn (host time from ``clock``).
+    """
+
+    def __init__(
+        self,
+        stream: IO[str] | None = None,
+        interval_s: float = 0.5,
+        *,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
+        self.stream = sys.stderr if stream is None else stream
+        self.interval_s = float(interval_s)
+        self.tty = _isatty(self.stream)
+        self._clock = clock
+        self._last_draw = -math.inf
+        self._line_len = 0
+        self._closed = False
+        self._vehicles: dict[str, dict[str, Any]] = {}
+        self._rate: dict[str, tuple[float, int]] = {}
+
+    # -- Sink protocol ---------------------------------------------------------------------------
+    def on_alert(self, payload: dict[str, Any]) -> None:
+        if self._closed:
+            return
+        v = self._vehicle(payload)
+        active: set[str] = v.setdefault("alerts", set())
+        sensor = str(payload.get("sensor", "?"))
+        if payload.get("state") == "raised":
+            active.add(sensor)
+        else:
+            active.discard(sensor)
+        self._clear_line()
+        self._write(format_alert(payload) + "\n")
+        self._draw(force=True)
+
+    def on_estimate(self, payload: dict[str, Any]) -> None:
+        if self._closed:
+            return
+        v = self._vehicle(payload)
+        v["t_boot"] = payload.get("t_boot")
+        v["p_af"] = payload.get("p_af")
+        v["n_est"] = v.get("n_est", 0) + 1
+        self._draw()
+
+    def on_status(self, payload: dict[str, Any]) -> None:
+        if self._closed:
+            return
+        v = self._vehicle(payload)
+        v["status"] = payload
+        if "t_boot" in payload and v.get("t_boot") is None:
+            v["t_boot"] = payload.get("t_boot")
+        self._draw()
+
+    def flush(self) -> None:
+        try:
+            self.stream.flush()
+        except (AttributeError, ValueError, OSError):
+            pass
+
+    def close(self) -> None:
+        if self._closed:
+            return
+        self._closed = True
+        if self.tty and self._line_len:
+            self._write("\n")
+        self.flush()
+
+    # -- internals -------------------------------------------------------------------------------
+    def _vehicle(self, payload: dict[str, Any]) -> dict[str, Any]:
+        return self._vehicles.setdefault(str(payload.get("vehicle", "?")), {})
+
+    def _write(self, text: str) -> None:
+        try:
+            self.stream.write(text)
+            self.stream.flush()
+        except (ValueError, OSError):  # closed stream, broken pipe: never crash the worker
+            self._closed = True
+
+    def _clear_line(self) -> None:
+        if self.tty and self._line_len:
+            self._write("\r" + " " * self._line_len + "\r")
+            self._line_len = 0
+
+    def status_line(self) -> str:
+        """The text of the live status line (one segment per vehicle)."""
+        now = self._clock()
+        segs = []
+        for name, v in sorted(self._vehicles.items()):
+            counters = (v.get("status") or {}).get("counters") or {}
+            rate = counters.get("rate_hz")
+            if rate is None:
+                t0, n0 = self._rate.get(name, (now, v.get("n_est", 0)))
+                if name not in self._rate:
+                    self._rate[name] = (t0, n0)
+                dt = now - t0
+                rate = (v.get("n_est", 0) - n0) / dt if dt > 0 else math.nan
+            seg = f"{name} t={_fmt(v.get('t_boot'), '.1f')}s {_fmt(rate, '.1f')}Hz"
+            if "queue_depth" in counters:
+                seg += f" q={counters['queue_depth']}"
+            if counters.get("dropped"):
+                seg += f" drop={counters['dropped']}"
+            seg += f" p_af={_fmt(v.get('p_af'), '.2f')}"
+            alerts = sorted(v.get("alerts") or ())
+            seg += f" ALERT {','.join(alerts)}" if alerts else " ok"
+            segs.append(seg)
+        return " | ".join(segs)
+
+    def _draw(self, force: bool = False) -> None:
+        if not self.tty:
+            return
+        now = self._clock()
+        if not force and now - self._last_draw < self.interval_s:
+            return
+        self._last_draw = now
+        text = self.status_line()
+        pad = max(0, self._line_len - len(text))
+        self._write("\r" + text + " " * pad)
+        self._line_len = len(text)
+
+
+class ProgressBar:
+    """``replay --fast`` progress on a terminal: fraction done, samples/s, ETA. Silent when not a TTY.
+
+    Call :meth:`update` with the amount done so far (same unit as ``total``) and the number of samples
+    processed; :meth:`close` ends the line.
+    """
+
+    def __init__(
+        self,
+        total: float,
+        stream: IO[str] | None = None,
+        *,
+        label: str = "replay",
+        interval_s: float = 0.2,
+        width: int = 30,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
+        if not total > 0:
+            raise ValueError(f"ProgressBar total must be > 0, got {total!r}")
+        self.total = float(total)
+        self.stream = sys.stderr if stream is None else stream
+        self.tty = _isatty(self.stream)
+        self.label = label
+        self.interval_s = interval_s
+        self.width = width
+        self._clock = clock
+        self._t0 = clock()
+        self._last = -math.inf
+        self._closed = False
+
+    def render(self, done: float, samples: int = 0) -> str:
+        """The progress text for ``done`` of ``total`` after ``samples`` samples."""
+        frac = min(max(done / self.total, 0.0), 1.0) if math.isfinite(done) else 0.0
+        elapsed = max(self._clock() - self._t0, 1e-9)
+        rate = samples / elapsed
+        eta = elapsed * (1.0 - frac) / frac if frac > 0 else math.nan
+        filled = int(round(frac * self.width))
+        bar = "#" * filled + "-" * (self.width - filled)
+        eta_s = f"{eta:.0f}s" if math.isfinite(eta) else "?"
+        return f"{self.label} [{bar}] {frac * 100:5.1f}% {rate:,.0f} samples/s ETA {eta_s}"
+
+    def update(self, done: float, samples: int = 0) -> None:
+        if not self.tty or self._closed:
+            return
+        now = self._clock()
+        if now - self._last < self.interval_s and done < self.total:
+            return
+        self._last = now
+        try:
+            self.stream.write("\r" + self.render(done, samples))
+            self.stream.flush()
+        except (ValueError, OSError):
+            self._closed = True
+
+    def close(self) -> None:
+        if self._closed:
+            return
+        self._closed = True
+        if self.tty:
+            try:
+                self.stream.write("\n")
+                self.stream.flush()
+            except (ValueError, OSError):
+                pass
+
+    def __enter__(self) -> ProgressBar:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
