@@ -72,6 +72,9 @@ COUNTER_KEYS = (
 )
 
 
+_UNTIMED_DATA = frozenset({"AIRSPEED", "VFR_HUD"})
+
+
 def wrap_pi(a: float) -> float:
     """Wrap an angle to (−π, π]."""
     w = math.pi - math.fmod(math.pi - a, 2.0 * math.pi)
@@ -387,7 +390,8 @@ class Ingester:
         else:
             t = v.latest_t
             payload = getattr(msg, "_payload", None)
-            if t is not None and payload is not None and name not in ("HEARTBEAT",):
+            # an untimed data message repeating its payload with no newer vehicle time in between is a duplicate
+            if t is not None and payload is not None and name in _UNTIMED_DATA:
                 prev_u = v.untimed_last.get(key)
                 if prev_u is not None and prev_u[0] == t and prev_u[1] == bytes(payload):
                     st.count("duplicate")
