@@ -1,0 +1,104 @@
+"""Scoring definitions (issue 2): detection window, delay, false alarms, false-alarm fraction, errors."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from uavfdd.scoring import faults_on_boot_clock, normalise_faults, score, summary_counts, true_fault_vector
+
+
+def alert(t, sensor="airspeed", state="raised", bias=5.0, sigma=0.3):
+    return {"vehicle": "sys1", "t_boot": t, "sensor": sensor, "state": state, "bias": bias, "bias_sigma": sigma}
+
+
+FAULTS = [
+    {"sensor": "airspeed", "kind": "bias", "t_on": 10.0, "t_off": 20.0, "magnitude": 5.0},
+    {"sensor": "aoa", "kind": "bias", "t_on": 30.0, "t_off": 40.0, "magnitude": math.radians(2.0)},
+]
+
+
+def test_detection_window_and_delay():
+    alerts = [alert(10.25), alert(21.0, state="cleared", bias=4.8, sigma=0.25)]
+    r = score(FAULTS, alerts, [], [])
+    a, b = r["detected"]
+    assert a["detected"] and a["delay_s"] == pytest.approx(0.25, abs=1e-12)
+    # the estimate is the mean reported on clearing
+    assert a["bias_est"] == 4.8 and a["bias_sigma"] == 0.25 and a["bias_error"] == pytest.approx(-0.2)
+    assert not b["detected"] and b["delay_s"] is None and "bias_error" not in b
+    assert r["false_alarms"] == 0
+    assert summary_counts(r) == {"detected": 1, "missed": 1, "false_alarms": 0}
+
+
+def test_window_edges_are_inclusive_and_sensor_must_match():
+    assert score(FAULTS, [alert(20.0)], [], [])["detected"][0]["detected"]
+    assert score(FAULTS, [alert(10.0)], [], [])["detected"][0]["delay_s"] == 0.0
+    # an alert on the wrong sensor does not detect; inside [t_on, t_off + 2] it is not a false alarm
+    r = score(FAULTS, [alert(12.0, sensor="sideslip")], [], [])
+    assert not r["detected"][0]["detected"] and r["false_alarms"] == 0
+    # raised after t_off but within the 2 s grace: neither detection nor false alarm
+    r = score(FAULTS, [alert(21.5)], [], [])
+    assert not r["detected"][0]["detected"] and r["false_alarms"] == 0
+
+
+def test_false_alarms_outside_every_window_plus_grace():
+    alerts = [alert(5.0), alert(22.01), alert(25.0, state="cleared"), alert(41.9, sensor="aoa"), alert(50.0, "sideslip")]
+    r = score(FAULTS, alerts, [], [])
+    # 5.0, 22.01 and 50.0 are outside; 41.9 is inside aoa's grace; cleared alerts never count
+    assert r["false_alarms"] == 3
+
+
+def test_false_alarm_fraction_counts_only_fault_free_epochs():
+    t = np.arange(0.0, 60.0, 0.1)
+    flag = np.zeros(t.size, dtype=bool)
+    flag[(t >= 10) & (t < 20)] = True  # during the fault: not counted
+    flag[(t >= 50) & (t < 51)] = True  # 10 fault-free epochs flagged
+    free = ~(((t >= 10) & (t <= 22)) | ((t >= 30) & (t <= 42)))
+    r = score(FAULTS, [], t, flag)
+    assert r["fault_free_epochs"] == int(free.sum())
+    assert r["false_alarm_fraction"] == pytest.approx(10 / free.sum(), rel=1e-12)
+    assert score(FAULTS, [], [], [])["false_alarm_fraction"] is None
+    with pytest.raises(ValueError, match="differ in length"):
+        score(FAULTS, [], t, flag[:-1])
+
+
+def test_rmse_f_weighted_closed_form():
+    rng = np.random.default_rng(3)
+    t = np.arange(0.0, 60.0, 0.01)
+    truth, known = true_fault_vector(t, normalise_faults(FAULTS))
+    assert known.all()
+    noise = rng.normal(0.0, [0.3, 0.001, 0.002], size=(t.size, 3))
+    r = score(FAULTS, [], t, np.zeros(t.size, bool), estimates_f_weighted=truth + noise)
+    # RMSE of N(0, σ²) noise with 6000 samples: within 5 % of σ (≈ 4 standard errors of the estimate)
+    for key, sigma in zip(("V", "alpha", "beta"), (0.3, 0.001, 0.002), strict=True):
+        assert r["rmse_f_weighted"][key] == pytest.approx(sigma, rel=0.05)
+    # a constant offset e gives exactly |e|
+    r = score(FAULTS, [], t, np.zeros(t.size, bool), estimates_f_weighted=truth + [0.5, 0.0, 0.0])
+    assert r["rmse_f_weighted"]["V"] == pytest.approx(0.5, rel=1e-12)
+    assert r["rmse_f_weighted"]["alpha"] == 0.0
+
+
+def test_non_bias_faults_are_scored_for_detection_only():
+    faults = [{"sensor": "airspeed", "kind": "ramp", "t_on": 10.0, "t_off": 20.0, "magnitude": 0.5}]
+    t = np.arange(0.0, 30.0, 0.5)
+    r = score(faults, [alert(15.0)], t, np.zeros(t.size, bool), estimates_f_weighted=np.zeros((t.size, 3)))
+    assert r["detected"][0]["detected"] and "bias_error" not in r["detected"][0]
+    assert r["injected"][0]["bias"] is None
+    # epochs under the ramp are excluded from the airspeed RMSE; zeros elsewhere are exact
+    assert r["rmse_f_weighted"]["V"] == 0.0
+
+
+def test_truth_file_times_move_to_boot_clock_and_bad_input_is_named():
+    truth = {"boot_offset_s": 30.0, "faults": [dict(FAULTS[0])]}
+    f = faults_on_boot_clock(truth)
+    assert f[0]["t_on"] == 40.0 and f[0]["t_off"] == 50.0 and f[0]["bias"] == 5.0
+    # issue-2 'injected' entries carry 'bias' and no kind
+    assert normalise_faults([{"sensor": "aoa", "t_on": 1, "t_off": 2, "bias": 0.03}])[0]["bias"] == 0.03
+    with pytest.raises(ValueError, match="sensor"):
+        normalise_faults([{"sensor": "pitot", "t_on": 1, "t_off": 2}])
+    with pytest.raises(ValueError, match="t_on"):
+        normalise_faults([{"sensor": "aoa", "t_on": "soon", "t_off": 2}])
+    with pytest.raises(ValueError, match="t_on <= t_off"):
+        normalise_faults([{"sensor": "aoa", "t_on": 3, "t_off": 2}])
