@@ -1,0 +1,125 @@
+"""``uavfdd monitor CONNECTION``: watch a live MAVLink link, publish on Zenoh, record MCAP.
+
+Also holds the options shared with ``uavfdd replay`` and ``uavfdd demo`` (:func:`add_pipeline_arguments`,
+:func:`settings_from_args`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from typing import Any
+
+MCAP_HELP = "MCAP file to write (default logs/uavfdd-<UTC time>.mcap; 'none' records nothing)"
+
+
+def add_pipeline_arguments(p: argparse.ArgumentParser, *, live: bool) -> None:
+    """Options every pipeline command takes (SPEC §7 names plus the monitor's own)."""
+    p.add_argument("--config", metavar="FILE", help="TOML settings: [ingest] [estimator] [alerts] [zenoh] [mcap] [monitor]")
+    p.add_argument("--mcap", metavar="PATH", help=MCAP_HELP)
+    z = p.add_argument_group("zenoh")
+    z.add_argument("--no-zenoh", action="store_true", help="do not publish on Zenoh")
+    z.add_argument("--zenoh-listen", action="append", metavar="ENDPOINT",
+                   help="listen endpoint, e.g. tcp/127.0.0.1:7447 (repeatable; default tcp/127.0.0.1:7447)")
+    z.add_argument("--zenoh-connect", action="append", metavar="ENDPOINT", help="connect endpoint (repeatable)")
+    z.add_argument("--zenoh-config", metavar="FILE", help="Zenoh JSON5 configuration file")
+    z.add_argument("--zenoh-mode", choices=("peer", "client", "router"))
+    e = p.add_argument_group("estimator")
+    e.add_argument("--method", choices=("dmae-ca", "dmae"),
+                   help="dmae-ca (covariance adaptation, default) or dmae (the paper's baseline)")
+    e.add_argument("--profile", choices=("uav", "paper"), help="noise profile: uav (MEMS, default) or paper")
+    m = p.add_argument_group("pipeline")
+    m.add_argument("--queue", type=int, metavar="N", help="bounded queue size (default 4096)")
+    m.add_argument("--no-console", action="store_true", help="no alert lines / status line on stderr")
+    m.add_argument("--quiet", action="store_true", help="print nothing but errors")
+    m.add_argument("--sysid", type=int, metavar="N", help="only this MAVLink system id")
+    if live:
+        m.add_argument("--statustext", action="store_true",
+                       help="send raised/cleared alerts as STATUSTEXT back on the same link")
+        m.add_argument("--no-request-rates", action="store_true",
+                       help="do not ask the autopilot for message rates")
+        m.add_argument("--link-gap", type=float, metavar="S",
+                       help="seconds without telemetry before status says 'link lost' (default 3)")
+
+
+def _flag(value: bool, when: Any) -> Any:
+    return when if value else None
+
+
+def overrides_from_args(args: argparse.Namespace, *, default_mcap: bool = True) -> dict[str, dict[str, Any]]:
+    """CLI values per settings section (``None`` = not given)."""
+    g = lambda name: getattr(args, name, None)  # noqa: E731
+    mcap = g("mcap")
+    return {
+        "ingest": {"request_rates": _flag(bool(g("no_request_rates")), False), "sysid": g("sysid")},
+        "estimator": {"method": g("method"), "profile": g("profile")},
+        "zenoh": {
+            "enabled": _flag(bool(g("no_zenoh")), False),
+            "listen": g("zenoh_listen"),
+            "connect": g("zenoh_connect"),
+            "config_file": g("zenoh_config"),
+            "mode": g("zenoh_mode"),
+        },
+        "mcap": {"path": mcap},
+        "monitor": {
+            "queue_size": g("queue"),
+            "statustext": _flag(bool(g("statustext")), True),
+            "console": _flag(bool(g("no_console")), False),
+            "quiet": _flag(bool(g("quiet")), True),
+            "link_gap_s": g("link_gap"),
+            "fast": _flag(bool(g("fast")), True),
+            "speed": g("speed"),
+        },
+    }
+
+
+def settings_from_args(args: argparse.Namespace, *, default_mcap: bool = True, extra: dict | None = None) -> Any:
+    """Resolve :class:`~uavfdd.monitor.MonitorSettings` once (CLI > env > file > defaults)."""
+    import dataclasses
+
+    from ..monitor import default_mcap_path, load_settings
+
+    ov = overrides_from_args(args)
+    for section, values in (extra or {}).items():
+        ov.setdefault(section, {}).update({k: v for k, v in values.items() if v is not None})
+    settings = load_settings(getattr(args, "config", None), ov)
+    if default_mcap and not settings.mcap.path:
+        settings = dataclasses.replace(settings, mcap=dataclasses.replace(settings.mcap, path=default_mcap_path()))
+    return settings
+
+
+def report_error(cmd: str, exc: BaseException) -> int:
+    print(f"uavfdd {cmd}: {exc}", file=sys.stderr)
+    return 2
+
+
+def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    p = subparsers.add_parser(
+        "monitor",
+        help="monitor a live MAVLink link: alerts on Zenoh, everything in MCAP",
+        description=(
+            "Watch a live MAVLink link for air-data sensor faults. CONNECTION as pymavlink/MAVProxy write it: "
+            "udpin:0.0.0.0:14550, udpout:HOST:PORT, tcp:127.0.0.1:5760 (SITL), tcpin:HOST:PORT, /dev/ttyUSB0:57600, "
+            "or a .tlog/.bin path. Ends cleanly on Ctrl-C / SIGTERM (exit 0, MCAP finished)."
+        ),
+    )
+    p.add_argument("connection", metavar="CONNECTION")
+    add_pipeline_arguments(p, live=True)
+    p.set_defaults(run=run)
+    return p
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..config import ConfigError
+    from ..ingest import IngestError
+    from ..monitor import print_summary, run_monitor
+    from ..sinks.zenoh_sink import ZenohSinkError
+
+    try:
+        settings = settings_from_args(args)
+        summary = run_monitor(args.connection, settings)
+    except (ConfigError, IngestError, ZenohSinkError, ValueError, OSError) as exc:
+        return report_error("monitor", exc)
+    if not settings.monitor.quiet:
+        print_summary(summary)
+    return 0

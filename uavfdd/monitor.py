@@ -1,0 +1,806 @@
+"""The live monitor pipeline: source → ingest thread → bounded queue → estimator worker → sinks.
+
+``uavfdd monitor``, ``uavfdd replay`` and ``uavfdd demo`` all run this one pipeline:
+
+- an **ingest thread** reads the source (a live MAVLink link or a log), turns records into typed
+  samples with :class:`~uavfdd.ingest.Ingester`, and puts samples and raw records (for MCAP) on a
+  **bounded queue**. On a live link a full queue drops its *oldest* item (counted as ``dropped``;
+  memory never grows). For a log the ingest thread waits instead, so a replay is lossless;
+- one **worker thread** takes items in batches, routes samples by system id to one
+  :class:`~uavfdd.estimator.online.VehicleEstimator` per vehicle, and hands every estimate, alert,
+  status and raw record to every sink. Status payloads get the pipeline's counters merged in
+  (``counters.queue_depth``, ``counters.dropped``, ``counters.rate_hz``, plus ``pipeline``,
+  ``link``, ``ingest`` and ``sources``);
+- a sink that raises is counted (``sink_errors``) and never stops the worker.
+
+Link loss: the ingest side reports ``lost`` / ``regained`` (TCP reconnects, UDP keeps listening);
+the worker also watches each vehicle's telemetry in host time, and after ``link_gap_s`` without
+data it publishes a status saying ``link lost``, takes the pending decision, and says
+``link regained`` when data returns. The estimator restarts cleanly on the vehicle-time gap it
+then sees (``max_imu_gap_s``).
+
+Stopping: :meth:`Monitor.stop` (also ``__exit__``) stops ingest, lets the worker drain the queue,
+flushes every estimator, then flushes and closes **every** sink, even if one raises. It is
+idempotent. Signal handlers only set an event; :func:`run_pipeline` does the stop on the main thread.
+"""
+
+from __future__ import annotations
+
+import collections
+import contextlib
+import dataclasses
+import math
+import os
+import signal
+import sys
+import threading
+import time
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from dataclasses import dataclass, field
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import IO, Any
+
+from .config import load, read_file
+from .estimator.alerts import AlertSettings
+from .estimator.online import EstimatorSettings, VehicleEstimator
+from .ingest import (
+    BytesSource,
+    DataFlashSource,
+    FrameParser,
+    Ingester,
+    IngestError,
+    IngestSettings,
+    LinkEvent,
+    Source,
+    open_source,
+)
+from .pipeline import Sink
+from .samples import Imu, RawMessage
+
+# ZenohSettings / McapSettings are plain dataclasses; their sinks are imported only when built.
+from .sinks.mcap_sink import McapSettings
+from .sinks.zenoh_sink import ZenohSettings
+
+SECTIONS = ("ingest", "estimator", "alerts", "zenoh", "mcap", "monitor")
+
+
+# ---------------------------------------------------------------------------------------- settings
+@dataclass(frozen=True)
+class MonitorOptions:
+    """``[monitor]`` table: the pipeline itself.
+
+    ``drop_when_full``: ``None`` drops the oldest item on live links and waits (lossless) for logs.
+    ``speed``: replay pace, vehicle seconds per wall second; ``fast`` ignores it (as fast as possible).
+    ``link_gap_s``: host seconds without telemetry from a vehicle before status says "link lost".
+    """
+
+    queue_size: int = 4096
+    drop_when_full: bool | None = None
+    link_gap_s: float = 3.0
+    statustext: bool = False
+    console: bool = True
+    quiet: bool = False
+    progress: bool = True
+    speed: float = 1.0
+    fast: bool = False
+    batch: int = 256
+    join_timeout_s: float = 10.0
+
+    def __post_init__(self) -> None:
+        if not 1 <= self.queue_size <= 10_000_000:
+            raise ValueError(f"[monitor].queue_size must be in 1..10000000, got {self.queue_size}")
+        if not (math.isfinite(self.speed) and self.speed > 0):
+            raise ValueError(f"[monitor].speed must be > 0, got {self.speed}")
+        if not self.link_gap_s > 0:
+            raise ValueError(f"[monitor].link_gap_s must be > 0, got {self.link_gap_s}")
+        if self.batch < 1:
+            raise ValueError(f"[monitor].batch must be >= 1, got {self.batch}")
+
+
+@dataclass(frozen=True)
+class MonitorSettings:
+    """Everything the pipeline needs, one frozen dataclass per component."""
+
+    ingest: IngestSettings = field(default_factory=IngestSettings)
+    estimator: EstimatorSettings = field(default_factory=EstimatorSettings)
+    alerts: AlertSettings = field(default_factory=AlertSettings)
+    zenoh: ZenohSettings = field(default_factory=ZenohSettings)
+    mcap: McapSettings = field(default_factory=McapSettings)
+    monitor: MonitorOptions = field(default_factory=MonitorOptions)
+
+
+_CLASSES: dict[str, type] = {
+    "ingest": IngestSettings,
+    "estimator": EstimatorSettings,
+    "alerts": AlertSettings,
+    "zenoh": ZenohSettings,
+    "mcap": McapSettings,
+    "monitor": MonitorOptions,
+}
+
+
+def load_settings(
+    config_file: str | os.PathLike[str] | None = None,
+    overrides: Mapping[str, Mapping[str, Any]] | None = None,
+    environ: Mapping[str, str] | None = None,
+) -> MonitorSettings:
+    """Resolve all settings once: CLI ``overrides[section]`` > env ``UAVFDD_<SECTION>_<FIELD>`` > file > defaults.
+
+    The TOML file may hold ``[ingest]``, ``[estimator]``, ``[alerts]``, ``[zenoh]``, ``[mcap]`` and
+    ``[monitor]`` tables; other top-level tables are an error (typos must not pass silently).
+    Raises :class:`~uavfdd.config.ConfigError` (a ``ValueError``) naming the bad setting.
+    """
+    from .config import ConfigError
+
+    data = read_file(config_file)
+    unknown = [k for k, v in data.items() if isinstance(v, dict) and k not in SECTIONS]
+    if unknown:
+        raise ConfigError(f"{config_file}: unknown table(s) {sorted(unknown)}; known: {list(SECTIONS)}")
+    overrides = overrides or {}
+    parts: dict[str, Any] = {}
+    for section, cls in _CLASSES.items():
+        try:
+            parts[section] = load(cls, section, data, overrides.get(section), environ)
+        except ConfigError:
+            raise
+        except (ValueError, TypeError) as exc:
+            raise ConfigError(str(exc)) from exc
+    return MonitorSettings(**parts)
+
+
+def default_mcap_path(directory: str | os.PathLike[str] = "logs", prefix: str = "uavfdd") -> str:
+    """``logs/uavfdd-<UTC timestamp>.mcap`` (the directory is created when the file is opened)."""
+    stamp = datetime.now(timezone.utc).strftime("%Y%m%dT%H%M%SZ")
+    return str(Path(directory) / f"{prefix}-{stamp}.mcap")
+
+
+def mcap_enabled(settings: McapSettings) -> bool:
+    """An empty path or ``none`` means no recording."""
+    return bool(settings.path) and settings.path.strip().lower() != "none"
+
+
+# ---------------------------------------------------------------------------------------- queue
+class DropOldestQueue:
+    """Bounded FIFO between the ingest thread and the worker.
+
+    ``put`` on a full queue drops the oldest item (``drop=True``, counted in :attr:`dropped`) or
+    waits for room (``drop=False``; returns False if the queue is aborted meanwhile). The consumer
+    takes items in batches with :meth:`get_batch`. ``close()`` says no more items will come.
+    """
+
+    def __init__(self, maxsize: int, drop: bool = True) -> None:
+        if maxsize < 1:
+            raise ValueError("queue size must be >= 1")
+        self.maxsize = maxsize
+        self.drop = drop
+        self._items: collections.deque[Any] = collections.deque()
+        self._cond = threading.Condition(threading.Lock())
+        self._closed = False
+        self._aborted = False
+        self.put_count = 0
+        self.dropped = 0
+        self.dropped_raw = 0
+        self.max_depth = 0
+
+    @property
+    def depth(self) -> int:
+        return len(self._items)
+
+    def put(self, item: Any) -> bool:
+        with self._cond:
+            if self._aborted:
+                return False
+            if len(self._items) >= self.maxsize:
+                if self.drop:
+                    old = self._items.popleft()
+                    self.dropped += 1
+                    if isinstance(old, RawMessage):
+                        self.dropped_raw += 1
+                else:
+                    while len(self._items) >= self.maxsize and not self._aborted:
+                        self._cond.wait(0.1)
+                    if self._aborted:
+                        return False
+            self._items.append(item)
+            self.put_count += 1
+            n = len(self._items)
+            if n > self.max_depth:
+                self.max_depth = n
+            self._cond.notify_all()
+        return True
+
+    def get_batch(self, max_items: int, timeout: float) -> list[Any]:
+        """Up to ``max_items`` items; waits up to ``timeout`` for the first one ([] on timeout or end)."""
+        with self._cond:
+            if not self._items and not self._closed:
+                self._cond.wait(timeout)
+            items = self._items
+            n = min(len(items), max_items)
+            out = [items.popleft() for _ in range(n)]
+            if n:
+                self._cond.notify_all()
+            return out
+
+    def close(self) -> None:
+        with self._cond:
+            self._closed = True
+            self._cond.notify_all()
+
+    def abort(self) -> None:
+        """Unblock a waiting producer for good (used when stopping)."""
+        with self._cond:
+            self._aborted = True
+            self._closed = True
+            self._cond.notify_all()
+
+    @property
+    def finished(self) -> bool:
+        return self._closed and not self._items
+
+
+# ---------------------------------------------------------------------------------------- summary
+@dataclass
+class Summary:
+    """What a pipeline run did (returned by :func:`run_monitor`, :func:`run_replay`)."""
+
+    source: str
+    reason: str = ""
+    wall_time_s: float = 0.0
+    samples: int = 0
+    imu_samples: int = 0
+    raw_messages: int = 0
+    estimates: int = 0
+    statuses: int = 0
+    alerts: list[dict[str, Any]] = field(default_factory=list)
+    dropped: int = 0
+    queue_max_depth: int = 0
+    vehicles: dict[str, dict[str, Any]] = field(default_factory=dict)
+    ingest: dict[str, Any] = field(default_factory=dict)
+    link: dict[str, Any] = field(default_factory=dict)
+    sink_errors: dict[str, int] = field(default_factory=dict)
+    sink_stats: dict[str, Any] = field(default_factory=dict)
+    estimator_errors: int = 0
+    mcap_path: str | None = None
+    errors: list[str] = field(default_factory=list)
+
+    def as_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    def format(self) -> str:
+        """A few human lines for the end of a run."""
+        rate = self.imu_samples / self.wall_time_s if self.wall_time_s > 0 else math.nan
+        lines = [
+            f"{self.source}: {self.reason or 'done'} after {self.wall_time_s:.1f} s — "
+            f"{self.samples} samples ({self.imu_samples} IMU, {rate:,.0f} IMU/s), {self.estimates} estimates, "
+            f"{len(self.alerts)} alert events, dropped {self.dropped}",
+        ]
+        for a in self.alerts:
+            lines.append(f"  {a.get('t_boot', math.nan):9.2f} s {a.get('vehicle')} {a.get('state'):7s} {a.get('message')}")
+        if self.mcap_path:
+            lines.append(f"MCAP: {self.mcap_path}")
+        for name, n in self.sink_errors.items():
+            if n:
+                lines.append(f"sink {name}: {n} errors")
+        lines.extend(f"error: {e}" for e in self.errors)
+        return "\n".join(lines)
+
+
+# ---------------------------------------------------------------------------------------- monitor
+class _SinkEntry:
+    __slots__ = ("name", "sink")
+
+    def __init__(self, name: str, sink: Sink) -> None:
+        self.name, self.sink = name, sink
+
+
+class Monitor:
+    """The pipeline as a context manager (see the module docstring).
+
+    ``source``: a connection string for :func:`~uavfdd.ingest.open_source`, or an open
+    :class:`~uavfdd.ingest.Source`. ``sinks``: use these instead of building them from ``settings``;
+    ``extra_sinks`` are added to the built ones. ``stop_event`` may be shared with a signal handler.
+    """
+
+    def __init__(
+        self,
+        source: str | Source,
+        settings: MonitorSettings | None = None,
+        *,
+        sinks: Sequence[Sink] | None = None,
+        extra_sinks: Sequence[Sink] = (),
+        stop_event: threading.Event | None = None,
+        console_stream: IO[str] | None = None,
+    ) -> None:
+        self.settings = settings or MonitorSettings()
+        opts = self.settings.monitor
+        ing = self.settings.ingest
+        if mcap_enabled(self.settings.mcap) and self.settings.mcap.raw_telemetry and not ing.keep_raw:
+            ing = dataclasses.replace(ing, keep_raw=True)
+        self.ingest_settings = ing
+        self._source_arg = source
+        self.source: Source | None = source if isinstance(source, Source) else None
+        self.connection = source if isinstance(source, str) else getattr(source, "connection", "<source>")
+        self._given_sinks = list(sinks) if sinks is not None else None
+        self._extra_sinks = list(extra_sinks)
+        self._console_stream = console_stream
+        self.stop_event = stop_event or threading.Event()
+        self.finished = threading.Event()  # ingest ended and the queue is drained
+        self.ingester = Ingester(ing)
+        self.queue: DropOldestQueue | None = None
+        self.sinks: list[_SinkEntry] = []
+        self.estimators: dict[int, VehicleEstimator] = {}
+        self.progress = math.nan
+        self._opts = opts
+        self._link_events: collections.deque[LinkEvent] = collections.deque(maxlen=1000)
+        self._link = {"state": "up", "lost": 0, "regained": 0, "detail": ""}
+        self._last_seen: dict[int, float] = {}
+        self._gap: dict[int, float] = {}
+        self._rate_ref: dict[int, tuple[float, int]] = {}
+        self._ingest_thread: threading.Thread | None = None
+        self._worker_thread: threading.Thread | None = None
+        self._started = False
+        self._stopped = False
+        self._stop_lock = threading.Lock()
+        self._t0 = time.monotonic()
+        self._t_end: float | None = None
+        self._reason = ""
+        self.summary_data = Summary(source=str(self.connection))
+        self._dispatch: dict[str, list[tuple[str, Callable[[Any], None]]]] = {}
+
+    # -- lifecycle -------------------------------------------------------------------------------
+    def __enter__(self) -> Monitor:
+        self.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+    def start(self) -> None:
+        """Open the source (live: waits for a heartbeat) and the sinks, then start both threads."""
+        if self._started:
+            return
+        if self.source is None:
+            self.source = open_source(str(self._source_arg), self.ingest_settings, stop=self.stop_event)
+        try:
+            self._build_sinks()
+        except BaseException:
+            self._close_sinks()
+            self.source.close()
+            raise
+        live = bool(getattr(self.source, "live", False))
+        drop = self._opts.drop_when_full if self._opts.drop_when_full is not None else live
+        self.queue = DropOldestQueue(self._opts.queue_size, drop=drop)
+        self._started = True
+        self._t0 = time.monotonic()
+        self._worker_thread = threading.Thread(target=self._worker_loop, name="uavfdd-worker", daemon=True)
+        self._ingest_thread = threading.Thread(target=self._ingest_loop, name="uavfdd-ingest", daemon=True)
+        self._worker_thread.start()
+        self._ingest_thread.start()
+
+    def request_stop(self) -> None:
+        """Signal-safe: only sets the stop event (the thread that waits calls :meth:`stop`)."""
+        self.stop_event.set()
+
+    def stop(self) -> Summary:
+        """Stop ingest, drain the queue, flush estimators, flush and close every sink. Idempotent."""
+        with self._stop_lock:
+            if self._stopped:
+                return self.summary()
+            self._stopped = True
+        if not self.finished.is_set() and not self._reason:
+            self._reason = "stopped"
+        self.stop_event.set()
+        if self.source is not None:
+            with contextlib.suppress(Exception):
+                self.source.close()
+        timeout = self._opts.join_timeout_s
+        if self._ingest_thread is not None:
+            self._ingest_thread.join(timeout)
+            if self._ingest_thread.is_alive():
+                self.summary_data.errors.append("ingest thread did not stop in time")
+        if self.queue is not None:
+            if self._ingest_thread is not None and self._ingest_thread.is_alive():
+                self.queue.abort()
+            else:
+                self.queue.close()
+        if self._worker_thread is not None:
+            self._worker_thread.join(timeout)
+            if self._worker_thread.is_alive():
+                self.summary_data.errors.append("worker did not drain the queue in time")
+        self._close_sinks()
+        self._t_end = time.monotonic()
+        return self.summary()
+
+    # -- sinks -----------------------------------------------------------------------------------
+    def _build_sinks(self) -> None:
+        s = self.settings
+        entries: list[_SinkEntry] = []
+        if self._given_sinks is not None:
+            entries = [_SinkEntry(type(k).__name__, k) for k in self._given_sinks]
+        else:
+            self.sinks = entries  # so a failure below closes what was opened
+            if s.monitor.console and not s.monitor.quiet:
+                from .sinks.console import ConsoleSink
+
+                entries.append(_SinkEntry("console", ConsoleSink(self._console_stream)))
+            if mcap_enabled(s.mcap):
+                from .sinks.mcap_sink import McapSink
+
+                Path(s.mcap.path).parent.mkdir(parents=True, exist_ok=True)
+                entries.append(_SinkEntry("mcap", McapSink(s.mcap)))
+                self.summary_data.mcap_path = s.mcap.path
+            if s.zenoh.enabled:
+                from .sinks.zenoh_sink import ZenohSink
+
+                entries.append(_SinkEntry("zenoh", ZenohSink(s.zenoh)))
+            if s.monitor.statustext and getattr(self.source, "live", False):
+                from .sinks.statustext import StatustextSink
+
+                assert self.source is not None
+                entries.append(_SinkEntry("statustext", StatustextSink(self.source.send_statustext)))
+        for k in self._extra_sinks:
+            entries.append(_SinkEntry(type(k).__name__, k))
+        # unique names for the counters
+        seen: dict[str, int] = {}
+        for e in entries:
+            n = seen.get(e.name, 0)
+            seen[e.name] = n + 1
+            if n:
+                e.name = f"{e.name}{n + 1}"
+        self.sinks = entries
+        self.summary_data.sink_errors = {e.name: 0 for e in entries}
+        self._dispatch = {
+            kind: [(e.name, getattr(e.sink, f"on_{kind}")) for e in entries]
+            for kind in ("estimate", "alert", "status", "raw")
+        }
+
+    def _close_sinks(self) -> None:
+        for e in self.sinks:
+            for op in ("flush", "close"):
+                try:
+                    getattr(e.sink, op)()
+                except Exception as exc:  # noqa: BLE001 - every sink must get its close
+                    self._sink_error(e.name, f"{op}: {type(exc).__name__}: {exc}")
+        for e in self.sinks:
+            stats = getattr(e.sink, "stats", None)
+            if isinstance(stats, dict):
+                self.summary_data.sink_stats[e.name] = dict(stats)
+
+    def _sink_error(self, name: str, detail: str) -> None:
+        errs = self.summary_data.sink_errors
+        errs[name] = errs.get(name, 0) + 1
+        if errs[name] <= 3:
+            self.summary_data.errors.append(f"sink {name}: {detail}")
+
+    def _emit(self, kind: str, payload: Any) -> None:
+        for name, fn in self._dispatch.get(kind, ()):
+            try:
+                fn(payload)
+            except Exception as exc:  # noqa: BLE001 - a sink must never stop the worker
+                self._sink_error(name, f"{type(exc).__name__}: {exc}")
+
+    # -- ingest thread ---------------------------------------------------------------------------
+    def _events(self) -> Iterator[Any]:
+        """The source's events; for logs also tracks :attr:`progress` (fraction read)."""
+        src = self.source
+        assert src is not None
+        if isinstance(src, BytesSource):
+            data, chunk = src.data, src.chunk
+            parser = FrameParser(src.prefix)
+            n = max(len(data), 1)
+            for k in range(0, len(data), chunk):
+                if self.stop_event.is_set():
+                    return
+                self.progress = k / n
+                yield from parser.feed(data[k : k + chunk])
+            yield from parser.finish()
+            self.progress = 1.0
+            return
+        reader = getattr(src, "_reader", None) if isinstance(src, DataFlashSource) else None
+        total = float(getattr(reader, "data_len", 0) or 0)
+        for i, ev in enumerate(src.events()):
+            if total > 0 and i % 1024 == 0:
+                self.progress = float(getattr(reader, "offset", 0)) / total
+            yield ev
+        if total > 0:
+            self.progress = 1.0
+
+    def _ingest_loop(self) -> None:
+        q = self.queue
+        src = self.source
+        assert q is not None and src is not None
+        info = getattr(src, "info", None)
+        if isinstance(info, dict):
+            self.ingester.stats.link = info
+        pace = not getattr(src, "live", False) and not self._opts.fast
+        speed = self._opts.speed
+        anchor: tuple[float, float] | None = None  # (vehicle t, wall time)
+        t_prev = -math.inf
+        stop = self.stop_event
+        process = self.ingester.process
+        try:
+            for ev in self._events():
+                if stop.is_set():
+                    break
+                if isinstance(ev, LinkEvent):
+                    self._link_events.append(ev)
+                for item in process(ev):
+                    if pace and not isinstance(item, RawMessage):
+                        t = item.t
+                        if math.isfinite(t):
+                            if anchor is None or t < t_prev - 1e-6 or t - t_prev > 5.0:
+                                anchor = (t, time.monotonic())
+                            t_prev = t
+                            delay = anchor[1] + (t - anchor[0]) / speed - time.monotonic()
+                            if delay > 0 and stop.wait(delay):
+                                break
+                    if not q.put(item):
+                        return
+        except Exception as exc:  # noqa: BLE001 - report, then end cleanly
+            self.summary_data.errors.append(f"ingest: {type(exc).__name__}: {exc}")
+        finally:
+            if not stop.is_set():
+                self._reason = self._reason or "end of log"
+            q.close()
+
+    # -- worker thread ---------------------------------------------------------------------------
+    def _estimator(self, sysid: int) -> VehicleEstimator:
+        est = self.estimators.get(sysid)
+        if est is None:
+            est = VehicleEstimator(sysid, self.settings.estimator, self.settings.alerts)
+            self.estimators[sysid] = est
+        return est
+
+    def _worker_loop(self) -> None:
+        q = self.queue
+        assert q is not None
+        batch_n = self._opts.batch
+        live = bool(getattr(self.source, "live", False))
+        emit = self._emit
+        raw_sinks = self._dispatch.get("raw", [])
+        sd = self.summary_data
+        try:
+            while True:
+                batch = q.get_batch(batch_n, 0.1)
+                now = time.monotonic()
+                for item in batch:
+                    if isinstance(item, RawMessage):
+                        sd.raw_messages += 1
+                        if raw_sinks:
+                            emit("raw", item)
+                        continue
+                    sysid = item.sysid
+                    est = self.estimators.get(sysid) or self._estimator(sysid)
+                    if live:
+                        if sysid in self._gap:
+                            self._regained(est, now)
+                        self._last_seen[sysid] = now
+                    sd.samples += 1
+                    if type(item) is Imu:
+                        sd.imu_samples += 1
+                    try:
+                        outs = est.feed(item)
+                    except Exception as exc:  # noqa: BLE001 - bad data must never stop the monitor
+                        sd.estimator_errors += 1
+                        if sd.estimator_errors <= 3:
+                            sd.errors.append(f"estimator sys{sysid}: {type(exc).__name__}: {exc}")
+                        continue
+                    if outs:
+                        self._outputs(est, outs)
+                if self._link_events:
+                    self._on_link_events()
+                if live:
+                    self._watchdog(now)
+                if not batch and q.finished:
+                    break
+        finally:
+            for est in list(self.estimators.values()):
+                try:
+                    self._outputs(est, est.flush())
+                except Exception as exc:  # noqa: BLE001
+                    sd.errors.append(f"estimator flush: {type(exc).__name__}: {exc}")
+            if not self._reason:
+                self._reason = "end of log"
+            self.finished.set()
+
+    def _outputs(self, est: VehicleEstimator, outs: list[tuple[str, dict[str, Any]]]) -> None:
+        sd = self.summary_data
+        for kind, payload in outs:
+            if kind == "estimate":
+                sd.estimates += 1
+            elif kind == "alert":
+                sd.alerts.append(payload)
+            elif kind == "status":
+                payload = self._decorate(est, payload)
+                sd.statuses += 1
+                sd.vehicles[est.vehicle] = payload
+            self._emit(kind, payload)
+
+    def _decorate(self, est: VehicleEstimator, payload: dict[str, Any], message: str | None = None) -> dict[str, Any]:
+        """Merge pipeline counters, link state and ingest statistics into a status payload."""
+        q = self.queue
+        t = float(payload.get("t_boot") or 0.0)
+        imu = est.counters.imu
+        ref = self._rate_ref.get(est.sysid)
+        rate = math.nan
+        if ref is not None and t > ref[0]:
+            rate = (imu - ref[1]) / (t - ref[0])
+        if ref is None or t - ref[0] >= 0.5:
+            self._rate_ref[est.sysid] = (t, imu)
+        counters = dict(payload.get("counters") or {})
+        counters["queue_depth"] = q.depth if q else 0
+        counters["dropped"] = q.dropped if q else 0
+        counters["rate_hz"] = round(rate, 2) if math.isfinite(rate) else None
+        out = dict(payload)
+        out["counters"] = counters
+        if message is not None:
+            out["message"] = message
+        out["pipeline"] = {
+            "queue_depth": counters["queue_depth"],
+            "queue_size": q.maxsize if q else 0,
+            "queue_max_depth": q.max_depth if q else 0,
+            "dropped": counters["dropped"],
+            "dropped_raw": q.dropped_raw if q else 0,
+            "drop_policy": ("drop-oldest" if q.drop else "block") if q else "",
+            "samples": self.summary_data.samples,
+            "raw": self.summary_data.raw_messages,
+            "sink_errors": dict(self.summary_data.sink_errors),
+        }
+        out["link"] = dict(self._link, telemetry_gap=est.sysid in self._gap)
+        stats = self._ingest_stats(est.sysid)
+        out["ingest"] = stats
+        out["sources"] = stats.get("sources", {})
+        return out
+
+    def _ingest_stats(self, sysid: int | None = None) -> dict[str, Any]:
+        for _ in range(3):  # the ingest thread may be updating a dict right now
+            try:
+                return self.ingester.stats.as_dict(sysid)
+            except RuntimeError:
+                continue
+        return {}
+
+    def _status_now(self, est: VehicleEstimator, message: str) -> None:
+        payload = self._decorate(est, est.status(), message)
+        self.summary_data.statuses += 1
+        self.summary_data.vehicles[est.vehicle] = payload
+        self._emit("status", payload)
+
+    def _on_link_events(self) -> None:
+        while self._link_events:
+            ev = self._link_events.popleft()
+            if ev.kind == "lost":
+                self._link.update(state="lost", lost=self._link["lost"] + 1, detail=ev.detail)
+                text = f"link lost ({ev.detail})" if ev.detail else "link lost"
+            elif ev.kind == "regained":
+                self._link.update(state="up", regained=self._link["regained"] + 1, detail="")
+                text = "link regained"
+            else:
+                self._link.update(state="up", detail=ev.detail)
+                continue
+            for est in list(self.estimators.values()):
+                self._status_now(est, text)
+
+    def _watchdog(self, now: float) -> None:
+        gap_s = self._opts.link_gap_s
+        for sysid, seen in list(self._last_seen.items()):
+            if sysid in self._gap or now - seen < gap_s:
+                continue
+            self._gap[sysid] = seen
+            est = self.estimators[sysid]
+            try:
+                self._outputs(est, est.flush())
+            except Exception as exc:  # noqa: BLE001
+                self.summary_data.errors.append(f"estimator flush: {type(exc).__name__}: {exc}")
+            self._link["telemetry_gaps"] = self._link.get("telemetry_gaps", 0) + 1
+            self._status_now(est, f"link lost: no telemetry from {est.vehicle} for {gap_s:g} s")
+
+    def _regained(self, est: VehicleEstimator, now: float) -> None:
+        seen = self._gap.pop(est.sysid)
+        self._status_now(est, f"link regained: telemetry from {est.vehicle} again after {now - seen:.1f} s")
+
+    # -- results ---------------------------------------------------------------------------------
+    def summary(self) -> Summary:
+        sd = self.summary_data
+        end = self._t_end if self._t_end is not None else time.monotonic()
+        sd.wall_time_s = end - self._t0
+        sd.reason = self._reason or sd.reason
+        if self.queue is not None:
+            sd.dropped = self.queue.dropped
+            sd.queue_max_depth = self.queue.max_depth
+        sd.ingest = self._ingest_stats()
+        sd.link = dict(self._link)
+        return sd
+
+
+# ---------------------------------------------------------------------------------------- runners
+@contextlib.contextmanager
+def _signals_set(event: threading.Event) -> Iterator[None]:
+    """SIGINT/SIGTERM only set ``event`` while inside (main thread only; elsewhere a no-op)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = {}
+
+    def handler(signum: int, frame: Any) -> None:
+        event.set()
+
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        try:
+            previous[sig] = signal.signal(sig, handler)
+        except (ValueError, OSError):
+            pass
+    try:
+        yield
+    finally:
+        for sig, h in previous.items():
+            with contextlib.suppress(ValueError, OSError):
+                signal.signal(sig, h)
+
+
+def run_pipeline(
+    source: str | Source,
+    settings: MonitorSettings,
+    *,
+    stop_event: threading.Event | None = None,
+    extra_sinks: Sequence[Sink] = (),
+    progress: bool = False,
+    handle_signals: bool = True,
+    on_start: Callable[[Monitor], None] | None = None,
+) -> Summary:
+    """Run the pipeline until the source ends or ``stop_event`` is set (SIGINT/SIGTERM set it).
+
+    Raises :class:`~uavfdd.ingest.IngestError` if the source cannot be opened (unless stopped while
+    waiting for a heartbeat, which is a clean stop), and the sinks' errors if they cannot be opened.
+    """
+    stop = stop_event or threading.Event()
+    cm = _signals_set(stop) if handle_signals else contextlib.nullcontext()
+    with cm:
+        mon = Monitor(source, settings, extra_sinks=extra_sinks, stop_event=stop)
+        try:
+            mon.start()
+        except IngestError:
+            if stop.is_set():
+                s = mon.summary()
+                s.reason = "stopped before a vehicle was seen"
+                return s
+            raise
+        bar = None
+        try:
+            if on_start is not None:
+                on_start(mon)
+            if progress and settings.monitor.progress and not settings.monitor.quiet:
+                from .sinks.console import ProgressBar
+
+                bar = ProgressBar(1.0, label="replay")
+            while not stop.is_set():
+                if mon.finished.wait(0.2):
+                    break
+                if bar is not None and math.isfinite(mon.progress):
+                    bar.update(mon.progress, mon.summary_data.samples)
+            if bar is not None:
+                bar.update(1.0 if mon.finished.is_set() else mon.progress, mon.summary_data.samples)
+        finally:
+            if bar is not None:
+                bar.close()
+            summary = mon.stop()
+    return summary
+
+
+def run_monitor(connection: str, settings: MonitorSettings, **kw: Any) -> Summary:
+    """``uavfdd monitor CONNECTION``: monitor a live link (or any source) until SIGINT/SIGTERM."""
+    return run_pipeline(connection, settings, **kw)
+
+
+def run_replay(path: str | os.PathLike[str], settings: MonitorSettings, **kw: Any) -> Summary:
+    """``uavfdd replay LOG``: the same pipeline over a ``.tlog`` / ``.bin``, paced or ``fast``."""
+    p = Path(path)
+    if not p.is_file():
+        raise IngestError(f"no such log file: {p}")
+    kw.setdefault("progress", settings.monitor.fast)
+    return run_pipeline(str(p), settings, **kw)
+
+
+def print_summary(summary: Summary, stream: IO[str] | None = None) -> None:
+    print(summary.format(), file=stream or sys.stdout)
