@@ -102,9 +102,12 @@ class Dmae:
         self.initialized = True
 
     # ---- steps -------------------------------------------------------------------------------
-    def predict(self, u: np.ndarray, dt: float) -> bool:
-        """Time update over ``dt`` seconds with the measured input ``u`` (eq. 41)."""
-        return bool(K.predict1(self.S, self.Pn, self.Pa, self.I, self.Pm, np.asarray(u, dtype=float), float(dt)))
+    def predict(self, u: np.ndarray, dt: float, u_start: np.ndarray | None = None) -> bool:
+        """Time update over ``dt`` seconds (eq. 41); the measured input goes linearly from ``u_start``
+        (default: ``u`` held) to ``u`` at the end of the interval."""
+        u1 = np.asarray(u, dtype=float)
+        u0 = u1 if u_start is None else np.asarray(u_start, dtype=float)
+        return bool(K.predict1(self.S, self.Pn, self.Pa, self.I, self.Pm, u0, u1, float(dt)))
 
     def update(self, y: np.ndarray, mask: np.ndarray) -> bool:
         """Measurement update with the channels flagged in ``mask`` (bool[6]) of ``y``."""

@@ -127,12 +127,13 @@ class ReferenceDmae:
             Qc[6:, 6:] = np.diag(self.Qf * dt)
         return Qc
 
-    def predict(self, u: np.ndarray, dt: float) -> None:
-        """Time update of both filters over ``dt`` with the measured input ``u`` (eq. 41, eq. 31)."""
+    def predict(self, u0: np.ndarray, u1: np.ndarray, dt: float) -> None:
+        """Time update of both filters over ``dt``, measured input from ``u0`` to ``u1`` (eq. 41, eq. 31)."""
         for i, n_f in ((NF, 0), (AF, self.n_f)):
-            Qc = self._Qc(self.x[i][:6], dt, n_f)
-            self.x[i], self.P[i] = predict(self.x[i], self.P[i], u, dt, self.W[i], Qc,
-                                           float(self.params.extra.get("rk2_max_dt", RK2_MAX_DT)))
+            n = 6 + n_f
+            x, P = predict(self.x[i], self.P[i], u0, u1, dt, self.W[i], np.zeros((n, n)),
+                           float(self.params.extra.get("rk2_max_dt", RK2_MAX_DT)))
+            self.x[i], self.P[i] = x, P + self._Qc(x[:6], dt, n_f)  # G, E at the predicted mean
         self.t += dt
 
     def update(self, y: np.ndarray, mask: np.ndarray) -> None:

@@ -124,23 +124,32 @@ def f6(V, a, b, ph, th, Ax, Ay, Az, p, q, r):
 
 
 @njit(cache=True, fastmath=FASTMATH)
-def integrate6(x0, x1, x2, x3, x4, x5, u, dt, order_dt):
-    """One step of Heun (RK2) for ``dt ≤ order_dt``, classical RK4 above (input held over the step)."""
-    Ax, Ay, Az, p, q, r = u[0], u[1], u[2], u[3], u[4], u[5]
-    a0, a1, a2, a3, a4, a5 = f6(x0, x1, x2, x3, x4, Ax, Ay, Az, p, q, r)
+def integrate6(x0, x1, x2, x3, x4, x5, u0, u1, dt, order_dt):
+    """Integrate eqs. (13)–(18) over one input interval, the input linear from ``u0`` (start) to ``u1`` (end).
+
+    Heun (RK2) for ``dt ≤ order_dt``, classical RK4 above (midpoint input ``(u0+u1)/2``). With
+    ``u0 = u1`` this is the zero-order hold.
+    """
+    a0, a1, a2, a3, a4, a5 = f6(x0, x1, x2, x3, x4, u0[0], u0[1], u0[2], u0[3], u0[4], u0[5])
     if dt <= order_dt:
         b0, b1, b2, b3, b4, b5 = f6(x0 + dt * a0, x1 + dt * a1, x2 + dt * a2, x3 + dt * a3, x4 + dt * a4,
-                                    Ax, Ay, Az, p, q, r)
+                                    u1[0], u1[1], u1[2], u1[3], u1[4], u1[5])
         h = 0.5 * dt
         return (x0 + h * (a0 + b0), x1 + h * (a1 + b1), x2 + h * (a2 + b2), x3 + h * (a3 + b3),
                 x4 + h * (a4 + b4), x5 + h * (a5 + b5))
     h = 0.5 * dt
+    Ax = 0.5 * (u0[0] + u1[0])
+    Ay = 0.5 * (u0[1] + u1[1])
+    Az = 0.5 * (u0[2] + u1[2])
+    p = 0.5 * (u0[3] + u1[3])
+    q = 0.5 * (u0[4] + u1[4])
+    r = 0.5 * (u0[5] + u1[5])
     b0, b1, b2, b3, b4, b5 = f6(x0 + h * a0, x1 + h * a1, x2 + h * a2, x3 + h * a3, x4 + h * a4,
                                 Ax, Ay, Az, p, q, r)
     c0, c1, c2, c3, c4, c5 = f6(x0 + h * b0, x1 + h * b1, x2 + h * b2, x3 + h * b3, x4 + h * b4,
                                 Ax, Ay, Az, p, q, r)
     d0, d1, d2, d3, d4, d5 = f6(x0 + dt * c0, x1 + dt * c1, x2 + dt * c2, x3 + dt * c3, x4 + dt * c4,
-                                Ax, Ay, Az, p, q, r)
+                                u1[0], u1[1], u1[2], u1[3], u1[4], u1[5])
     k = dt / 6.0
     return (x0 + k * (a0 + 2.0 * b0 + 2.0 * c0 + d0), x1 + k * (a1 + 2.0 * b1 + 2.0 * c1 + d1),
             x2 + k * (a2 + 2.0 * b2 + 2.0 * c2 + d2), x3 + k * (a3 + 2.0 * b3 + 2.0 * c3 + d3),
@@ -148,9 +157,9 @@ def integrate6(x0, x1, x2, x3, x4, x5, u, dt, order_dt):
 
 
 @njit(cache=True, fastmath=FASTMATH)
-def integrate_k(x, u, dt, order_dt, out):
+def integrate_k(x, u0, u1, dt, order_dt, out):
     """Array form of :func:`integrate6` (tests and tools)."""
-    y = integrate6(x[0], x[1], x[2], x[3], x[4], x[5], u, dt, order_dt)
+    y = integrate6(x[0], x[1], x[2], x[3], x[4], x[5], u0, u1, dt, order_dt)
     for i in range(6):
         out[i] = y[i]
 
@@ -222,7 +231,7 @@ def gqg_k(x, Q, out, G):
 
 
 @njit(cache=True, fastmath=FASTMATH)
-def predict_k(x, P, n, u, dt, lam, wm0, wc0, wi, Q, qdr, qf, order_dt, wk):
+def predict_k(x, P, n, u0, u1, dt, lam, wm0, wc0, wi, Q, qdr, qf, order_dt, wk):
     """UKF time update, eqs. (41)–(43): sigma points from ``chol((n+λ)P)``, RK2/RK4 per point.
 
     Only the ``2·6+1`` points with a kinematic offset are integrated (see module docstring).
@@ -237,7 +246,7 @@ def predict_k(x, P, n, u, dt, lam, wm0, wc0, wi, Q, qdr, qf, order_dt, wk):
         return False
     npts = 2 * n + 1
     # central point
-    y = integrate6(x[0], x[1], x[2], x[3], x[4], x[5], u, dt, order_dt)
+    y = integrate6(x[0], x[1], x[2], x[3], x[4], x[5], u0, u1, dt, order_dt)
     for i in range(6):
         chi[0, i] = y[i]
     for i in range(6, n):
@@ -248,7 +257,7 @@ def predict_k(x, P, n, u, dt, lam, wm0, wc0, wi, Q, qdr, qf, order_dt, wk):
             s = 1.0 if sgn == 0 else -1.0
             if j < 6:
                 y = integrate6(x[0] + s * L[0, j], x[1] + s * L[1, j], x[2] + s * L[2, j],
-                               x[3] + s * L[3, j], x[4] + s * L[4, j], x[5] + s * L[5, j], u, dt, order_dt)
+                               x[3] + s * L[3, j], x[4] + s * L[4, j], x[5] + s * L[5, j], u0, u1, dt, order_dt)
                 for i in range(6):
                     chi[row, i] = y[i]
             else:
@@ -443,16 +452,19 @@ def make_work():
 
 
 @njit(cache=True, fastmath=FASTMATH)
-def predict_step(S, Pn, Pa, I, Pm, u, dt, wk):
-    """Time update of both filters (eq. 41; af block-diagonal with Q_f Δt, eq. 31). False on failure."""
+def predict_step(S, Pn, Pa, I, Pm, u0, u1, dt, wk):
+    """Time update of both filters over ``dt`` (eq. 41; af block-diagonal with Q_f Δt, eq. 31).
+
+    The measured input goes linearly from ``u0`` to ``u1`` over the interval. False on failure.
+    """
     Q = Pm[P_Q:P_Q + 6]
     qdr = S[QDR:QDR + 3]
     qf = Pm[P_QF:P_QF + 3]
     od = Pm[P_ORDER_DT]
-    ok1 = predict_k(S[XNF:XNF + 6], Pn, 6, u, dt, Pm[P_WNF], Pm[P_WNF + 1], Pm[P_WNF + 2], Pm[P_WNF + 3],
+    ok1 = predict_k(S[XNF:XNF + 6], Pn, 6, u0, u1, dt, Pm[P_WNF], Pm[P_WNF + 1], Pm[P_WNF + 2], Pm[P_WNF + 3],
                     Q, qdr, qf, od, wk)
     n = 6 + I[I_NF]
-    ok2 = predict_k(S[XAF:XAF + n], Pa, n, u, dt, Pm[P_WAF], Pm[P_WAF + 1], Pm[P_WAF + 2], Pm[P_WAF + 3],
+    ok2 = predict_k(S[XAF:XAF + n], Pa, n, u0, u1, dt, Pm[P_WAF], Pm[P_WAF + 1], Pm[P_WAF + 2], Pm[P_WAF + 3],
                     Q, qdr, qf, od, wk)
     S[T] += dt
     I[I_NPREDICT] += 1
@@ -521,9 +533,9 @@ def update_step(S, Pn, Pa, I, Pm, y, mask, wk):
 
 
 @njit(cache=True, fastmath=FASTMATH)
-def predict1(S, Pn, Pa, I, Pm, u, dt):
+def predict1(S, Pn, Pa, I, Pm, u0, u1, dt):
     """Single-step entry point for live use (allocates its scratch)."""
-    return predict_step(S, Pn, Pa, I, Pm, u, dt, make_work())
+    return predict_step(S, Pn, Pa, I, Pm, u0, u1, dt, make_work())
 
 
 @njit(cache=True, fastmath=FASTMATH)
@@ -620,8 +632,9 @@ def _write_out(S, I, row):
 
 @njit(cache=True, fastmath=FASTMATH)
 def run_batch(S, Pn, Pa, I, Pm, dt, U, Y, M, D, OUT):
-    """Run a sequence of steps: for each k, predict over ``dt[k]`` with ``U[k]`` (skipped if
-    ``dt[k] ≤ 0``), update with channels ``M[k]`` of ``Y[k]``, decide if ``D[k]``.
+    """Run a sequence of steps: for each k, predict over ``dt[k]`` with the input going from
+    ``U[k-1]`` to ``U[k]`` (``U[0]`` held for the first; skipped if ``dt[k] ≤ 0``), update with
+    channels ``M[k]`` of ``Y[k]``, decide if ``D[k]``.
 
     Writes one :data:`OUT_COLS` row per step into ``OUT`` (rows of steps without a decision
     repeat the last decision). Returns the number of failed steps (non-PD covariance).
@@ -631,7 +644,7 @@ def run_batch(S, Pn, Pa, I, Pm, dt, U, Y, M, D, OUT):
     for k in range(dt.shape[0]):
         ok = True
         if dt[k] > 0.0:
-            ok = predict_step(S, Pn, Pa, I, Pm, U[k], dt[k], wk)
+            ok = predict_step(S, Pn, Pa, I, Pm, U[k - 1] if k > 0 else U[0], U[k], dt[k], wk)
         if ok:
             ok = update_step(S, Pn, Pa, I, Pm, Y[k], M[k], wk)
         if D[k]:

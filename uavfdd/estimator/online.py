@@ -255,7 +255,7 @@ class VehicleEstimator:
         self.message = "estimating (" + ", ".join(("airspeed", "aoa", "sideslip")[c] for c in self.fault_channels) + ")"
         out.append(("status", self.status()))
 
-    def _propagate_to(self, t: float, u: np.ndarray, out: list[Output]) -> None:
+    def _propagate_to(self, t: float, u: np.ndarray, out: list[Output], u_start: np.ndarray | None = None) -> None:
         assert self.dmae is not None
         dt = t - self.t_filter
         if dt <= 1e-9:
@@ -264,7 +264,7 @@ class VehicleEstimator:
             self._decide(out)
             if self.dmae is None:
                 return
-        if not self.dmae.predict(u, dt):
+        if not self.dmae.predict(u, dt, u_start):
             self.counters.numerical_failures += 1
             self._stop(out, t, "numerical failure (covariance not positive definite): restarting")
             return
@@ -287,12 +287,19 @@ class VehicleEstimator:
                 self.u_last = u
                 self._stop(out, t, f"IMU gap > {self.settings.max_imu_gap_s:g} s: estimator restarted")
                 return
+        t_prev, u_prev = self.t_imu, self.u_last
         self.t_imu = t
         self.u_last = u
         if self.dmae is None:
             self._try_start(out, t)
             return
-        self._propagate_to(t, u, out)
+        # the input goes linearly between consecutive IMU samples; if a measurement already moved the
+        # filter into this interval, start from the input interpolated at the filter time
+        u_start = None
+        if u_prev is not None and math.isfinite(t_prev) and t > t_prev:
+            w = min(max((self.t_filter - t_prev) / (t - t_prev), 0.0), 1.0)
+            u_start = u_prev + (u - u_prev) * w
+        self._propagate_to(t, u, out, u_start)
 
     def _on_measurement(self, t: float, rows: tuple[int, ...], values: tuple[float, ...], out: list[Output]) -> None:
         vals = [float(v) for v in values]

@@ -50,30 +50,34 @@ RK2_MAX_DT = 0.0125
 """Steps up to this length (≥ 80 Hz input) use Heun's RK2; longer steps classical RK4."""
 
 
-def rk4(x6: np.ndarray, u: np.ndarray, dt: float, steps: int = 1) -> np.ndarray:
-    """Integrate ``ẋ = f̄(x, u)`` over ``dt`` with the input held (classical RK4), vectorised over rows."""
+def rk4(x6: np.ndarray, u0: np.ndarray, u1: np.ndarray, dt: float, steps: int = 1) -> np.ndarray:
+    """Classical RK4 of ``ẋ = f̄(x, u)`` over ``dt``, input linear from ``u0`` to ``u1``; rows vectorised."""
     h = dt / steps
     x = np.array(x6, dtype=float)
-    for _ in range(steps):
-        k1 = f_bar(x, u)
-        k2 = f_bar(x + 0.5 * h * k1, u)
-        k3 = f_bar(x + 0.5 * h * k2, u)
-        k4 = f_bar(x + h * k3, u)
+    u0 = np.asarray(u0, dtype=float)
+    du = np.asarray(u1, dtype=float) - u0
+    for i in range(steps):
+        ua, um, ub = u0 + du * (i / steps), u0 + du * ((i + 0.5) / steps), u0 + du * ((i + 1) / steps)
+        k1 = f_bar(x, ua)
+        k2 = f_bar(x + 0.5 * h * k1, um)
+        k3 = f_bar(x + 0.5 * h * k2, um)
+        k4 = f_bar(x + h * k3, ub)
         x = x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
     return x
 
 
-def heun(x6: np.ndarray, u: np.ndarray, dt: float) -> np.ndarray:
-    """One step of Heun's method (explicit trapezoid, RK2) with the input held."""
+def heun(x6: np.ndarray, u0: np.ndarray, u1: np.ndarray, dt: float) -> np.ndarray:
+    """One step of Heun's method (explicit trapezoid, RK2), input ``u0`` at the start, ``u1`` at the end."""
     x = np.array(x6, dtype=float)
-    k1 = f_bar(x, u)
-    k2 = f_bar(x + dt * k1, u)
+    k1 = f_bar(x, u0)
+    k2 = f_bar(x + dt * k1, u1)
     return x + 0.5 * dt * (k1 + k2)
 
 
-def integrate(x6: np.ndarray, u: np.ndarray, dt: float, rk2_max_dt: float = RK2_MAX_DT) -> np.ndarray:
+def integrate(x6: np.ndarray, u0: np.ndarray, u1: np.ndarray, dt: float,
+              rk2_max_dt: float = RK2_MAX_DT) -> np.ndarray:
     """The estimator's integrator of ``f̄`` over one input interval: RK2 for short steps, RK4 above."""
-    return heun(x6, u, dt) if dt <= rk2_max_dt else rk4(x6, u, dt)
+    return heun(x6, u0, u1, dt) if dt <= rk2_max_dt else rk4(x6, u0, u1, dt)
 
 
 def unscented_transform(chi: np.ndarray, W: Weights) -> tuple[np.ndarray, np.ndarray]:
@@ -95,7 +99,8 @@ def unscented_transform(chi: np.ndarray, W: Weights) -> tuple[np.ndarray, np.nda
 def predict(
     x: np.ndarray,
     P: np.ndarray,
-    u: np.ndarray,
+    u0: np.ndarray,
+    u1: np.ndarray,
     dt: float,
     W: Weights,
     Qc: np.ndarray,
@@ -108,7 +113,7 @@ def predict(
     """
     chi = sigma_points(x, P, W.lam)
     chi_p = chi.copy()
-    chi_p[:, :6] = integrate(chi[:, :6], u, dt, rk2_max_dt)
+    chi_p[:, :6] = integrate(chi[:, :6], u0, u1, dt, rk2_max_dt)
     xp, Pp = unscented_transform(chi_p, W)
     Pp = Pp + Qc
     return xp, 0.5 * (Pp + Pp.T)
