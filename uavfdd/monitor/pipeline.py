@@ -41,10 +41,10 @@ from datetime import datetime, timezone
 from pathlib import Path
 from typing import IO, Any
 
-from .config import load, read_file
-from .estimator.alerts import AlertSettings
-from .estimator.online import EstimatorSettings, VehicleEstimator
-from .ingest import (
+from ..config import load, read_file
+from ..estimator.alerts import AlertSettings
+from ..estimator.online import EstimatorSettings, VehicleEstimator
+from ..ingest import (
     BytesSource,
     DataFlashSource,
     FrameParser,
@@ -55,12 +55,12 @@ from .ingest import (
     Source,
     open_source,
 )
-from .pipeline import Sink
-from .samples import Imu, RawMessage
+from ..pipeline import Sink
+from ..samples import Imu, RawMessage
 
 # ZenohSettings / McapSettings are plain dataclasses; their sinks are imported only when built.
-from .sinks.mcap_sink import McapSettings
-from .sinks.zenoh_sink import ZenohSettings
+from ..sinks.mcap_sink import McapSettings
+from ..sinks.zenoh_sink import ZenohSettings
 
 SECTIONS = ("ingest", "estimator", "alerts", "zenoh", "mcap", "monitor")
 
@@ -131,7 +131,7 @@ def load_settings(
     ``[monitor]`` tables; other top-level tables are an error (typos must not pass silently).
     Raises :class:`~uavfdd.config.ConfigError` (a ``ValueError``) naming the bad setting.
     """
-    from .config import ConfigError
+    from ..config import ConfigError
 
     data = read_file(config_file)
     unknown = [k for k, v in data.items() if isinstance(v, dict) and k not in SECTIONS]
@@ -388,7 +388,7 @@ class Monitor:
             if self._stopped:
                 return self.summary()
             self._stopped = True
-        if not self.finished.is_set() and not self._reason:
+        if not self._reason:
             self._reason = "stopped"
         self.stop_event.set()
         if self.source is not None:
@@ -421,21 +421,21 @@ class Monitor:
         else:
             self.sinks = entries  # so a failure below closes what was opened
             if s.monitor.console and not s.monitor.quiet:
-                from .sinks.console import ConsoleSink
+                from ..sinks.console import ConsoleSink
 
                 entries.append(_SinkEntry("console", ConsoleSink(self._console_stream)))
             if mcap_enabled(s.mcap):
-                from .sinks.mcap_sink import McapSink
+                from ..sinks.mcap_sink import McapSink
 
                 Path(s.mcap.path).parent.mkdir(parents=True, exist_ok=True)
                 entries.append(_SinkEntry("mcap", McapSink(s.mcap)))
                 self.summary_data.mcap_path = s.mcap.path
             if s.zenoh.enabled:
-                from .sinks.zenoh_sink import ZenohSink
+                from ..sinks.zenoh_sink import ZenohSink
 
                 entries.append(_SinkEntry("zenoh", ZenohSink(s.zenoh)))
             if s.monitor.statustext and getattr(self.source, "live", False):
-                from .sinks.statustext import StatustextSink
+                from ..sinks.statustext import StatustextSink
 
                 assert self.source is not None
                 entries.append(_SinkEntry("statustext", StatustextSink(self.source.send_statustext)))
@@ -600,8 +600,6 @@ class Monitor:
                     self._outputs(est, est.flush())
                 except Exception as exc:  # noqa: BLE001
                     sd.errors.append(f"estimator flush: {type(exc).__name__}: {exc}")
-            if not self._reason:
-                self._reason = "end of log"
             self.finished.set()
 
     def _outputs(self, est: VehicleEstimator, outs: list[tuple[str, dict[str, Any]]]) -> None:
@@ -771,7 +769,7 @@ def run_pipeline(
             if on_start is not None:
                 on_start(mon)
             if progress and settings.monitor.progress and not settings.monitor.quiet:
-                from .sinks.console import ProgressBar
+                from ..sinks.console import ProgressBar
 
                 bar = ProgressBar(1.0, label="replay")
             while not stop.is_set():

@@ -1,0 +1,218 @@
+"""``uavfdd demo``: a simulated faulty flight over loopback UDP, monitored live, scored against the truth.
+
+The simulated vehicle (``uavfdd simulate`` in a child process) streams ArduPilot-like MAVLink to a free
+UDP port on 127.0.0.1, paced at ``speed`` × real time, and writes its own ``.tlog`` and
+``.truth.json`` under ``logs/`` for a later ``uavfdd replay``. The monitor pipeline listens on that
+port (``udpin``), publishes on Zenoh (default ``tcp/127.0.0.1:7447``, so ``uavfdd subscribe`` in
+another terminal sees the alerts), records MCAP, prints alerts as they are raised, and at the end
+scores the alerts against the injected faults with :func:`uavfdd.scoring.score`.
+
+Default scenario (uav profile, light turbulence, 80 s at 4×, so about 20 s of wall time):
+
+- airspeed bias +6 m/s for 20–35 s — detected by the default DMAE-CA within a fraction of a second;
+- AoA bias +4° for 50–65 s — shows a limit honestly: on MEMS-grade telemetry the current method
+  misses it, and the summary says "missed" (SPEC §8).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import json
+import math
+import os
+import socket
+import subprocess
+import sys
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from .. import scoring
+from ..pipeline import BaseSink
+from .pipeline import MonitorSettings, Summary, mcap_enabled, run_pipeline
+
+DEFAULT_FAULTS = ("airspeed:bias:20:35:6", "aoa:bias:50:65:4")
+BOOT_OFFSET_S = 30.0
+
+
+@dataclass(frozen=True)
+class DemoSettings:
+    """The simulated flight (``--fault`` specs as for ``uavfdd simulate``) and the monitor's settings."""
+
+    monitor: MonitorSettings = field(default_factory=MonitorSettings)
+    profile: str = "uav"
+    turbulence: str = "light"
+    duration: float = 80.0
+    speed: float = 4.0
+    seed: int = 1
+    faults: tuple[str, ...] = DEFAULT_FAULTS
+    tlog: str = ""
+    """Where the simulator writes its log ('' → beside the MCAP, or ``logs/``)."""
+    sim_start_timeout_s: float = 30.0
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.duration) and self.duration > 0):
+            raise ValueError(f"demo duration must be > 0 s, got {self.duration}")
+        if not (math.isfinite(self.speed) and self.speed > 0):
+            raise ValueError(f"demo speed must be > 0, got {self.speed}")
+        if self.profile not in ("uav", "paper"):
+            raise ValueError(f"demo profile must be 'uav' or 'paper', got {self.profile!r}")
+
+
+class _Collector(BaseSink):
+    """Keeps what scoring needs: every epoch's time, raw fault flag and f̂_w, and every alert."""
+
+    def __init__(self) -> None:
+        self.t: list[float] = []
+        self.flag: list[bool] = []
+        self.fw: list[tuple[float, float, float]] = []
+        self.alerts: list[dict[str, Any]] = []
+
+    def on_estimate(self, payload: dict[str, Any]) -> None:
+        fw = payload.get("f_weighted") or {}
+        self.t.append(float(payload.get("t_boot", math.nan)))
+        self.flag.append(bool(payload.get("fault")))
+        self.fw.append(tuple(math.nan if fw.get(k) is None else float(fw[k]) for k in ("V", "alpha", "beta")))
+
+    def on_alert(self, payload: dict[str, Any]) -> None:
+        self.alerts.append(payload)
+
+
+@dataclass
+class DemoSummary:
+    pipeline: Summary
+    score: dict[str, Any] | None
+    tlog: str
+    truth_file: str
+    sim_returncode: int | None
+    sim_stderr: str = ""
+
+    def as_dict(self) -> dict[str, Any]:
+        return {
+            "pipeline": self.pipeline.as_dict(),
+            "score": self.score,
+            "tlog": self.tlog,
+            "truth_file": self.truth_file,
+            "sim_returncode": self.sim_returncode,
+        }
+
+    def format(self) -> str:
+        lines = [self.pipeline.format(), "", "Against the truth:"]
+        if self.score is None:
+            lines.append("  no truth file (the simulator did not finish): nothing to score")
+            if self.sim_stderr:
+                lines.append("  simulator said: " + self.sim_stderr.strip().splitlines()[-1])
+            return "\n".join(lines)
+        for d in self.score["detected"]:
+            unit, scale = ("m/s", 1.0) if d["sensor"] == "airspeed" else ("deg", 180.0 / math.pi)
+            inj = next((f for f in self.score["injected"] if f["sensor"] == d["sensor"] and f["t_on"] == d["t_on"]), {})
+            mag = inj.get("bias")
+            what = f"{d['sensor']} {d['kind']}" + (f" {mag * scale:+.1f} {unit}" if mag is not None else "")
+            when = f"{d['t_on']:.1f}–{d['t_off']:.1f} s"
+            if d["detected"]:
+                est = d.get("bias_est")
+                tail = f", estimated {est * scale:+.1f} {unit}" if est is not None and math.isfinite(est) else ""
+                lines.append(f"  {what} at {when}: detected after {d['delay_s']:.2f} s{tail}")
+            else:
+                lines.append(f"  {what} at {when}: missed")
+        lines.append(f"  false alarms: {self.score['false_alarms']}")
+        fa = self.score.get("false_alarm_fraction")
+        if fa is not None:
+            lines.append(f"  raw p_af > p_nf in fault-free epochs: {fa * 100:.1f} %")
+        lines.append(f"Replay it: uavfdd replay {self.tlog} --fast   (truth: {self.truth_file})")
+        return "\n".join(lines)
+
+
+def free_udp_port(host: str = "127.0.0.1") -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind((host, 0))
+        return int(s.getsockname()[1])
+
+
+def sim_command(settings: DemoSettings, port: int, tlog: str) -> list[str]:
+    """The ``uavfdd simulate`` child process command line."""
+    cmd = [
+        sys.executable, "-m", "uavfdd", "simulate",
+        "--udp", f"127.0.0.1:{port}",
+        "--speed", f"{settings.speed:g}",
+        "--duration", f"{settings.duration:g}",
+        "--profile", settings.profile,
+        "--turbulence", settings.turbulence,
+        "--seed", str(settings.seed),
+        "--boot-offset", f"{BOOT_OFFSET_S:g}",
+        "--out", tlog,
+    ]
+    for f in settings.faults:
+        cmd += ["--fault", f]
+    return cmd
+
+
+def _tlog_path(settings: DemoSettings) -> str:
+    if settings.tlog:
+        return settings.tlog
+    m = settings.monitor.mcap
+    if mcap_enabled(m):
+        p = Path(m.path)
+        return str(p.with_name(p.stem + "-sim.tlog"))
+    return str(Path("logs") / f"uavfdd-demo-{time.strftime('%Y%m%dT%H%M%S', time.gmtime())}Z-sim.tlog")
+
+
+def run_demo(settings: DemoSettings, *, stop_event: threading.Event | None = None) -> DemoSummary:
+    """Start the simulated vehicle, monitor it until its flight ends (or SIGINT/SIGTERM), score it."""
+    from ..sim.faults import parse_fault
+    from ..sim.vehicle import truth_file_path
+
+    for spec in settings.faults:
+        parse_fault(spec)  # FaultSpecError (a ValueError) before anything starts
+    mon = settings.monitor
+    mon = dataclasses.replace(
+        mon,
+        ingest=dataclasses.replace(mon.ingest, request_rates=False,
+                                   heartbeat_timeout_s=max(mon.ingest.heartbeat_timeout_s, settings.sim_start_timeout_s)),
+        estimator=dataclasses.replace(mon.estimator, profile=settings.profile),
+    )
+    tlog = _tlog_path(settings)
+    Path(tlog).parent.mkdir(parents=True, exist_ok=True)
+    truth = str(truth_file_path(tlog))
+    with contextlib.suppress(FileNotFoundError):
+        os.remove(truth)
+    port = free_udp_port()
+    stop = stop_event or threading.Event()
+    collector = _Collector()
+    proc = subprocess.Popen(sim_command(settings, port, tlog), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                            text=True)
+    stderr_lines: list[str] = []
+
+    def watch() -> None:
+        assert proc.stderr is not None
+        for line in proc.stderr:
+            stderr_lines.append(line)
+        proc.wait()
+        time.sleep(1.0)  # the last datagrams reach the queue
+        stop.set()
+
+    watcher = threading.Thread(target=watch, name="uavfdd-demo-sim", daemon=True)
+    watcher.start()
+    try:
+        summary = run_pipeline(f"udpin:127.0.0.1:{port}", mon, stop_event=stop, extra_sinks=[collector])
+    finally:
+        if proc.poll() is None:
+            proc.terminate()
+            try:
+                proc.wait(5.0)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
+        watcher.join(2.0)
+    if proc.returncode == 0 and summary.reason == "stopped":
+        summary.reason = "simulated flight ended"
+    result = None
+    if Path(truth).is_file():
+        doc = json.loads(Path(truth).read_text())
+        result = scoring.score(scoring.faults_on_boot_clock(doc), collector.alerts, collector.t, collector.flag,
+                               estimates_f_weighted=None)
+    return DemoSummary(summary, result, tlog, truth, proc.returncode, "".join(stderr_lines))
+
