@@ -138,8 +138,8 @@ def score(
 
     Returns ``{"injected", "detected", "false_alarms", "false_alarm_fraction", "fault_free_epochs",
     "rmse_f_weighted"?}``; ``detected`` has one entry per injected fault with ``sensor``, ``kind``,
-    ``t_on``, ``detected``, ``delay_s`` (None if missed), and for detected biases ``bias_true``,
-    ``bias_est``, ``bias_sigma``, ``bias_error``. ``false_alarm_fraction`` is None without fault-free epochs.
+    ``t_on``, ``t_off``, ``detected``, ``delay_s`` (None if missed), ``bias_true`` (None unless a bias),
+    and for detected biases ``bias_est``, ``bias_sigma``, ``bias_error``. ``false_alarm_fraction`` is None without fault-free epochs.
     """
     faults = normalise_faults(injected_faults)
     alerts = list(alerts)
@@ -148,7 +148,7 @@ def score(
     for f in faults:
         hits = [a for a in raised if a.get("sensor") == f["sensor"] and f["t_on"] <= float(a["t_boot"]) <= f["t_off"]]
         entry: dict[str, Any] = {"sensor": f["sensor"], "kind": f["kind"], "t_on": f["t_on"], "t_off": f["t_off"],
-                                 "detected": bool(hits), "delay_s": None}
+                                 "detected": bool(hits), "delay_s": None, "bias_true": f["bias"]}
         if hits:
             first = hits[0]
             entry["delay_s"] = float(first["t_boot"]) - f["t_on"]
@@ -156,7 +156,7 @@ def score(
                 cleared = _clearing(alerts, first)
                 src = cleared if cleared is not None and math.isfinite(float(cleared.get("bias", math.nan))) else first
                 est = float(src.get("bias", math.nan))
-                entry.update(bias_true=f["bias"], bias_est=est, bias_sigma=float(src.get("bias_sigma", math.nan)),
+                entry.update(bias_est=est, bias_sigma=float(src.get("bias_sigma", math.nan)),
                              bias_error=est - f["bias"])
         detected.append(entry)
     t_alert = np.array([float(a["t_boot"]) for a in raised])

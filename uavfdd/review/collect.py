@@ -1,0 +1,351 @@
+"""Collecting a flight for review: telemetry, estimates, alerts and status as per-vehicle arrays.
+
+Sources: a ``.tlog`` / DataFlash ``.bin`` (through :mod:`uavfdd.ingest`), or an MCAP written by the
+monitor, whose ``/mavlink/<NAME>`` field dicts are rebuilt into pymavlink messages and ingested the
+same way, and whose ``/uavfdd/estimate|alert|status`` payloads can be taken as they are. Every payload
+produced or read is also handed to an optional sink (the review's own MCAP).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..ingest import FrameParser, Ingester, IngestSettings, open_source
+from ..ingest.links import DataFlashSource, TlogSource
+from ..payloads import FAULT_KEYS, STATE_KEYS, vehicle_name
+from ..pipeline import BaseSink, Sink
+from ..samples import Airspeed, AngleOfAttack, Attitude, Imu, RawMessage, Sideslip
+
+Progress = Callable[[float, int], None]
+"""``progress(fraction_done, samples_so_far)``."""
+
+TELEMETRY_KEYS = ("airspeed", "aoa", "sideslip", "attitude", "imu")
+
+
+class ReviewInputError(ValueError):
+    """The flight file cannot be reviewed (unknown type, unreadable, empty)."""
+
+
+def flight_kind(path: str | Path) -> str:
+    """``"tlog"``, ``"bin"`` or ``"mcap"`` from the file name; raises :class:`ReviewInputError`."""
+    low = str(path).lower()
+    if low.endswith((".tlog", ".mavlink")):
+        return "tlog"
+    if low.endswith(".bin"):
+        return "bin"
+    if low.endswith(".mcap"):
+        return "mcap"
+    raise ReviewInputError(f"{path}: unknown flight file type (expected .tlog, .bin or .mcap)")
+
+
+def _nan(v: Any) -> float:
+    try:
+        return float(v) if v is not None else math.nan
+    except (TypeError, ValueError):
+        return math.nan
+
+
+@dataclass
+class VehicleData:
+    """Everything recorded for one vehicle, appended in time order of arrival."""
+
+    vehicle: str
+    sysid: int | None = None
+    tel: dict[str, list[tuple[float, ...]]] = field(default_factory=lambda: {k: [] for k in TELEMETRY_KEYS})
+    est: list[tuple[float, ...]] = field(default_factory=list)
+    alerts: list[dict[str, Any]] = field(default_factory=list)
+    last_status: dict[str, Any] | None = None
+    n_status: int = 0
+    method: str = ""
+
+    def add_sample(self, s: Any) -> None:
+        if isinstance(s, Airspeed):
+            self.tel["airspeed"].append((s.t, s.tas))
+        elif isinstance(s, AngleOfAttack):
+            self.tel["aoa"].append((s.t, s.alpha))
+        elif isinstance(s, Sideslip):
+            self.tel["sideslip"].append((s.t, s.beta))
+        elif isinstance(s, Attitude):
+            self.tel["attitude"].append((s.t, s.roll, s.pitch, s.yaw))
+        elif isinstance(s, Imu):
+            self.tel["imu"].append((s.t, s.ax, s.ay, s.az, s.p, s.q, s.r))
+
+    def add_estimate(self, p: dict[str, Any]) -> None:
+        x, f, fs, fw = (p.get(k) or {} for k in ("x", "f", "f_sigma", "f_weighted"))
+        qd0 = list(p.get("qd0") or []) + [None] * 3
+        self.method = str(p.get("method", self.method))
+        self.est.append((
+            _nan(p.get("t_boot")), _nan(p.get("p_nf")), _nan(p.get("p_af")), float(bool(p.get("fault"))),
+            float(bool(p.get("active", True))),
+            *(_nan(x.get(k)) for k in STATE_KEYS), *(_nan(f.get(k)) for k in FAULT_KEYS),
+            *(_nan(fs.get(k)) for k in FAULT_KEYS), *(_nan(fw.get(k)) for k in FAULT_KEYS),
+            *(_nan(q) for q in qd0[:3]),
+        ))
+
+    def add_alert(self, p: dict[str, Any]) -> None:
+        self.method = str(p.get("method", self.method))
+        self.alerts.append(dict(p))
+
+    def add_status(self, p: dict[str, Any]) -> None:
+        self.last_status = dict(p)
+        self.n_status += 1
+
+    def series(self) -> Series:
+        tel = {}
+        widths = {"airspeed": 2, "aoa": 2, "sideslip": 2, "attitude": 4, "imu": 7}
+        for k, rows in self.tel.items():
+            a = np.array(rows, dtype=float).reshape(-1, widths[k])
+            tel[k] = a[np.argsort(a[:, 0], kind="stable")] if a.size else a
+        est = np.array(self.est, dtype=float).reshape(-1, 23)
+        if est.size:
+            est = est[np.argsort(est[:, 0], kind="stable")]
+        alerts = sorted(self.alerts, key=lambda a: _nan(a.get("t_boot")))
+        return Series(self.vehicle, self.sysid, tel, est, alerts, self.last_status, self.method)
+
+
+@dataclass
+class Series:
+    """Arrays for one vehicle (times on the vehicle clock, SI units).
+
+    ``tel[k]``: rows ``(t, value…)`` — airspeed ``(t, tas)``, aoa ``(t, α)``, sideslip ``(t, β)``,
+    attitude ``(t, φ, θ, ψ)``, imu ``(t, ax, ay, az, p, q, r)``. ``est`` columns: see :attr:`COLUMNS`.
+    """
+
+    vehicle: str
+    sysid: int | None
+    tel: dict[str, np.ndarray]
+    est: np.ndarray
+    alerts: list[dict[str, Any]]
+    last_status: dict[str, Any] | None
+    method: str
+
+    COLUMNS = ("t", "p_nf", "p_af", "fault", "active", *(f"x_{k}" for k in STATE_KEYS),
+               *(f"f_{k}" for k in FAULT_KEYS), *(f"s_{k}" for k in FAULT_KEYS), *(f"w_{k}" for k in FAULT_KEYS),
+               "qd0_V", "qd0_alpha", "qd0_beta")
+
+    def col(self, name: str) -> np.ndarray:
+        return self.est[:, self.COLUMNS.index(name)] if self.est.size else np.zeros(0)
+
+    def block(self, prefix: str) -> np.ndarray:
+        """N×3 block, e.g. ``block("f")`` → f̂ for V, α, β."""
+        i = self.COLUMNS.index(f"{prefix}_V")
+        return self.est[:, i : i + 3] if self.est.size else np.zeros((0, 3))
+
+    def time_range(self) -> tuple[float, float]:
+        ts = [a[:, 0] for a in self.tel.values() if a.size] + ([self.est[:, 0]] if self.est.size else [])
+        ts = [t[np.isfinite(t)] for t in ts]
+        ts = [t for t in ts if t.size]
+        if not ts:
+            return (math.nan, math.nan)
+        return (float(min(t.min() for t in ts)), float(max(t.max() for t in ts)))
+
+
+class Collector:
+    """Routes samples and payloads into per-vehicle :class:`VehicleData` (and to ``sink``)."""
+
+    def __init__(self, sink: Sink | None = None) -> None:
+        self.sink: Sink = sink or BaseSink()
+        self.vehicles: dict[str, VehicleData] = {}
+
+    def _v(self, name: str, sysid: int | None = None) -> VehicleData:
+        v = self.vehicles.get(name)
+        if v is None:
+            v = self.vehicles[name] = VehicleData(name, sysid)
+        if v.sysid is None and sysid is not None:
+            v.sysid = sysid
+        return v
+
+    def sample(self, s: Any) -> None:
+        self._v(vehicle_name(s.sysid), s.sysid).add_sample(s)
+
+    def raw(self, m: RawMessage) -> None:
+        self.sink.on_raw(m)
+
+    def output(self, kind: str, payload: dict[str, Any]) -> None:
+        name = str(payload.get("vehicle") or "sys?")
+        v = self._v(name)
+        if kind == "estimate":
+            v.add_estimate(payload)
+            self.sink.on_estimate(payload)
+        elif kind == "alert":
+            v.add_alert(payload)
+            self.sink.on_alert(payload)
+        elif kind == "status":
+            v.add_status(payload)
+            self.sink.on_status(payload)
+
+    def series(self) -> list[Series]:
+        """One :class:`Series` per vehicle that has telemetry or estimates.
+
+        Estimates recorded under a custom vehicle name with the telemetry under ``sys<id>`` are paired
+        when there is exactly one of each.
+        """
+        vs = {k: v for k, v in self.vehicles.items() if v.est or v.alerts or any(v.tel.values())}
+        tel_only = [k for k, v in vs.items() if not v.est and not v.alerts]
+        est_only = [k for k, v in vs.items() if (v.est or v.alerts) and not any(v.tel.values())]
+        if len(tel_only) == 1 and len(est_only) == 1:
+            a, b = vs[est_only[0]], vs.pop(tel_only[0])
+            a.tel, a.sysid = b.tel, b.sysid
+        return [v.series() for _, v in sorted(vs.items())]
+
+
+# ------------------------------------------------------------------------------------ readers
+class _ProgressTlog(TlogSource):
+    """A tlog source that knows how far through the file it is (``fraction``)."""
+
+    fraction = 0.0
+
+    def events(self) -> Iterator[Any]:
+        p = FrameParser(self.prefix)
+        n = max(len(self.data), 1)
+        for k in range(0, len(self.data), self.chunk):
+            if self._stop.is_set():
+                return
+            yield from p.feed(self.data[k : k + self.chunk])
+            self.fraction = min(1.0, (k + self.chunk) / n)
+        yield from p.finish()
+
+
+def _open_log(path: str, settings: IngestSettings) -> Any:
+    if flight_kind(path) == "tlog":
+        return _ProgressTlog(path)
+    return open_source(path, settings)
+
+
+def _fraction(source: Any) -> float:
+    if isinstance(source, _ProgressTlog):
+        return source.fraction
+    if isinstance(source, DataFlashSource):
+        r = getattr(source, "_reader", None)
+        try:
+            return float(r.offset) / max(float(r.data_len), 1.0)
+        except (AttributeError, TypeError, ValueError):
+            return 0.0
+    return 0.0
+
+
+def ingest_log(path: str, settings: IngestSettings, on_item: Callable[[Any], None],
+               progress: Progress | None = None) -> Ingester:
+    """Feed every sample / raw record of a ``.tlog`` or ``.bin`` to ``on_item``; returns the ingester."""
+    ingester = Ingester(settings)
+    src = _open_log(path, settings)
+    n = 0
+    with src:
+        for item in ingester.samples(src):
+            on_item(item)
+            n += 1
+            if progress is not None and n % 2000 == 0:
+                progress(_fraction(src), n)
+    if progress is not None:
+        progress(1.0, n)
+    return ingester
+
+
+_MAVLINK_CLASSES: dict[str, Any] | None = None
+
+
+def _mavlink_classes() -> dict[str, Any]:
+    global _MAVLINK_CLASSES
+    if _MAVLINK_CLASSES is None:
+        from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+        _MAVLINK_CLASSES = {c.msgname: c for c in mavlink.mavlink_map.values()}
+    return _MAVLINK_CLASSES
+
+
+def rebuild_mavlink(name: str, fields: dict[str, Any]) -> Any | None:
+    """A pymavlink message object from an MCAP ``/mavlink/<NAME>`` field dict (``None`` if unknown).
+
+    The component id is not recorded; 1 (the autopilot) is assumed. Null (non-finite) values become NaN.
+    """
+    from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+    cls = _mavlink_classes().get(name)
+    if cls is None:
+        return None
+    try:
+        kwargs = {}
+        for fn in cls.fieldnames:
+            v = fields[fn]
+            kwargs[fn] = math.nan if v is None else v
+        msg = cls(**kwargs)
+        sysid = int(fields.get("_sysid", 1))
+        msg._header = mavlink.MAVLink_header(cls.id, seq=0, srcSystem=sysid, srcComponent=1)
+    except (KeyError, TypeError, ValueError):
+        return None
+    return msg
+
+
+@dataclass
+class McapContents:
+    """What an MCAP flight record holds, read once."""
+
+    payloads: list[tuple[str, dict[str, Any]]]
+    raw: list[tuple[str, dict[str, Any]]]
+    undecodable: int = 0
+
+
+def read_mcap(path: str, progress: Progress | None = None) -> McapContents:
+    """Read ``/uavfdd/estimate|alert|status`` payloads and ``/mavlink/*`` field dicts in log-time order."""
+    import json
+
+    from mcap.exceptions import McapError
+    from mcap.reader import make_reader
+
+    payloads: list[tuple[str, dict[str, Any]]] = []
+    raw: list[tuple[str, dict[str, Any]]] = []
+    bad = 0
+    try:
+        with open(path, "rb") as fh:
+            reader = make_reader(fh)
+            t0 = t1 = None
+            try:
+                summary = reader.get_summary()
+                if summary is not None and summary.statistics is not None:
+                    t0, t1 = summary.statistics.message_start_time, summary.statistics.message_end_time
+            except (McapError, ValueError):
+                pass
+            n = 0
+            for _schema, channel, message in reader.iter_messages(log_time_order=True):
+                topic = channel.topic
+                if not (topic.startswith("/uavfdd/") or topic.startswith("/mavlink/")):
+                    continue
+                try:
+                    d = json.loads(message.data)
+                except ValueError:
+                    bad += 1
+                    continue
+                if not isinstance(d, dict):
+                    bad += 1
+                    continue
+                if topic.startswith("/mavlink/"):
+                    raw.append((topic[len("/mavlink/"):], d))
+                elif topic in ("/uavfdd/estimate", "/uavfdd/alert", "/uavfdd/status"):
+                    payloads.append((topic.rsplit("/", 1)[1], d))
+                n += 1
+                if progress is not None and n % 5000 == 0 and t0 is not None and t1 and t1 > t0:
+                    progress((message.log_time - t0) / (t1 - t0), n)
+    except OSError as exc:
+        raise ReviewInputError(f"cannot read MCAP {path}: {exc}") from exc
+    except McapError as exc:
+        raise ReviewInputError(f"{path}: not a readable MCAP file ({exc})") from exc
+    return McapContents(payloads, raw, bad)
+
+
+def ingest_mcap_raw(contents: McapContents, settings: IngestSettings, on_item: Callable[[Any], None]) -> Ingester:
+    """Re-ingest an MCAP's raw telemetry (rebuilt MAVLink messages) through :class:`Ingester`."""
+    ingester = Ingester(settings)
+    for name, fields in contents.raw:
+        msg = rebuild_mavlink(name, fields)
+        if msg is None:
+            ingester.stats.count("mcap_unrebuildable")
+            continue
+        for item in ingester.feed(msg, _nan(fields.get("_host_time"))):
+            on_item(item)
+    return ingester

@@ -1,0 +1,342 @@
+"""Review reports: plain-language summary, alert table, self-contained HTML, index page and CSV.
+
+The HTML has no external resource at all (inline CSS, figures as ``data:image/png;base64``), so it
+opens offline and can be mailed as one file.
+"""
+
+from __future__ import annotations
+
+import base64
+import csv
+import html
+import math
+import os
+from collections.abc import Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from .plots import FIGURES, alert_intervals
+
+if TYPE_CHECKING:
+    from .collect import Series
+    from .run import FlightReview, ReviewSettings, VehicleReview
+
+DEG = 180.0 / math.pi
+UNIT = {"airspeed": "m/s", "aoa": "°", "sideslip": "°"}
+
+
+def in_units(sensor: str, value: float) -> float:
+    """SI (m/s, rad) → display units (m/s, degrees)."""
+    return value if sensor == "airspeed" else value * DEG
+
+
+def fmt_value(sensor: str, value: Any, sigma: Any = None, signed: bool = True) -> str:
+    """``+4.80 ± 0.30 m/s`` / ``+2.10 ± 0.20°`` from SI values (``–`` if unknown)."""
+    try:
+        v = in_units(sensor, float(value))
+    except (TypeError, ValueError):
+        return "–"
+    if not math.isfinite(v):
+        return "–"
+    unit = UNIT.get(sensor, "")
+    sep = "" if unit == "°" else " "
+    text = f"{v:+.2f}" if signed else f"{v:.2f}"
+    try:
+        s = in_units(sensor, float(sigma))
+        if math.isfinite(s):
+            text += f" ± {s:.2f}"
+    except (TypeError, ValueError):
+        pass
+    return f"{text}{sep}{unit}"
+
+
+def alert_rows(alerts: Sequence[dict[str, Any]], t_end: float) -> list[dict[str, Any]]:
+    """One row per alert: sensor, raised, cleared (None if still active), bias ± σ (SI).
+
+    The bias is the mean the ``cleared`` event reports over the alert (the value at raising for an
+    alert still active at the end of the log).
+    """
+    rows = []
+    pending: dict[str, dict[str, Any]] = {}
+    for a in sorted(alerts, key=lambda a: float(a.get("t_boot", math.nan))):
+        s = a.get("sensor")
+        if a.get("state") == "raised" and s not in pending:
+            pending[s] = {"sensor": s, "raised": float(a["t_boot"]), "cleared": None, "bias": a.get("bias"),
+                          "bias_sigma": a.get("bias_sigma"), "p_fault": a.get("p_fault"),
+                          "message": a.get("message", ""), "note": ""}
+        elif a.get("state") == "cleared" and s in pending:
+            row = pending.pop(s)
+            row["cleared"] = float(a["t_boot"])
+            b = a.get("bias")
+            if b is not None and math.isfinite(float(b)):
+                row["bias"], row["bias_sigma"] = b, a.get("bias_sigma")
+            if "reset" in str(a.get("message", "")):
+                row["note"] = "cleared by an estimator reset"
+            rows.append(row)
+    for row in pending.values():
+        row["note"] = "still active at the end of the log"
+        rows.append(row)
+    return sorted(rows, key=lambda r: r["raised"])
+
+
+def _sentence_for(row: dict[str, Any], t_end: float) -> str:
+    s = row["sensor"]
+    try:
+        b = float(row["bias"])
+    except (TypeError, ValueError):
+        b = math.nan
+    word = "high" if b >= 0 else "low"
+    mag = fmt_value(s, abs(b), row.get("bias_sigma"), signed=False) if math.isfinite(b) else "by an unknown amount"
+    end = f"to {row['cleared']:.1f} s" if row["cleared"] is not None else f"until the end of the log ({t_end:.1f} s)"
+    label = {"airspeed": "airspeed", "aoa": "angle of attack", "sideslip": "sideslip"}.get(s, s)
+    text = f"{label} read {mag} {word} from {row['raised']:.1f} s {end}"
+    if row.get("note") and row["cleared"] is not None:
+        text += f" ({row['note']})"
+    return text + "."
+
+
+def summary_lines(v: VehicleReview) -> list[str]:
+    """Plain-language summary: what the estimator said, then (with truth) how that compares."""
+    lines = []
+    if not v.n_estimates:
+        lines.append(f"{v.vehicle}: the estimator never ran (no airborne segment with airspeed and attitude "
+                     "telemetry), so no sensor was assessed.")
+    elif not v.alert_rows:
+        frac = v.fault_epoch_fraction or 0.0
+        lines.append(f"{v.vehicle}: no sensor fault was confirmed over {v.duration_s:.1f} s "
+                     f"({v.n_estimates} air-data epochs; the raw fault hypothesis won in {100 * frac:.1f} % of them).")
+    else:
+        lines.append(f"{v.vehicle}: {len(v.alert_rows)} sensor fault alert(s) over {v.duration_s:.1f} s ({v.method}):")
+        lines += [_sentence_for(r, v.t_end) for r in v.alert_rows]
+    c = v.counters
+    problems = []
+    if c.get("resets"):
+        problems.append(f"{c['resets']} estimator restart(s)")
+    for key, what in (("skipped_nonfinite", "non-finite samples skipped"), ("skipped_late", "late samples skipped"),
+                      ("numerical_failures", "numerical failures")):
+        if c.get(key):
+            problems.append(f"{c[key]} {what}")
+    if problems:
+        lines.append("Data quality: " + ", ".join(problems) + ".")
+    sc = v.score
+    if sc is not None:
+        for d in sc["detected"]:
+            s = d["sensor"]
+            what = f"{d['kind']} {fmt_value(s, d['bias_true'])}" if d.get("bias_true") is not None else d["kind"]
+            head = f"Truth: {s} {what} from {d['t_on']:.1f} s to {d['t_off']:.1f} s"
+            if d["detected"]:
+                tail = f" was detected after {d['delay_s']:.2f} s"
+                if d.get("bias_error") is not None:
+                    tail += (f", estimated {fmt_value(s, d['bias_est'], d['bias_sigma'])} "
+                             f"(error {fmt_value(s, d['bias_error'])})")
+            else:
+                tail = " was missed"
+            lines.append(head + tail + ".")
+        faf = sc.get("false_alarm_fraction")
+        faf_text = f"{100 * faf:.1f} %" if faf is not None else "n/a"
+        lines.append(f"False alarms: {sc['false_alarms']}; raw p_af > p_nf in {faf_text} of fault-free epochs.")
+    return lines
+
+
+# ------------------------------------------------------------------------------------ HTML
+CSS = """
+body{font-family:-apple-system,"Segoe UI",Helvetica,Arial,sans-serif;margin:24px auto;max-width:1150px;
+color:#222;line-height:1.45;padding:0 16px}
+h1{font-size:1.5em;margin-bottom:0.2em}h2{font-size:1.2em;margin-top:1.6em;border-bottom:1px solid #ddd}
+h3{font-size:1.05em}
+table{border-collapse:collapse;margin:0.6em 0;font-size:0.92em}
+th,td{border:1px solid #ccc;padding:4px 9px;text-align:left}th{background:#f3f3f3}
+td.num{text-align:right;font-variant-numeric:tabular-nums}
+.meta{color:#555;font-size:0.9em}.summary{background:#f7f9fc;border-left:4px solid #1f77b4;padding:8px 14px}
+.summary p{margin:0.3em 0}.bad{color:#b00}.ok{color:#070}
+img{max-width:100%;height:auto;display:block;margin:0.4em 0 1.2em 0}
+"""
+
+
+def _e(x: Any) -> str:
+    return html.escape(str(x), quote=True)
+
+
+def _num(x: Any, spec: str = ".2f", empty: str = "–") -> str:
+    try:
+        v = float(x)
+    except (TypeError, ValueError):
+        return empty
+    return format(v, spec) if math.isfinite(v) else empty
+
+
+def _table(header: Sequence[str], rows: Sequence[Sequence[Any]], num_cols: Sequence[int] = ()) -> str:
+    out = ["<table><tr>" + "".join(f"<th>{_e(h)}</th>" for h in header) + "</tr>"]
+    for r in rows:
+        cells = []
+        for i, c in enumerate(r):
+            cls = ' class="num"' if i in num_cols else ""
+            cells.append(f"<td{cls}>{c}</td>")
+        out.append("<tr>" + "".join(cells) + "</tr>")
+    out.append("</table>")
+    return "\n".join(out)
+
+
+def _vehicle_html(v: VehicleReview, images: dict[str, bytes]) -> str:
+    parts = [f"<h2>{_e(v.vehicle)}</h2>"]
+    parts.append('<div class="summary">' + "".join(f"<p>{_e(s)}</p>" for s in v.summary) + "</div>")
+    parts.append("<h3>Alerts</h3>")
+    if v.alert_rows:
+        rows = [[_e(r["sensor"]), _num(r["raised"], ".2f"),
+                 _num(r["cleared"], ".2f", "active at end"),
+                 _e(fmt_value(r["sensor"], r["bias"], r["bias_sigma"])), _e(r.get("note", ""))]
+                for r in v.alert_rows]
+        parts.append(_table(["sensor", "raised (s)", "cleared (s)", "estimated bias ± σ", "note"], rows, (1, 2, 3)))
+    else:
+        parts.append("<p>No alert was raised.</p>")
+    if v.score is not None:
+        parts.append("<h3>Against the truth file</h3>")
+        rows = []
+        for d in v.score["detected"]:
+            s = d["sensor"]
+            status = '<span class="ok">detected</span>' if d["detected"] else '<span class="bad">missed</span>'
+            rows.append([_e(s), _e(d["kind"]), _num(d["t_on"]), _num(d["t_off"]),
+                         _e(fmt_value(s, d["bias_true"])) if d.get("bias_true") is not None else "–", status,
+                         _num(d["delay_s"]), _e(fmt_value(s, d.get("bias_est"), d.get("bias_sigma"))),
+                         _e(fmt_value(s, d.get("bias_error")))])
+        parts.append(_table(["sensor", "kind", "t_on (s)", "t_off (s)", "true bias", "result", "delay (s)",
+                             "estimated", "error"], rows, (2, 3, 4, 6, 7, 8)))
+        faf = v.score.get("false_alarm_fraction")
+        rm = v.score.get("rmse_f_weighted") or {}
+        rm_text = ", ".join(
+            f"{k} {fmt_value(s, rm[k], signed=False)}" for k, s in (("V", "airspeed"), ("alpha", "aoa"), ("beta", "sideslip"))
+            if rm.get(k) is not None)
+        parts.append(f"<p>False alarms (raised outside every fault window + grace): <b>{v.score['false_alarms']}</b>. "
+                     f"Raw p_af &gt; p_nf in {_num(100 * faf if faf is not None else None, '.1f')} % of "
+                     f"{v.score['fault_free_epochs']} fault-free epochs. RMSE of f̂_w against the true fault: "
+                     f"{_e(rm_text or '–')}.</p>")
+    for key, title, _fn in FIGURES:
+        png = images.get(key)
+        if png is None:
+            continue
+        b64 = base64.b64encode(png).decode("ascii")
+        parts.append(f"<h3>{_e(title)}</h3><img alt=\"{_e(title)}\" src=\"data:image/png;base64,{b64}\">")
+    c = v.counters
+    if c:
+        keys = [k for k in ("epochs", "imu", "measurements", "resets", "reboots", "imu_gaps", "skipped_nonfinite",
+                            "skipped_late", "skipped_backwards", "numerical_failures", "alerts") if k in c]
+        parts.append("<h3>Estimator counters</h3>" + _table(keys, [[_e(c[k]) for k in keys]], range(len(keys))))
+    return "\n".join(parts)
+
+
+def flight_html(fr: FlightReview, images: dict[str, dict[str, bytes]]) -> str:
+    """The whole report page for one flight (``images[vehicle][figure_key]`` PNG bytes)."""
+    meta = [f"file {_e(fr.path)}", f"estimates: {'recorded in the MCAP' if fr.estimates_from == 'mcap' else 'estimator run over the log'}"]
+    if fr.truth_file:
+        meta.append(f"truth: {_e(os.path.basename(fr.truth_file))} (boot offset {_num(fr.boot_offset_s, '.1f')} s)")
+    counters = (fr.ingest or {}).get("counters") or {}
+    bad = {k: counters.get(k) for k in ("bad_crc", "corrupt", "junk", "truncated", "nan", "absurd", "duplicate",
+                                        "out_of_order", "reboot", "invalid") if counters.get(k)}
+    sources = (fr.ingest or {}).get("sources") or {}
+    body = [f"<h1>Flight review: {_e(fr.name)}</h1>", f"<p class=\"meta\">{' · '.join(meta)}</p>"]
+    if sources:
+        src_txt = "; ".join(f"{_e(k)}: " + ", ".join(f"{_e(c)} ← {_e(m)}" for c, m in v.items())
+                            for k, v in sources.items() if isinstance(v, dict))
+        body.append(f"<p class=\"meta\">telemetry sources: {src_txt}</p>")
+    if bad:
+        body.append("<p class=\"meta\">ingest: " + ", ".join(f"{_e(k)} {_e(n)}" for k, n in bad.items()) + "</p>")
+    if (fr.ingest or {}).get("truth_warning"):
+        body.append(f"<p class=\"bad\">{_e(fr.ingest['truth_warning'])}</p>")
+    for v in fr.vehicles:
+        body.append(_vehicle_html(v, images.get(v.vehicle, {})))
+    body.append("<p class=\"meta\">Times are the vehicle's clock (seconds since boot). Angles in degrees. "
+                "Grey hatched: injected faults from the truth file; coloured bands: alerts (raised → cleared).</p>")
+    return ("<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
+            f"<title>uavfdd review: {_e(fr.name)}</title><style>{CSS}</style></head><body>\n"
+            + "\n".join(body) + "\n</body></html>\n")
+
+
+def write_flight_report(fr: FlightReview, series: Sequence[Series], truth: dict[str, Any] | None,
+                        settings: ReviewSettings) -> str:
+    """Render every figure, write the PNGs (unless disabled) and ``report.html``; return the HTML path."""
+    from ..scoring import faults_on_boot_clock
+
+    assert fr.out_dir is not None
+    out = Path(fr.out_dir)
+    faults = faults_on_boot_clock(truth) if truth is not None else []
+    images: dict[str, dict[str, bytes]] = {}
+    many = len(series) > 1
+    for s, v in zip(series, fr.vehicles, strict=True):
+        xlim = s.time_range()
+        vfaults = faults if (truth is not None and truth.get("vehicle", s.vehicle) == s.vehicle) else []
+        imgs = {}
+        for key, _title, fn in FIGURES:
+            png = fn(s, vfaults, xlim, settings.dpi)
+            imgs[key] = png
+            if settings.write_png:
+                fname = f"{s.vehicle}-{key}.png" if many else f"{key}.png"
+                (out / fname).write_bytes(png)
+                v.figures[key] = fname
+        images[s.vehicle] = imgs
+    path = out / "report.html"
+    path.write_text(flight_html(fr, images), encoding="utf-8")
+    return str(path)
+
+
+# ------------------------------------------------------------------------------- batch outputs
+CSV_FIELDS = ("file", "name", "kind", "ok", "error", "vehicle", "method", "estimates_from", "t_start", "t_end",
+              "duration_s", "estimates", "fault_epoch_fraction", "alerts", "alerts_airspeed", "alerts_aoa",
+              "alerts_sideslip", "resets", "skipped_nonfinite", "truth", "injected", "detected", "missed",
+              "false_alarms", "false_alarm_fraction", "mean_delay_s", "max_abs_airspeed_bias_error")
+
+
+def _csv_value(v: Any) -> Any:
+    if v is None:
+        return ""
+    if isinstance(v, float):
+        return f"{v:.6g}" if math.isfinite(v) else ""
+    return v
+
+
+def write_csv(flights: Sequence[FlightReview], path: str | Path) -> str:
+    """``flights.csv``: one row per flight (per vehicle in a multi-vehicle log)."""
+    from .run import csv_rows
+
+    with open(path, "w", newline="", encoding="utf-8") as fh:
+        w = csv.DictWriter(fh, fieldnames=CSV_FIELDS, extrasaction="ignore")
+        w.writeheader()
+        for row in csv_rows(flights):
+            w.writerow({k: _csv_value(row.get(k)) for k in CSV_FIELDS})
+    return str(path)
+
+
+def write_index(flights: Sequence[FlightReview], path: str | Path, root: str | Path) -> str:
+    """``index.html``: a summary table linking each flight's report (relative links, no network)."""
+    from .run import csv_rows
+
+    root = Path(root)
+    rows = []
+    by_name = {fr.name: fr for fr in flights}
+    for r in csv_rows(flights):
+        fr = by_name[r["name"]]
+        if fr.html:
+            rel = os.path.relpath(fr.html, root).replace(os.sep, "/")
+            link = f"<a href=\"{_e(rel)}\">{_e(fr.name)}</a>"
+        else:
+            link = _e(fr.name)
+        status = '<span class="ok">ok</span>' if fr.ok else f'<span class="bad">{_e(fr.error)}</span>'
+        truth = (f"{r.get('detected', 0)}/{r.get('injected', 0)} detected, {r.get('false_alarms', 0)} false"
+                 if r.get("injected") is not None else "–")
+        rows.append([link, status, _e(r.get("vehicle", "–")), _e(r.get("method", "–")), _num(r.get("duration_s"), ".1f"),
+                     _e(r.get("alerts", "–")), _e(r.get("alerts_airspeed", "–")), _e(r.get("alerts_aoa", "–")),
+                     _e(r.get("alerts_sideslip", "–")), truth])
+    n_alerts = sum(int(r.get("alerts") or 0) for r in csv_rows(flights))
+    n_ok = sum(1 for f in flights if f.ok)
+    table = _table(["flight", "status", "vehicle", "method", "duration (s)", "alerts", "airspeed", "AoA", "sideslip",
+                    "vs truth"], rows, (4, 5, 6, 7, 8))
+    page = ("<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>uavfdd review index</title>"
+            f"<style>{CSS}</style></head><body>\n<h1>Flight reviews</h1>"
+            f"<p class=\"meta\">{len(flights)} flight(s), {n_ok} reviewed, {n_alerts} alert(s) in all. "
+            "Per-flight numbers are also in <a href=\"flights.csv\">flights.csv</a>.</p>\n"
+            f"{table}\n</body></html>\n")
+    Path(path).write_text(page, encoding="utf-8")
+    return str(path)
+
+
+__all__ = ["alert_intervals", "alert_rows", "flight_html", "summary_lines", "write_csv", "write_flight_report",
+           "write_index"]

@@ -1,0 +1,63 @@
+"""What ``uavfdd review`` does on a terminal: one flight with a progress bar, or a batch with a
+per-flight line; prints the summaries and where the reports are."""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import IO
+
+from .run import FlightReview, ReviewSettings, expand_inputs, review_flight, review_many
+
+
+def _print_flight(fr: FlightReview, out: IO[str]) -> None:
+    if not fr.ok:
+        print(f"{fr.path}: FAILED: {fr.error}", file=out)
+        return
+    for v in fr.vehicles:
+        for line in v.summary:
+            print(f"  {line}", file=out)
+    print(f"  report: {fr.html}" + (f"  mcap: {fr.mcap}" if fr.mcap else ""), file=out)
+
+
+def run_review(inputs: Sequence[str], settings: ReviewSettings, *, jobs: int | None = None,
+               dask_address: str | None = None, stdout: IO[str] | None = None,
+               stderr: IO[str] | None = None) -> int:
+    """Review ``inputs`` (files and/or directories); 0 if every flight was reviewed, 1 otherwise."""
+    from ..sinks.console import ProgressBar
+
+    out = stdout or sys.stdout
+    err = stderr or sys.stderr
+    paths = expand_inputs(inputs, settings.out_dir)
+    single = len(paths) == 1 and not any(Path(p).is_dir() for p in inputs) and not dask_address
+    if single:
+        bar = ProgressBar(1.0, err, label=f"review {Path(paths[0]).name}")
+        try:
+            fr = review_flight(paths[0], settings, progress=bar.update)
+        finally:
+            bar.close()
+        print(f"{fr.path} ({fr.elapsed_s:.1f} s)", file=out)
+        _print_flight(fr, out)
+        return 0 if fr.ok else 1
+    bar = ProgressBar(float(len(paths)), err, label="review")
+
+    def done(fr: FlightReview, n: int, total: int) -> None:
+        if bar.tty:
+            bar.update(n, n)
+        else:
+            state = "ok" if fr.ok else f"FAILED: {fr.error}"
+            n_alerts = sum(sum(v.alerts_per_sensor().values()) for v in fr.vehicles)
+            print(f"[{n}/{total}] {fr.name}: {state}, {n_alerts} alert(s)", file=err)
+
+    try:
+        batch = review_many(paths, settings, jobs=jobs, dask_address=dask_address, on_done=done)
+    finally:
+        bar.close()
+    for fr in batch.flights:
+        print(f"{fr.path}", file=out)
+        _print_flight(fr, out)
+    n_bad = sum(1 for f in batch.flights if not f.ok)
+    print(f"{len(batch.flights)} flight(s) in {batch.elapsed_s:.1f} s, {n_bad} failed; "
+          f"index: {batch.index_html}  csv: {batch.csv}", file=out)
+    return 0 if n_bad == 0 else 1
