@@ -234,62 +234,62 @@ def gqg_k(x, Q, out, G):
 def predict_k(x, P, n, u0, u1, dt, lam, wm0, wc0, wi, Q, qdr, qf, order_dt, wk):
     """UKF time update, eqs. (41)–(43): sigma points from ``chol((n+λ)P)``, RK2/RK4 per point.
 
-    Only the ``2·6+1`` points with a kinematic offset are integrated (see module docstring).
+    Only the ``2·6+1`` points with a kinematic offset are integrated (see module docstring); the
+    result equals the full ``2n+1``-point transform (tested against :func:`.ukf.predict`).
     Returns False (state untouched) if ``P`` is not positive definite.
     """
-    L, chi, dev, GQG, A, mdev, G6 = wk[0], wk[1], wk[2], wk[8], wk[9], wk[11], wk[12]
+    L, dev, GQG, A, mdev, G6 = wk[0], wk[2], wk[8], wk[9], wk[11], wk[12]
     c = n + lam
     for i in range(n):
         for j in range(n):
             A[i, j] = P[i, j] * c
     if not chol_k(A, n, L):
         return False
-    npts = 2 * n + 1
-    # central point
+    # Sigma points along fault directions (j ≥ 6) have no kinematic offset, and fault states have
+    # no dynamics: only the central point and the 12 points x ± L[:, j<6] are integrated; the fault
+    # block and the kinematic/fault cross terms follow in closed form:
+    #   mean_f = x_f,  P*_ff = 2 wi Σ_j L_f,j L_f,jᵀ = P_ff,  P*_kf = wi Σ_{j<6} (d⁺_j − d⁻_j) L_f,jᵀ,
+    # and each of the 2(n−6) fault-direction points adds wi·m mᵀ to P*_kk (its deviation is −m).
     y = integrate6(x[0], x[1], x[2], x[3], x[4], x[5], u0, u1, dt, order_dt)
-    for i in range(6):
-        chi[0, i] = y[i]
-    for i in range(6, n):
-        chi[0, i] = x[i]
-    for j in range(n):
+    c0 = y
+    for j in range(6):
         for sgn in range(2):
-            row = 1 + j + sgn * n
             s = 1.0 if sgn == 0 else -1.0
-            if j < 6:
-                y = integrate6(x[0] + s * L[0, j], x[1] + s * L[1, j], x[2] + s * L[2, j],
-                               x[3] + s * L[3, j], x[4] + s * L[4, j], x[5] + s * L[5, j], u0, u1, dt, order_dt)
-                for i in range(6):
-                    chi[row, i] = y[i]
-            else:
-                for i in range(6):
-                    chi[row, i] = chi[0, i]
-            for i in range(6, n):
-                chi[row, i] = x[i] + s * L[i, j]
-    # deviations from the central point (heading wrapped), stored transposed: dev[i, r]
-    for i in range(n):
-        c0 = chi[0, i]
+            y = integrate6(x[0] + s * L[0, j], x[1] + s * L[1, j], x[2] + s * L[2, j],
+                           x[3] + s * L[3, j], x[4] + s * L[4, j], x[5] + s * L[5, j], u0, u1, dt, order_dt)
+            r = 2 * j + sgn
+            for i in range(6):
+                dev[i, r] = y[i] - c0[i]
+            dev[5, r] = _wrap(dev[5, r])
+    for i in range(6):
         acc = 0.0
-        for r in range(1, npts):
-            d = chi[r, i] - c0
-            if i == 5:
-                d = _wrap(d)
-            dev[i, r] = d
-            acc += d
-        mdev[i] = wi * acc  # the central point's own deviation is zero
-        dev[i, 0] = -mdev[i]
-        for r in range(1, npts):
+        for r in range(12):
+            acc += dev[i, r]
+        mdev[i] = wi * acc
+    # cross terms first (they use the uncentred deviations and the pre-update P's factor L)
+    for i in range(6):
+        for f in range(6, n):
+            acc = 0.0
+            for j in range(6):
+                acc += (dev[i, 2 * j] - dev[i, 2 * j + 1]) * L[f, j]
+            P[i, f] = wi * acc
+            P[f, i] = P[i, f]
+    for i in range(6):
+        for r in range(12):
             dev[i, r] -= mdev[i]
-    for i in range(n):
-        x[i] = chi[0, i] + mdev[i]
+    wm = wc0 + 2.0 * (n - 6) * wi
+    for i in range(6):
+        for j in range(i, 6):
+            acc = 0.0
+            for r in range(12):
+                acc += dev[i, r] * dev[j, r]
+            v = wm * mdev[i] * mdev[j] + wi * acc
+            P[i, j] = v
+            P[j, i] = v
+    for i in range(6):
+        x[i] = c0[i] + mdev[i]
     x[5] = _wrap(x[5])
-    for i in range(n):
-        for j in range(i, n):
-            s = 0.0
-            for r in range(1, npts):
-                s += dev[i, r] * dev[j, r]
-            s = wc0 * dev[i, 0] * dev[j, 0] + wi * s
-            P[i, j] = s
-            P[j, i] = s
+    # fault means and P_ff are unchanged by the transform
     # additive process noise: G Q G^T dt + E Q_d E^T dt (adapted diagonal) [+ Q_f dt]
     gqg_k(x[:6], Q, GQG, G6)
     for i in range(6):
@@ -443,7 +443,7 @@ def init_state(S, Pn, Pa, I, Pm, x0, P0):
 @njit(cache=True, fastmath=FASTMATH)
 def make_work():
     """Scratch arrays for one step, allocated once per batch (allocation costs ~50 ns each)."""
-    return (np.empty((9, 9)), np.empty((19, 9)), np.empty((9, 19)), np.empty(6), np.empty(6),
+    return (np.empty((9, 9)), np.empty((1, 1)), np.empty((9, 19)), np.empty(6), np.empty(6),
             np.empty(6), np.empty(6), np.empty(6), np.empty((6, 6)), np.empty((9, 9)), np.empty(6),
             np.empty(9), np.empty((6, 6)),
             np.empty((6, 6)), np.empty((6, 6)), np.empty((9, 6)), np.empty(6), np.empty((9, 6)),
