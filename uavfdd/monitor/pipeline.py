@@ -146,7 +146,20 @@ def load_settings(
             raise
         except (ValueError, TypeError) as exc:
             raise ConfigError(str(exc)) from exc
-    return MonitorSettings(**parts)
+    settings = MonitorSettings(**parts)
+    validate(settings)
+    return settings
+
+
+def validate(settings: MonitorSettings) -> None:
+    """Check what the dataclasses cannot check alone (estimator method / profile), before anything opens."""
+    from ..config import ConfigError
+
+    try:
+        settings.estimator.noise()
+        settings.estimator.dmae_params((0, 1, 2))
+    except ValueError as exc:
+        raise ConfigError(f"[estimator]: {exc}") from exc
 
 
 def default_mcap_path(directory: str | os.PathLike[str] = "logs", prefix: str = "uavfdd") -> str:
@@ -347,6 +360,7 @@ class Monitor:
         self._reason = ""
         self.summary_data = Summary(source=str(self.connection))
         self._dispatch: dict[str, list[tuple[str, Callable[[Any], None]]]] = {}
+        self._error_seen: set[tuple[str, str]] = set()
 
     # -- lifecycle -------------------------------------------------------------------------------
     def __enter__(self) -> Monitor:
@@ -360,6 +374,7 @@ class Monitor:
         """Open the source (live: waits for a heartbeat) and the sinks, then start both threads."""
         if self._started:
             return
+        validate(self.settings)
         if self.source is None:
             self.source = open_source(str(self._source_arg), self.ingest_settings, stop=self.stop_event)
         try:
@@ -461,24 +476,27 @@ class Monitor:
                 try:
                     getattr(e.sink, op)()
                 except Exception as exc:  # noqa: BLE001 - every sink must get its close
-                    self._sink_error(e.name, f"{op}: {type(exc).__name__}: {exc}")
+                    self._sink_error(e.name, op, exc)
         for e in self.sinks:
             stats = getattr(e.sink, "stats", None)
             if isinstance(stats, dict):
                 self.summary_data.sink_stats[e.name] = dict(stats)
 
-    def _sink_error(self, name: str, detail: str) -> None:
+    def _sink_error(self, name: str, op: str, exc: BaseException) -> None:
+        """Count a sink failure; the first one of each (sink, operation) is kept as text."""
         errs = self.summary_data.sink_errors
         errs[name] = errs.get(name, 0) + 1
-        if errs[name] <= 3:
-            self.summary_data.errors.append(f"sink {name}: {detail}")
+        key = (name, op)
+        if key not in self._error_seen:
+            self._error_seen.add(key)
+            self.summary_data.errors.append(f"sink {name} {op}: {type(exc).__name__}: {exc}")
 
     def _emit(self, kind: str, payload: Any) -> None:
         for name, fn in self._dispatch.get(kind, ()):
             try:
                 fn(payload)
             except Exception as exc:  # noqa: BLE001 - a sink must never stop the worker
-                self._sink_error(name, f"{type(exc).__name__}: {exc}")
+                self._sink_error(name, kind, exc)
 
     # -- ingest thread ---------------------------------------------------------------------------
     def _events(self) -> Iterator[Any]:
