@@ -61,7 +61,8 @@ def _legend_patches(truth: Sequence[dict[str, Any]], intervals: Sequence[tuple[s
     out = []
     if truth:
         out.append(Patch(label="injected fault (truth)", **TRUTH_STYLE))
-    for s in dict.fromkeys(i[0] for i in intervals):
+    present = {i[0] for i in intervals}
+    for s in [k for k in SENSOR_COLOUR if k in present]:
         out.append(Patch(color=SENSOR_COLOUR.get(s, "0.5"), alpha=0.25, label=f"{s} alert"))
     return out
 
@@ -116,13 +117,21 @@ def telemetry_figure(s: Series, truth: Sequence[dict[str, Any]], xlim: tuple[flo
         ax2.legend(loc="upper right", fontsize=8, framealpha=0.8)
     ax.set_ylabel("roll, pitch\n(deg)")
     a = tel["imu"]
-    for ax, cols, labs, unit in ((axes[3], (1, 2, 3), ("A_x", "A_y", "A_z"), "specific force\n(m/s²)"),
-                                 (axes[4], (4, 5, 6), ("p", "q", "r"), "body rates\n(deg/s)")):
-        if a.size:
-            scale = DEG if "rates" in unit else 1.0
-            for c, lab in zip(cols, labs, strict=True):
-                ax.plot(a[:, 0], a[:, c] * scale, lw=0.6, label=lab)
-        ax.set_ylabel(unit)
+    ax = axes[3]
+    if a.size:
+        ax.plot(a[:, 0], a[:, 1], lw=0.6, label="A_x")
+        ax.plot(a[:, 0], a[:, 2], lw=0.6, label="A_y")
+        # A_z sits near −g: its own axis keeps A_x, A_y readable
+        ax3 = ax.twinx()
+        ax3.plot(a[:, 0], a[:, 3], lw=0.6, color="#2ca02c", label="A_z")
+        ax3.set_ylabel("A_z (m/s²)", color="#2ca02c")
+        ax3.legend(loc="upper right", fontsize=8, framealpha=0.8)
+    ax.set_ylabel("specific force\nA_x, A_y (m/s²)")
+    ax = axes[4]
+    if a.size:
+        for c, lab in zip((4, 5, 6), ("p", "q", "r"), strict=True):
+            ax.plot(a[:, 0], a[:, c] * DEG, lw=0.6, label=lab)
+    ax.set_ylabel("body rates\n(deg/s)")
     for ax, key in zip(axes, ("airspeed", "aoa", "attitude", "imu", "imu"), strict=True):
         if not tel[key].size:
             _empty(ax, f"no {key} telemetry")

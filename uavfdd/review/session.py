@@ -40,20 +40,14 @@ def run_review(inputs: Sequence[str], settings: ReviewSettings, *, jobs: int | N
         print(f"{fr.path} ({fr.elapsed_s:.1f} s)", file=out)
         _print_flight(fr, out)
         return 0 if fr.ok else 1
-    bar = ProgressBar(float(len(paths)), err, label="review")
+    print(f"reviewing {len(paths)} flight(s)" + (f" on Dask at {dask_address}" if dask_address else ""), file=err)
 
     def done(fr: FlightReview, n: int, total: int) -> None:
-        if bar.tty:
-            bar.update(n, n)
-        else:
-            state = "ok" if fr.ok else f"FAILED: {fr.error}"
-            n_alerts = sum(sum(v.alerts_per_sensor().values()) for v in fr.vehicles)
-            print(f"[{n}/{total}] {fr.name}: {state}, {n_alerts} alert(s)", file=err)
+        state = "ok" if fr.ok else f"FAILED: {fr.error}"
+        n_alerts = sum(sum(v.alerts_per_sensor().values()) for v in fr.vehicles)
+        print(f"[{n}/{total}] {fr.name}: {state}, {n_alerts} alert(s), {fr.elapsed_s:.1f} s", file=err, flush=True)
 
-    try:
-        batch = review_many(paths, settings, jobs=jobs, dask_address=dask_address, on_done=done)
-    finally:
-        bar.close()
+    batch = review_many(paths, settings, jobs=jobs, dask_address=dask_address, on_done=done)
     for fr in batch.flights:
         print(f"{fr.path}", file=out)
         _print_flight(fr, out)
