@@ -42,7 +42,7 @@ def run(args: argparse.Namespace) -> int:
     from ..estimator.online import EstimatorSettings
     from ..ingest import IngestSettings
     from ..review.collect import ReviewInputError
-    from ..review.run import ReviewSettings
+    from ..review.run import ReviewSettings, with_profile_limits
     from ..review.session import run_review
 
     if args.jobs is not None and args.jobs < 1:
@@ -63,6 +63,7 @@ def run(args: argparse.Namespace) -> int:
             alerts=load(AlertSettings, "alerts", data),
             ingest=load(IngestSettings, "ingest", data),
         )
+        settings = with_profile_limits(settings)
     except (ConfigError, ValueError) as exc:
         print(f"uavfdd review: {exc}", file=sys.stderr)
         return 2

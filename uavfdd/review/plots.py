@@ -23,6 +23,7 @@ DEG = 180.0 / math.pi
 SENSOR_COLOUR = {"airspeed": "#1f77b4", "aoa": "#d62728", "sideslip": "#2ca02c"}
 SENSOR_LABEL = {"airspeed": "airspeed", "aoa": "angle of attack", "sideslip": "sideslip"}
 TRUTH_STYLE = {"facecolor": "0.55", "alpha": 0.18, "hatch": "///", "edgecolor": "0.45", "linewidth": 0.0}
+ANY_ALERT_COLOUR = "#e377c2"
 WIDTH_IN = 11.0
 
 
@@ -48,13 +49,38 @@ def _png(fig: Figure, dpi: int) -> bytes:
 
 
 def _shade(ax: Any, truth: Sequence[dict[str, Any]], intervals: Sequence[tuple[str, float, float]],
-           sensor: str | None = None) -> None:
+           sensors: str | Sequence[str] | None = None) -> None:
+    """Shade truth windows and alert intervals of ``sensors`` (all if None) behind the data."""
+    want = None if sensors is None else ({sensors} if isinstance(sensors, str) else set(sensors))
     for f in truth:
-        if sensor is None or f["sensor"] == sensor:
+        if want is None or f["sensor"] in want:
             ax.axvspan(f["t_on"], f["t_off"], zorder=0, **TRUTH_STYLE)
     for s, t0, t1 in intervals:
-        if sensor is None or s == sensor:
+        if want is None or s in want:
             ax.axvspan(t0, t1, color=SENSOR_COLOUR.get(s, "0.5"), alpha=0.14, zorder=0, linewidth=0)
+
+
+def _union(spans: Any) -> list[tuple[float, float]]:
+    out: list[list[float]] = []
+    for t0, t1 in sorted(spans):
+        if out and t0 <= out[-1][1]:
+            out[-1][1] = max(out[-1][1], t1)
+        else:
+            out.append([t0, t1])
+    return [(a, b) for a, b in out]
+
+
+def _alert_lanes(ax: Any, intervals: Sequence[tuple[str, float, float]]) -> None:
+    """One lane per sensor with its alert intervals (no overlap, so colours never mix)."""
+    sensors = list(SENSOR_COLOUR)
+    for k, sensor in enumerate(sensors):
+        bars = [(t0, t1 - t0) for s, t0, t1 in intervals if s == sensor]
+        if bars:
+            ax.broken_barh(bars, (len(sensors) - 1 - k + 0.15, 0.7), color=SENSOR_COLOUR[sensor], alpha=0.8)
+    ax.set_ylim(0, len(sensors))
+    ax.set_yticks([len(sensors) - 1 - k + 0.5 for k in range(len(sensors))])
+    ax.set_yticklabels(sensors, fontsize=8)
+    ax.tick_params(axis="y", length=0)
 
 
 def _legend_patches(truth: Sequence[dict[str, Any]], intervals: Sequence[tuple[str, float, float]]) -> list[Patch]:
@@ -81,30 +107,29 @@ def _empty(ax: Any, text: str) -> None:
 
 
 def telemetry_figure(s: Series, truth: Sequence[dict[str, Any]], xlim: tuple[float, float], dpi: int = 100) -> bytes:
-    """Airspeed; AoA and sideslip; attitude; specific force; body rates — measured, with the
-    estimator's state estimate over the air data."""
+    """Airspeed, AoA, sideslip (measured, and the estimator's state estimate); attitude; specific
+    force; body rates."""
     iv = alert_intervals(s.alerts, xlim[1])
-    fig = Figure(figsize=(WIDTH_IN, 10.0), layout="constrained")
-    axes = fig.subplots(5, 1, sharex=True, height_ratios=[1.2, 1.2, 1.2, 1, 1])
+    fig = Figure(figsize=(WIDTH_IN, 11.5), layout="constrained")
+    axes = fig.subplots(6, 1, sharex=True, height_ratios=[1.2, 1.0, 1.0, 1.2, 1, 1])
     tel = s.tel
     ax = axes[0]
     _shade(ax, truth, iv, "airspeed")
     if tel["airspeed"].size:
         ax.plot(tel["airspeed"][:, 0], tel["airspeed"][:, 1], lw=0.8, color=SENSOR_COLOUR["airspeed"], label="measured")
     if s.est.size:
-        ax.plot(s.col("t"), s.col("x_V"), lw=0.9, color="k", alpha=0.7, label="estimated V")
+        ax.plot(s.col("t"), s.col("x_V"), lw=0.9, color="k", alpha=0.7, label="estimated")
     ax.set_ylabel("true airspeed\n(m/s)")
-    ax = axes[1]
-    _shade(ax, truth, iv, None)
-    for key, col, lab in (("aoa", 1, "α measured"), ("sideslip", 1, "β measured")):
+    for ax, key, col, unit in ((axes[1], "aoa", "x_alpha", "angle of attack\nα (deg)"),
+                               (axes[2], "sideslip", "x_beta", "sideslip\nβ (deg)")):
+        _shade(ax, truth, iv, key)
         a = tel[key]
         if a.size:
-            ax.plot(a[:, 0], a[:, col] * DEG, lw=0.8, color=SENSOR_COLOUR[key], label=lab)
-    if s.est.size:
-        ax.plot(s.col("t"), s.col("x_alpha") * DEG, lw=0.8, color="k", alpha=0.6, label="α, β estimated")
-        ax.plot(s.col("t"), s.col("x_beta") * DEG, lw=0.8, color="k", alpha=0.6)
-    ax.set_ylabel("AoA, sideslip\n(deg)")
-    ax = axes[2]
+            ax.plot(a[:, 0], a[:, 1] * DEG, lw=0.8, color=SENSOR_COLOUR[key], label="measured")
+        if s.est.size and a.size:
+            ax.plot(s.col("t"), s.col(col) * DEG, lw=0.8, color="k", alpha=0.65, label="estimated")
+        ax.set_ylabel(unit)
+    ax = axes[3]
     a = tel["attitude"]
     if a.size:
         ax.plot(a[:, 0], a[:, 1] * DEG, lw=0.8, label="roll φ")
@@ -117,7 +142,7 @@ def telemetry_figure(s: Series, truth: Sequence[dict[str, Any]], xlim: tuple[flo
         ax2.legend(loc="upper right", fontsize=8, framealpha=0.8)
     ax.set_ylabel("roll, pitch\n(deg)")
     a = tel["imu"]
-    ax = axes[3]
+    ax = axes[4]
     if a.size:
         ax.plot(a[:, 0], a[:, 1], lw=0.6, label="A_x")
         ax.plot(a[:, 0], a[:, 2], lw=0.6, label="A_y")
@@ -127,12 +152,12 @@ def telemetry_figure(s: Series, truth: Sequence[dict[str, Any]], xlim: tuple[flo
         ax3.set_ylabel("A_z (m/s²)", color="#2ca02c")
         ax3.legend(loc="upper right", fontsize=8, framealpha=0.8)
     ax.set_ylabel("specific force\nA_x, A_y (m/s²)")
-    ax = axes[4]
+    ax = axes[5]
     if a.size:
         for c, lab in zip((4, 5, 6), ("p", "q", "r"), strict=True):
             ax.plot(a[:, 0], a[:, c] * DEG, lw=0.6, label=lab)
     ax.set_ylabel("body rates\n(deg/s)")
-    for ax, key in zip(axes, ("airspeed", "aoa", "attitude", "imu", "imu"), strict=True):
+    for ax, key in zip(axes, ("airspeed", "aoa", "sideslip", "attitude", "imu", "imu"), strict=True):
         if not tel[key].size:
             _empty(ax, f"no {key} telemetry")
         elif ax.get_legend_handles_labels()[0]:
@@ -147,25 +172,33 @@ def telemetry_figure(s: Series, truth: Sequence[dict[str, Any]], xlim: tuple[flo
 def probability_figure(s: Series, truth: Sequence[dict[str, Any]], xlim: tuple[float, float], dpi: int = 100) -> bytes:
     """Hypothesis probabilities p_nf, p_af (eq. 26) with the raw decision and the alerts."""
     iv = alert_intervals(s.alerts, xlim[1])
-    fig = Figure(figsize=(WIDTH_IN, 4.2), layout="constrained")
-    ax, ax_raw = fig.subplots(2, 1, sharex=True, height_ratios=[4, 0.6])
-    _shade(ax, truth, iv)
+    fig = Figure(figsize=(WIDTH_IN, 5.0), layout="constrained")
+    ax, ax_raw, ax_al = fig.subplots(3, 1, sharex=True, height_ratios=[4, 0.5, 1.0])
+    _shade(ax, truth, [])
+    for a in (ax_raw, ax_al):
+        _shade(a, truth, [])
+    for t0, t1 in _union((t0, t1) for _s, t0, t1 in iv):
+        ax.axvspan(t0, t1, color=ANY_ALERT_COLOUR, alpha=0.12, zorder=0, linewidth=0)
     if s.est.size:
         t = s.col("t")
-        ax.plot(t, s.col("p_nf"), lw=1.0, color="0.25", label="p_nf (no fault)")
-        ax.plot(t, s.col("p_af"), lw=1.0, color="#ff7f0e", label="p_af (fault)")
+        ax.plot(t, s.col("p_nf"), lw=1.0, color="0.25", label=r"$p_{nf}$ (no fault)")
+        ax.plot(t, s.col("p_af"), lw=1.0, color="#ff7f0e", label=r"$p_{af}$ (fault)")
         flag = s.col("fault") > 0.5
         ax_raw.fill_between(t, 0, flag.astype(float), step="post", color="#ff7f0e", alpha=0.8, linewidth=0)
-        ax.legend(handles=ax.get_legend_handles_labels()[0] + _legend_patches(truth, iv), loc="center right",
+        extra = [Patch(color=ANY_ALERT_COLOUR, alpha=0.25, label="any alert")] if iv else []
+        ax.legend(handles=ax.get_legend_handles_labels()[0] + _legend_patches(truth, []) + extra, loc="center right",
                   fontsize=8, framealpha=0.85)
     else:
         _empty(ax, "no estimates")
+    _alert_lanes(ax_al, iv)
+    ax_al.set_ylabel("alerts", fontsize=9)
     ax.set_ylim(-0.03, 1.03)
     ax.set_ylabel("probability")
     ax_raw.set_ylim(0, 1)
-    ax_raw.set_yticks([])
-    ax_raw.set_ylabel("p_af>p_nf", rotation=0, ha="right", va="center", fontsize=8)
-    _finish(fig, [ax, ax_raw], xlim, f"{s.vehicle}: hypothesis probabilities ({s.method or 'estimator'})")
+    ax_raw.set_yticks([0.5])
+    ax_raw.set_yticklabels([r"$p_{af}>p_{nf}$"], fontsize=8)
+    ax_raw.tick_params(axis="y", length=0)
+    _finish(fig, [ax, ax_raw, ax_al], xlim, f"{s.vehicle}: hypothesis probabilities ({s.method or 'estimator'})")
     return _png(fig, dpi)
 
 
@@ -186,9 +219,9 @@ def fault_figure(s: Series, truth: Sequence[dict[str, Any]], xlim: tuple[float, 
         c = SENSOR_COLOUR[sensor]
         if t.size and np.isfinite(f[:, j]).any():
             ax.fill_between(t, (f[:, j] - sig[:, j]) * scale, (f[:, j] + sig[:, j]) * scale, color=c, alpha=0.25,
-                            linewidth=0, label="f̂ ± σ")
-            ax.plot(t, f[:, j] * scale, lw=0.9, color=c, label="f̂ (fault filter)")
-            ax.plot(t, fw[:, j] * scale, lw=1.0, color="k", ls="--", alpha=0.8, label="f̂_w = p_af f̂")
+                            linewidth=0, label=r"$\hat{f} \pm \sigma$")
+            ax.plot(t, f[:, j] * scale, lw=0.9, color=c, label=r"$\hat{f}$ (fault filter)")
+            ax.plot(t, fw[:, j] * scale, lw=1.0, color="k", ls="--", alpha=0.8, label=r"$\hat{f}_w = p_{af}\,\hat{f}$")
             # the ±σ band is huge right after each reinitialisation (P₀_f): zoom on the estimate itself
             vals = np.concatenate([f[:, j][np.isfinite(f[:, j])] * scale, [0.0]])
             if true_f is not None:
@@ -214,25 +247,24 @@ def fault_figure(s: Series, truth: Sequence[dict[str, Any]], xlim: tuple[float, 
 
 def qd0_figure(s: Series, truth: Sequence[dict[str, Any]], xlim: tuple[float, float], dpi: int = 100) -> bytes:
     """Turbulence intensity estimate Q_d⁰ (eq. 34), airspeed and angle channels on their own axes."""
-    iv = alert_intervals(s.alerts, xlim[1])
     fig = Figure(figsize=(WIDTH_IN, 4.8), layout="constrained")
     axes = fig.subplots(2, 1, sharex=True)
     t = s.col("t")
     q = s.block("qd0")
     for ax in axes:
-        _shade(ax, truth, iv)
+        _shade(ax, truth, [])
     if t.size and np.isfinite(q).any() and np.nanmax(np.abs(q)) > 0:
-        axes[0].plot(t, q[:, 0], lw=0.8, color=SENSOR_COLOUR["airspeed"], label="Q_d⁰ airspeed")
-        axes[1].plot(t, q[:, 1] * DEG**2, lw=0.8, color=SENSOR_COLOUR["aoa"], label="Q_d⁰ AoA")
-        axes[1].plot(t, q[:, 2] * DEG**2, lw=0.8, color=SENSOR_COLOUR["sideslip"], label="Q_d⁰ sideslip")
+        axes[0].plot(t, q[:, 0], lw=0.8, color=SENSOR_COLOUR["airspeed"], label=r"$Q_d^0$ airspeed")
+        axes[1].plot(t, q[:, 1] * DEG**2, lw=0.8, color=SENSOR_COLOUR["aoa"], label=r"$Q_d^0$ AoA")
+        axes[1].plot(t, q[:, 2] * DEG**2, lw=0.8, color=SENSOR_COLOUR["sideslip"], label=r"$Q_d^0$ sideslip")
         for ax in axes:
             ax.axhline(0.0, color="0.6", lw=0.6)
             ax.legend(loc="upper left", fontsize=8, ncols=3, framealpha=0.85)
     else:
-        _empty(axes[0], "Q_d⁰ is zero: no covariance adaptation with this method" if t.size else "no estimates")
+        _empty(axes[0], r"$Q_d^0$ is zero: no covariance adaptation with this method" if t.size else "no estimates")
     axes[0].set_ylabel("airspeed\n((m/s)²)")
     axes[1].set_ylabel("AoA, sideslip\n(deg²)")
-    _finish(fig, axes, xlim, f"{s.vehicle}: turbulence intensity Q_d⁰ (window estimate, before clipping)")
+    _finish(fig, axes, xlim, f"{s.vehicle}: turbulence intensity $Q_d^0$ (window estimate, eq. 34, before clipping)")
     return _png(fig, dpi)
 
 

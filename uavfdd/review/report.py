@@ -100,7 +100,8 @@ def summary_lines(v: VehicleReview) -> list[str]:
     lines = []
     if not v.n_estimates:
         lines.append(f"{v.vehicle}: the estimator never ran (no airborne segment with airspeed and attitude "
-                     "telemetry), so no sensor was assessed.")
+                     "telemetry), so no sensor was assessed. If the ingest counted absurd airspeed samples, "
+                     "raise [ingest] max_airspeed.")
     elif not v.alert_rows:
         frac = v.fault_epoch_fraction or 0.0
         lines.append(f"{v.vehicle}: no sensor fault was confirmed over {v.duration_s:.1f} s "

@@ -62,6 +62,28 @@ class ReviewSettings:
         self.estimator.noise()  # validates the profile
 
 
+PAPER_SPEED_LIMIT = 400.0
+"""m/s: plausibility limit for the paper profile (about 256 m/s at 5000 m, SPEC §6)."""
+
+
+def with_profile_limits(settings: ReviewSettings) -> ReviewSettings:
+    """The paper profile flies at about 256 m/s, above the ingest's default plausibility limits (150 m/s
+    airspeed, 200 m/s ground speed), which would drop every airspeed sample as absurd. Raise those
+    limits to :data:`PAPER_SPEED_LIMIT` when they are still at their defaults."""
+    from dataclasses import replace
+
+    if settings.estimator.profile != "paper":
+        return settings
+    default = IngestSettings()
+    ing = settings.ingest
+    changes = {}
+    if ing.max_airspeed == default.max_airspeed:
+        changes["max_airspeed"] = PAPER_SPEED_LIMIT
+    if ing.max_ground_speed == default.max_ground_speed:
+        changes["max_ground_speed"] = PAPER_SPEED_LIMIT
+    return replace(settings, ingest=replace(ing, **changes)) if changes else settings
+
+
 @dataclass
 class VehicleReview:
     """The review of one vehicle in a flight: JSON-ready fields only."""
