@@ -260,3 +260,33 @@ def test_dataflash_bin_review(tmp_path):
     assert v.score is not None and v.score["detected"][0]["detected"], v.summary
     assert v.score["detected"][0]["bias_est"] == pytest.approx(6.0, abs=1.0)
     _assert_offline(Path(fr.html).read_text())
+
+
+def test_settings_paper_limits_config_and_bad_values(tmp_path, flights, capsys):
+    from dataclasses import replace
+
+    from uavfdd.estimator.online import EstimatorSettings
+    from uavfdd.ingest import IngestSettings
+    from uavfdd.review.run import PAPER_SPEED_LIMIT, with_profile_limits
+
+    paper = with_profile_limits(ReviewSettings(estimator=EstimatorSettings(profile="paper")))
+    assert paper.ingest.max_airspeed == PAPER_SPEED_LIMIT and paper.ingest.max_ground_speed == PAPER_SPEED_LIMIT
+    own = ReviewSettings(estimator=EstimatorSettings(profile="paper"), ingest=IngestSettings(max_airspeed=300.0))
+    assert with_profile_limits(own).ingest.max_airspeed == 300.0  # a chosen limit is kept
+    uav = ReviewSettings()
+    assert with_profile_limits(uav) is uav
+    with pytest.raises(ValueError, match="estimates"):
+        replace(uav, estimates="maybe")
+    with pytest.raises(ValueError, match="profile"):
+        ReviewSettings(estimator=EstimatorSettings(profile="jet"))
+    cfg = tmp_path / "review.toml"
+    cfg.write_text('[review]\ndpi = 50\nwrite_mcap = false\n[estimator]\nmethod = "dmae"\n')
+    assert main(["review", str(flights / "clean.tlog"), "--out", str(tmp_path / "o"), "--config", str(cfg)]) == 0
+    assert "method dmae ·" in (tmp_path / "o" / "clean" / "report.html").read_text()
+    assert not (tmp_path / "o" / "clean" / "clean.review.mcap").exists()
+    cfg.write_text("[review]\ndpyi = 50\n")
+    assert main(["review", str(flights / "clean.tlog"), "--out", str(tmp_path / "o"), "--config", str(cfg)]) == 2
+    assert "unknown setting" in capsys.readouterr().err
+    # recorded estimates only exist in an MCAP
+    assert main(["review", str(flights / "clean.tlog"), "--out", str(tmp_path / "o"), "--from-mcap-estimates"]) == 1
+    assert "only in an MCAP" in capsys.readouterr().out

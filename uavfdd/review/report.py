@@ -228,6 +228,9 @@ def _vehicle_html(v: VehicleReview, images: dict[str, bytes]) -> str:
 def flight_html(fr: FlightReview, images: dict[str, dict[str, bytes]]) -> str:
     """The whole report page for one flight (``images[vehicle][figure_key]`` PNG bytes)."""
     meta = [f"file {_e(fr.path)}", f"estimates: {'recorded in the MCAP' if fr.estimates_from == 'mcap' else 'estimator run over the log'}"]
+    methods = sorted({v.method for v in fr.vehicles if v.method})
+    if methods:
+        meta.append("method " + ", ".join(_e(m) for m in methods))
     if fr.truth_file:
         meta.append(f"truth: {_e(os.path.basename(fr.truth_file))} (boot offset {_num(fr.boot_offset_s, '.1f')} s)")
     counters = (fr.ingest or {}).get("counters") or {}
