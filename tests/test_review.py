@@ -290,3 +290,22 @@ def test_settings_paper_limits_config_and_bad_values(tmp_path, flights, capsys):
     # recorded estimates only exist in an MCAP
     assert main(["review", str(flights / "clean.tlog"), "--out", str(tmp_path / "o"), "--from-mcap-estimates"]) == 1
     assert "only in an MCAP" in capsys.readouterr().out
+
+
+def test_review_of_an_mcap_recorded_by_replay(flights, bias_review, tmp_path, capsys):
+    """The monitor's own MCAP (``uavfdd replay --fast --mcap``, SPEC §7 flags) reviews like the log."""
+    mcap_path = tmp_path / "bias.mcap"
+    assert main(["replay", str(flights / "bias.tlog"), "--fast", "--no-zenoh", "--mcap", str(mcap_path)]) == 0
+    capsys.readouterr()
+    (tmp_path / "bias.truth.json").write_bytes((flights / "bias.truth.json").read_bytes())
+    fr = review_flight(mcap_path, _settings(tmp_path / "out"))
+    assert fr.ok, fr.error
+    assert fr.kind == "mcap" and fr.estimates_from == "mcap" and fr.truth_file
+    (v,) = fr.vehicles
+    want = bias_review.vehicles[0]
+    assert [(r["sensor"], r["raised"], r["cleared"]) for r in v.alert_rows] == \
+        [(r["sensor"], r["raised"], r["cleared"]) for r in want.alert_rows]
+    assert v.score["detected"] == want.score["detected"]
+    # the telemetry overview comes from the recorded /mavlink/* messages, re-ingested
+    assert v.sysid == 1 and fr.ingest["counters"]["samples"] > 1000
+    _assert_offline(Path(fr.html).read_text())
