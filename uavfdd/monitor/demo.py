@@ -174,6 +174,10 @@ def run_demo(settings: DemoSettings, *, stop_event: threading.Event | None = Non
                                    heartbeat_timeout_s=max(mon.ingest.heartbeat_timeout_s, settings.sim_start_timeout_s)),
         estimator=dataclasses.replace(mon.estimator, profile=settings.profile),
     )
+    if settings.profile == "paper":  # the paper's jet flies at ~256 m/s, above the ingest's default limits
+        mon = dataclasses.replace(mon, ingest=dataclasses.replace(
+            mon.ingest, max_airspeed=max(mon.ingest.max_airspeed, 400.0),
+            max_ground_speed=max(mon.ingest.max_ground_speed, 400.0)))
     tlog = _tlog_path(settings)
     Path(tlog).parent.mkdir(parents=True, exist_ok=True)
     truth = str(truth_file_path(tlog))

@@ -86,6 +86,11 @@ class MonitorOptions:
     fast: bool = False
     batch: int = 256
     join_timeout_s: float = 10.0
+    mcap_thread: bool = True
+    """On live links, write MCAP on its own thread so recording never delays an estimate."""
+    warm_up: bool = True
+    """On live links, run the estimator once on synthetic samples before the link opens, so loading its
+    compiled kernels (a few hundred ms) does not delay the first real estimates."""
 
     def __post_init__(self) -> None:
         if not 1 <= self.queue_size <= 10_000_000:
@@ -252,6 +257,66 @@ class DropOldestQueue:
         return self._closed and not self._items
 
 
+class ThreadedSink:
+    """Run a slow sink (MCAP: JSON encoding, zstd chunks) on its own thread, off the latency path.
+
+    Calls are queued in a :class:`DropOldestQueue` (``maxsize`` calls; when full the oldest is
+    dropped and counted in ``stats["dropped"]``) and replayed in order on the sink's thread.
+    ``flush`` is queued like any call; ``close`` drains the queue, then closes the inner sink.
+    """
+
+    def __init__(self, sink: Sink, maxsize: int = 65536, name: str = "sink") -> None:
+        self.sink = sink
+        self._q = DropOldestQueue(maxsize, drop=True)
+        self._closed = False
+        self._thread = threading.Thread(target=self._run, name=f"uavfdd-{name}", daemon=True)
+        self.errors = 0
+        self._thread.start()
+
+    @property
+    def stats(self) -> dict[str, Any]:
+        inner = getattr(self.sink, "stats", None)
+        return {**(inner if isinstance(inner, dict) else {}), "dropped": self._q.dropped,
+                "queue_max_depth": self._q.max_depth, "errors": self.errors}
+
+    def on_estimate(self, payload: dict[str, Any]) -> None:
+        self._q.put((0, payload))
+
+    def on_alert(self, payload: dict[str, Any]) -> None:
+        self._q.put((1, payload))
+
+    def on_status(self, payload: dict[str, Any]) -> None:
+        self._q.put((2, payload))
+
+    def on_raw(self, message: RawMessage) -> None:
+        self._q.put((3, message))
+
+    def flush(self) -> None:
+        self._q.put((4, None))
+
+    def close(self) -> None:
+        if self._closed:
+            return
+        self._closed = True
+        self._q.close()
+        self._thread.join()
+        self.sink.close()
+
+    def _run(self) -> None:
+        s = self.sink
+        ops = (s.on_estimate, s.on_alert, s.on_status, s.on_raw, lambda _: s.flush())
+        q = self._q
+        while True:
+            batch = q.get_batch(1024, 0.5)
+            for op, arg in batch:
+                try:
+                    ops[op](arg)
+                except Exception:  # noqa: BLE001 - counted; the sink keeps going
+                    self.errors += 1
+            if not batch and q.finished:
+                return
+
+
 # ---------------------------------------------------------------------------------------- summary
 @dataclass
 class Summary:
@@ -375,6 +440,8 @@ class Monitor:
         if self._started:
             return
         validate(self.settings)
+        if self.source is None and self._opts.warm_up and not _is_log(str(self._source_arg)):
+            warm_up_estimator(self.settings.estimator, self.settings.alerts)
         if self.source is None:
             self.source = open_source(str(self._source_arg), self.ingest_settings, stop=self.stop_event)
         try:
@@ -443,7 +510,10 @@ class Monitor:
                 from ..sinks.mcap_sink import McapSink
 
                 Path(s.mcap.path).parent.mkdir(parents=True, exist_ok=True)
-                entries.append(_SinkEntry("mcap", McapSink(s.mcap)))
+                mcap: Sink = McapSink(s.mcap)
+                if getattr(self.source, "live", False) and s.monitor.mcap_thread:
+                    mcap = ThreadedSink(mcap, name="mcap")
+                entries.append(_SinkEntry("mcap", mcap))
                 self.summary_data.mcap_path = s.mcap.path
             if s.zenoh.enabled:
                 from ..sinks.zenoh_sink import ZenohSink
@@ -728,6 +798,32 @@ class Monitor:
         sd.ingest = self._ingest_stats()
         sd.link = dict(self._link)
         return sd
+
+
+def _is_log(connection: str) -> bool:
+    return connection.lower().endswith((".tlog", ".mavlink", ".bin")) and Path(connection).is_file()
+
+
+def warm_up_estimator(settings: EstimatorSettings, alerts: AlertSettings | None = None, seconds: float = 1.5) -> int:
+    """Run a throw-away estimator on a synthetic level flight (50 Hz) so its compiled kernels are loaded.
+
+    Returns the number of decisions taken (> 0 once the filters ran).
+    """
+    from ..samples import Airspeed, AngleOfAttack, Attitude, Heartbeat
+
+    est = VehicleEstimator(255, dataclasses.replace(settings, warmup_s=0.0), alerts)
+    est.feed(Heartbeat(0.0, 255, 1, 3, True))
+    v = max(20.0, settings.airspeed_floor * 2.0)
+    n = int(seconds * 50)
+    for k in range(1, n + 1):
+        t = k / 50.0
+        est.feed(Imu(t, 255, 0.0, 0.0, -9.81, 0.0, 0.0, 0.0))
+        est.feed(Attitude(t, 255, 0.0, 0.0, 0.0))
+        if k % 5 == 0:
+            est.feed(Airspeed(t, 255, v))
+            est.feed(AngleOfAttack(t, 255, 0.0))
+    est.flush()
+    return est.n_decisions
 
 
 # ---------------------------------------------------------------------------------------- runners
