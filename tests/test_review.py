@@ -309,3 +309,20 @@ def test_review_of_an_mcap_recorded_by_replay(flights, bias_review, tmp_path, ca
     # the telemetry overview comes from the recorded /mavlink/* messages, re-ingested
     assert v.sysid == 1 and fr.ingest["counters"]["samples"] > 1000
     _assert_offline(Path(fr.html).read_text())
+
+
+def test_unfinished_mcap_is_reviewed_up_to_the_damage(bias_review, tmp_path):
+    data = Path(bias_review.mcap).read_bytes()
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(data[: len(data) * 3 // 5])  # no summary, no footer, a torn chunk at the end
+    fr = review_flight(cut, _settings(tmp_path / "out", use_truth=False))
+    assert fr.ok, fr.error
+    assert fr.ingest["counters"]["mcap_truncated"] == 1
+    (v,) = fr.vehicles
+    full = bias_review.vehicles[0]
+    assert 0 < v.n_estimates < full.n_estimates
+    # what was read is a prefix of the full record
+    assert v.alerts == full.alerts[: len(v.alerts)]
+    (tmp_path / "junk.mcap").write_bytes(b"not an mcap at all")
+    fr = review_flight(tmp_path / "junk.mcap", _settings(tmp_path / "out"))
+    assert not fr.ok and "not an MCAP file" in fr.error

@@ -9,6 +9,7 @@ produced or read is also handed to an optional sink (the review's own MCAP).
 from __future__ import annotations
 
 import math
+import struct
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -289,53 +290,89 @@ class McapContents:
     payloads: list[tuple[str, dict[str, Any]]]
     raw: list[tuple[str, dict[str, Any]]]
     undecodable: int = 0
+    truncated: bool = False
+    """The file had no usable index (e.g. the monitor was killed): read sequentially up to the damage."""
+
+
+def _iter_indexed(fh: Any, progress: Progress | None) -> Iterator[tuple[str, int, bytes]]:
+    from mcap.reader import make_reader
+
+    reader = make_reader(fh)
+    t0 = t1 = None
+    summary = reader.get_summary()
+    if summary is not None and summary.statistics is not None:
+        t0, t1 = summary.statistics.message_start_time, summary.statistics.message_end_time
+    for n, (_schema, channel, message) in enumerate(reader.iter_messages(log_time_order=True)):
+        if progress is not None and n % 5000 == 0 and t0 is not None and t1 and t1 > t0:
+            progress((message.log_time - t0) / (t1 - t0), n)
+        yield channel.topic, message.log_time, message.data
+
+
+def _iter_sequential(fh: Any) -> Iterator[tuple[str, int, bytes]]:
+    """Every complete message up to the first truncated or corrupt record, in file order."""
+    from mcap.records import Channel, Message
+    from mcap.stream_reader import StreamReader
+
+    topics: dict[int, str] = {}
+    records = StreamReader(fh, validate_crcs=True).records
+    while True:
+        try:
+            rec = next(records)
+        except StopIteration:
+            return
+        except Exception:  # truncated / corrupt tail (McapError, EOFError, struct.error, zstd errors …)
+            return
+        if isinstance(rec, Channel):
+            topics[rec.id] = rec.topic
+        elif isinstance(rec, Message) and rec.channel_id in topics:
+            yield topics[rec.channel_id], rec.log_time, rec.data
 
 
 def read_mcap(path: str, progress: Progress | None = None) -> McapContents:
-    """Read ``/uavfdd/estimate|alert|status`` payloads and ``/mavlink/*`` field dicts in log-time order."""
+    """Read ``/uavfdd/estimate|alert|status`` payloads and ``/mavlink/*`` field dicts in log-time order.
+
+    An unfinished file (no summary, truncated tail) is read sequentially up to the first damaged record.
+    """
     import json
 
     from mcap.exceptions import McapError
-    from mcap.reader import make_reader
 
-    payloads: list[tuple[str, dict[str, Any]]] = []
-    raw: list[tuple[str, dict[str, Any]]] = []
-    bad = 0
+    out = McapContents([], [])
+
+    def take(messages: Iterator[tuple[str, int, bytes]]) -> None:
+        for topic, _t, data in messages:
+            if not (topic.startswith("/uavfdd/") or topic.startswith("/mavlink/")):
+                continue
+            try:
+                d = json.loads(data)
+            except ValueError:
+                out.undecodable += 1
+                continue
+            if not isinstance(d, dict):
+                out.undecodable += 1
+            elif topic.startswith("/mavlink/"):
+                out.raw.append((topic[len("/mavlink/"):], d))
+            elif topic in ("/uavfdd/estimate", "/uavfdd/alert", "/uavfdd/status"):
+                out.payloads.append((topic.rsplit("/", 1)[1], d))
+
     try:
         with open(path, "rb") as fh:
-            reader = make_reader(fh)
-            t0 = t1 = None
+            magic = fh.read(8)
+            if magic != b"\x89MCAP0\r\n":
+                raise ReviewInputError(f"{path}: not an MCAP file")
+            fh.seek(0)
             try:
-                summary = reader.get_summary()
-                if summary is not None and summary.statistics is not None:
-                    t0, t1 = summary.statistics.message_start_time, summary.statistics.message_end_time
-            except (McapError, ValueError):
+                take(_iter_indexed(fh, progress))
+                return out
+            except (McapError, ValueError, EOFError, OSError, struct.error):
                 pass
-            n = 0
-            for _schema, channel, message in reader.iter_messages(log_time_order=True):
-                topic = channel.topic
-                if not (topic.startswith("/uavfdd/") or topic.startswith("/mavlink/")):
-                    continue
-                try:
-                    d = json.loads(message.data)
-                except ValueError:
-                    bad += 1
-                    continue
-                if not isinstance(d, dict):
-                    bad += 1
-                    continue
-                if topic.startswith("/mavlink/"):
-                    raw.append((topic[len("/mavlink/"):], d))
-                elif topic in ("/uavfdd/estimate", "/uavfdd/alert", "/uavfdd/status"):
-                    payloads.append((topic.rsplit("/", 1)[1], d))
-                n += 1
-                if progress is not None and n % 5000 == 0 and t0 is not None and t1 and t1 > t0:
-                    progress((message.log_time - t0) / (t1 - t0), n)
+            out = McapContents([], [], truncated=True)
+            fh.seek(0)
+            msgs = sorted(_iter_sequential(fh), key=lambda m: m[1])
+            take(iter(msgs))
     except OSError as exc:
         raise ReviewInputError(f"cannot read MCAP {path}: {exc}") from exc
-    except McapError as exc:
-        raise ReviewInputError(f"{path}: not a readable MCAP file ({exc})") from exc
-    return McapContents(payloads, raw, bad)
+    return out
 
 
 def ingest_mcap_raw(contents: McapContents, settings: IngestSettings, on_item: Callable[[Any], None]) -> Ingester:

@@ -235,7 +235,8 @@ def flight_html(fr: FlightReview, images: dict[str, dict[str, bytes]]) -> str:
         meta.append(f"truth: {_e(os.path.basename(fr.truth_file))} (boot offset {_num(fr.boot_offset_s, '.1f')} s)")
     counters = (fr.ingest or {}).get("counters") or {}
     bad = {k: counters.get(k) for k in ("bad_crc", "corrupt", "junk", "truncated", "nan", "absurd", "duplicate",
-                                        "out_of_order", "reboot", "invalid") if counters.get(k)}
+                                        "out_of_order", "reboot", "invalid", "mcap_truncated",
+                                        "mcap_undecodable", "mcap_unrebuildable") if counters.get(k)}
     sources = (fr.ingest or {}).get("sources") or {}
     body = [f"<h1>Flight review: {_e(fr.name)}</h1>", f"<p class=\"meta\">{' · '.join(meta)}</p>"]
     if sources:

@@ -279,6 +279,8 @@ def review_flight(path: str | os.PathLike[str], settings: ReviewSettings | None 
             runner.finish()
             if contents.undecodable:
                 ingester.stats.count("mcap_undecodable", contents.undecodable)
+            if contents.truncated:
+                ingester.stats.count("mcap_truncated")
         else:
             if settings.estimates == "mcap":
                 raise ReviewInputError(f"{path}: recorded estimates exist only in an MCAP (drop --from-mcap-estimates)")
