@@ -326,3 +326,30 @@ def test_unfinished_mcap_is_reviewed_up_to_the_damage(bias_review, tmp_path):
     (tmp_path / "junk.mcap").write_bytes(b"not an mcap at all")
     fr = review_flight(tmp_path / "junk.mcap", _settings(tmp_path / "out"))
     assert not fr.ok and "not an MCAP file" in fr.error
+
+
+def test_dataflash_mcap_rerun(tmp_path):
+    """The review MCAP of a .bin holds DataFlash records on /mavlink/<NAME>; re-running over it agrees."""
+    w = DataFlashWriter().standard_formats()
+    p, temp = atm.isa(300.0)[:2]
+    rng = np.random.default_rng(4)
+    for k in range(30 * 50):
+        t_us = 5_000_000 + 20_000 * k
+        w.record("IMU", TimeUS=t_us, I=0, GyrX=0.0, GyrY=0.0, GyrZ=0.0, AccX=9.81 * math.sin(math.radians(3)),
+                 AccY=0.0, AccZ=-9.81 * math.cos(math.radians(3)))
+        w.record("ATT", TimeUS=t_us + 1, DesRoll=0, Roll=0.0, DesPitch=0, Pitch=3.0, DesYaw=0, Yaw=45.0)
+        if k % 5 == 0:
+            w.record("BARO", TimeUS=t_us + 2, I=0, Alt=300.0, Press=p, Temp=temp - 273.15)
+            w.record("ARSP", TimeUS=t_us + 3, I=0, Airspeed=20.0 + rng.normal(0, 0.3) + (6.0 if 12 <= k / 50 < 20 else 0.0),
+                     DiffPress=250.0, Temp=20.0)
+            w.record("AOA", TimeUS=t_us + 4, AOA=3.0 + rng.normal(0, 0.2), SSA=rng.normal(0, 0.2))
+    path = w.save(tmp_path / "df.bin")
+    first = review_flight(path, _settings(tmp_path / "a"))
+    assert first.ok, first.error
+    again = review_flight(first.mcap, _settings(tmp_path / "b", estimates="rerun"))
+    assert again.ok, again.error
+    assert "mcap_unrebuildable" not in again.ingest["counters"]
+    a, b = first.vehicles[0], again.vehicles[0]
+    assert b.n_estimates == a.n_estimates > 100
+    assert [(r["sensor"], r["raised"], r["cleared"]) for r in b.alert_rows] == \
+        [(r["sensor"], r["raised"], r["cleared"]) for r in a.alert_rows]

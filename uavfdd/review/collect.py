@@ -375,14 +375,39 @@ def read_mcap(path: str, progress: Progress | None = None) -> McapContents:
     return out
 
 
+class DataFlashRecord:
+    """A DataFlash record rebuilt from an MCAP field dict, shaped like a pymavlink DFReader message."""
+
+    def __init__(self, name: str, fields: dict[str, Any]) -> None:
+        self._name = name
+        self._fields = {k: (math.nan if v is None else v) for k, v in fields.items() if not k.startswith("_")}
+
+    def get_type(self) -> str:
+        return self._name
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"mavpackettype": self._name, **self._fields}
+
+    def __getattr__(self, key: str) -> Any:
+        try:
+            return self.__dict__["_fields"][key]
+        except KeyError:
+            raise AttributeError(key) from None
+
+
 def ingest_mcap_raw(contents: McapContents, settings: IngestSettings, on_item: Callable[[Any], None]) -> Ingester:
-    """Re-ingest an MCAP's raw telemetry (rebuilt MAVLink messages) through :class:`Ingester`."""
+    """Re-ingest an MCAP's raw telemetry through :class:`Ingester`: MAVLink messages rebuilt from their
+    field dicts, DataFlash records (a replayed ``.bin``: ``TimeUS`` and no MAVLink name) as records."""
     ingester = Ingester(settings)
     for name, fields in contents.raw:
         msg = rebuild_mavlink(name, fields)
-        if msg is None:
+        if msg is not None:
+            items = ingester.feed(msg, _nan(fields.get("_host_time")))
+        elif name not in _mavlink_classes() and "TimeUS" in fields:
+            items = ingester.feed_dataflash(DataFlashRecord(name, fields))
+        else:
             ingester.stats.count("mcap_unrebuildable")
             continue
-        for item in ingester.feed(msg, _nan(fields.get("_host_time"))):
+        for item in items:
             on_item(item)
     return ingester
