@@ -168,7 +168,7 @@ def test_review_mcap_reads_back_and_reviews_the_same(bias_review, tmp_path):
     assert rerun.ingest["counters"]["samples"] > 1000
 
 
-def test_batch_csv_has_one_row_per_flight_with_single_review_numbers(flights, tmp_path):
+def test_batch_csv_has_one_row_per_flight_with_single_review_numbers(flights, bias_review, tmp_path):
     paths = expand_inputs([flights])
     assert [Path(p).name for p in paths] == ["bias.tlog", "clean.tlog"]
     batch = review_many(paths, _settings(tmp_path / "batch"), jobs=2)
@@ -176,7 +176,7 @@ def test_batch_csv_has_one_row_per_flight_with_single_review_numbers(flights, tm
     with open(batch.csv, newline="") as fh:
         rows = list(csv.DictReader(fh))
     assert [r["name"] for r in rows] == ["bias", "clean"]
-    singles = [review_flight(p, _settings(tmp_path / "single")) for p in paths]
+    singles = [bias_review, review_flight(paths[1], _settings(tmp_path / "single"))]
     for row, single in zip(rows, csv_rows(singles), strict=True):
         for key in ("alerts", "alerts_airspeed", "alerts_aoa", "alerts_sideslip", "estimates", "detected", "missed",
                     "false_alarms", "duration_s", "vehicle", "method"):
