@@ -395,7 +395,11 @@ def _stuck_reference(flight: Any, fault: Fault) -> tuple[float | None, float | N
 
 def score_run(scenario: Scenario, method: str, flight: Any, run: EstimatorRun, warmup_s: float = 5.5,
               grace_s: float = GRACE_S) -> dict[str, Any]:
-    """One row: scoring's metrics plus isolation, ramp accumulation, stuck threshold delay and targets."""
+    """One row: scoring's metrics plus isolation, ramp accumulation, stuck threshold delay and targets.
+
+    Row-level ``delay_s`` is the largest delay among the detected faults (details per fault in
+    ``per_fault``); times in ``per_fault`` and ``alerts`` are on the vehicle clock (flight time + 30 s).
+    """
     from .sim.vehicle import truth_document
 
     doc = truth_document(flight.settings)
