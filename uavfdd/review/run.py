@@ -299,6 +299,8 @@ def review_flight(path: str | os.PathLike[str], settings: ReviewSettings | None 
         result.ok = True
     except (ReviewInputError, OSError, ValueError) as exc:
         result.error = str(exc)
+    except Exception as exc:  # one bad flight must not end a batch of thousands: report it
+        result.error = f"internal error: {type(exc).__name__}: {exc}"
     finally:
         if sink is not None:
             sink.close()
@@ -368,6 +370,11 @@ def _dask_client(address: str) -> Any:
     return Client(address)
 
 
+def _failed(path: str, name: str, exc: BaseException) -> FlightReview:
+    return FlightReview(path=str(path), name=name, kind="?", estimates_from="?", ok=False,
+                        error=f"worker failed: {type(exc).__name__}: {exc}")
+
+
 def review_many(
     paths: Sequence[str],
     settings: ReviewSettings,
@@ -406,7 +413,12 @@ def review_many(
                        for p, nm in zip(paths, names, strict=True)]
             index = {f.key: i for i, f in enumerate(futures)}
             for fut in as_completed(futures):
-                finished(index[fut.key], fut.result())
+                i = index[fut.key]
+                try:
+                    r = fut.result()
+                except Exception as exc:  # worker lost, result not transferable …
+                    r = _failed(paths[i], names[i], exc)
+                finished(i, r)
         finally:
             client.close()
     elif (jobs or 0) == 1 or n == 1:
@@ -422,7 +434,12 @@ def review_many(
             futs = {pool.submit(review_flight, p, settings, name=nm): i
                     for i, (p, nm) in enumerate(zip(paths, names, strict=True))}
             for fut in as_completed(futs):
-                finished(futs[fut], fut.result())
+                i = futs[fut]
+                try:
+                    r = fut.result()
+                except Exception as exc:  # e.g. a worker killed by the OOM killer
+                    r = _failed(paths[i], names[i], exc)
+                finished(i, r)
     flights = [r for r in results if r is not None]
     out = Path(settings.out_dir)
     out.mkdir(parents=True, exist_ok=True)
