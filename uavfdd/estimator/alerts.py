@@ -63,6 +63,10 @@ def describe(sensor: str, state: str, bias: float, sigma: float) -> str:
     return f"{sensor} fault cleared (mean bias {b:+.2f} ± {s:.2f} {unit})"
 
 
+def _fmt(sensor: str, v: float) -> str:
+    return f"{v:+.2f} m/s" if sensor == "airspeed" else f"{math.degrees(v):+.2f} deg"
+
+
 @dataclass
 class _Track:
     active: bool = False
@@ -70,6 +74,7 @@ class _Track:
     sum_f: float = 0.0
     sum_s2: float = 0.0
     n: int = 0
+    kind: str = "bias"
 
 
 @dataclass
@@ -83,6 +88,7 @@ class AlertTracker:
     def __post_init__(self) -> None:
         self._floors = self.settings.floors()
         self._tracks = [_Track() for _ in SENSORS]
+        self._stuck: np.ndarray | None = None
 
     @property
     def active(self) -> list[str]:
@@ -97,8 +103,21 @@ class AlertTracker:
             self._tracks[i] = _Track()
         return out
 
-    def update(self, t: float, fault: bool, f: np.ndarray, f_sigma: np.ndarray, p_af: float) -> list[dict]:
+    def update(self, t: float, fault: bool, f: np.ndarray, f_sigma: np.ndarray, p_af: float,
+               stuck: np.ndarray | None = None, stuck_bias: np.ndarray | None = None) -> list[dict]:
+        """One epoch: model candidates (``isolate``) or, where given, stuck sensors.
+
+        For a stuck sensor the reported bias is ``stuck_bias`` (reading − the estimator's own
+        IMU-propagated value), since the fault filter cannot see a frozen reading as a bias.
+        """
         cand = isolate(fault, f, f_sigma, self.settings.z, self._floors)
+        if stuck is not None:
+            stuck = np.asarray(stuck, dtype=bool)
+            cand = cand | stuck
+            if stuck_bias is not None:
+                f = np.where(stuck, stuck_bias, f)
+                f_sigma = np.where(stuck, np.nan_to_num(f_sigma, nan=0.0), f_sigma)
+        self._stuck = stuck
         out: list[dict] = []
         for i, tr in enumerate(self._tracks):
             c = bool(cand[i])
@@ -132,10 +151,14 @@ class AlertTracker:
     def _event(self, i: int, state: str, t: float, tr: _Track, p_fault: float, bias: float | None = None,
                sigma: float | None = None, note: str = "") -> dict:
         sensor = SENSORS[i]
+        if state == "raised":
+            tr.kind = "stuck" if (self._stuck is not None and bool(self._stuck[i])) else "bias"
+        kind = tr.kind
         if bias is None:
             bias = tr.sum_f / tr.n if tr.n else math.nan
             sigma = math.sqrt(tr.sum_s2 / tr.n) if tr.n else math.nan
-        assert sigma is not None
+        bias = bias if math.isfinite(bias) else 0.0
+        sigma = sigma if (sigma is not None and math.isfinite(sigma)) else 0.0
         return {
             "vehicle": self.vehicle,
             "t_boot": float(t),
@@ -145,5 +168,7 @@ class AlertTracker:
             "bias_sigma": float(sigma),
             "p_fault": float(p_fault) if math.isfinite(p_fault) else 0.0,
             "method": self.method,
-            "message": describe(sensor, state, bias, sigma) + note,
+            "message": (describe(sensor, state, bias, sigma) if kind == "bias" or state != "raised"
+                        else f"{sensor} stuck: reading frozen, {_fmt(sensor, bias)} off the estimate") + note,
+            "kind": kind,
         }

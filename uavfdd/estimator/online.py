@@ -25,6 +25,7 @@ import numpy as np
 
 from ..payloads import FAULT_KEYS, STATE_KEYS, finite, vehicle_name
 from ..samples import Airspeed, AngleOfAttack, Attitude, Heartbeat, Imu, Reboot, Sideslip
+from . import kernel as K
 from .alerts import AlertSettings, AlertTracker
 from .core import Dmae
 from .params import Q_REF, R_REF, DmaeParams
@@ -67,6 +68,14 @@ class EstimatorSettings:
     status_period_s: float = 1.0
     estimate_every: int = 1
     """Emit every k-th estimate (decisions still run every epoch)."""
+    stuck_detection: bool | None = None
+    """Stuck-sensor detection; ``None`` → on for ``dmae-uav`` only (the paper's methods stay as published)."""
+    stuck_window_s: float = 1.0
+    """A reading frozen (range ≤ ``stuck_tol`` × its noise σ) this long, over ≥ 5 samples, is stuck."""
+    stuck_tol: float = 0.1
+
+    def stuck_on(self) -> bool:
+        return self.method == "dmae-uav" if self.stuck_detection is None else bool(self.stuck_detection)
 
     def noise(self) -> tuple[tuple[float, ...], tuple[float, ...]]:
         if self.profile not in NOISE_PROFILES:
@@ -135,6 +144,9 @@ class VehicleEstimator:
         self.n_decisions = 0
         self.last_estimate: dict[str, Any] | None = None
         self._air_times: list[float] = []
+        self._hist: dict[int, list[tuple[float, float]]] = {0: [], 1: [], 2: []}
+        self.stuck = np.zeros(3, dtype=bool)
+        self._S_last = np.full(3, np.nan)
         self._y = np.zeros(6)
         self._mask = np.zeros(6, dtype=np.bool_)
 
@@ -325,6 +337,8 @@ class VehicleEstimator:
         if t < self.t_filter - self.settings.late_tolerance_s:
             self.counters.skipped_late += 1
             return
+        if rows[0] < 3 and self.settings.stuck_on():
+            self._track_stuck(rows[0], t, vals[0])
         if t > self.t_filter and self.u_last is not None:
             self._propagate_to(t, self.u_last, out)
             if self.dmae is None:
@@ -333,16 +347,53 @@ class VehicleEstimator:
         m[:] = False
         for r, v in zip(rows, vals, strict=True):
             y[r] = v
-            m[r] = True
-        if not self.dmae.update(y, m):
+            m[r] = not (r < 3 and self.stuck[r])  # a frozen reading is not fused
+        if not m.any():
+            self.counters.extra["stuck_samples"] = self.counters.extra.get("stuck_samples", 0) + 1
+        elif not self.dmae.update(y, m):
             self.counters.numerical_failures += 1
             self._stop(out, t, "numerical failure (innovation covariance): restarting")
             return
+        elif rows[0] < 3:
+            self._S_last[rows[0]] = self.dmae.S[K.SNF + rows[0]]
         if rows[0] == 0 or (rows[0] < 3 and 0 not in self._recent(t)):
             # airspeed opens the epoch; AoA/sideslip fold into the next airspeed epoch, unless the
             # airspeed has been silent for epoch_timeout_s (then they decide on their own)
             self.pending_any = True
             self.pending_t = max(t, self.t_filter)
+
+    def _track_stuck(self, c: int, t: float, v: float) -> None:
+        """Frozen-reading detector: over the last ``stuck_window_s`` (≥ 5 samples) the reading's
+        range stays below ``stuck_tol`` × the channel's noise σ — impossible for a live sensor."""
+        h = self._hist[c]
+        h.append((t, v))
+        w = self.settings.stuck_window_s
+        while len(h) > 2 and t - h[1][0] >= w:
+            h.pop(0)
+        tol = self.settings.stuck_tol * math.sqrt(self.settings.noise()[1][c])
+        vals = [x for _, x in h]
+        frozen = len(h) >= 5 and t - h[0][0] >= 0.9 * w and (max(vals) - min(vals)) <= tol
+        if frozen and not self.stuck[c]:
+            self.counters.extra["stuck_detected"] = self.counters.extra.get("stuck_detected", 0) + 1
+        self.stuck[c] = frozen
+
+    def mdf(self) -> np.ndarray:
+        """Minimum detectable fault per channel right now (m/s, rad; NaN where unknown).
+
+        The smallest step that makes the fault hypothesis win at its onset epoch from the clipped
+        prior: with ``S`` the no-fault innovation variance of the channel (turbulence included via
+        ``Q_d``) and ``S' = S + P₀_f``, solve ``½ b² (1/S − 1/S') − ½ ln(S'/S) = ln(p_max/p_min)``;
+        then at least the isolation floor. A step below it is only seen by chance.
+        """
+        assert self.dmae is not None
+        p = self.dmae.params
+        S = self._S_last
+        P0 = np.array(p.p0f())
+        Sa = S + P0
+        need = 2.0 * math.log(p.p_max / p.p_min) + np.log(Sa / S)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            b = np.sqrt(need / (1.0 / S - 1.0 / Sa))
+        return np.maximum(b, self.alerts.settings.floors())
 
     def _airspeed_rate(self) -> float:
         """Air-data epoch rate (Hz) from the recent airspeed sample times (10 Hz if unknown)."""
@@ -363,7 +414,12 @@ class VehicleEstimator:
         self.t_last_decision = t
         self.counters.epochs += 1
         fault = d.p_af > d.p_nf
-        alerts = self.alerts.update(t, fault, d.f, d.f_sigma, d.p_af)
+        stuck_bias = None
+        if self.stuck.any():
+            stuck_bias = np.array([self.latest[c][1] - d.x[c] if c in self.latest else np.nan for c in range(3)])
+        alerts = self.alerts.update(t, fault, d.f, d.f_sigma, d.p_af, self.stuck if self.stuck.any() else None,
+                                    stuck_bias)
+        mdf = self.mdf()
         self.n_decisions += 1
         est = {
             "vehicle": self.vehicle,
@@ -378,6 +434,8 @@ class VehicleEstimator:
             "f_weighted": {k: finite(d.p_af * v) for k, v in zip(FAULT_KEYS, d.f, strict=True)},
             "qd0": [float(v) for v in d.qd0],
             "method": self.settings.method,
+            "mdf": {k: finite(v) for k, v in zip(FAULT_KEYS, mdf, strict=True)},
+            "stuck": [s for s, st in zip(("airspeed", "aoa", "sideslip"), self.stuck, strict=True) if st],
         }
         self.last_estimate = est
         if self.n_decisions % max(1, self.settings.estimate_every) == 0:

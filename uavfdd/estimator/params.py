@@ -5,8 +5,15 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field, replace
 
-METHODS = ("dmae-ca", "dmae")
-"""``dmae-ca``: covariance adaptation (Section III-B, the default); ``dmae``: the paper's baseline."""
+METHODS = ("dmae-ca", "dmae", "dmae-uav")
+"""``dmae-ca``: covariance adaptation (Section III-B, the default); ``dmae``: the paper's baseline;
+``dmae-uav``: DMAE-CA with fault priors in each channel's own units (:data:`P0F_CHANNEL`); the
+monitor adds stuck-sensor detection on top of it (:mod:`uavfdd.estimator.online`)."""
+
+DEG = math.pi / 180.0
+P0F_CHANNEL = (2.0**2, (2.0 * DEG) ** 2, (2.0 * DEG) ** 2)
+"""dmae-uav fault prior: σ = 2 m/s, 2°, 2° — the size of fault worth detecting, each in its own unit.
+The reference ``100·I`` is m²/s² for airspeed but rad² (σ ≈ 570°) for the angles (SPEC §8)."""
 
 Q_REF = (1e-4, 1e-4, 1e-4, 3e-8, 3e-8, 3e-8)
 R_REF = (1e-2, 3e-6, 3e-6, 3e-8, 3e-8, 3e-8)
@@ -31,7 +38,9 @@ class DmaeParams:
     Qf: tuple[float, ...] | None = None
     """Fault random-walk intensity; ``None`` → the method's reference (0 with adaptation, else QF_BASELINE)."""
     x0_f: float = 0.001
-    P0_f: tuple[float, ...] = (100.0, 100.0, 100.0)
+    P0_f: tuple[float, ...] | None = None
+    """Fault prior variances (V, α, β); ``None`` → the method's: the reference 100 for all three for
+    ``dmae``/``dmae-ca``, :data:`P0F_CHANNEL` for ``dmae-uav``."""
     p0_af: float = 0.1
     p_min: float = 0.001
     p_max: float = 0.999
@@ -58,12 +67,12 @@ class DmaeParams:
             raise ValueError("fault_channels has duplicates")
         if not 1 <= self.window <= 4000:
             raise ValueError("window must be in 1..4000")
-        if any(v <= 0 for v in self.R) or any(v <= 0 for v in self.P0) or any(v <= 0 for v in self.P0_f):
+        if any(v <= 0 for v in self.R) or any(v <= 0 for v in self.P0) or any(v <= 0 for v in self.p0f()):
             raise ValueError("R, P0 and P0_f must be positive")
 
     @property
     def adaptive(self) -> bool:
-        return self.method == "dmae-ca"
+        return self.method in ("dmae-ca", "dmae-uav")
 
     @property
     def n_f(self) -> int:
@@ -79,6 +88,8 @@ class DmaeParams:
         return (0.0, 0.0, 0.0) if self.adaptive else QF_BASELINE
 
     def p0f(self) -> tuple[float, float, float]:
+        if self.P0_f is None:
+            return P0F_CHANNEL if self.method == "dmae-uav" else (100.0, 100.0, 100.0)
         p = tuple(self.P0_f)
         if len(p) == 1:
             p = p * 3

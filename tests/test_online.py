@@ -1,0 +1,167 @@
+"""Online estimator: multi-rate fusion, gating, resets, bad samples, stuck sensors, MDF, alerts."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from uavfdd.estimator.alerts import AlertSettings, AlertTracker
+from uavfdd.estimator.online import EstimatorSettings, VehicleEstimator
+from uavfdd.samples import Airspeed, AngleOfAttack, Attitude, Heartbeat, Imu, Reboot, Sideslip
+from uavfdd.sim.truth import PROFILES, generate_truth, measure
+
+UAV = PROFILES["uav"]
+
+
+def uav_samples(duration: float = 40.0, seed: int = 0, t0: float = 100.0, aoa: bool = True,
+                airspeed_bias: tuple[float, float, float] | None = None, stuck_from: float | None = None):
+    """Samples at telemetry rates: IMU/attitude 50 Hz, airspeed 10 Hz, AoA/sideslip 20 Hz."""
+    tr = generate_truth(UAV, duration, turbulence=(200.0, 0.5), seed=seed)
+    um, y = measure(tr, UAV, np.random.default_rng(seed + 1))
+    out = [Heartbeat(t0, 1, 1, 3, True)]
+    stuck_val = None
+    for k, t in enumerate(tr.t):
+        tb = t0 + t
+        out.append(Imu(tb, 1, *um[k]))
+        out.append(Attitude(tb, 1, *y[k, 3:]))
+        if k % 5 == 0:
+            v = y[k, 0]
+            if airspeed_bias and airspeed_bias[0] <= t < airspeed_bias[1]:
+                v += airspeed_bias[2]
+            if stuck_from is not None and t >= stuck_from:
+                stuck_val = v if stuck_val is None else stuck_val
+                v = stuck_val
+            out.append(Airspeed(tb, 1, v))
+        if aoa and k % 5 in (0, 2):
+            out.append(AngleOfAttack(tb, 1, y[k, 1]))
+            out.append(Sideslip(tb, 1, y[k, 2]))
+    return out
+
+
+def run(samples, **kw):
+    est = VehicleEstimator(1, EstimatorSettings(**kw))
+    outs = []
+    for s in samples:
+        outs.extend(est.feed(s))
+    outs.extend(est.flush())
+    return est, outs
+
+
+def test_each_measurement_is_used_once_and_decisions_follow_airspeed_epochs() -> None:
+    samples = uav_samples(20.0)
+    est, outs = run(samples)
+    n_meas_after_start = sum(1 for s in samples if isinstance(s, (Attitude, Airspeed, AngleOfAttack, Sideslip))
+                             and s.t >= 100.5)
+    c = est.dmae.counters
+    # one kernel update per measurement sample after the start (the start itself uses the latest ones)
+    assert abs(c["updates"] - n_meas_after_start) <= 2
+    n_air = sum(1 for s in samples if isinstance(s, Airspeed) and s.t >= 100.5)
+    assert abs(c["decisions"] - n_air) <= 2  # one decision per airspeed epoch, AoA folded in
+    est_t = [p["t_boot"] for k, p in outs if k == "estimate"]
+    assert np.all(np.diff(est_t) > 0)
+
+
+def test_airspeed_only_vehicle_runs_with_one_fault_state() -> None:
+    est, outs = run(uav_samples(20.0, aoa=False))
+    assert est.fault_channels == (0,)
+    assert est.dmae.params.n_f == 1
+    e = [p for k, p in outs if k == "estimate"][-1]
+    assert e["f"]["alpha"] is None and e["f"]["V"] is not None
+
+
+def test_bad_samples_are_counted_not_fatal() -> None:
+    samples = uav_samples(10.0)
+    bad = [Imu(105.0, 1, math.nan, 0, -9.8, 0, 0, 0), Airspeed(105.0, 1, math.inf), Attitude(math.nan, 1, 0, 0, 0),
+           AngleOfAttack(105.0, 1, math.nan)]
+    est, outs = run(samples[:300] + bad + samples[300:])
+    assert est.counters.skipped_nonfinite == 4
+    for k, p in outs:
+        if k == "estimate":
+            assert all(v is None or math.isfinite(v) for v in p["x"].values())
+
+
+def test_reboot_and_imu_gap_restart_cleanly() -> None:
+    a = uav_samples(10.0, t0=100.0)
+    b = uav_samples(10.0, t0=5.0, seed=2)  # vehicle clock went backwards: reboot
+    est, outs = run(a + [Reboot(5.0, 1, 110.0)] + b)
+    assert est.counters.reboots == 1 and est.counters.resets >= 1
+    assert est.state == "active"
+    c = uav_samples(10.0, t0=200.0, seed=3)
+    est2, _ = run(a + c)  # 90 s of silence: gap restart
+    assert est2.counters.imu_gaps == 1
+
+
+def test_gating_idles_on_the_ground() -> None:
+    samples = [s if not isinstance(s, Airspeed) else Airspeed(s.t, 1, 3.0) for s in uav_samples(5.0)]
+    est, outs = run(samples)
+    assert est.dmae is None and est.state == "grounded"
+    disarmed = [Heartbeat(100.0, 1, 1, 3, False)] + uav_samples(5.0)[1:]
+    est, _ = run(disarmed)
+    assert est.dmae is None
+
+
+def test_airspeed_bias_raises_and_clears_one_alert() -> None:
+    est, outs = run(uav_samples(40.0, airspeed_bias=(15.0, 25.0, 6.0)))
+    alerts = [p for k, p in outs if k == "alert"]
+    raised = [a for a in alerts if a["state"] == "raised"]
+    cleared = [a for a in alerts if a["state"] == "cleared"]
+    assert [a["sensor"] for a in raised] == ["airspeed"] and [a["sensor"] for a in cleared] == ["airspeed"]
+    assert 115.0 <= raised[0]["t_boot"] <= 116.0
+    assert 125.0 <= cleared[0]["t_boot"] <= 127.0
+    assert raised[0]["bias"] == pytest.approx(6.0, abs=1.0)
+
+
+@pytest.mark.parametrize("method,expect", [("dmae-uav", True), ("dmae-ca", False)])
+def test_stuck_airspeed(method: str, expect: bool) -> None:
+    """A frozen reading is detected by dmae-uav within ~1 s (window) and not fused any more; the
+    paper's methods have no stuck detector."""
+    est, outs = run(uav_samples(40.0, stuck_from=20.0), method=method)
+    raised = [p for k, p in outs if k == "alert" and p["state"] == "raised" and p.get("kind") == "stuck"]
+    if expect:
+        assert raised and raised[0]["sensor"] == "airspeed"
+        assert 120.0 < raised[0]["t_boot"] <= 121.5
+        assert est.counters.extra["stuck_samples"] > 100
+    else:
+        assert not raised
+
+
+def test_minimum_detectable_fault_is_the_onset_threshold() -> None:
+    """Closed form: a step of exactly the MDF gives the one-epoch log-likelihood ratio ln(p_max/p_min)."""
+    est, outs = run(uav_samples(15.0), method="dmae-uav")
+    mdf = est.mdf()
+    p = est.dmae.params
+    S = est._S_last
+    Sa = S + np.array(p.p0f())
+    llr = 0.5 * mdf**2 * (1 / S - 1 / Sa) - 0.5 * np.log(Sa / S)
+    above_floor = mdf > AlertSettings().floors() + 1e-12
+    np.testing.assert_allclose(llr[above_floor], math.log(p.p_max / p.p_min), rtol=1e-9)
+    e = [p for k, p in outs if k == "estimate"][-1]
+    assert set(e["mdf"]) == {"V", "alpha", "beta"} and all(v > 0 for v in e["mdf"].values())
+
+
+def test_alert_tracker_confirms_and_clears_without_flicker() -> None:
+    tr = AlertTracker(AlertSettings(confirm_s=0.2, clear_s=1.0))
+    f = np.array([5.0, 0.0, 0.0])
+    s = np.array([0.3, 0.01, 0.01])
+    ev = []
+    t = 0.0
+    for _ in range(3):  # 0.1 s blips shorter than the confirmation time
+        ev += tr.update(t, True, f, s, 0.9)
+        ev += tr.update(t + 0.1, False, f, s, 0.1)
+        t += 0.2
+    assert ev == []
+    for k in range(4):
+        ev += tr.update(10.0 + 0.1 * k, True, f, s, 0.9)
+    assert [e["state"] for e in ev] == ["raised"] and ev[0]["t_boot"] == pytest.approx(10.2)
+    for k in range(9):  # absent for 0.8 s, then back: same fault, no new event
+        ev += tr.update(10.4 + 0.1 * k, False, f, s, 0.1)
+    ev += tr.update(11.3, True, f, s, 0.9)
+    assert len(ev) == 1
+    for k in range(12):
+        ev += tr.update(11.4 + 0.1 * k, False, f, s, 0.1)
+    assert [e["state"] for e in ev] == ["raised", "cleared"]
+    assert ev[1]["bias"] == pytest.approx(5.0)
+    # isolation: a fault flag with an insignificant estimate is not a sensor alert
+    assert tr.update(20.0, True, np.array([0.5, 0.0, 0.0]), s, 0.9) == []
