@@ -11,7 +11,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                        description=__doc__)
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--seconds", type=float, default=600.0, help="length of the 100 Hz flight to run (default 600)")
-    p.add_argument("--method", default="dmae-ca", choices=("dmae-ca", "dmae"))
+    p.add_argument("--method", default="dmae-ca", choices=("dmae-ca", "dmae", "dmae-uav"))
     p.add_argument("--filterpy-steps", type=int, default=3000)
     p.set_defaults(run=run)
 

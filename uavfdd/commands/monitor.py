@@ -10,6 +10,8 @@ import argparse
 import sys
 from typing import Any
 
+from ..estimator.params import METHODS
+
 MCAP_HELP = "MCAP file to write (default logs/uavfdd-<UTC time>.mcap; 'none' records nothing)"
 
 
@@ -25,8 +27,9 @@ def add_pipeline_arguments(p: argparse.ArgumentParser, *, live: bool) -> None:
     z.add_argument("--zenoh-config", metavar="FILE", help="Zenoh JSON5 configuration file")
     z.add_argument("--zenoh-mode", choices=("peer", "client", "router"))
     e = p.add_argument_group("estimator")
-    e.add_argument("--method", choices=("dmae-ca", "dmae"),
-                   help="dmae-ca (covariance adaptation, default) or dmae (the paper's baseline)")
+    e.add_argument("--method", choices=METHODS,
+                   help="dmae-ca (covariance adaptation, default), dmae (the paper's baseline) or dmae-uav "
+                        "(per-channel airspeed prior + stuck-sensor detection)")
     e.add_argument("--profile", choices=("uav", "paper"), help="noise profile: uav (MEMS, default) or paper")
     m = p.add_argument_group("pipeline")
     m.add_argument("--queue", type=int, metavar="N", help="bounded queue size (default 4096)")

@@ -11,9 +11,11 @@ METHODS = ("dmae-ca", "dmae", "dmae-uav")
 monitor adds stuck-sensor detection on top of it (:mod:`uavfdd.estimator.online`)."""
 
 DEG = math.pi / 180.0
-P0F_CHANNEL = (2.0**2, (2.0 * DEG) ** 2, (2.0 * DEG) ** 2)
-"""dmae-uav fault prior: σ = 2 m/s, 2°, 2° — the size of fault worth detecting, each in its own unit.
-The reference ``100·I`` is m²/s² for airspeed but rad² (σ ≈ 570°) for the angles (SPEC §8)."""
+P0F_CHANNEL = (3.0**2, 100.0, 100.0)
+"""dmae-uav fault prior: σ = 3 m/s on airspeed (the size of fault worth detecting, in its own unit,
+instead of the reference 100 m²/s²); the angles keep the reference 100 rad². Measured with
+``uavfdd evaluate``: priors of 2° or 3° on the angles catch more vane steps but let turbulence
+gusts lock the fault filter in (14–25 false alarms in 3 fault-free hours), see the README."""
 
 Q_REF = (1e-4, 1e-4, 1e-4, 3e-8, 3e-8, 3e-8)
 R_REF = (1e-2, 3e-6, 3e-6, 3e-8, 3e-8, 3e-8)

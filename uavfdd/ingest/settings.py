@@ -93,11 +93,13 @@ class IngestSettings:
     reconnect_interval_s: float = 1.0
     reboot_tolerance_s: float = 1.0
     dataflash_sysid: int = 1
-    max_airspeed: float = 150.0
+    max_airspeed: float = 340.0
+    """m/s (TAS): above Mach 1 at sea level no MAVLink vehicle's air data is believable; the paper's
+    jet profile flies at 256 m/s."""
     max_angle_deg: float = 45.0
     max_accel_g: float = 16.0
     max_gyro: float = 35.0
-    max_ground_speed: float = 200.0
+    max_ground_speed: float = 400.0
 
     def __post_init__(self) -> None:
         for ch in CHANNEL_NAMES:
