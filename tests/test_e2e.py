@@ -142,7 +142,7 @@ def test_state_queryable_answers_then_sigterm_leaves_a_finished_mcap(
     try:
         first = _wait_for_estimate(zenoh_endpoint)
         est = first["estimate"]
-        assert est["vehicle"] == "sys1" and est["active"] is True and est["method"] == "dmae-ca"
+        assert est["vehicle"] == "sys1" and est["active"] is True and est["method"] == "dmae-uav"
         assert 15.0 < est["x"]["V"] < 30.0  # the uav profile flies at ~22 m/s
         assert first["active_alerts"] == [] and first["status"]["state"] == "active"
         # the state is the latest one: a later query is further along the vehicle clock

@@ -349,4 +349,4 @@ def test_cli_replay_fast_writes_mcap_with_estimates_and_mavlink(tmp_path: Path) 
     assert topics["/uavfdd/estimate"] > 1000 and topics["/uavfdd/status"] > 100
     assert topics["/mavlink/SCALED_IMU"] == 6001 and topics["/mavlink/ATTITUDE"] == 6001
     assert {"/mavlink/AIRSPEED", "/mavlink/AOA_SSA", "/mavlink/HEARTBEAT"} <= set(topics)
-    assert first_estimate["method"] == "dmae-ca"
+    assert first_estimate["method"] == "dmae-uav"

@@ -128,14 +128,17 @@ def test_stuck_airspeed(method: str, expect: bool) -> None:
 
 
 def test_minimum_detectable_fault_is_the_onset_threshold() -> None:
-    """Closed form: a step of exactly the MDF gives the one-epoch log-likelihood ratio ln(p_max/p_min)."""
+    """Closed form: at a step of exactly the MDF, the onset epoch's log-likelihood ratio (gain on the
+    faulty channel minus the fresh fault priors' cost on every channel) is ln(p_max/p_min)."""
     est, outs = run(uav_samples(15.0), method="dmae-uav")
     mdf = est.mdf()
     p = est.dmae.params
     S = est._S_last
     Sa = S + np.array(p.p0f())
-    llr = 0.5 * mdf**2 * (1 / S - 1 / Sa) - 0.5 * np.log(Sa / S)
+    cost = 0.5 * np.sum(np.log(Sa / S))
+    llr = 0.5 * mdf**2 * (1 / S - 1 / Sa) - cost
     above_floor = mdf > AlertSettings().floors() + 1e-12
+    assert above_floor.any()
     np.testing.assert_allclose(llr[above_floor], math.log(p.p_max / p.p_min), rtol=1e-9)
     e = [p for k, p in outs if k == "estimate"][-1]
     assert set(e["mdf"]) == {"V", "alpha", "beta"} and all(v > 0 for v in e["mdf"].values())

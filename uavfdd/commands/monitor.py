@@ -28,8 +28,8 @@ def add_pipeline_arguments(p: argparse.ArgumentParser, *, live: bool) -> None:
     z.add_argument("--zenoh-mode", choices=("peer", "client", "router"))
     e = p.add_argument_group("estimator")
     e.add_argument("--method", choices=METHODS,
-                   help="dmae-ca (covariance adaptation, default), dmae (the paper's baseline) or dmae-uav "
-                        "(per-channel airspeed prior + stuck-sensor detection)")
+                   help="dmae-uav (default: DMAE-CA with an airspeed prior in m/s and stuck-sensor detection), "
+                        "dmae-ca (the paper with covariance adaptation) or dmae (the paper's baseline)")
     e.add_argument("--profile", choices=("uav", "paper"), help="noise profile: uav (MEMS, default) or paper")
     m = p.add_argument_group("pipeline")
     m.add_argument("--queue", type=int, metavar="N", help="bounded queue size (default 4096)")

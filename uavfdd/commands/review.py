@@ -22,7 +22,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     )
     p.add_argument("logs", nargs="+", metavar="LOG|DIR")
     p.add_argument("--out", default="review", metavar="DIR", help="output directory (default ./review)")
-    p.add_argument("--method", choices=METHODS, help="estimator method (default dmae-ca)")
+    p.add_argument("--method", choices=METHODS, help="estimator method (default dmae-uav)")
     p.add_argument("--profile", choices=("uav", "paper"), help="noise profile (default uav)")
     p.add_argument("--config", metavar="FILE", help="TOML settings ([estimator], [alerts], [ingest], [review])")
     p.add_argument("--jobs", type=int, metavar="N", help="parallel processes for many flights (default: all cores)")

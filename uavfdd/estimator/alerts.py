@@ -83,7 +83,7 @@ class AlertTracker:
 
     settings: AlertSettings = field(default_factory=AlertSettings)
     vehicle: str = "sys1"
-    method: str = "dmae-ca"
+    method: str = "dmae-uav"
 
     def __post_init__(self) -> None:
         self._floors = self.settings.floors()

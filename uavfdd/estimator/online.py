@@ -46,7 +46,9 @@ NOISE_PROFILES: dict[str, tuple[tuple[float, ...], tuple[float, ...]]] = {
 class EstimatorSettings:
     """Estimator settings (``[estimator]`` in the config file)."""
 
-    method: str = "dmae-ca"
+    method: str = "dmae-uav"
+    """``dmae-uav`` (default: measured better than ``dmae-ca`` on UAV telemetry and nowhere worse, see
+    the README), ``dmae-ca`` (the paper with covariance adaptation) or ``dmae`` (the paper's baseline)."""
     profile: str = "uav"
     """Noise profile: ``uav`` (MEMS, 10–50 Hz telemetry) or ``paper`` (SPEC §6 reference)."""
     Q: tuple[float, ...] | None = None
@@ -380,17 +382,19 @@ class VehicleEstimator:
     def mdf(self) -> np.ndarray:
         """Minimum detectable fault per channel right now (m/s, rad; NaN where unknown).
 
-        The smallest step that makes the fault hypothesis win at its onset epoch from the clipped
-        prior: with ``S`` the no-fault innovation variance of the channel (turbulence included via
-        ``Q_d``) and ``S' = S + P₀_f``, solve ``½ b² (1/S − 1/S') − ½ ln(S'/S) = ln(p_max/p_min)``;
-        then at least the isolation floor. A step below it is only seen by chance.
+        The smallest step on channel ``c`` that makes the fault hypothesis win at its onset epoch
+        from the clipped prior. With ``S_j`` the no-fault innovation variance of channel ``j``
+        (turbulence included through ``Q_d``) and ``S′_j = S_j + P₀_f,j``, the freshly reinitialised
+        fault filter pays ``½ ln(S′_j/S_j)`` on every channel it updates in the epoch, so
+        ``½ b² (1/S_c − 1/S′_c) = ln(p_max/p_min) + Σ_j ½ ln(S′_j/S_j)``; then at least the
+        isolation floor. A step below it is seen only by chance.
         """
         assert self.dmae is not None
         p = self.dmae.params
         S = self._S_last
-        P0 = np.array(p.p0f())
-        Sa = S + P0
-        need = 2.0 * math.log(p.p_max / p.p_min) + np.log(Sa / S)
+        Sa = S + np.array(p.p0f())
+        fc = list(self.fault_channels)
+        need = 2.0 * math.log(p.p_max / p.p_min) + float(np.nansum(np.log(Sa[fc] / S[fc])))
         with np.errstate(invalid="ignore", divide="ignore"):
             b = np.sqrt(need / (1.0 / S - 1.0 / Sa))
         return np.maximum(b, self.alerts.settings.floors())
