@@ -9,9 +9,13 @@ scores the alerts against the injected faults with :func:`uavfdd.scoring.score`.
 
 Default scenario (uav profile, light turbulence, 80 s at 4×, so about 20 s of wall time):
 
-- airspeed bias +6 m/s for 20–35 s — detected by the default DMAE-CA within a fraction of a second;
-- AoA bias +4° for 50–65 s — shows a limit honestly: on MEMS-grade telemetry the current method
-  misses it, and the summary says "missed" (SPEC §8).
+- airspeed bias +6 m/s for 20–35 s — detected by the default method within a fraction of a second;
+- AoA bias +4° for 50–65 s — near the limit of what air data and IMU can separate from gusts on
+  MEMS-grade telemetry (SPEC §8): the default ``dmae-uav`` catches its onset, underestimates it and
+  does not clear it when it ends; ``--method dmae-ca`` misses it. The summary says which.
+
+Faults that start after the end of the flight are left out (with a note), so a short
+``--duration`` does not report them as missed.
 """
 
 from __future__ import annotations
@@ -145,9 +149,16 @@ def sim_command(settings: DemoSettings, port: int, tlog: str) -> list[str]:
         "--boot-offset", f"{BOOT_OFFSET_S:g}",
         "--out", tlog,
     ]
-    for f in settings.faults:
+    for f in in_flight_faults(settings):
         cmd += ["--fault", f]
     return cmd
+
+
+def in_flight_faults(settings: DemoSettings) -> list[str]:
+    """The fault specs whose onset falls inside the simulated flight."""
+    from ..sim.faults import parse_fault
+
+    return [f for f in settings.faults if parse_fault(f).t_on < settings.duration]
 
 
 def _tlog_path(settings: DemoSettings) -> str:
@@ -167,6 +178,10 @@ def run_demo(settings: DemoSettings, *, stop_event: threading.Event | None = Non
 
     for spec in settings.faults:
         parse_fault(spec)  # FaultSpecError (a ValueError) before anything starts
+    skipped = [f for f in settings.faults if f not in in_flight_faults(settings)]
+    if skipped and not settings.monitor.monitor.quiet:
+        print(f"demo: leaving out faults after the end of the {settings.duration:g} s flight: {', '.join(skipped)}",
+              file=sys.stderr)
     mon = settings.monitor
     mon = dataclasses.replace(
         mon,
