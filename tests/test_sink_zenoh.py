@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import queue
@@ -82,9 +83,22 @@ def test_publish_alert_estimate_status(sink_and_client, payload_factory):
         sink.on_estimate(e)
     sink.on_estimate(est_nan)  # 6th estimate: dropped by decimation 2
     sink.on_status(status)
+    # the first status went out before the route to the subscriber was confirmed, so it may or may not
+    # arrive; everything published after has to (alert, 3 decimated estimates, the second status)
     received = []
-    while len(received) < 6:
-        received.append(got.get(timeout=15))
+    deadline = time.monotonic() + 15.0
+
+    def have_all() -> bool:
+        keys = [k for k, _, _ in received]
+        return ("uavfdd/sys1/alert" in keys and keys.count("uavfdd/sys1/estimate") >= 3
+                and keys.count("uavfdd/sys1/status") >= 1)
+
+    while not have_all() and time.monotonic() < deadline:
+        with contextlib.suppress(queue.Empty):
+            received.append(got.get(timeout=0.5))
+    with contextlib.suppress(queue.Empty):
+        while True:
+            received.append(got.get(timeout=0.3))
     for s in subs:
         s.undeclare()
     by_key: dict[str, list] = {}
@@ -93,7 +107,7 @@ def test_publish_alert_estimate_status(sink_and_client, payload_factory):
         by_key.setdefault(key, []).append(data)
     assert by_key["uavfdd/sys1/alert"] == [payloads.dumps(alert)]
     assert [json.loads(d) for d in by_key["uavfdd/sys1/estimate"]] == [estimates[0], estimates[2], estimates[4]]
-    assert [json.loads(d) for d in by_key["uavfdd/sys1/status"]] == [status, status]
+    assert [json.loads(d) for d in by_key["uavfdd/sys1/status"]] in ([status], [status, status])
     assert sink.stats["publish_errors"] == 0
 
 

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 from collections.abc import Sequence
 
@@ -44,9 +45,7 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
+def _run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     if not getattr(args, "command", None):
         parser.print_help()
         return 2
@@ -58,5 +57,32 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 0
 
 
+def main(argv: Sequence[str] | None = None) -> int:
+    """Parse ``argv`` and run the command; returns its exit code (usable in-process, e.g. tests)."""
+    parser = build_parser()
+    return _run(parser, parser.parse_args(argv))
+
+
+def console_main() -> None:
+    """The ``uavfdd`` console script and ``python -m uavfdd``.
+
+    Commands that talk Zenoh (monitor, replay, demo, subscribe) finish every sink themselves — MCAP
+    closed, Zenoh session closed — and then leave with ``os._exit``: Zenoh's native runtime threads
+    can still be winding down when the interpreter finalises, and a thread forced out of native code
+    there aborts the process ("FATAL: exception not rethrown", exit 134) after a perfectly clean run.
+    """
+    parser = build_parser()
+    args = parser.parse_args()
+    rc = _run(parser, args)
+    if getattr(args, "hard_exit", False):
+        for stream in (sys.stdout, sys.stderr):
+            try:
+                stream.flush()
+            except (OSError, ValueError):
+                pass
+        os._exit(rc)
+    sys.exit(rc)
+
+
 if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+    console_main()

@@ -28,7 +28,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
                    help="sensor:kind:t_on:t_off:magnitude as for 'uavfdd simulate' (repeatable; replaces the defaults)")
     p.add_argument("--tlog", metavar="PATH", help="where the simulator writes its log (default beside the MCAP)")
     add_pipeline_arguments(p, live=False)
-    p.set_defaults(run=run)
+    p.set_defaults(run=run, hard_exit=True)  # see uavfdd.cli.console_main
     return p
 
 

@@ -108,7 +108,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     )
     p.add_argument("connection", metavar="CONNECTION")
     add_pipeline_arguments(p, live=True)
-    p.set_defaults(run=run)
+    p.set_defaults(run=run, hard_exit=True)  # see uavfdd.cli.console_main
     return p
 
 

@@ -22,7 +22,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     pace.add_argument("--fast", action="store_true", help="as fast as possible")
     pace.add_argument("--speed", type=float, metavar="X", help="vehicle seconds per wall second (default 1)")
     add_pipeline_arguments(p, live=False)
-    p.set_defaults(run=run)
+    p.set_defaults(run=run, hard_exit=True)  # see uavfdd.cli.console_main
     return p
 
 

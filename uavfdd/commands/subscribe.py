@@ -30,7 +30,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     p.add_argument("--zenoh-mode", choices=("peer", "client", "router"))
     p.add_argument("--zenoh-config", metavar="FILE", help="Zenoh JSON5 configuration file")
     p.add_argument("--config", metavar="FILE", help="uavfdd TOML settings ([zenoh] table)")
-    p.set_defaults(run=run)
+    p.set_defaults(run=run, hard_exit=True)  # see uavfdd.cli.console_main
     return p
 
 

@@ -105,14 +105,17 @@ class Dmae:
     def predict(self, u: np.ndarray, dt: float, u_start: np.ndarray | None = None) -> bool:
         """Time update over ``dt`` seconds (eq. 41); the measured input goes linearly from ``u_start``
         (default: ``u`` held) to ``u`` at the end of the interval."""
-        u1 = np.asarray(u, dtype=float)
+        u1 = u if type(u) is np.ndarray and u.dtype == np.float64 else np.asarray(u, dtype=float)
         u0 = u1 if u_start is None else np.asarray(u_start, dtype=float)
-        return bool(K.predict1(self.S, self.Pn, self.Pa, self.I, self.Pm, u0, u1, float(dt)))
+        return K.predict1(self.S, self.Pn, self.Pa, self.I, self.Pm, u0, u1, float(dt))
 
     def update(self, y: np.ndarray, mask: np.ndarray) -> bool:
         """Measurement update with the channels flagged in ``mask`` (bool[6]) of ``y``."""
-        return bool(K.update1(self.S, self.Pn, self.Pa, self.I, self.Pm, np.asarray(y, dtype=float),
-                                  np.asarray(mask, dtype=np.bool_)))
+        if not (type(y) is np.ndarray and y.dtype == np.float64):
+            y = np.asarray(y, dtype=float)
+        if not (type(mask) is np.ndarray and mask.dtype == np.bool_):
+            mask = np.asarray(mask, dtype=np.bool_)
+        return K.update1(self.S, self.Pn, self.Pa, self.I, self.Pm, y, mask)
 
     def decide(self) -> DecisionOut:
         """Hypothesis update, adaptation and selective reinitialisation (once per air-data epoch)."""

@@ -149,6 +149,8 @@ class VehicleEstimator:
         self._hist: dict[int, list[tuple[float, float]]] = {0: [], 1: [], 2: []}
         self.stuck = np.zeros(3, dtype=bool)
         self._S_last = np.full(3, np.nan)
+        self._stuck_tol = [self.settings.stuck_tol * math.sqrt(r) for r in self.settings.noise()[1][:3]]
+        self._floors = self.alerts.settings.floors()
         self._y = np.zeros(6)
         self._mask = np.zeros(6, dtype=np.bool_)
 
@@ -285,10 +287,11 @@ class VehicleEstimator:
         self.t_filter = t
 
     def _on_imu(self, s: Imu, out: list[Output]) -> None:
-        u = np.array([s.ax, s.ay, s.az, s.p, s.q, s.r], dtype=float)
-        if not np.all(np.isfinite(u)):
+        isf = math.isfinite
+        if not (isf(s.ax) and isf(s.ay) and isf(s.az) and isf(s.p) and isf(s.q) and isf(s.r)):
             self.counters.skipped_nonfinite += 1
             return
+        u = np.array((s.ax, s.ay, s.az, s.p, s.q, s.r), dtype=float)
         self.counters.imu += 1
         t = s.t
         if math.isfinite(self.t_imu):
@@ -309,21 +312,22 @@ class VehicleEstimator:
             return
         # the input goes linearly between consecutive IMU samples; if a measurement already moved the
         # filter into this interval, start from the input interpolated at the filter time
-        u_start = None
-        if u_prev is not None and math.isfinite(t_prev) and t > t_prev:
-            w = min(max((self.t_filter - t_prev) / (t - t_prev), 0.0), 1.0)
+        u_start = u_prev if math.isfinite(t_prev) else None
+        if u_start is not None and self.t_filter > t_prev:
+            w = min((self.t_filter - t_prev) / (t - t_prev), 1.0)
             u_start = u_prev + (u - u_prev) * w
         self._propagate_to(t, u, out, u_start)
 
     def _on_measurement(self, t: float, rows: tuple[int, ...], values: tuple[float, ...], out: list[Output]) -> None:
-        vals = [float(v) for v in values]
-        if not all(math.isfinite(v) for v in vals):
-            self.counters.skipped_nonfinite += 1
-            return
+        vals = values
+        for v in vals:
+            if not math.isfinite(v):
+                self.counters.skipped_nonfinite += 1
+                return
         self.counters.measurements += 1
         for r, v in zip(rows, vals, strict=True):
             self.latest[r] = (t, v)
-            self.seen_channels.add(r)
+        self.seen_channels.update(rows)
         if rows[0] == 0:
             self._air_times.append(t)
             del self._air_times[:-10]
@@ -347,10 +351,13 @@ class VehicleEstimator:
                 return
         y, m = self._y, self._mask
         m[:] = False
+        fused = False
         for r, v in zip(rows, vals, strict=True):
             y[r] = v
-            m[r] = not (r < 3 and self.stuck[r])  # a frozen reading is not fused
-        if not m.any():
+            if not (r < 3 and self.stuck[r]):  # a frozen reading is not fused
+                m[r] = True
+                fused = True
+        if not fused:
             self.counters.extra["stuck_samples"] = self.counters.extra.get("stuck_samples", 0) + 1
         elif not self.dmae.update(y, m):
             self.counters.numerical_failures += 1
@@ -358,7 +365,7 @@ class VehicleEstimator:
             return
         elif rows[0] < 3:
             self._S_last[rows[0]] = self.dmae.S[K.SNF + rows[0]]
-        if rows[0] == 0 or (rows[0] < 3 and 0 not in self._recent(t)):
+        if rows[0] == 0 or (rows[0] < 3 and not self._airspeed_recent(t)):
             # airspeed opens the epoch; AoA/sideslip fold into the next airspeed epoch, unless the
             # airspeed has been silent for epoch_timeout_s (then they decide on their own)
             self.pending_any = True
@@ -372,9 +379,13 @@ class VehicleEstimator:
         w = self.settings.stuck_window_s
         while len(h) > 2 and t - h[1][0] >= w:
             h.pop(0)
-        tol = self.settings.stuck_tol * math.sqrt(self.settings.noise()[1][c])
-        vals = [x for _, x in h]
-        frozen = len(h) >= 5 and t - h[0][0] >= 0.9 * w and (max(vals) - min(vals)) <= tol
+        frozen = False
+        if len(h) >= 5 and t - h[0][0] >= 0.9 * w:
+            lo = hi = v
+            for _, x in h:
+                lo = x if x < lo else lo
+                hi = x if x > hi else hi
+            frozen = hi - lo <= self._stuck_tol[c]
         if frozen and not self.stuck[c]:
             self.counters.extra["stuck_detected"] = self.counters.extra.get("stuck_detected", 0) + 1
         self.stuck[c] = frozen
@@ -392,12 +403,17 @@ class VehicleEstimator:
         assert self.dmae is not None
         p = self.dmae.params
         S = self._S_last
-        Sa = S + np.array(p.p0f())
-        fc = list(self.fault_channels)
-        need = 2.0 * math.log(p.p_max / p.p_min) + float(np.nansum(np.log(Sa[fc] / S[fc])))
-        with np.errstate(invalid="ignore", divide="ignore"):
-            b = np.sqrt(need / (1.0 / S - 1.0 / Sa))
-        return np.maximum(b, self.alerts.settings.floors())
+        P0 = p.p0f()
+        floors = self._floors
+        need = 2.0 * math.log(p.p_max / p.p_min)
+        for c in self.fault_channels:
+            if S[c] > 0.0:
+                need += math.log1p(P0[c] / S[c])
+        out = np.full(3, np.nan)
+        for c in self.fault_channels:
+            if S[c] > 0.0:
+                out[c] = max(math.sqrt(need / (1.0 / S[c] - 1.0 / (S[c] + P0[c]))), floors[c])
+        return out
 
     def _airspeed_rate(self) -> float:
         """Air-data epoch rate (Hz) from the recent airspeed sample times (10 Hz if unknown)."""
@@ -407,8 +423,9 @@ class VehicleEstimator:
         d = float(np.median(np.diff(ts)))
         return 1.0 / d if d > 1e-3 else 10.0
 
-    def _recent(self, t: float) -> set[int]:
-        return {c for c, (tc, _) in self.latest.items() if t - tc <= self.settings.epoch_timeout_s}
+    def _airspeed_recent(self, t: float) -> bool:
+        a = self.latest.get(0)
+        return a is not None and t - a[0] <= self.settings.epoch_timeout_s
 
     def _decide(self, out: list[Output]) -> None:
         assert self.dmae is not None
