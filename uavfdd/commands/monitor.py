@@ -113,16 +113,23 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
 
 
 def run(args: argparse.Namespace) -> int:
+    from ..monitor import run_monitor
+
+    return run_pipeline_command("monitor", run_monitor, args.connection, args)
+
+
+def run_pipeline_command(name: str, runner: Any, target: str, args: argparse.Namespace) -> int:
+    """Settings from the flags, ``runner(target, settings)``, the summary; clear errors, exit codes."""
     from ..config import ConfigError
     from ..ingest import IngestError
-    from ..monitor import print_summary, run_monitor
+    from ..monitor import print_summary
     from ..sinks.zenoh_sink import ZenohSinkError
 
     try:
         settings = settings_from_args(args)
-        summary = run_monitor(args.connection, settings)
+        summary = runner(target, settings)
     except (ConfigError, IngestError, ZenohSinkError, ValueError, OSError) as exc:
-        return report_error("monitor", exc)
+        return report_error(name, exc)
     if not settings.monitor.quiet:
         print_summary(summary)
     return 0

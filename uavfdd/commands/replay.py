@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from .monitor import add_pipeline_arguments, report_error, settings_from_args
+from .monitor import add_pipeline_arguments, run_pipeline_command
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
@@ -27,16 +27,6 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..config import ConfigError
-    from ..ingest import IngestError
-    from ..monitor import print_summary, run_replay
-    from ..sinks.zenoh_sink import ZenohSinkError
+    from ..monitor import run_replay
 
-    try:
-        settings = settings_from_args(args)
-        summary = run_replay(args.log, settings)
-    except (ConfigError, IngestError, ZenohSinkError, ValueError, OSError) as exc:
-        return report_error("replay", exc)
-    if not settings.monitor.quiet:
-        print_summary(summary)
-    return 0
+    return run_pipeline_command("replay", run_replay, args.log, args)

@@ -8,25 +8,12 @@ array of steps in one compiled call (the paper's 100 Hz every-channel case, benc
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
 from . import kernel as K
+from .dmae import Decision
 from .params import DmaeParams
 from .ukf import RK2_MAX_DT, ukf_weights
-
-
-@dataclass(frozen=True)
-class DecisionOut:
-    t: float
-    p_nf: float
-    p_af: float
-    i_max: int
-    x: np.ndarray
-    f: np.ndarray
-    f_sigma: np.ndarray
-    qd0: np.ndarray
 
 
 def pack_params(params: DmaeParams) -> tuple[np.ndarray, np.ndarray]:
@@ -117,7 +104,7 @@ class Dmae:
             mask = np.asarray(mask, dtype=np.bool_)
         return K.update1(self.S, self.Pn, self.Pa, self.I, self.Pm, y, mask)
 
-    def decide(self) -> DecisionOut:
+    def decide(self) -> Decision:
         """Hypothesis update, adaptation and selective reinitialisation (once per air-data epoch)."""
         K.decide_step(self.S, self.Pn, self.Pa, self.I, self.Pm)
         return self.last_decision()
@@ -134,10 +121,10 @@ class Dmae:
         return out
 
     # ---- views -------------------------------------------------------------------------------
-    def last_decision(self) -> DecisionOut:
+    def last_decision(self) -> Decision:
         S = self.S
         p_nf = float(np.exp(S[K.LOGP]))
-        return DecisionOut(
+        return Decision(
             t=float(S[K.T]),
             p_nf=p_nf,
             p_af=float(np.exp(S[K.LOGP + 1])),

@@ -72,10 +72,11 @@ def state_caps(params: DmaeParams) -> np.ndarray:
     return np.array([50.0**2, c, c, c, c, np.pi**2])
 
 
-@dataclass
+@dataclass(frozen=True)
 class Decision:
-    """What one air-data epoch decided (before reinitialisation wiped the fault states)."""
+    """What one air-data epoch decided (fault estimates before reinitialisation wiped them)."""
 
+    t: float
     p_nf: float
     p_af: float
     i_max: int
@@ -202,4 +203,4 @@ class ReferenceDmae:
             self.x[NF] = xa[:6].copy()
             self.P[NF] = Pa[:6, :6].copy()
         pr = np.exp(self.logp)
-        return Decision(float(pr[NF]), float(pr[AF]), i_max, x_out, f, fs, self.qd0.copy())
+        return Decision(self.t, float(pr[NF]), float(pr[AF]), i_max, x_out, f, fs, self.qd0.copy())
