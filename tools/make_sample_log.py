@@ -1,7 +1,9 @@
 """Regenerate ``logs/sample.tlog`` and ``logs/sample.truth.json`` deterministically.
 
-uav profile, moderate turbulence, 120 s, airspeed bias +4 m/s over 40–60 s and AoA bias +3° over
-80–95 s, seed 1. Run from the repository root: ``python tools/make_sample_log.py``.
+uav profile, light turbulence, 120 s, airspeed bias +5 m/s over 40–60 s and a stuck AoA vane over
+80–100 s, seed 1 — two faults the default method catches, so ``uavfdd replay logs/sample.tlog`` and
+``uavfdd review logs/sample.tlog`` show something out of the box. Run from the repository root:
+``python tools/make_sample_log.py``.
 """
 
 from __future__ import annotations
@@ -15,10 +17,10 @@ from uavfdd.sim.vehicle import SimSettings, simulate
 
 SAMPLE = SimSettings(
     profile="uav",
-    turbulence="moderate",
+    turbulence="light",
     duration=120.0,
     seed=1,
-    faults=(parse_fault("airspeed:bias:40:60:4"), parse_fault("aoa:bias:80:95:3")),
+    faults=(parse_fault("airspeed:bias:40:60:5"), parse_fault("aoa:stuck:80:100")),
 )
 
 

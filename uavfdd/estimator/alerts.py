@@ -104,11 +104,13 @@ class AlertTracker:
         return out
 
     def update(self, t: float, fault: bool, f: np.ndarray, f_sigma: np.ndarray, p_af: float,
-               stuck: np.ndarray | None = None, stuck_bias: np.ndarray | None = None) -> list[dict]:
+               stuck: np.ndarray | None = None, stuck_bias: np.ndarray | None = None,
+               stuck_sigma: np.ndarray | None = None) -> list[dict]:
         """One epoch: model candidates (``isolate``) or, where given, stuck sensors.
 
         For a stuck sensor the reported bias is ``stuck_bias`` (reading − the estimator's own
-        IMU-propagated value), since the fault filter cannot see a frozen reading as a bias.
+        IMU-propagated value) with ``stuck_sigma``, since the fault filter cannot see a frozen
+        reading as a bias.
         """
         cand = isolate(fault, f, f_sigma, self.settings.z, self._floors)
         if stuck is not None:
@@ -116,7 +118,8 @@ class AlertTracker:
             cand = cand | stuck
             if stuck_bias is not None:
                 f = np.where(stuck, stuck_bias, f)
-                f_sigma = np.where(stuck, np.nan_to_num(f_sigma, nan=0.0), f_sigma)
+                sig = np.zeros(3) if stuck_sigma is None else np.nan_to_num(stuck_sigma, nan=0.0)
+                f_sigma = np.where(stuck, sig, f_sigma)
         self._stuck = stuck
         out: list[dict] = []
         for i, tr in enumerate(self._tracks):
@@ -168,7 +171,9 @@ class AlertTracker:
             "bias_sigma": float(sigma),
             "p_fault": float(p_fault) if math.isfinite(p_fault) else 0.0,
             "method": self.method,
-            "message": (describe(sensor, state, bias, sigma) if kind == "bias" or state != "raised"
-                        else f"{sensor} stuck: reading frozen, {_fmt(sensor, bias)} off the estimate") + note,
+            "message": (describe(sensor, state, bias, sigma) if kind == "bias"
+                        else f"{sensor} stuck: reading frozen, {_fmt(sensor, bias)} off the estimate"
+                        if state == "raised"
+                        else f"{sensor} stuck cleared: reading moving again (mean offset {_fmt(sensor, bias)})") + note,
             "kind": kind,
         }

@@ -439,7 +439,7 @@ class VehicleEstimator:
         if self.stuck.any():
             stuck_bias = np.array([self.latest[c][1] - d.x[c] if c in self.latest else np.nan for c in range(3)])
         alerts = self.alerts.update(t, fault, d.f, d.f_sigma, d.p_af, self.stuck if self.stuck.any() else None,
-                                    stuck_bias)
+                                    stuck_bias, np.sqrt(self._S_last))
         mdf = self.mdf()
         self.n_decisions += 1
         est = {
