@@ -63,7 +63,7 @@ def alert_rows(alerts: Sequence[dict[str, Any]], t_end: float) -> list[dict[str,
         if a.get("state") == "raised" and s not in pending:
             pending[s] = {"sensor": s, "raised": float(a["t_boot"]), "cleared": None, "bias": a.get("bias"),
                           "bias_sigma": a.get("bias_sigma"), "p_fault": a.get("p_fault"),
-                          "message": a.get("message", ""), "note": ""}
+                          "message": a.get("message", ""), "note": "", "kind": a.get("kind", "bias")}
         elif a.get("state") == "cleared" and s in pending:
             row = pending.pop(s)
             row["cleared"] = float(a["t_boot"])
@@ -89,7 +89,10 @@ def _sentence_for(row: dict[str, Any], t_end: float) -> str:
     mag = fmt_value(s, abs(b), row.get("bias_sigma"), signed=False) if math.isfinite(b) else "by an unknown amount"
     end = f"to {row['cleared']:.1f} s" if row["cleared"] is not None else f"until the end of the log ({t_end:.1f} s)"
     label = {"airspeed": "airspeed", "aoa": "angle of attack", "sideslip": "sideslip"}.get(s, s)
-    text = f"{label} read {mag} {word} from {row['raised']:.1f} s {end}"
+    if row.get("kind") == "stuck":
+        text = f"{label} was stuck (reading frozen) from {row['raised']:.1f} s {end}"
+    else:
+        text = f"{label} read {mag} {word} from {row['raised']:.1f} s {end}"
     if row.get("note") and row["cleared"] is not None:
         text += f" ({row['note']})"
     return text + "."
