@@ -63,6 +63,18 @@ def describe(sensor: str, state: str, bias: float, sigma: float) -> str:
     return f"{sensor} fault cleared (mean bias {b:+.2f} ± {s:.2f} {unit})"
 
 
+def _message(sensor: str, state: str, kind: str, bias: float, sigma: float) -> str:
+    if kind == "stuck":
+        if state == "raised":
+            return f"{sensor} stuck: reading frozen, {_fmt(sensor, bias)} off the estimate"
+        return f"{sensor} stuck cleared: reading moving again (mean offset {_fmt(sensor, bias)})"
+    if kind == "drift":
+        if state == "raised":
+            return f"{sensor} drift against the GNSS wind triangle: reads {_fmt(sensor, bias)} ± {sigma:.2f}"
+        return f"{sensor} drift cleared (mean {_fmt(sensor, bias)})"
+    return describe(sensor, state, bias, sigma)
+
+
 def _fmt(sensor: str, v: float) -> str:
     return f"{v:+.2f} m/s" if sensor == "airspeed" else f"{math.degrees(v):+.2f} deg"
 
@@ -88,7 +100,7 @@ class AlertTracker:
     def __post_init__(self) -> None:
         self._floors = self.settings.floors()
         self._tracks = [_Track() for _ in SENSORS]
-        self._stuck: np.ndarray | None = None
+        self._kinds = ["bias", "bias", "bias"]
 
     @property
     def active(self) -> list[str]:
@@ -104,23 +116,25 @@ class AlertTracker:
         return out
 
     def update(self, t: float, fault: bool, f: np.ndarray, f_sigma: np.ndarray, p_af: float,
-               stuck: np.ndarray | None = None, stuck_bias: np.ndarray | None = None,
-               stuck_sigma: np.ndarray | None = None) -> list[dict]:
-        """One epoch: model candidates (``isolate``) or, where given, stuck sensors.
+               extra: dict[int, tuple[str, float, float]] | None = None) -> list[dict]:
+        """One epoch: model candidates (``isolate``) and, where given, other detectors' findings.
 
-        For a stuck sensor the reported bias is ``stuck_bias`` (reading − the estimator's own
-        IMU-propagated value) with ``stuck_sigma``, since the fault filter cannot see a frozen
-        reading as a bias.
+        ``extra`` maps a channel to ``(kind, bias, sigma)`` from a detector beside the DMAE decision:
+        ``"stuck"`` (a frozen reading; bias = reading − the estimator's IMU-propagated value) or
+        ``"drift"`` (the GNSS wind-triangle check of the airspeed). Such a channel is a candidate
+        with that bias; the alert says which detector raised it.
         """
         cand = isolate(fault, f, f_sigma, self.settings.z, self._floors)
-        if stuck is not None:
-            stuck = np.asarray(stuck, dtype=bool)
-            cand = cand | stuck
-            if stuck_bias is not None:
-                f = np.where(stuck, stuck_bias, f)
-                sig = np.zeros(3) if stuck_sigma is None else np.nan_to_num(stuck_sigma, nan=0.0)
-                f_sigma = np.where(stuck, sig, f_sigma)
-        self._stuck = stuck
+        self._kinds = ["bias", "bias", "bias"]
+        if extra:
+            f = np.array(f, dtype=float)
+            f_sigma = np.array(f_sigma, dtype=float)
+            for c, (kind, b, sig) in extra.items():
+                if not cand[c]:
+                    cand[c] = True
+                    f[c] = b
+                    f_sigma[c] = sig if math.isfinite(sig) else 0.0
+                    self._kinds[c] = kind
         out: list[dict] = []
         for i, tr in enumerate(self._tracks):
             c = bool(cand[i])
@@ -155,7 +169,7 @@ class AlertTracker:
                sigma: float | None = None, note: str = "") -> dict:
         sensor = SENSORS[i]
         if state == "raised":
-            tr.kind = "stuck" if (self._stuck is not None and bool(self._stuck[i])) else "bias"
+            tr.kind = self._kinds[i]
         kind = tr.kind
         if bias is None:
             bias = tr.sum_f / tr.n if tr.n else math.nan
@@ -171,9 +185,6 @@ class AlertTracker:
             "bias_sigma": float(sigma),
             "p_fault": float(p_fault) if math.isfinite(p_fault) else 0.0,
             "method": self.method,
-            "message": (describe(sensor, state, bias, sigma) if kind == "bias"
-                        else f"{sensor} stuck: reading frozen, {_fmt(sensor, bias)} off the estimate"
-                        if state == "raised"
-                        else f"{sensor} stuck cleared: reading moving again (mean offset {_fmt(sensor, bias)})") + note,
+            "message": _message(sensor, state, kind, bias, sigma) + note,
             "kind": kind,
         }

@@ -24,11 +24,12 @@ from typing import Any
 import numpy as np
 
 from ..payloads import FAULT_KEYS, STATE_KEYS, finite, vehicle_name
-from ..samples import Airspeed, AngleOfAttack, Attitude, Heartbeat, Imu, Reboot, Sideslip
+from ..samples import Airspeed, AngleOfAttack, Attitude, GroundVelocity, Heartbeat, Imu, Reboot, Sideslip
 from . import kernel as K
 from .alerts import AlertSettings, AlertTracker
 from .core import Dmae
 from .params import Q_REF, R_REF, DmaeParams
+from .wind import WindTriangle, air_direction_ned
 
 DEG = math.pi / 180.0
 
@@ -75,6 +76,15 @@ class EstimatorSettings:
     stuck_window_s: float = 1.0
     """A reading frozen (range ≤ ``stuck_tol`` × its noise σ) this long, over ≥ 5 samples, is stuck."""
     stuck_tol: float = 0.1
+    wind_check: bool | None = None
+    """GNSS wind-triangle check of the airspeed (slow drifts); ``None`` → on for ``dmae-uav`` only."""
+    wind_k: float = 4.0
+    """The wind-triangle airspeed bias must exceed ``wind_k`` of its σ ..."""
+    wind_floor: float = 2.0
+    """... and ``wind_floor`` m/s to raise a drift alert."""
+
+    def wind_on(self) -> bool:
+        return self.method == "dmae-uav" if self.wind_check is None else bool(self.wind_check)
 
     def stuck_on(self) -> bool:
         return self.method == "dmae-uav" if self.stuck_detection is None else bool(self.stuck_detection)
@@ -128,6 +138,7 @@ class VehicleEstimator:
         self.alerts = AlertTracker(alert_settings or AlertSettings(), self.vehicle, self.settings.method)
         self.counters = Counters()
         self.dmae: Dmae | None = None
+        self.wind: WindTriangle | None = None
         self.fault_channels: tuple[int, ...] = ()
         self.state = "waiting"
         self.message = "waiting for telemetry"
@@ -186,6 +197,8 @@ class VehicleEstimator:
             self._on_measurement(t, (1,), (sample.alpha,), out)
         elif isinstance(sample, Sideslip):
             self._on_measurement(t, (2,), (sample.beta,), out)
+        elif isinstance(sample, GroundVelocity):
+            self._on_ground_velocity(sample)
         else:
             return out
         if t > self.t_last:
@@ -263,6 +276,7 @@ class VehicleEstimator:
             return
         self.fault_channels = tuple(c for c in (0, 1, 2) if c in self.seen_channels)
         self.dmae = Dmae(self.settings.dmae_params(self.fault_channels, self._airspeed_rate()))
+        self.wind = WindTriangle(q_wind=0.01**2, q_bias=0.2**2) if self.settings.wind_on() else None
         x0 = np.array([self.latest[c][1] if c in self.latest else 0.0 for c in range(6)])
         self.dmae.reset(x0, t)
         self.t_filter = t
@@ -371,6 +385,21 @@ class VehicleEstimator:
             self.pending_any = True
             self.pending_t = max(t, self.t_filter)
 
+    def _on_ground_velocity(self, s: GroundVelocity) -> None:
+        """Feed the wind-triangle check with GNSS velocity, the latest airspeed reading and attitude,
+        and the estimator's own α, β (``uavfdd.estimator.wind``)."""
+        if self.wind is None or self.dmae is None:
+            return
+        air, att = self.latest.get(0), self.latest.get(5)
+        if air is None or att is None or s.t - air[0] > 0.3 or s.t - att[0] > 0.3:
+            return
+        vd = s.vd if math.isfinite(s.vd) else 0.0
+        if not (math.isfinite(s.vn) and math.isfinite(s.ve)):
+            return
+        x = self.dmae.S
+        d = air_direction_ned(self.latest[3][1], self.latest[4][1], att[1], x[K.XNF + 1], x[K.XNF + 2])
+        self.wind.update(s.t, np.array((s.vn, s.ve, vd)), air[1], d)
+
     def _track_stuck(self, c: int, t: float, v: float) -> None:
         """Frozen-reading detector: over the last ``stuck_window_s`` (≥ 5 samples) the reading's
         range stays below ``stuck_tol`` × the channel's noise σ — impossible for a live sensor."""
@@ -435,11 +464,15 @@ class VehicleEstimator:
         self.t_last_decision = t
         self.counters.epochs += 1
         fault = d.p_af > d.p_nf
-        stuck_bias = None
-        if self.stuck.any():
-            stuck_bias = np.array([self.latest[c][1] - d.x[c] if c in self.latest else np.nan for c in range(3)])
-        alerts = self.alerts.update(t, fault, d.f, d.f_sigma, d.p_af, self.stuck if self.stuck.any() else None,
-                                    stuck_bias, np.sqrt(self._S_last))
+        extra: dict[int, tuple[str, float, float]] = {}
+        for c in range(3):
+            if self.stuck[c] and c in self.latest:
+                extra[c] = ("stuck", self.latest[c][1] - d.x[c], math.sqrt(self._S_last[c]))
+        if self.wind is not None and self.wind.ready and 0 not in extra:
+            b, sb = self.wind.bias
+            if abs(b) >= max(self.settings.wind_k * sb, self.settings.wind_floor):
+                extra[0] = ("drift", b, sb)
+        alerts = self.alerts.update(t, fault, d.f, d.f_sigma, d.p_af, extra)
         mdf = self.mdf()
         self.n_decisions += 1
         est = {

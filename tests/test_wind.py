@@ -1,0 +1,91 @@
+"""Wind-triangle airspeed check: closed forms, the filter against a batch least-squares oracle, and
+a drifting pitot seen against GNSS while a healthy one is not."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from uavfdd.estimator.online import EstimatorSettings, VehicleEstimator
+from uavfdd.estimator.wind import WindTriangle, air_direction_ned, kf_step
+from uavfdd.samples import Airspeed, AngleOfAttack, Attitude, GroundVelocity, Heartbeat, Imu, Sideslip
+from uavfdd.sim.truth import PROFILES, generate_truth, measure
+
+
+def test_air_direction_closed_forms() -> None:
+    for psi in np.linspace(-3, 3, 7):
+        np.testing.assert_allclose(air_direction_ned(0, 0, psi, 0, 0), [math.cos(psi), math.sin(psi), 0], atol=1e-15)
+    # wings level, pitch = α: the air velocity is horizontal; a climb angle γ = θ − α points it up (−z)
+    np.testing.assert_allclose(air_direction_ned(0, 0.1, 0, 0.1, 0), [1, 0, 0], atol=1e-15)
+    d = air_direction_ned(0, 0.15, 0, 0.05, 0)
+    assert d[2] == pytest.approx(-math.sin(0.1))
+    # sideslip to the right at zero bank and heading: the air velocity has a +east component
+    assert air_direction_ned(0, 0, 0, 0, 0.1)[1] == pytest.approx(math.sin(0.1))
+    for args in np.random.default_rng(1).normal(0, 0.5, (20, 5)):
+        assert np.linalg.norm(air_direction_ned(*args)) == pytest.approx(1.0)
+
+
+def test_kf_without_process_noise_is_weighted_least_squares() -> None:
+    """With q = 0, the sequential filter equals the batch solution of z_k = w − b d_k + n."""
+    rng = np.random.default_rng(3)
+    w, b = np.array([3.0, 1.5, 0.0]), -2.0
+    x, P = np.zeros(4), np.eye(4) * 1e6
+    A, Z = [], []
+    for k in range(200):
+        psi = 0.05 * k
+        d = air_direction_ned(0.0, 0.02, psi, 0.02, 0.0)
+        z = w - b * d + rng.normal(0, 0.5, 3)
+        x, P, _ = kf_step(x, P, z, d, 0.25, np.zeros(4), 0.2)
+        A.append(np.hstack([np.eye(3), -d.reshape(3, 1)]))
+        Z.append(z)
+    sol = np.linalg.lstsq(np.vstack(A), np.concatenate(Z), rcond=None)[0]
+    np.testing.assert_allclose(x, sol, atol=1e-4)
+    assert x[3] == pytest.approx(b, abs=0.2)
+
+
+def _samples(duration: float, ramp: float = 0.0, t_ramp: float = 30.0, seed: int = 0):
+    prof = PROFILES["uav"]
+    tr = generate_truth(prof, duration, turbulence=(200.0, 0.5), seed=seed)
+    um, y = measure(tr, prof, np.random.default_rng(seed + 1))
+    out = [Heartbeat(100.0, 1, 1, 3, True)]
+    for k, t in enumerate(tr.t):
+        tb = 100.0 + t
+        out += [Imu(tb, 1, *um[k]), Attitude(tb, 1, *y[k, 3:])]
+        if k % 5 == 0:
+            out.append(Airspeed(tb, 1, y[k, 0] + (ramp * (t - t_ramp) if t > t_ramp else 0.0)))
+            out += [AngleOfAttack(tb, 1, y[k, 1]), Sideslip(tb, 1, y[k, 2])]
+        if k % 10 == 0:
+            out.append(GroundVelocity(tb, 1, *tr.vel_ned[k]))
+    return out
+
+
+def _drift_alerts(samples, **kw):
+    est = VehicleEstimator(1, EstimatorSettings(**kw))
+    outs = []
+    for s in samples:
+        outs += est.feed(s)
+    return [p for k, p in outs if k == "alert" and p["state"] == "raised" and p.get("kind") == "drift"], est
+
+
+def test_pitot_drift_is_seen_against_gnss_and_a_healthy_pitot_is_not() -> None:
+    """A −0.1 m/s per s pitot drift from 30 s (light turbulence, manoeuvres): a drift alert for the
+    airspeed, reading low; the same flight without the drift raises none."""
+    raised, est = _drift_alerts(_samples(150.0, ramp=-0.1))
+    assert raised and raised[0]["sensor"] == "airspeed" and raised[0]["bias"] < -2.0
+    assert est.wind is not None and est.wind.ready
+    healthy, _ = _drift_alerts(_samples(150.0))
+    assert healthy == []
+    off, est_ca = _drift_alerts(_samples(150.0, ramp=-0.1), method="dmae-ca")  # the paper's method: no check
+    assert off == [] and est_ca.wind is None
+
+
+def test_wind_triangle_needs_enough_samples_before_it_speaks() -> None:
+    w = WindTriangle(min_samples=10)
+    d = air_direction_ned(0, 0, 0, 0, 0)
+    for k in range(10):
+        w.update(float(k), np.array([25.0, 0.0, 0.0]), 22.0, d)
+    assert not w.ready  # the first sample only initialises the wind
+    w.update(10.0, np.array([25.0, 0.0, 0.0]), 22.0, d)
+    assert w.ready and math.isfinite(w.bias[1])

@@ -1,0 +1,109 @@
+"""Wind-triangle check of the airspeed sensor: GNSS ground velocity against measured air velocity.
+
+Slow airspeed faults (a drifting, icing pitot) have no onset for DMAE to see: the no-fault filter
+follows them as it follows turbulence. An independent reference makes them observable: with
+ground velocity ``v_g`` (GNSS, NED), measured true airspeed ``V_m`` and the air-velocity direction
+``d = R_nb [cos α cos β, sin β, sin α cos β]`` (attitude and the estimator's α, β), the apparent
+wind ``w_app = v_g − V_m d = w − b d + n`` holds the true wind ``w`` (slowly varying in NED) and the
+airspeed bias ``b`` along ``d``, which turns with the heading. A linear Kalman filter on
+``[w_n, w_e, w_d, b]`` separates the two over heading changes (pure functions below, arrays in,
+arrays out).
+
+Turbulence makes ``n`` coloured (correlation time ``τ ≈ L/V``, several seconds), so the filter
+takes each sample as worth ``Δt / (2τ)`` of an independent one — its measurement variance is the
+windowed residual variance times ``2τ/Δt`` — otherwise it would be confident far too soon.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+
+def air_direction_ned(phi: float, theta: float, psi: float, alpha: float, beta: float) -> np.ndarray:
+    """Unit air-velocity direction in NED: ``R_nb(φ, θ, ψ) [cα cβ, sβ, sα cβ]``."""
+    ca, sa, cb, sb = math.cos(alpha), math.sin(alpha), math.cos(beta), math.sin(beta)
+    b = np.array([ca * cb, sb, sa * cb])
+    cf, sf, ct, st, cp, sp = math.cos(phi), math.sin(phi), math.cos(theta), math.sin(theta), math.cos(psi), math.sin(psi)
+    R = np.array([
+        [ct * cp, sf * st * cp - cf * sp, cf * st * cp + sf * sp],
+        [ct * sp, sf * st * sp + cf * cp, cf * st * sp - sf * cp],
+        [-st, sf * ct, cf * ct],
+    ])
+    return R @ b
+
+
+def kf_step(x: np.ndarray, P: np.ndarray, z: np.ndarray, d: np.ndarray, R: float, q: np.ndarray,
+            dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Random-walk prediction and update of ``[w (3), b]`` with ``z = w − b d + n``, ``n ~ N(0, R I₃)``.
+
+    Returns the new state, covariance and innovation (Cholesky solve, Joseph-free short form kept
+    symmetric).
+    """
+    P = P + np.diag(q * dt)
+    H = np.hstack([np.eye(3), -d.reshape(3, 1)])
+    gamma = z - H @ x
+    S = H @ P @ H.T + R * np.eye(3)
+    L = np.linalg.cholesky(S)
+    K = np.linalg.solve(L.T, np.linalg.solve(L, H @ P)).T
+    x = x + K @ gamma
+    P = P - K @ S @ K.T
+    return x, 0.5 * (P + P.T), gamma
+
+
+@dataclass
+class WindTriangle:
+    """Online wind-triangle filter of one vehicle (fed by :class:`~uavfdd.estimator.online.VehicleEstimator`)."""
+
+    tau_s: float = 10.0
+    """Correlation time of the turbulence in the apparent wind (s), ~L/V for a small UAV."""
+    q_wind: float = 0.01**2
+    """Random walk of the steady wind (m²/s³)."""
+    q_bias: float = 0.2**2
+    """Random walk of the airspeed bias (m²/s³): loose enough to follow a drifting pitot."""
+    window: int = 150
+    min_samples: int = 150
+
+    def __post_init__(self) -> None:
+        self.reset()
+
+    def reset(self) -> None:
+        self.x = np.zeros(4)
+        self.P = np.diag([25.0, 25.0, 4.0, 1.0])
+        self.t = math.nan
+        self.n = 0
+        self._res: list[float] = []
+        self.initialised = False
+
+    def update(self, t: float, v_g: np.ndarray, V_m: float, d: np.ndarray) -> None:
+        z = v_g - V_m * d
+        if not np.all(np.isfinite(z)):
+            return
+        if not self.initialised:
+            self.x[:3] = z
+            self.t = t
+            self.initialised = True
+            return
+        dt = t - self.t
+        if not dt > 0:
+            return
+        self.t = t
+        # windowed residual variance of the apparent wind about the current estimate
+        r = z - (self.x[:3] - self.x[3] * d)
+        self._res.append(float(r @ r) / 3.0)
+        del self._res[:-self.window]
+        var = max(float(np.mean(self._res)), 0.05)
+        R = var * 2.0 * self.tau_s / dt  # coloured noise: one sample is worth dt/(2τ) of an independent one
+        self.x, self.P, _ = kf_step(self.x, self.P, z, d, R, np.array([self.q_wind] * 3 + [self.q_bias]), dt)
+        self.n += 1
+
+    @property
+    def ready(self) -> bool:
+        return self.n >= self.min_samples
+
+    @property
+    def bias(self) -> tuple[float, float]:
+        """Airspeed bias estimate and its σ (m/s)."""
+        return float(self.x[3]), float(math.sqrt(max(self.P[3, 3], 0.0)))
