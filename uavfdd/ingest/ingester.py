@@ -373,19 +373,8 @@ class Ingester:
             if not math.isfinite(t_msg):
                 st.count("invalid")
                 return out
-            if v.latest_t is not None and t_msg < v.latest_t - self.settings.reboot_tolerance_s:
-                prev = v.latest_t
-                v.reset_timing()
-                st.count("reboot")
-                out.append(Reboot(t=t_msg, sysid=sysid, previous_t=prev, source=name))
-            last = v.msg_last.get(key)
-            if last is not None and t_msg <= last:
-                reason = "duplicate" if t_msg == last else "out_of_order"
-                st.count(reason)
-                st.dropped[f"{reason}:{name}"] += 1
+            if not self._accept_time(v, key, name, sysid, t_msg, out):
                 return out
-            v.msg_last[key] = t_msg
-            v.latest_t = t_msg if v.latest_t is None else max(v.latest_t, t_msg)
             t = t_msg
         else:
             t = v.latest_t
@@ -403,6 +392,27 @@ class Ingester:
         if handler is not None:
             handler(msg, name, key, sysid, t, v, out)
         return out
+
+    def _accept_time(self, v: _Vehicle, key: str, name: str, sysid: int, t: float, out: list) -> bool:
+        """Vehicle-clock bookkeeping shared by MAVLink and DataFlash records: a step back of more
+        than ``reboot_tolerance_s`` is a reboot (a ``Reboot`` sample, timing reset); a repeat or an
+        older time of the same (message, instance) is a duplicate / out-of-order record, counted and
+        dropped (returns False)."""
+        st = self.stats
+        if v.latest_t is not None and t < v.latest_t - self.settings.reboot_tolerance_s:
+            prev = v.latest_t
+            v.reset_timing()
+            st.count("reboot")
+            out.append(Reboot(t=t, sysid=sysid, previous_t=prev, source=name))
+        last = v.msg_last.get(key)
+        if last is not None and t <= last:
+            reason = "duplicate" if t == last else "out_of_order"
+            st.count(reason)
+            st.dropped[f"{reason}:{name}"] += 1
+            return False
+        v.msg_last[key] = t
+        v.latest_t = t if v.latest_t is None else max(v.latest_t, t)
+        return True
 
     def _raw(
         self, out: list, msg: Any, name: str, sysid: int, t: float | None, host_time: float
@@ -649,19 +659,8 @@ class Ingester:
             except (TypeError, ValueError):
                 inst = None
             key = _key(name, inst)
-            if v.latest_t is not None and t < v.latest_t - self.settings.reboot_tolerance_s:
-                prev = v.latest_t
-                v.reset_timing()
-                st.count("reboot")
-                out.append(Reboot(t=t, sysid=sysid, previous_t=prev, source=name))
-            last = v.msg_last.get(key)
-            if last is not None and t <= last:
-                reason = "duplicate" if t == last else "out_of_order"
-                st.count(reason)
-                st.dropped[f"{reason}:{name}"] += 1
+            if not self._accept_time(v, key, name, sysid, t, out):
                 return out
-            v.msg_last[key] = t
-            v.latest_t = t if v.latest_t is None else max(v.latest_t, t)
             if self.settings.keep_raw:
                 self._raw_df(out, rec, name, sysid, t)
             handler = self._df_handlers.get(name)
