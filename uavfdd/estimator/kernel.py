@@ -238,7 +238,7 @@ def predict_k(x, P, n, u0, u1, dt, lam, wm0, wc0, wi, Q, qdr, qf, order_dt, wk):
     result equals the full ``2n+1``-point transform (tested against :func:`.ukf.predict`).
     Returns False (state untouched) if ``P`` is not positive definite.
     """
-    L, dev, GQG, A, mdev, G6 = wk[0], wk[2], wk[8], wk[9], wk[11], wk[12]
+    L, dev, GQG, A, mdev, G6 = wk[0], wk[1], wk[2], wk[3], wk[4], wk[5]
     c = n + lam
     for i in range(n):
         for j in range(n):
@@ -310,7 +310,7 @@ def update_k(x, P, n, y, rows, m, R, slot, caps, gam, Sd, wk):
     Writes the innovations ``gam[:m]`` and ``diag S`` into ``Sd[:m]``; returns ``log N(γ; 0, S)``
     (``nan`` if ``S`` is not positive definite, state untouched).
     """
-    work_S, work_L, PHt, z, K, tmp, d = wk[13], wk[14], wk[15], wk[16], wk[17], wk[18], wk[19]
+    work_S, work_L, PHt, z, K, tmp, d = wk[6], wk[7], wk[8], wk[9], wk[10], wk[11], wk[12]
     # PHt (n x m): column r = P[:, rows[r]] + P[:, 6+slot] if fault state for that row
     for r in range(m):
         c = rows[r]
@@ -442,13 +442,16 @@ def init_state(S, Pn, Pa, I, Pm, x0, P0):
 
 @njit(cache=True, fastmath=FASTMATH)
 def make_work():
-    """Scratch arrays for one step, allocated once per batch (allocation costs ~50 ns each)."""
-    return (np.empty((9, 9)), np.empty((1, 1)), np.empty((9, 19)), np.empty(6), np.empty(6),
-            np.empty(6), np.empty(6), np.empty(6), np.empty((6, 6)), np.empty((9, 9)), np.empty(6),
-            np.empty(9), np.empty((6, 6)),
+    """Scratch arrays for one step, allocated once per batch (allocation costs ~50 ns each).
+
+    0 L (9,9), 1 dev (9,19), 2 G Q Gᵀ (6,6), 3 A (9,9), 4 mean deviation (9), 5 G (6,6) — predict;
+    6 S (6,6), 7 chol(S) (6,6), 8 P Hᵀ (9,6), 9 z (6), 10 K (9,6), 11 tmp (6), 12 d (9), 13 rows
+    (int, 6), 14 γ (6), 15 diag S (6) — update.
+    """
+    return (np.empty((9, 9)), np.empty((9, 19)), np.empty((6, 6)), np.empty((9, 9)), np.empty(9),
+            np.empty((6, 6)),
             np.empty((6, 6)), np.empty((6, 6)), np.empty((9, 6)), np.empty(6), np.empty((9, 6)),
-            np.empty(6), np.empty(9),
-            np.empty(6, dtype=np.int64), np.empty(6), np.empty(6))
+            np.empty(6), np.empty(9), np.empty(6, dtype=np.int64), np.empty(6), np.empty(6))
 
 
 @njit(cache=True, fastmath=FASTMATH)
@@ -480,7 +483,7 @@ def update_step(S, Pn, Pa, I, Pm, y, mask, wk):
 
     Returns False if an innovation covariance was not positive definite (nothing accumulated).
     """
-    rows, gam, Sd = wk[20], wk[21], wk[22]
+    rows, gam, Sd = wk[13], wk[14], wk[15]
     m = 0
     for c in range(6):
         if mask[c]:
@@ -492,8 +495,8 @@ def update_step(S, Pn, Pa, I, Pm, y, mask, wk):
     R = Pm[P_R:P_R + 6]
     caps = Pm[P_CAPS:P_CAPS + 6]
     # G Q G^T at the predicted fault-filter state (for eq. 34)
-    GQG = wk[8]
-    gqg_k(S[XAF:XAF + 6], Pm[P_Q:P_Q + 6], GQG, wk[12])
+    GQG = wk[2]
+    gqg_k(S[XAF:XAF + 6], Pm[P_Q:P_Q + 6], GQG, wk[5])
     ll_nf = update_k(S[XNF:XNF + 6], Pn, 6, y, rows, m, R, slot, caps, gam, Sd, wk)
     for c in range(6):
         S[GNF + c] = np.nan
