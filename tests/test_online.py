@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 
+from uavfdd import payloads
 from uavfdd.estimator.alerts import AlertSettings, AlertTracker
 from uavfdd.estimator.online import EstimatorSettings, VehicleEstimator
 from uavfdd.samples import Airspeed, AngleOfAttack, Attitude, Heartbeat, Imu, Reboot, Sideslip
@@ -41,11 +42,15 @@ def uav_samples(duration: float = 40.0, seed: int = 0, t0: float = 100.0, aoa: b
 
 
 def run(samples, **kw):
+    """Feed every sample; every payload emitted must fit its SPEC §7 schema and encode as JSON."""
     est = VehicleEstimator(1, EstimatorSettings(**kw))
     outs = []
     for s in samples:
         outs.extend(est.feed(s))
     outs.extend(est.flush())
+    for kind, payload in outs:
+        payloads.validate(kind, payload)
+        payloads.dumps(payload)
     return est, outs
 
 

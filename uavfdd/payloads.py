@@ -95,8 +95,8 @@ def dumps(payload: dict[str, Any]) -> bytes:
 def validate(kind: str, payload: dict[str, Any]) -> None:
     """Minimal structural check of a payload against its schema (required keys and enums).
 
-    Raises ``ValueError`` naming the first problem. Used by tests and by sinks in debug mode;
-    it is not a full JSON-schema validator.
+    Raises ``ValueError`` naming the first problem. The estimator's tests check every payload it
+    emits with it; it is not a full JSON-schema validator.
     """
     schema = SCHEMAS[kind]
     for key in schema["required"]:

@@ -25,8 +25,6 @@ import numpy as np
 
 from ..payloads import SENSORS
 
-UNITS = {"airspeed": "m/s", "aoa": "deg", "sideslip": "deg"}
-
 
 @dataclass(frozen=True)
 class AlertSettings:

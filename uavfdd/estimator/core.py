@@ -77,17 +77,6 @@ class Dmae:
         self.S[K.FSOUT:K.FSOUT + 3] = np.nan
         self.initialized = True
 
-    def snapshot(self) -> tuple[np.ndarray, ...]:
-        return (self.S.copy(), self.Pn.copy(), self.Pa.copy(), self.I.copy())
-
-    def restore(self, snap: tuple[np.ndarray, ...]) -> None:
-        S, Pn, Pa, I = snap
-        self.S[:] = S
-        self.Pn[:] = Pn
-        self.Pa[:] = Pa
-        self.I[:] = I
-        self.initialized = True
-
     # ---- steps -------------------------------------------------------------------------------
     def predict(self, u: np.ndarray, dt: float, u_start: np.ndarray | None = None) -> bool:
         """Time update over ``dt`` seconds (eq. 41); the measured input goes linearly from ``u_start``

@@ -3,7 +3,7 @@
 Why: a NumPy UKF step costs tens of microseconds in Python overhead alone; a live monitor and
 hours of replay need ~10 µs for *both* filters. The kernel keeps the whole estimator state in flat
 arrays (``S`` float64 vectors and scalars, ``Pn`` 6×6, ``Pa`` 9×9, ``I`` int64 counters) with the
-layout below, so a step is a single call and a state snapshot is four ``copy()``s. The hot loop
+layout below, so a step is a single call and the state is four plain arrays. The hot loop
 (sigma-point integration) works on scalars, not arrays: numba reference-counts every array passed
 to a function, and that alone cost more than the arithmetic. Every function mirrors a reference function and is tested
 against it (``tests/test_kernel.py``).

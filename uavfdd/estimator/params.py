@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 METHODS = ("dmae-ca", "dmae", "dmae-uav")
 """``dmae-ca``: covariance adaptation (Section III-B, the default); ``dmae``: the paper's baseline;
@@ -98,9 +98,6 @@ class DmaeParams:
         if len(p) != 3:
             raise ValueError("P0_f needs 1 or 3 entries")
         return p  # type: ignore[return-value]
-
-    def with_(self, **kw) -> DmaeParams:
-        return replace(self, **kw)
 
 
 PAPER = DmaeParams()
