@@ -24,6 +24,8 @@ import pytest
 import zenoh
 from mcap.reader import make_reader
 
+from uavfdd.sinks.zenoh_sink import ZenohSettings, open_session
+
 ROOT = Path(__file__).resolve().parents[1]
 ENV = {**os.environ, "PYTHONUNBUFFERED": "1"}
 
@@ -45,12 +47,8 @@ def _stop(proc: subprocess.Popen, sig: int = signal.SIGTERM, timeout: float = 30
 
 
 def _session(endpoint: str) -> zenoh.Session:
-    cfg = zenoh.Config()
-    cfg.insert_json5("mode", '"peer"')
-    cfg.insert_json5("scouting/multicast/enabled", "false")
-    cfg.insert_json5("connect/endpoints", json.dumps([endpoint]))
-    cfg.insert_json5("listen/endpoints", "[]")
-    return zenoh.open(cfg)
+    """A peer that only connects to ``endpoint``, multicast scouting off (what ``uavfdd subscribe`` opens)."""
+    return open_session(ZenohSettings(connect=(endpoint,)), role="subscriber")
 
 
 def _query_state(session: zenoh.Session, key: str) -> dict[str, Any] | None:

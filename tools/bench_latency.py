@@ -45,6 +45,7 @@ sys.path.insert(0, str(ROOT))
 
 from uavfdd.ingest import message_time  # noqa: E402
 from uavfdd.sim.vehicle import SimSettings, iter_messages  # noqa: E402
+from uavfdd.sinks.zenoh_sink import ZenohSettings, open_session  # noqa: E402
 
 
 def free_port(kind: int) -> int:
@@ -54,12 +55,8 @@ def free_port(kind: int) -> int:
 
 
 def zenoh_session(endpoint: str) -> zenoh.Session:
-    cfg = zenoh.Config()
-    cfg.insert_json5("mode", '"peer"')
-    cfg.insert_json5("scouting/multicast/enabled", "false")
-    cfg.insert_json5("connect/endpoints", json.dumps([endpoint]))
-    cfg.insert_json5("listen/endpoints", "[]")
-    return zenoh.open(cfg)
+    """A peer that only connects to ``endpoint``, multicast scouting off (what ``uavfdd subscribe`` opens)."""
+    return open_session(ZenohSettings(connect=(endpoint,)), role="subscriber")
 
 
 def run_case(imu_hz: float, seconds: float, mcap: bool, extra_args: list[str]) -> dict[str, Any]:
