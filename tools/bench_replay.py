@@ -7,7 +7,9 @@ Measures, on one tlog (best of ``--repeat`` runs each):
 
 - ``parse``: ``mavutil.mavlink_connection(path)`` + ``recv_match()`` loop — the floor;
 - ``replay``: :func:`uavfdd.monitor.run_replay` with ``fast``, no Zenoh, no console, MCAP off;
-- ``replay_mcap``: the same with MCAP recording (estimates, status and every raw message);
+- ``replay_mcap``: the same recording MCAP of estimates, alerts and status (``raw_telemetry = false``);
+- ``replay_mcap_raw``: the same recording every raw message too (the default MCAP);
+- with ``--threaded``, each of these again with the ingest thread instead of the ingest process;
 
 and reports IMU samples/s and the ratio of each to ``parse`` (target ≤ 1.5×). ``--stages`` times the
 pipeline's stages alone, single-threaded (ingest, ingest with raw records, estimator, MCAP raw
@@ -49,11 +51,12 @@ def time_parse(path: Path) -> tuple[float, int]:
     return time.perf_counter() - t0, n
 
 
-def time_replay(path: Path, mcap: str) -> tuple[float, Any]:
+def time_replay(path: Path, mcap: str, raw: bool = True, process: bool = True) -> tuple[float, Any]:
     from uavfdd.monitor import load_settings, run_replay
 
-    s = load_settings(None, {"zenoh": {"enabled": False}, "mcap": {"path": mcap},
-                             "monitor": {"console": False, "fast": True, "progress": False}}, {})
+    s = load_settings(None, {"zenoh": {"enabled": False}, "mcap": {"path": mcap, "raw_telemetry": raw},
+                             "monitor": {"console": False, "fast": True, "progress": False,
+                                         "ingest_process": process}}, {})
     t0 = time.perf_counter()
     summary = run_replay(path, s, handle_signals=False)
     return time.perf_counter() - t0, summary
@@ -93,6 +96,7 @@ def main() -> int:
     ap.add_argument("--duration", type=float, default=600.0, help="simulated flight length, s (default 600)")
     ap.add_argument("--repeat", type=int, default=2)
     ap.add_argument("--stages", action="store_true", help="time each stage alone")
+    ap.add_argument("--threaded", action="store_true", help="also time the ingest thread (no child process)")
     ap.add_argument("--profile", action="store_true", help="cProfile of the stages")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args()
@@ -103,23 +107,29 @@ def main() -> int:
         if not path.is_file():
             make_tlog(path, args.duration)
     t_parse, n_msgs = min(time_parse(path) for _ in range(args.repeat))
-    t_replay, summary = min((time_replay(path, "none") for _ in range(args.repeat)), key=lambda r: r[0])
-    t_mcap, _ = min((time_replay(path, str(Path(tmp) / "replay.mcap")) for _ in range(args.repeat)),
-                    key=lambda r: r[0])
+    mcap = str(Path(tmp) / "replay.mcap")
+    configs = {"replay": ("none", True), "replay_mcap": (mcap, False), "replay_mcap_raw": (mcap, True)}
+    modes = (True, False) if args.threaded else (True,)
+    times: dict[str, float] = {}
+    summary = None
+    for process in modes:
+        for name, (out, raw) in configs.items():
+            key = name if process else f"{name}_threaded"
+            t, summary = min((time_replay(path, out, raw, process) for _ in range(args.repeat)), key=lambda r: r[0])
+            times[key] = t
+    assert summary is not None
     imu = summary.imu_samples
     res: dict[str, Any] = {
         "tlog": str(path),
         "messages": n_msgs,
         "imu_samples": imu,
         "parse_s": t_parse,
-        "replay_s": t_replay,
-        "replay_mcap_s": t_mcap,
         "parse_imu_per_s": imu / t_parse,
-        "replay_imu_per_s": imu / t_replay,
-        "replay_mcap_imu_per_s": imu / t_mcap,
-        "ratio_replay": t_replay / t_parse,
-        "ratio_replay_mcap": t_mcap / t_parse,
     }
+    for key, t in times.items():
+        res[f"{key}_s"] = t
+        res[f"{key}_imu_per_s"] = imu / t
+        res[f"ratio_{key}"] = t / t_parse
     if args.stages or args.profile:
         if args.profile:
             pr = cProfile.Profile()
@@ -133,8 +143,11 @@ def main() -> int:
         return 0
     print(f"{path}: {n_msgs} messages, {imu} IMU samples")
     print(f"  pymavlink parse      {t_parse:6.2f} s  {imu / t_parse:9,.0f} IMU/s")
-    print(f"  replay --fast        {t_replay:6.2f} s  {imu / t_replay:9,.0f} IMU/s  {t_replay / t_parse:4.2f}x parse")
-    print(f"  replay --fast + MCAP {t_mcap:6.2f} s  {imu / t_mcap:9,.0f} IMU/s  {t_mcap / t_parse:4.2f}x parse")
+    labels = {"replay": "replay --fast", "replay_mcap": "  + MCAP (no raw)", "replay_mcap_raw": "  + MCAP (raw)"}
+    for key, t in times.items():
+        base = key.removesuffix("_threaded")
+        label = labels[base] + (" [thread]" if key != base else "")
+        print(f"  {label:22s} {t:6.2f} s  {imu / t:9,.0f} IMU/s  {t / t_parse:4.2f}x parse")
     for k, v in res.get("stages_s", {}).items():
         print(f"  stage {k:16s} {v:6.2f} s  ({v / t_parse:4.2f}x parse)")
     return 0

@@ -134,3 +134,14 @@ class RawMessage:
 
 
 Sample = Imu | Attitude | Airspeed | AngleOfAttack | Sideslip | GroundVelocity | Heartbeat | Text | Reboot
+
+
+def _reduce(self: object) -> tuple[type, tuple[object, ...]]:
+    """Pickle as ``(cls, field values)``: unpickling calls ``__init__`` once instead of setting each slot
+    through the frozen ``__setattr__`` guard (3x faster; the fast replay ships samples between processes)."""
+    return type(self), tuple([getattr(self, n) for n in self.__slots__])  # type: ignore[attr-defined]
+
+
+for _cls in (Imu, Attitude, Airspeed, AngleOfAttack, Sideslip, GroundVelocity, Heartbeat, Text, Reboot, RawMessage):
+    _cls.__reduce__ = _reduce  # type: ignore[method-assign,assignment]
+del _cls

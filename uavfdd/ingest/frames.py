@@ -148,7 +148,7 @@ class FrameParser:
                 i += 1
                 continue
             try:
-                msg = self._mav.decode(bytearray(frame))
+                msg = self._mav.decode(frame)  # a fresh slice of the bytearray: no copy needed
             except mavlink.MAVError as exc:
                 self._flush_junk(out)
                 out.append(BadData("bad_crc" if "CRC" in exc.message else "corrupt", length, exc.message))

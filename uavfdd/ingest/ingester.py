@@ -464,33 +464,36 @@ class Ingester:
     ) -> None:
         """Select, time-check and range-check one channel sample, then append it."""
         st = self.stats
-        name = key.partition("[")[0]
         if t is None:
-            st.count("no_time")
-            st.dropped[f"no_time:{name}"] += 1
+            self._reject("no_time", key)
             return
         if not self._selected(channel, key, v):
             st.count("not_selected")
             return
-        if not all(math.isfinite(x) for x in values):
-            st.count("nan")
-            st.dropped[f"nan:{name}"] += 1
-            return
+        # one pass (this runs for every sample): any non-finite value is "nan", else any out of range "absurd"
         lims = limit if isinstance(limit, tuple) else (limit,) * len(values)
-        if any(abs(x) > lim for x, lim in zip(values, lims, strict=True)) or (
-            lower is not None and any(x < lower for x in values)
-        ):
-            st.count("absurd")
-            st.dropped[f"absurd:{name}"] += 1
+        reason = None
+        isfinite = math.isfinite
+        for x, lim in zip(values, lims, strict=True):
+            if not isfinite(x):
+                reason = "nan"
+                break
+            if abs(x) > lim or (lower is not None and x < lower):
+                reason = "absurd"
+        if reason is not None:
+            self._reject(reason, key)
             return
         last = v.chan_last.get(channel)
         if last is not None and t < last:
-            st.count("out_of_order")
-            st.dropped[f"out_of_order:{name}"] += 1
+            self._reject("out_of_order", key)
             return
         v.chan_last[channel] = t
         st.count("samples")
         out.append(sample)
+
+    def _reject(self, reason: str, key: str) -> None:
+        self.stats.count(reason)
+        self.stats.dropped[f"{reason}:{key.partition('[')[0]}"] += 1
 
     # ------------------------------------------------------------------ handlers (MAVLink)
     def _heartbeat(self, msg: Any, name: str, key: str, sysid: int, t: float | None, v: _Vehicle, out: list) -> None:

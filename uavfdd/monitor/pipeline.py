@@ -45,9 +45,6 @@ from ..config import load, read_file
 from ..estimator.alerts import AlertSettings
 from ..estimator.online import EstimatorSettings, VehicleEstimator
 from ..ingest import (
-    BytesSource,
-    DataFlashSource,
-    FrameParser,
     Ingester,
     IngestError,
     IngestSettings,
@@ -55,6 +52,7 @@ from ..ingest import (
     Source,
     open_source,
 )
+from ..ingest.process import ProcessFeed, source_events
 from ..pipeline import Sink
 from ..samples import Imu, RawMessage
 
@@ -89,8 +87,12 @@ class MonitorOptions:
     mcap_thread: bool = True
     """On live links, write MCAP on its own thread so recording never delays an estimate."""
     warm_up: bool = True
-    """On live links, run the estimator once on synthetic samples before the link opens, so loading its
-    compiled kernels (a few hundred ms) does not delay the first real estimates."""
+    """On live links (and fast replays in a child process), run the estimator once on synthetic samples
+    before the first real one, so loading its compiled kernels (a few hundred ms) does not delay the
+    first real estimates (and overlaps the ingest process's start-up)."""
+    ingest_process: bool = True
+    """``fast`` replays of a log file decode it in a child process (:class:`~uavfdd.ingest.process.ProcessFeed`),
+    so decoding and estimation overlap on two cores; False keeps the ingest thread."""
 
     def __post_init__(self) -> None:
         if not 1 <= self.queue_size <= 10_000_000:
@@ -405,10 +407,11 @@ class Monitor:
         self.stop_event = stop_event or threading.Event()
         self.finished = threading.Event()  # ingest ended and the queue is drained
         self.ingester = Ingester(ing)
-        self.queue: DropOldestQueue | None = None
+        self.queue: DropOldestQueue | ProcessFeed | None = None
+        self._feed: ProcessFeed | None = None
         self.sinks: list[_SinkEntry] = []
         self.estimators: dict[int, VehicleEstimator] = {}
-        self.progress = math.nan
+        self._progress = math.nan
         self._opts = opts
         self._link_events: collections.deque[LinkEvent] = collections.deque(maxlen=1000)
         self._link = {"state": "up", "lost": 0, "regained": 0, "detail": ""}
@@ -440,25 +443,55 @@ class Monitor:
         if self._started:
             return
         validate(self.settings)
-        if self.source is None and self._opts.warm_up and not _is_log(str(self._source_arg)):
-            warm_up_estimator(self.settings.estimator, self.settings.alerts)
-        if self.source is None:
+        is_log = _is_log(str(self._source_arg))
+        if self.source is None and self._opts.fast and self._opts.ingest_process and is_log:
+            self._feed = ProcessFeed(str(self._source_arg), self.ingest_settings, on_stats=self._set_ingest_stats)
+            self._feed.launch()
+        try:
+            if self.source is None and self._opts.warm_up and (not is_log or self._feed is not None):
+                # live: before the link opens, so loading the kernels does not delay the first estimates;
+                # fast replay: while the ingest process starts, so the two overlap
+                warm_up_estimator(self.settings.estimator, self.settings.alerts)
+            if self._feed is not None:
+                self._feed.wait_opened()  # an unreadable log raises IngestError here, before any sink exists
+        except BaseException:
+            if self._feed is not None:
+                self._feed.close()
+                self._feed.join(self._opts.join_timeout_s)
+            raise
+        if self._feed is None and self.source is None:
             self.source = open_source(str(self._source_arg), self.ingest_settings, stop=self.stop_event)
         try:
             self._build_sinks()
         except BaseException:
             self._close_sinks()
-            self.source.close()
+            if self.source is not None:
+                self.source.close()
+            if self._feed is not None:
+                self._feed.close()
+                self._feed.join(self._opts.join_timeout_s)
             raise
         live = bool(getattr(self.source, "live", False))
         drop = self._opts.drop_when_full if self._opts.drop_when_full is not None else live
-        self.queue = DropOldestQueue(self._opts.queue_size, drop=drop)
+        self.queue = self._feed or DropOldestQueue(self._opts.queue_size, drop=drop)
         self._started = True
         self._t0 = time.monotonic()
         self._worker_thread = threading.Thread(target=self._worker_loop, name="uavfdd-worker", daemon=True)
-        self._ingest_thread = threading.Thread(target=self._ingest_loop, name="uavfdd-ingest", daemon=True)
         self._worker_thread.start()
-        self._ingest_thread.start()
+        if self._feed is None:
+            self._ingest_thread = threading.Thread(target=self._ingest_loop, name="uavfdd-ingest", daemon=True)
+            self._ingest_thread.start()
+
+    @property
+    def progress(self) -> float:
+        """Fraction of a log read so far (NaN for a live link)."""
+        return self._feed.progress if self._feed is not None else self._progress
+
+    def _set_progress(self, p: float) -> None:
+        self._progress = p
+
+    def _set_ingest_stats(self, stats: Any) -> None:
+        self.ingester.stats = stats
 
     def request_stop(self) -> None:
         """Signal-safe: only sets the stop event (the thread that waits calls :meth:`stop`)."""
@@ -481,7 +514,9 @@ class Monitor:
             self._ingest_thread.join(timeout)
             if self._ingest_thread.is_alive():
                 self.summary_data.errors.append("ingest thread did not stop in time")
-        if self.queue is not None:
+        if self._feed is not None:
+            self._feed.close()  # a no-op once the log has been read to the end
+        elif self.queue is not None:
             if self._ingest_thread is not None and self._ingest_thread.is_alive():
                 self.queue.abort()
             else:
@@ -490,6 +525,8 @@ class Monitor:
             self._worker_thread.join(timeout)
             if self._worker_thread.is_alive():
                 self.summary_data.errors.append("worker did not drain the queue in time")
+        if self._feed is not None:
+            self._feed.join(timeout)
         self._close_sinks()
         self._t_end = time.monotonic()
         return self.summary()
@@ -571,28 +608,8 @@ class Monitor:
     # -- ingest thread ---------------------------------------------------------------------------
     def _events(self) -> Iterator[Any]:
         """The source's events; for logs also tracks :attr:`progress` (fraction read)."""
-        src = self.source
-        assert src is not None
-        if isinstance(src, BytesSource):
-            data, chunk = src.data, src.chunk
-            parser = FrameParser(src.prefix)
-            n = max(len(data), 1)
-            for k in range(0, len(data), chunk):
-                if self.stop_event.is_set():
-                    return
-                self.progress = k / n
-                yield from parser.feed(data[k : k + chunk])
-            yield from parser.finish()
-            self.progress = 1.0
-            return
-        reader = getattr(src, "_reader", None) if isinstance(src, DataFlashSource) else None
-        total = float(getattr(reader, "data_len", 0) or 0)
-        for i, ev in enumerate(src.events()):
-            if total > 0 and i % 1024 == 0:
-                self.progress = float(getattr(reader, "offset", 0)) / total
-            yield ev
-        if total > 0:
-            self.progress = 1.0
+        assert self.source is not None
+        return source_events(self.source, self.stop_event, self._set_progress)
 
     def _ingest_loop(self) -> None:
         q = self.queue
@@ -683,6 +700,11 @@ class Monitor:
                 if not batch and q.finished:
                     break
         finally:
+            feed = self._feed
+            if feed is not None:
+                sd.errors.extend(feed.errors)
+                if not self.stop_event.is_set():
+                    self._reason = self._reason or ("end of log" if feed.ended_normally else "ingest failed")
             for est in list(self.estimators.values()):
                 try:
                     self._outputs(est, est.flush())

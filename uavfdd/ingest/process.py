@@ -1,0 +1,294 @@
+"""Where the worker's items come from: the source's events, and ingest in a child process.
+
+:func:`source_events` is the ingest side's loop over a source (tracking the fraction of a log read).
+
+:class:`ProcessFeed` runs that loop and the :class:`~uavfdd.ingest.Ingester` in a child process, for
+``replay --fast`` of a log file. Decoding MAVLink and running the estimator are both pure-Python
+CPU work, so on threads they take turns on one core (and hand the GIL back and forth per item);
+in two processes they overlap. The child sends pickled batches of samples over a pipe, which
+also bounds memory: when the worker falls behind, the child blocks on a full pipe. Every few
+batches, and at the end, it also sends its :class:`~uavfdd.ingest.IngestStats`, so status payloads
+and the summary count exactly what a threaded run counts.
+
+The worker reads a :class:`ProcessFeed` as it reads the :class:`~uavfdd.monitor.pipeline.DropOldestQueue`
+(``get_batch``, ``finished``, the depth counters), so the estimator side is the same code.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import pickle
+import signal
+import subprocess
+import sys
+import threading
+from collections.abc import Callable, Iterator
+from multiprocessing.connection import Connection
+from pathlib import Path
+from typing import Any
+
+from . import (
+    BytesSource,
+    DataFlashSource,
+    FrameParser,
+    Ingester,
+    IngestError,
+    IngestSettings,
+    Source,
+    open_source,
+)
+from .frames import Event
+
+
+def source_events(src: Source, stop: threading.Event | None, on_progress: Callable[[float], None]) -> Iterator[Event]:
+    """The source's events; for logs also reports the fraction read through ``on_progress``."""
+    if isinstance(src, BytesSource):
+        data, chunk = src.data, src.chunk
+        parser = FrameParser(src.prefix)
+        n = max(len(data), 1)
+        for k in range(0, len(data), chunk):
+            if stop is not None and stop.is_set():
+                return
+            on_progress(k / n)
+            yield from parser.feed(data[k : k + chunk])
+        yield from parser.finish()
+        on_progress(1.0)
+        return
+    reader = getattr(src, "_reader", None) if isinstance(src, DataFlashSource) else None
+    total = float(getattr(reader, "data_len", 0) or 0)
+    for i, ev in enumerate(src.events()):
+        if total > 0 and i % 1024 == 0:
+            on_progress(float(getattr(reader, "offset", 0)) / total)
+        yield ev
+    if total > 0:
+        on_progress(1.0)
+
+
+# Messages from the child: (kind, items, progress, stats, text)
+_OPENED, _ITEMS, _END, _ERROR = "opened", "items", "end", "error"
+
+
+def _child_main() -> None:
+    """``python -m uavfdd.ingest.process FD``: the child's entry. Its job (path, settings, batch size)
+    arrives pickled on stdin; batches go out on the inherited pipe FD."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle; it stops us
+    conn = Connection(int(sys.argv[1]), readable=False)
+    path, settings, batch, stats_every = pickle.load(sys.stdin.buffer)
+    _child(path, settings, conn, batch, stats_every)
+
+
+def _child(path: str, settings: IngestSettings, conn: Connection, batch: int, stats_every: int) -> None:
+    """Open the log, ingest it, send batches. Ends quietly if the parent goes away."""
+    ing = Ingester(settings)
+    progress = [0.0]
+
+    def set_progress(p: float) -> None:
+        progress[0] = p
+
+    try:
+        try:
+            src = open_source(path, settings)
+        except IngestError as exc:
+            conn.send((_ERROR, [], 0.0, None, f"open: {exc}"))
+            return
+        info = getattr(src, "info", None)
+        if isinstance(info, dict):
+            ing.stats.link = info
+        conn.send((_OPENED, [], 0.0, None, str(getattr(src, "connection", path))))
+        buf: list[Any] = []
+        sent = 0
+        process = ing.process
+        try:
+            for ev in source_events(src, None, set_progress):
+                buf.extend(process(ev))
+                if len(buf) >= batch:
+                    sent += 1
+                    conn.send((_ITEMS, buf, progress[0], ing.stats if sent % stats_every == 0 else None, ""))
+                    buf = []
+        except (BrokenPipeError, EOFError, OSError):
+            raise
+        except Exception as exc:  # noqa: BLE001 - report what was read, then the error
+            conn.send((_ITEMS, buf, progress[0], ing.stats, ""))
+            conn.send((_ERROR, [], progress[0], ing.stats, f"ingest: {type(exc).__name__}: {exc}"))
+            return
+        finally:
+            with contextlib.suppress(Exception):
+                src.close()
+        conn.send((_ITEMS, buf, 1.0, ing.stats, ""))
+        conn.send((_END, [], 1.0, ing.stats, ""))
+    except (BrokenPipeError, EOFError, OSError):
+        pass  # the parent stopped reading: nothing left to do
+    finally:
+        with contextlib.suppress(Exception):
+            conn.close()
+
+
+class ProcessFeed:
+    """Ingest a log in a child process; the worker reads it like a queue.
+
+    ``on_stats(stats)`` receives the child's :class:`~uavfdd.ingest.IngestStats` as they arrive
+    (called on the reading thread). ``errors`` collects what went wrong on the child's side.
+    :meth:`start` raises :class:`~uavfdd.ingest.IngestError` if the log cannot be opened.
+    """
+
+    drop = False
+    dropped = 0
+    dropped_raw = 0
+    depth = 0
+
+    def __init__(
+        self,
+        path: str,
+        settings: IngestSettings,
+        *,
+        on_stats: Callable[[Any], None],
+        batch: int = 2048,
+        stats_every: int = 16,
+        open_timeout_s: float = 60.0,
+    ) -> None:
+        self.path = path
+        self.settings = settings
+        self.maxsize = batch
+        self.max_depth = 0
+        self.progress = 0.0
+        self.errors: list[str] = []
+        self.connection = path
+        self.ended_normally = False
+        self._on_stats = on_stats
+        self._batch = batch
+        self._stats_every = stats_every
+        self._open_timeout = open_timeout_s
+        self._proc: Any = None
+        self._conn: Connection | None = None
+        self._done = False
+        self._closed = False
+
+    def start(self) -> None:
+        """:meth:`launch`, then :meth:`wait_opened`."""
+        self.launch()
+        self.wait_opened()
+
+    def launch(self) -> None:
+        """Start the child: a fresh interpreter running this module, so nothing of the caller's
+        ``__main__`` is re-run (as multiprocessing's spawn would). Returns at once; the caller can
+        do its own setup while the child starts, then call :meth:`wait_opened`."""
+        r, w = os.pipe()
+        env = dict(os.environ)
+        root = str(Path(__file__).resolve().parents[2])  # the directory holding the uavfdd package
+        env["PYTHONPATH"] = os.pathsep.join([root, *filter(None, [env.get("PYTHONPATH")])])
+        try:
+            self._proc = subprocess.Popen(
+                [sys.executable, "-m", "uavfdd.ingest.process", str(w)],
+                stdin=subprocess.PIPE,
+                pass_fds=(w,),
+                env=env,
+            )
+        except OSError as exc:
+            os.close(r)
+            raise IngestError(f"{self.path}: cannot start the ingest process: {exc}") from exc
+        finally:
+            os.close(w)  # the child holds the only writer: its exit is our EOF
+        reader = Connection(r, writable=False)
+        self._conn = reader
+        assert self._proc.stdin is not None
+        try:
+            pickle.dump((self.path, self.settings, self._batch, self._stats_every), self._proc.stdin)
+            self._proc.stdin.close()
+        except OSError:
+            pass  # it died already: reported by wait_opened
+
+    def wait_opened(self) -> None:
+        """Wait for the child to open the log; raises :class:`~uavfdd.ingest.IngestError` if it cannot."""
+        reader = self._conn
+        assert reader is not None, "launch() first"
+        if not reader.poll(self._open_timeout):
+            self.terminate()
+            raise IngestError(f"{self.path}: ingest process did not start within {self._open_timeout:g} s")
+        try:
+            kind, _, _, _, text = reader.recv()
+        except (EOFError, OSError) as exc:
+            self.terminate()
+            raise IngestError(f"{self.path}: ingest process ended before opening the log ({exc})") from exc
+        if kind == _ERROR:
+            self.terminate()
+            raise IngestError(text.removeprefix("open: "))
+        self.connection = text
+
+    def get_batch(self, max_items: int, timeout: float) -> list[Any]:
+        """The child's next batch (``max_items`` is ignored: batches are the child's size), or [] on
+        timeout or at the end."""
+        conn = self._conn
+        if self._done or conn is None:
+            return []
+        if self._closed:
+            self._finish()
+            return []
+        try:
+            if not conn.poll(timeout):
+                return []
+            kind, items, progress, stats, text = conn.recv()
+        except (EOFError, OSError):
+            if not self._closed:
+                self.errors.append("ingest process ended unexpectedly" + self._exit_detail())
+            self._finish()
+            return []
+        self.progress = progress
+        if stats is not None:
+            self._on_stats(stats)
+        if kind == _END:
+            self.ended_normally = True
+            self._finish()
+        elif kind == _ERROR:
+            self.errors.append(text)
+            self._finish()
+        if len(items) > self.max_depth:
+            self.max_depth = len(items)
+        return items
+
+    @property
+    def finished(self) -> bool:
+        return self._done
+
+    def close(self) -> None:
+        """No more items wanted (stop): the child is stopped; the reader ends at its next call."""
+        self._closed = True
+        self.terminate()
+
+    abort = close
+
+    def terminate(self) -> None:
+        p = self._proc
+        if p is not None and p.poll() is None:
+            p.terminate()
+
+    def join(self, timeout: float) -> None:
+        p = self._proc
+        if p is None:
+            return
+        try:
+            p.wait(timeout)
+        except subprocess.TimeoutExpired:
+            p.kill()
+            with contextlib.suppress(subprocess.TimeoutExpired):
+                p.wait(1.0)
+
+    def _exit_detail(self) -> str:
+        p = self._proc
+        if p is None:
+            return ""
+        with contextlib.suppress(subprocess.TimeoutExpired):
+            p.wait(1.0)
+        return f" (exit code {p.returncode})" if p.returncode is not None else ""
+
+    def _finish(self) -> None:
+        self._done = True
+        if self._conn is not None:
+            with contextlib.suppress(Exception):
+                self._conn.close()
+            self._conn = None
+        self.join(5.0)
+
+
+if __name__ == "__main__":
+    _child_main()
