@@ -77,3 +77,19 @@ def test_dataflash_truncated_and_missing(tmp_path):
     assert len([x for x in items if isinstance(x, Imu)]) >= 19
     with pytest.raises(IngestError, match="no such DataFlash log"):
         open_source(str(tmp_path / "nope.bin"))
+
+
+def test_dataflash_garbage_is_counted_not_printed(tmp_path, capfd):
+    """DFReader prints a line per bad byte while indexing; those become one counted junk record."""
+    path = _log(tmp_path, n=40)
+    data = path.read_bytes()
+    junk = bytes(range(7, 207))  # 200 bytes with no 0xA3 0x95 record header in them
+    bad = tmp_path / "junk.bin"
+    bad.write_bytes(data[:600] + junk + data[600:])
+    ing = Ingester()
+    items = list(ing.samples(open_source(str(bad))))
+    out, err = capfd.readouterr()
+    assert "bad header" not in out + err
+    assert ing.stats.counters["junk"] >= 1 and ing.stats.counters["junk_bytes"] >= 200
+    # the records after the junk are still read (one IMU record may be cut by the insertion)
+    assert len([x for x in items if isinstance(x, Imu)]) >= 39

@@ -23,10 +23,14 @@ thread ends ``events()`` within about 0.1 s.
 from __future__ import annotations
 
 import collections
+import contextlib
 import errno
+import io
 import os
 import select
 import socket
+import sys
+import tempfile
 import threading
 import time
 from collections.abc import Iterator
@@ -425,6 +429,35 @@ class TlogSource(BytesSource):
         super().__init__(data, prefix=8, chunk=65536, connection=str(p))
 
 
+@contextlib.contextmanager
+def _captured_output(into: list[str]) -> Iterator[None]:
+    """Capture what is printed while inside, from Python (sys.stdout/stderr) and from C (fds 1 and 2:
+    DFReader's compiled indexer writes there), and append it to ``into``. Used only while a log file
+    is opened, before any pipeline thread runs."""
+    py = io.StringIO()
+    saved: list[tuple[int, int]] = []
+    with tempfile.TemporaryFile() as tmp:
+        for stream in (sys.stdout, sys.stderr):
+            with contextlib.suppress(Exception):
+                stream.flush()
+        for fd in (1, 2):
+            try:
+                saved.append((fd, os.dup(fd)))
+                os.dup2(tmp.fileno(), fd)
+            except OSError:
+                continue
+        try:
+            with contextlib.redirect_stdout(py), contextlib.redirect_stderr(py):
+                yield
+        finally:
+            for fd, old in saved:
+                os.dup2(old, fd)
+                os.close(old)
+            tmp.seek(0)
+            into.append(tmp.read().decode("utf-8", errors="replace"))
+            into.append(py.getvalue())
+
+
 class DataFlashSource(Source):
     """An ArduPilot DataFlash ``.bin`` log read with pymavlink's DFReader."""
 
@@ -433,12 +466,22 @@ class DataFlashSource(Source):
         super().__init__()
         from pymavlink import DFReader
 
+        # DFReader's indexer prints a line per bad byte ("bad header ... at N"): on a damaged log that
+        # is a flood of thousands of lines. Keep them, and report them once as junk in events().
+        noise: list[str] = []
         try:
-            self._reader = DFReader.DFReader_binary(str(path), zero_time_base=False)
+            with _captured_output(noise):
+                self._reader = DFReader.DFReader_binary(str(path), zero_time_base=False)
         except Exception as exc:
             raise IngestError(f"cannot read DataFlash log {path}: {type(exc).__name__}: {exc}") from exc
+        lines = "".join(noise).splitlines()
+        self.index_warnings = len(lines)
+        self._index_note = f"DFReader: {lines[0]}" + (f" (+{len(lines) - 1} more)" if len(lines) > 1 else "") if lines else ""
+        self._bad_bytes = sum(1 for x in lines if x.startswith("bad header"))
 
     def events(self) -> Iterator[Event]:
+        if self._bad_bytes:
+            yield BadData("junk", self._bad_bytes, self._index_note)
         r = self._reader
         while not self._stop.is_set():
             try:
