@@ -57,8 +57,11 @@ def kf_step(x: np.ndarray, P: np.ndarray, z: np.ndarray, d: np.ndarray, R: float
 class WindTriangle:
     """Online wind-triangle filter of one vehicle (fed by :class:`~uavfdd.estimator.online.VehicleEstimator`)."""
 
-    tau_s: float = 10.0
-    """Correlation time of the turbulence in the apparent wind (s), ~L/V for a small UAV."""
+    tau_s: float = 3.0
+    """Effective correlation time of the apparent-wind noise (s): each sample counts as ``Δt/(2τ)`` of an
+    independent one. Calibrated on fault-free simulated flights (3 × 20 min per turbulence level): with
+    10 s (≈ L/V) the spread of ``b̂/σ_b`` was 0.41–0.50, the filter 2× too cautious; with 3 s it is
+    0.70–0.92, and the largest ``|b̂|/σ_b`` in an hour 2.4 / 3.1 / 3.8 (light / moderate / severe)."""
     q_wind: float = 0.01**2
     """Random walk of the steady wind (m²/s³)."""
     q_bias: float = 0.2**2
