@@ -163,3 +163,14 @@ def test_cli_replay_fast_in_a_child_writes_the_same_mcap_alerts(tmp_path: Path) 
             outs[process] = [(m.log_time, m.data) for _, ch, m in make_reader(fh).iter_messages()
                              if ch.topic in ("/uavfdd/alert", "/uavfdd/estimate")]
     assert outs[True] == outs[False] and len(outs[True]) > 1000
+
+
+def test_no_child_interpreter_falls_back_to_the_ingest_thread(monkeypatch: pytest.MonkeyPatch) -> None:
+    """If the child cannot be started (here: no interpreter at sys.executable), the replay still runs
+    in full on the ingest thread and says why."""
+    monkeypatch.setattr("sys.executable", "/nonexistent/python3")
+    s_fallback, r_fallback, mon = replay(SAMPLE, process=True)
+    assert mon._feed is None
+    assert any("cannot start the ingest process" in e and "thread instead" in e for e in s_fallback.errors)
+    assert s_fallback.reason == "end of log" and s_fallback.imu_samples == 6001
+    assert len(r_fallback.alerts) >= 2

@@ -445,8 +445,12 @@ class Monitor:
         validate(self.settings)
         is_log = _is_log(str(self._source_arg))
         if self.source is None and self._opts.fast and self._opts.ingest_process and is_log:
-            self._feed = ProcessFeed(str(self._source_arg), self.ingest_settings, on_stats=self._set_ingest_stats)
-            self._feed.launch()
+            feed = ProcessFeed(str(self._source_arg), self.ingest_settings, on_stats=self._set_ingest_stats)
+            try:
+                feed.launch()
+                self._feed = feed
+            except IngestError as exc:  # no child process here (e.g. no pass_fds): ingest on the thread
+                self.summary_data.errors.append(f"{exc}; ingesting on a thread instead")
         try:
             if self.source is None and self._opts.warm_up and (not is_log or self._feed is not None):
                 # live: before the link opens, so loading the kernels does not delay the first estimates;
