@@ -265,14 +265,15 @@ class Ingester:
         }
 
     # ------------------------------------------------------------------ entry points
-    def samples(self, source: Any) -> Iterator[Sample | RawMessage]:
-        """Every sample (and, with ``keep_raw``, every record) from ``source.events()``.
-
-        ``stats.link`` becomes the source's live ``info`` dict (transport, rate request, heartbeat).
-        """
+    def attach(self, source: Any) -> None:
+        """``stats.link`` becomes the source's live ``info`` dict (transport, rate request, heartbeat)."""
         info = getattr(source, "info", None)
         if isinstance(info, dict):
             self.stats.link = info
+
+    def samples(self, source: Any) -> Iterator[Sample | RawMessage]:
+        """Every sample (and, with ``keep_raw``, every record) from ``source.events()`` (see :meth:`attach`)."""
+        self.attach(source)
         for ev in source.events():
             yield from self.process(ev)
 

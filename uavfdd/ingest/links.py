@@ -475,9 +475,9 @@ class DataFlashSource(Source):
         except Exception as exc:
             raise IngestError(f"cannot read DataFlash log {path}: {type(exc).__name__}: {exc}") from exc
         lines = "".join(noise).splitlines()
-        self.index_warnings = len(lines)
-        self._index_note = f"DFReader: {lines[0]}" + (f" (+{len(lines) - 1} more)" if len(lines) > 1 else "") if lines else ""
         self._bad_bytes = sum(1 for x in lines if x.startswith("bad header"))
+        more = f" (+{len(lines) - 1} more)" if len(lines) > 1 else ""
+        self._index_note = f"DFReader: {lines[0]}{more}" if lines else ""
 
     def events(self) -> Iterator[Event]:
         if self._bad_bytes:

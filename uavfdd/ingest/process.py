@@ -92,10 +92,8 @@ def _child(path: str, settings: IngestSettings, conn: Connection, batch: int, st
         except IngestError as exc:
             conn.send((_ERROR, [], 0.0, None, f"open: {exc}"))
             return
-        info = getattr(src, "info", None)
-        if isinstance(info, dict):
-            ing.stats.link = info
-        conn.send((_OPENED, [], 0.0, None, str(getattr(src, "connection", path))))
+        ing.attach(src)
+        conn.send((_OPENED, [], 0.0, None, ""))
         buf: list[Any] = []
         sent = 0
         process = ing.process
@@ -153,7 +151,6 @@ class ProcessFeed:
         self.max_depth = 0
         self.progress = 0.0
         self.errors: list[str] = []
-        self.connection = path
         self.ended_normally = False
         self._on_stats = on_stats
         self._batch = batch
@@ -213,7 +210,6 @@ class ProcessFeed:
         if kind == _ERROR:
             self.terminate()
             raise IngestError(text.removeprefix("open: "))
-        self.connection = text
 
     def get_batch(self, max_items: int, timeout: float) -> list[Any]:
         """The child's next batch (``max_items`` is ignored: batches are the child's size), or [] on

@@ -459,9 +459,7 @@ class Monitor:
             if self._feed is not None:
                 self._feed.wait_opened()  # an unreadable log raises IngestError here, before any sink exists
         except BaseException:
-            if self._feed is not None:
-                self._feed.close()
-                self._feed.join(self._opts.join_timeout_s)
+            self._end_feed()
             raise
         if self._feed is None and self.source is None:
             self.source = open_source(str(self._source_arg), self.ingest_settings, stop=self.stop_event)
@@ -471,9 +469,7 @@ class Monitor:
             self._close_sinks()
             if self.source is not None:
                 self.source.close()
-            if self._feed is not None:
-                self._feed.close()
-                self._feed.join(self._opts.join_timeout_s)
+            self._end_feed()
             raise
         live = bool(getattr(self.source, "live", False))
         drop = self._opts.drop_when_full if self._opts.drop_when_full is not None else live
@@ -485,6 +481,12 @@ class Monitor:
         if self._feed is None:
             self._ingest_thread = threading.Thread(target=self._ingest_loop, name="uavfdd-ingest", daemon=True)
             self._ingest_thread.start()
+
+    def _end_feed(self) -> None:
+        """Stop the ingest process (if any) and wait for it to exit."""
+        if self._feed is not None:
+            self._feed.close()
+            self._feed.join(self._opts.join_timeout_s)
 
     @property
     def progress(self) -> float:
@@ -619,9 +621,7 @@ class Monitor:
         q = self.queue
         src = self.source
         assert q is not None and src is not None
-        info = getattr(src, "info", None)
-        if isinstance(info, dict):
-            self.ingester.stats.link = info
+        self.ingester.attach(src)
         pace = not getattr(src, "live", False) and not self._opts.fast
         speed = self._opts.speed
         anchor: tuple[float, float] | None = None  # (vehicle t, wall time)
