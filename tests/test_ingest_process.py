@@ -15,32 +15,16 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from helpers_sinks import Recorder
 from mcap.reader import make_reader
 
 from uavfdd import samples as S
 from uavfdd.ingest import IngestError, IngestSettings
 from uavfdd.ingest.process import ProcessFeed
 from uavfdd.monitor import Monitor, load_settings, run_replay
-from uavfdd.pipeline import BaseSink
 
 ROOT = Path(__file__).resolve().parents[1]
 SAMPLE = ROOT / "logs" / "sample.tlog"
-
-
-class Recorder(BaseSink):
-    def __init__(self) -> None:
-        self.estimates: list[dict[str, Any]] = []
-        self.alerts: list[dict[str, Any]] = []
-        self.statuses: list[dict[str, Any]] = []
-
-    def on_estimate(self, payload: dict[str, Any]) -> None:
-        self.estimates.append(payload)
-
-    def on_alert(self, payload: dict[str, Any]) -> None:
-        self.alerts.append(payload)
-
-    def on_status(self, payload: dict[str, Any]) -> None:
-        self.statuses.append(payload)
 
 
 def settings(process: bool, **mcap: Any):

@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from helpers_sinks import Recorder
 from mcap.reader import make_reader
 
 from uavfdd.config import ConfigError
@@ -28,36 +29,6 @@ from uavfdd.sim.vehicle import SimSettings, iter_messages
 
 ROOT = Path(__file__).resolve().parents[1]
 SAMPLE = ROOT / "logs" / "sample.tlog"
-
-
-class Recorder(BaseSink):
-    """Keeps every payload; counts flush/close."""
-
-    def __init__(self) -> None:
-        self.estimates: list[dict[str, Any]] = []
-        self.alerts: list[dict[str, Any]] = []
-        self.statuses: list[dict[str, Any]] = []
-        self.raw = 0
-        self.flushed = 0
-        self.closed = 0
-
-    def on_estimate(self, payload: dict[str, Any]) -> None:
-        self.estimates.append(payload)
-
-    def on_alert(self, payload: dict[str, Any]) -> None:
-        self.alerts.append(payload)
-
-    def on_status(self, payload: dict[str, Any]) -> None:
-        self.statuses.append(payload)
-
-    def on_raw(self, message: Any) -> None:
-        self.raw += 1
-
-    def flush(self) -> None:
-        self.flushed += 1
-
-    def close(self) -> None:
-        self.closed += 1
 
 
 class Broken(BaseSink):
