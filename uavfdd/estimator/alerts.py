@@ -41,12 +41,18 @@ class AlertSettings:
 
 
 def isolate(fault: bool, f: np.ndarray, f_sigma: np.ndarray, z: float, floors: np.ndarray) -> np.ndarray:
-    """Per-sensor candidates: ``fault ∧ |f̂_i| ≥ max(z σ_i, floor_i)`` (NaN channels are never candidates)."""
-    f = np.asarray(f, dtype=float)
-    s = np.asarray(f_sigma, dtype=float)
-    with np.errstate(invalid="ignore"):
-        c = np.abs(f) >= np.maximum(z * s, floors)
-    return np.logical_and(bool(fault), np.nan_to_num(c, nan=0.0).astype(bool) & np.isfinite(f))
+    """Per-sensor candidates: ``fault ∧ |f̂_i| ≥ max(z σ_i, floor_i)`` (NaN channels are never candidates).
+
+    Three scalars per epoch: a plain loop (NumPy's per-call overhead and ``errstate`` cost more than
+    the comparison)."""
+    out = np.zeros(len(floors), dtype=bool)
+    if not fault:
+        return out
+    for i in range(len(floors)):
+        fi, si = float(f[i]), float(f_sigma[i])
+        if math.isfinite(fi) and abs(fi) >= max(z * si, float(floors[i])):  # a NaN σ is never a candidate
+            out[i] = True
+    return out
 
 
 def describe(sensor: str, state: str, bias: float, sigma: float) -> str:

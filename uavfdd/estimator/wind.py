@@ -39,18 +39,24 @@ def kf_step(x: np.ndarray, P: np.ndarray, z: np.ndarray, d: np.ndarray, R: float
             dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Random-walk prediction and update of ``[w (3), b]`` with ``z = w − b d + n``, ``n ~ N(0, R I₃)``.
 
-    Returns the new state, covariance and innovation (Cholesky solve, Joseph-free short form kept
-    symmetric).
+    Returns the new state, covariance and innovation (Cholesky solve; short form kept symmetric).
     """
     P = P + np.diag(q * dt)
-    H = np.hstack([np.eye(3), -d.reshape(3, 1)])
+    H = np.empty((3, 4))
+    H[:, :3] = _EYE3
+    H[:, 3] = -d
     gamma = z - H @ x
-    S = H @ P @ H.T + R * np.eye(3)
+    HP = H @ P
+    S = HP @ H.T
+    S.flat[::4] += R
     L = np.linalg.cholesky(S)
-    K = np.linalg.solve(L.T, np.linalg.solve(L, H @ P)).T
+    K = np.linalg.solve(L.T, np.linalg.solve(L, HP)).T
     x = x + K @ gamma
-    P = P - K @ S @ K.T
+    P = P - K @ HP
     return x, 0.5 * (P + P.T), gamma
+
+
+_EYE3 = np.eye(3)
 
 
 @dataclass
@@ -70,6 +76,7 @@ class WindTriangle:
     min_samples: int = 150
 
     def __post_init__(self) -> None:
+        self._q = np.array([self.q_wind] * 3 + [self.q_bias])
         self.reset()
 
     def reset(self) -> None:
@@ -96,10 +103,11 @@ class WindTriangle:
         # windowed residual variance of the apparent wind about the current estimate
         r = z - (self.x[:3] - self.x[3] * d)
         self._res.append(float(r @ r) / 3.0)
-        del self._res[:-self.window]
-        var = max(float(np.mean(self._res)), 0.05)
+        if len(self._res) > self.window:
+            del self._res[0]
+        var = max(sum(self._res) / len(self._res), 0.05)
         R = var * 2.0 * self.tau_s / dt  # coloured noise: one sample is worth dt/(2τ) of an independent one
-        self.x, self.P, _ = kf_step(self.x, self.P, z, d, R, np.array([self.q_wind] * 3 + [self.q_bias]), dt)
+        self.x, self.P, _ = kf_step(self.x, self.P, z, d, R, self._q, dt)
         self.n += 1
 
     @property
