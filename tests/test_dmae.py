@@ -110,6 +110,33 @@ def test_batch_run_equals_step_by_step() -> None:
     np.testing.assert_allclose(out[:, 4:13], rows[:, 1:], rtol=1e-12, atol=1e-15)
 
 
+def test_rearm_returns_to_the_no_fault_hypothesis_from_the_given_state() -> None:
+    """After ``rearm(x, P)`` both filters start from ``(x, P)`` (fault states at their prior), the
+    hypotheses are back at their priors, and the adaptation windows are untouched."""
+    from uavfdd.estimator import kernel as K
+
+    tr, um, y, dt = paper_flight(3.0, turbulence=(300.0, 1.0), seed=5)
+    d = Dmae(DmaeParams(method="dmae-uav", fault_channels=(0,)))
+    d.reset(y[0])
+    d.run(dt[1:], um[1:], y[1:])
+    win = d.S[K.WIN:].copy()
+    qdr = d.qd_rate
+    rng = np.random.default_rng(0)
+    A = rng.normal(size=(6, 6))
+    P = A @ A.T + np.eye(6)
+    x = y[-1] + 0.1
+    d.rearm(x, P)
+    np.testing.assert_array_equal(d.x_nf, x)
+    np.testing.assert_allclose(d.P_nf, P, rtol=1e-15)
+    np.testing.assert_array_equal(d.x_af[:6], x)
+    np.testing.assert_allclose(d.P_af[:6, :6], P, rtol=1e-15)
+    assert d.x_af[6] == d.params.x0_f and d.P_af[6, 6] == d.params.p0f()[0]
+    np.testing.assert_array_equal(d.P_af[6, :6], 0.0)
+    assert math.exp(d.S[K.LOGP + 1]) == pytest.approx(d.params.p0_af, rel=1e-12)
+    np.testing.assert_array_equal(d.S[K.WIN:], win)
+    np.testing.assert_array_equal(d.qd_rate, qdr)
+
+
 # ---- statistical consistency (fault-free, turbulence-free) -----------------------------------
 
 def test_nees_and_nis_consistent_on_fault_free_flights() -> None:
