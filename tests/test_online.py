@@ -17,9 +17,10 @@ UAV = PROFILES["uav"]
 
 
 def uav_samples(duration: float = 40.0, seed: int = 0, t0: float = 100.0, aoa: bool = True,
-                airspeed_bias: tuple[float, float, float] | None = None, stuck_from: float | None = None):
+                airspeed_bias: tuple[float, float, float] | None = None, stuck_from: float | None = None,
+                turbulence: tuple[float, float] = (200.0, 0.5)):
     """Samples at telemetry rates: IMU/attitude 50 Hz, airspeed 10 Hz, AoA/sideslip 20 Hz."""
-    tr = generate_truth(UAV, duration, turbulence=(200.0, 0.5), seed=seed)
+    tr = generate_truth(UAV, duration, turbulence=turbulence, seed=seed)
     um, y = measure(tr, UAV, np.random.default_rng(seed + 1))
     out = [Heartbeat(t0, 1, 1, 3, True)]
     stuck_val = None
@@ -72,6 +73,7 @@ def test_airspeed_only_vehicle_runs_with_one_fault_state() -> None:
     est, outs = run(uav_samples(20.0, aoa=False))
     assert est.fault_channels == (0,)
     assert est.dmae.params.n_f == 1
+    assert est.dmae_v is None  # its one model already is the airspeed hypothesis
     e = [p for k, p in outs if k == "estimate"][-1]
     assert e["f"]["alpha"] is None and e["f"]["V"] is not None
 
@@ -134,19 +136,54 @@ def test_stuck_airspeed(method: str, expect: bool) -> None:
 
 def test_minimum_detectable_fault_is_the_onset_threshold() -> None:
     """Closed form: at a step of exactly the MDF, the onset epoch's log-likelihood ratio (gain on the
-    faulty channel minus the fresh fault priors' cost on every channel) is ln(p_max/p_min)."""
+    faulty channel minus the fresh fault priors' cost on every channel) lifts ``p_af`` from its
+    clip ``1 − p_max`` to even odds. On a vane vehicle the airspeed's MDF is the airspeed
+    hypothesis's (it pays only the airspeed prior, from its own clip), and the all-channel model
+    needs more."""
     est, outs = run(uav_samples(15.0), method="dmae-uav")
     mdf = est.mdf()
-    p = est.dmae.params
     S = est._S_last
-    Sa = S + np.array(p.p0f())
-    cost = 0.5 * np.sum(np.log(Sa / S))
-    llr = 0.5 * mdf**2 * (1 / S - 1 / Sa) - cost
-    above_floor = mdf > AlertSettings().floors() + 1e-12
-    assert above_floor.any()
-    np.testing.assert_allclose(llr[above_floor], math.log(p.p_max / p.p_min), rtol=1e-9)
+
+    def llr(p, channels, b):
+        Sa = S + np.array(p.p0f())
+        cost = 0.5 * sum(math.log(Sa[j] / S[j]) for j in channels)
+        return 0.5 * b**2 * (1 / S - 1 / Sa) - cost
+
+    p, pv = est.dmae.params, est.dmae_v.params
+    odds = math.log(p.p_max / (1 - p.p_max))
+    floors = AlertSettings().floors()
+    for c in (1, 2):
+        if mdf[c] > floors[c] + 1e-12:
+            assert llr(p, (0, 1, 2), mdf[c])[c] == pytest.approx(odds, rel=1e-9)
+    assert mdf[0] > est.settings.airspeed_hypothesis_floor + 1e-12
+    assert llr(pv, (0,), mdf[0])[0] == pytest.approx(math.log(pv.p_max / (1 - pv.p_max)), rel=1e-9)
+    assert llr(p, (0, 1, 2), mdf[0])[0] < odds
     e = [p for k, p in outs if k == "estimate"][-1]
     assert set(e["mdf"]) == {"V", "alpha", "beta"} and all(v > 0 for v in e["mdf"].values())
+
+
+def test_airspeed_hypothesis_isolates_a_step_at_onset() -> None:
+    """+3 m/s on a vane vehicle in light turbulence: the airspeed hypothesis wins once, at onset,
+    and the alert is raised after the 0.2 s confirmation, for the airspeed alone, with the bias."""
+    est, outs = run(uav_samples(40.0, airspeed_bias=(20.0, 40.0, 3.0)))
+    raised = [p for k, p in outs if k == "alert" and p["state"] == "raised"]
+    assert [a["sensor"] for a in raised] == ["airspeed"]
+    assert 120.0 < raised[0]["t_boot"] <= 120.5
+    assert raised[0]["bias"] == pytest.approx(3.0, abs=1.0) and raised[0]["kind"] == "bias"
+    assert est.counters.extra["airspeed_onsets"] == 1
+    assert "airspeed_rearms" not in est.counters.extra
+
+
+def test_airspeed_hypothesis_rearms_when_it_wins_without_a_significant_bias() -> None:
+    """Winning with a bias under the floor is taken for a gust: after ``airspeed_hypothesis_rearm_s``
+    the hypothesis returns to no-fault from the main filter's state instead of locking in."""
+    est, outs = run(uav_samples(40.0, airspeed_bias=(20.0, 40.0, 3.0)), airspeed_hypothesis_floor=5.0)
+    assert not [p for k, p in outs if k == "alert" and p["state"] == "raised"]
+    assert est.counters.extra["airspeed_rearms"] >= 1
+    status = [p for k, p in outs if k == "status"][-1]
+    assert status["counters"]["airspeed_rearms"] == est.counters.extra["airspeed_rearms"]
+    est_off, _ = run(uav_samples(5.0), airspeed_hypothesis=False)
+    assert est_off.dmae_v is None
 
 
 def test_alert_tracker_confirms_and_clears_without_flicker() -> None:

@@ -342,11 +342,13 @@ class EstimatorRun:
 
 
 def run_estimator(samples: Sequence[Any], method: str, profile: str = "uav",
-                  alert_settings: AlertSettings | None = None) -> EstimatorRun:
-    """Feed every sample to a fresh :class:`VehicleEstimator`; an exception on a sample is counted, not raised."""
+                  alert_settings: AlertSettings | None = None, settings: Any = None) -> EstimatorRun:
+    """Feed every sample to a fresh :class:`VehicleEstimator` (``settings``: an ``EstimatorSettings`` to use
+    instead of the method's defaults); an exception on a sample is counted, not raised."""
     from .estimator.online import EstimatorSettings, VehicleEstimator
 
-    est = VehicleEstimator(1, EstimatorSettings(method=method, profile=profile), alert_settings or AlertSettings())
+    es = settings if settings is not None else EstimatorSettings(method=method, profile=profile)
+    est = VehicleEstimator(1, es, alert_settings or AlertSettings())
     alerts: list[dict[str, Any]] = []
     ts: list[float] = []
     flags: list[bool] = []

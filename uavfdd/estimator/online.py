@@ -18,7 +18,7 @@ The class never imports pymavlink, zenoh or mcap: it sees :mod:`uavfdd.samples` 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -78,6 +78,25 @@ class EstimatorSettings:
     stuck_tol: float = 0.1
     wind_check: bool | None = None
     """GNSS wind-triangle check of the airspeed (slow drifts); ``None`` → on for ``dmae-uav`` only."""
+    airspeed_hypothesis: bool | None = None
+    """On vehicles with vanes, a second DMAE whose fault model biases the airspeed alone, fed the IMU,
+    attitude and airspeed (not the vanes): an airspeed step no longer pays the vane fault priors at
+    its onset epoch. ``None`` → on for ``dmae-uav`` only. Calibrated with
+    ``tools/calibrate_airspeed_hypothesis.py`` (20 seeds × ±3 m/s and 4 fault-free hours per
+    turbulence level): ±3 m/s steps isolated within 1 s 40/40, 36/40, 20/40 (light, moderate,
+    severe; 17, 10, 2 without it), and no false alarm of its own."""
+    airspeed_hypothesis_floor: float = 2.0
+    """m/s: the airspeed hypothesis's bias estimate must reach this (and 3σ) to make the airspeed a candidate."""
+    airspeed_hypothesis_rearm_s: float = 1.0
+    """Winning this long without such a bias is a gust it took for a step: it returns to no-fault."""
+    airspeed_hypothesis_attitude_s: float = 0.03
+    """s: the latest attitude is fused with an airspeed sample this close in time (else airspeed alone)."""
+    airspeed_hypothesis_p_floor: float = 3e-4
+    """Its ``p_af`` clip (the main model's is 1e-3): the onset must gain ``ln((1 − p)/p)`` = 8.1 nats
+    instead of 6.9; with 1e-3 it added false alarms in severe turbulence."""
+    airspeed_hypothesis_window: int = 100
+    """Its adaptation window (decisions; the main model's is ``window``): the innovation variance of
+    one gust-driven channel needs more samples than 40 to be trusted at a 4–5σ threshold."""
     wind_k: float = 4.0
     """The wind-triangle airspeed bias must exceed ``wind_k`` of its σ ..."""
     wind_floor: float = 2.0
@@ -85,6 +104,9 @@ class EstimatorSettings:
 
     def wind_on(self) -> bool:
         return self.method == "dmae-uav" if self.wind_check is None else bool(self.wind_check)
+
+    def airspeed_hypothesis_on(self) -> bool:
+        return self.method == "dmae-uav" if self.airspeed_hypothesis is None else bool(self.airspeed_hypothesis)
 
     def stuck_on(self) -> bool:
         return self.method == "dmae-uav" if self.stuck_detection is None else bool(self.stuck_detection)
@@ -126,6 +148,20 @@ class Counters:
         return d
 
 
+def _onset_mdf(S: np.ndarray, p: DmaeParams, channels: tuple[int, ...], floors: np.ndarray) -> np.ndarray:
+    """The onset threshold of :meth:`VehicleEstimator.mdf` for one model (fault on ``channels``)."""
+    P0 = p.p0f()
+    need = 2.0 * math.log(p.p_max / (1.0 - p.p_max))  # from the clip p_af = 1 − p_max to p_af = ½
+    for c in channels:
+        if S[c] > 0.0:
+            need += math.log1p(P0[c] / S[c])
+    out = np.full(3, np.nan)
+    for c in channels:
+        if S[c] > 0.0:
+            out[c] = max(math.sqrt(need / (1.0 / S[c] - 1.0 / (S[c] + P0[c]))), floors[c])
+    return out
+
+
 class VehicleEstimator:
     """Everything the monitor does for one vehicle (one MAVLink system id)."""
 
@@ -138,6 +174,10 @@ class VehicleEstimator:
         self.alerts = AlertTracker(alert_settings or AlertSettings(), self.vehicle, self.settings.method)
         self.counters = Counters()
         self.dmae: Dmae | None = None
+        self.dmae_v: Dmae | None = None  # airspeed-only fault hypothesis (vane vehicles, dmae-uav)
+        self._vu: list[tuple[float, np.ndarray, np.ndarray]] = []  # (Δt, u₀, u₁) of the steps since its last
+        self._v_since = math.nan
+        self._v_won = False
         self.wind: WindTriangle | None = None
         self.fault_channels: tuple[int, ...] = ()
         self.state = "waiting"
@@ -164,6 +204,8 @@ class VehicleEstimator:
         self._floors = self.alerts.settings.floors()
         self._y = np.zeros(6)
         self._mask = np.zeros(6, dtype=np.bool_)
+        self._yv = np.zeros(6)
+        self._mv = np.zeros(6, dtype=np.bool_)
 
     # ---- public -------------------------------------------------------------------------------
     def feed(self, sample: Any) -> list[Output]:
@@ -250,6 +292,7 @@ class VehicleEstimator:
         for a in self.alerts.reset(t):
             out.append(("alert", a))
         self.dmae = None
+        self.dmae_v = None
         self.pending_any = False
         self.pending_t = math.nan
         changed = state != self.state or message != self.message
@@ -276,9 +319,21 @@ class VehicleEstimator:
             return
         self.fault_channels = tuple(c for c in (0, 1, 2) if c in self.seen_channels)
         self.dmae = Dmae(self.settings.dmae_params(self.fault_channels, self._airspeed_rate()))
+        self.dmae_v = None
+        self._v_since = math.nan
+        self._v_won = False
+        if self.settings.airspeed_hypothesis_on() and 0 in self.fault_channels and len(self.fault_channels) > 1:
+            pv = self.settings.dmae_params((0,), self._airspeed_rate())
+            self.dmae_v = Dmae(replace(pv, p_max=1.0 - self.settings.airspeed_hypothesis_p_floor,
+                                       window=self.settings.airspeed_hypothesis_window,
+                                       warmup=max(pv.warmup, self.settings.airspeed_hypothesis_window),
+                                       extra={"rk2_max_dt": 0.25}))
         self.wind = WindTriangle(q_wind=0.01**2, q_bias=0.2**2) if self.settings.wind_on() else None
         x0 = np.array([self.latest[c][1] if c in self.latest else 0.0 for c in range(6)])
         self.dmae.reset(x0, t)
+        if self.dmae_v is not None:
+            self.dmae_v.reset(x0, t)
+        self._vu.clear()
         self.t_filter = t
         self.pending_any = False
         self.state = "active"
@@ -299,6 +354,8 @@ class VehicleEstimator:
             self._stop(out, t, "numerical failure (covariance not positive definite): restarting")
             return
         self.t_filter = t
+        if self.dmae_v is not None:  # the airspeed hypothesis integrates once per airspeed sample
+            self._vu.append((dt, u if u_start is None else u_start, u))  # Δt, input at start, at end
 
     def _on_imu(self, s: Imu, out: list[Output]) -> None:
         isf = math.isfinite
@@ -373,7 +430,7 @@ class VehicleEstimator:
                 fused = True
         if not fused:
             self.counters.extra["stuck_samples"] = self.counters.extra.get("stuck_samples", 0) + 1
-        elif not self.dmae.update(y, m):
+        elif not self.dmae.update(y, m) or (self.dmae_v is not None and rows[0] == 0 and not self._step_airspeed(t)):
             self.counters.numerical_failures += 1
             self._stop(out, t, "numerical failure (innovation covariance): restarting")
             return
@@ -426,23 +483,75 @@ class VehicleEstimator:
         from the clipped prior. With ``S_j`` the no-fault innovation variance of channel ``j``
         (turbulence included through ``Q_d``) and ``S′_j = S_j + P₀_f,j``, the freshly reinitialised
         fault filter pays ``½ ln(S′_j/S_j)`` on every channel it updates in the epoch, so
-        ``½ b² (1/S_c − 1/S′_c) = ln(p_max/p_min) + Σ_j ½ ln(S′_j/S_j)``; then at least the
-        isolation floor. A step below it is seen only by chance.
+        ``½ b² (1/S_c − 1/S′_c) = ln(p_max/(1 − p_max)) + Σ_j ½ ln(S′_j/S_j)`` (from the clipped
+        ``p_nf = p_max`` to even odds); then at least the
+        isolation floor. Where the airspeed hypothesis runs, the airspeed's is the smaller of the two
+        models' (it pays only the airspeed prior, against its own clip and floor). A step below it
+        is seen only by chance.
         """
         assert self.dmae is not None
-        p = self.dmae.params
         S = self._S_last
-        P0 = p.p0f()
-        floors = self._floors
-        need = 2.0 * math.log(p.p_max / p.p_min)
-        for c in self.fault_channels:
-            if S[c] > 0.0:
-                need += math.log1p(P0[c] / S[c])
-        out = np.full(3, np.nan)
-        for c in self.fault_channels:
-            if S[c] > 0.0:
-                out[c] = max(math.sqrt(need / (1.0 / S[c] - 1.0 / (S[c] + P0[c]))), floors[c])
+        out = _onset_mdf(S, self.dmae.params, self.fault_channels, self._floors)
+        if self.dmae_v is not None:
+            floors = np.array([self.settings.airspeed_hypothesis_floor, 0.0, 0.0])
+            v = _onset_mdf(S, self.dmae_v.params, (0,), floors)[0]
+            if not out[0] <= v:
+                out[0] = v
         return out
+
+    def _step_airspeed(self, t: float) -> bool:
+        """Airspeed hypothesis at an airspeed sample: one time update over the interval since its last
+        step (one air-data epoch, 0.1 s at 10 Hz), the input linear from the IMU sample at its start
+        to the one at its end, then the airspeed with the latest attitude. A fifth of the cost of
+        following every IMU sample; what it leaves out (the IMU noise and the manoeuvre inside one
+        epoch) moves V by millimetres per second against 0.35 m/s of airspeed noise."""
+        assert self.dmae_v is not None
+        if self._vu:
+            dt = sum(h for h, _, _ in self._vu)
+            u0, u1 = self._vu[0][1], self._vu[-1][2]
+            self._vu.clear()
+            if not self.dmae_v.predict(u1, dt, u0):
+                return False
+        y, m = self._yv, self._mv
+        m[:] = False
+        y[0] = self.latest[0][1]
+        m[0] = True
+        att = self.latest.get(3)
+        if att is not None and abs(t - att[0]) <= self.settings.airspeed_hypothesis_attitude_s:
+            for r in (3, 4, 5):
+                y[r] = self.latest[r][1]
+                m[r] = True
+        return self.dmae_v.update(y, m)
+
+    def _decide_airspeed(self, t: float, extra: dict[int, tuple[str, float, float]]) -> None:
+        """Decision of the airspeed fault hypothesis (``dmae_v``). Its fault model winning with a bias
+        of at least ``max(z σ, airspeed_hypothesis_floor)`` makes the airspeed a candidate. Winning
+        without such a bias for ``airspeed_hypothesis_rearm_s`` is a gust it took for a step: without
+        the vanes its fault filter cannot tell the two apart later (V and the bias separate only
+        through the IMU) and would hold on, so it returns to the no-fault hypothesis from the main
+        filter's no-fault state."""
+        assert self.dmae_v is not None and self.dmae is not None
+        dv = self.dmae_v
+        K.decide_step(dv.S, dv.Pn, dv.Pa, dv.I, dv.Pm)
+        fv, sv = float(dv.S[K.FOUT]), float(dv.S[K.FSOUT])
+        won = bool(dv.S[K.LOGP + 1] > dv.S[K.LOGP])  # log p_af > log p_nf
+        ex = self.counters.extra
+        if won and not self._v_won:
+            ex["airspeed_onsets"] = ex.get("airspeed_onsets", 0) + 1
+        self._v_won = won
+        if not won:
+            self._v_since = math.nan
+        elif abs(fv) >= max(self.alerts.settings.z * sv, self.settings.airspeed_hypothesis_floor):
+            self._v_since = math.nan
+            extra.setdefault(0, ("bias", fv, sv))
+        elif math.isnan(self._v_since):
+            self._v_since = t
+        elif t - self._v_since >= self.settings.airspeed_hypothesis_rearm_s:
+            self.dmae_v.rearm(self.dmae.S[K.XNF:K.XNF + 6], self.dmae.Pn)
+            self._vu.clear()  # both now at the main filter's time
+            self._v_since = math.nan
+            self._v_won = False
+            ex["airspeed_rearms"] = ex.get("airspeed_rearms", 0) + 1
 
     def _airspeed_rate(self) -> float:
         """Air-data epoch rate (Hz) from the recent airspeed sample times (10 Hz if unknown)."""
@@ -468,6 +577,8 @@ class VehicleEstimator:
         for c in range(3):
             if self.stuck[c] and c in self.latest:
                 extra[c] = ("stuck", self.latest[c][1] - d.x[c], math.sqrt(self._S_last[c]))
+        if self.dmae_v is not None:
+            self._decide_airspeed(t, extra)
         if self.wind is not None and self.wind.ready and 0 not in extra:
             b, sb = self.wind.bias
             if abs(b) >= max(self.settings.wind_k * sb, self.settings.wind_floor):
@@ -491,6 +602,10 @@ class VehicleEstimator:
             "mdf": {k: finite(v) for k, v in zip(FAULT_KEYS, mdf, strict=True)},
             "stuck": [s for s, st in zip(("airspeed", "aoa", "sideslip"), self.stuck, strict=True) if st],
         }
+        if self.wind is not None:
+            b, sb = self.wind.bias
+            est["wind"] = {"ready": self.wind.ready, "airspeed_bias": finite(b), "sigma": finite(sb),
+                           "wind_ned": [finite(v) for v in self.wind.x[:3]]}
         self.last_estimate = est
         if self.n_decisions % max(1, self.settings.estimate_every) == 0:
             out.append(("estimate", est))

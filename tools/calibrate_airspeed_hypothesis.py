@@ -1,0 +1,167 @@
+"""Monte Carlo calibration of dmae-uav's airspeed detectors on vane-equipped flights.
+
+``uavfdd evaluate`` flies one seed per scenario: too few to set a threshold that trades detection
+against false alarms. This tool flies many seeds per turbulence level — airspeed ±3 m/s steps,
+−0.1 m/s per s ramps, and hours of fault-free flight — runs the estimator once per candidate
+setting of the airspeed hypothesis on the same samples, and prints per level:
+
+- **airspeed hypothesis**: the share of ±3 m/s steps alerted and isolated to the airspeed within
+  1 s, the alerts (any sensor, any detector) in the fault-free hours, and the hypothesis's onsets
+  (its fault model winning) per fault-free hour;
+- **wind-triangle check**: for each candidate ``k``, the fault-free flights where
+  ``|b̂| ≥ max(k σ_b, floor)`` at any epoch (a false alarm) and the median bias a ramp had
+  accumulated when it first held (from the ``wind`` field of the estimates).
+
+    python tools/calibrate_airspeed_hypothesis.py --seeds 20 --hours 4 --jobs 2
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from uavfdd import evaluate as E  # noqa: E402
+from uavfdd.estimator.online import EstimatorSettings, VehicleEstimator  # noqa: E402
+from uavfdd.sim.faults import Fault  # noqa: E402
+
+LEVELS = ("light", "moderate", "severe")
+WIND_K = (4.0, 4.5, 5.0, 5.5, 6.0)
+
+
+def variants(floors: list[float], windows: list[int]) -> dict[str, EstimatorSettings]:
+    base = EstimatorSettings(method="dmae-uav")
+    out = {"off": replace(base, airspeed_hypothesis=False)}
+    for p in floors:
+        for w in windows:
+            out[f"p_floor={p:g}, window={w}"] = replace(base, airspeed_hypothesis_p_floor=p,
+                                                         airspeed_hypothesis_window=w)
+    return out
+
+
+def run(samples: list[Any], es: EstimatorSettings) -> tuple[E.EstimatorRun, np.ndarray]:
+    """Estimator over the samples → the evaluation's run record and the wind trace ``(t, b, σ)``."""
+    est = VehicleEstimator(1, es)
+    alerts, ts, flags, fw, wind = [], [], [], [], []
+    for s in samples:
+        for kind, p in est.feed(s):
+            if kind == "alert":
+                alerts.append(p)
+            elif kind == "estimate":
+                ts.append(p["t_boot"])
+                flags.append(p["fault"])
+                fw.append([math.nan if p["f_weighted"][k] is None else p["f_weighted"][k] for k in ("V", "alpha", "beta")])
+                w = p.get("wind")
+                if w and w["ready"] and w["airspeed_bias"] is not None:
+                    wind.append((p["t_boot"], w["airspeed_bias"], w["sigma"]))
+    r = E.EstimatorRun(alerts, np.asarray(ts), np.asarray(flags, dtype=bool), np.asarray(fw).reshape(-1, 3),
+                       dict(est.status()["counters"]))
+    return r, np.asarray(wind).reshape(-1, 3)
+
+
+def wind_first(trace: np.ndarray, k: float, floor: float, t_from: float = -math.inf) -> float | None:
+    """First time ``|b̂| ≥ max(k σ, floor)`` at or after ``t_from``."""
+    if not len(trace):
+        return None
+    t, b, s = trace.T
+    hit = (np.abs(b) >= np.maximum(k * s, floor)) & (t >= t_from)
+    return float(t[np.argmax(hit)]) if hit.any() else None
+
+
+def fly(job: tuple[E.Scenario, list[float], list[int]]) -> list[dict]:
+    sc, floors, windows = job
+    flight, samples, _ = E.simulate_samples(sc)
+    rows = []
+    for name, es in variants(floors, windows).items():
+        if sc.kind == "ramp" and name != "off":
+            continue  # the wind check does not depend on the airspeed hypothesis
+        r, trace = run(samples, es)
+        row = E.score_run(sc, "dmae-uav", flight, r, warmup_s=es.warmup_s + es.startup_s)
+        out: dict[str, Any] = {"variant": name, "scenario": sc.id, "level": sc.turbulence, "kind": sc.kind,
+                               "false_alarms": row["false_alarms"], "fault_free_s": row["fault_free_s"],
+                               "onsets": r.counters.get("airspeed_onsets", 0)}
+        if sc.kind == "step":
+            p = row["per_fault"][0]
+            out["step_ok"] = bool(p["detected"] and p["delay_s"] is not None
+                                  and p["delay_s"] <= E.STEP_DELAY_MAX_S and row["isolated"])
+        if name == "off":
+            t_on = row["per_fault"][0]["t_on"] if sc.faults else None
+            wf = {}
+            for k in WIND_K:
+                t1 = wind_first(trace, k, es.wind_floor, t_on if t_on is not None else -math.inf)
+                wf[str(k)] = None if t1 is None else (0.1 * (t1 - t_on) if t_on is not None else t1)
+            out["wind"] = wf
+        rows.append(out)
+    return rows
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seeds", type=int, default=20, help="step flights per sign and level; ramp flights per level")
+    ap.add_argument("--hours", type=float, default=4.0, help="fault-free hours per level (20-min flights)")
+    ap.add_argument("--floors", type=float, nargs="*", default=[1e-3, 3e-4], help="airspeed-hypothesis p floors")
+    ap.add_argument("--windows", type=int, nargs="+", default=[100], help="airspeed-hypothesis adaptation windows")
+    ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--seed", type=int, default=100)
+    ap.add_argument("--json", type=Path)
+    a = ap.parse_args(argv)
+    jobs: list[E.Scenario] = []
+    k = a.seed * 10000
+    t0, t1 = E.FAULT_T_ON, E.FAULT_T_ON + E.STEP_LEN_S
+    for level in LEVELS:
+        for sign in (+1, -1):
+            for i in range(a.seeds):
+                f = Fault("airspeed", "bias", t0, t1, 3.0 * sign)
+                jobs.append(E.Scenario(f"{level}/step{sign:+d}/{i}", "step", level, E.FAULT_FLIGHT_S, k, (f,)))
+                k += 1
+        for i in range(int(round(a.hours * 3))):
+            jobs.append(E.Scenario(f"{level}/ff/{i}", "fault-free", level, 1200.0, k))
+            k += 1
+        for i in range(a.seeds):
+            f = Fault("airspeed", "ramp", t0, t0 + 90.0, -0.1)
+            jobs.append(E.Scenario(f"{level}/ramp/{i}", "ramp", level, 180.0, k, (f,)))
+            k += 1
+    jobs.sort(key=lambda s: -s.duration_s)  # long flights first
+    with ProcessPoolExecutor(a.jobs) as pool:
+        rows = [r for rs in pool.map(fly, [(s, a.floors, a.windows) for s in jobs]) for r in rs]
+    names = list(variants(a.floors, a.windows))
+    print(f"{a.seeds} seeds per step sign and ramp, {a.hours:g} fault-free h per level (seed {a.seed})\n")
+    print("| level | airspeed hypothesis | ±3 m/s steps within 1 s | fault-free alerts (all detectors) | onsets /h |")
+    print("|---|---|---|---|---|")
+    for level in LEVELS:
+        for n in names:
+            rr = [r for r in rows if r["level"] == level and r["variant"] == n]
+            st = [r for r in rr if r["kind"] == "step"]
+            ff = [r for r in rr if r["kind"] == "fault-free"]
+            h = sum(r["fault_free_s"] for r in ff) / 3600.0
+            fa = sum(r["false_alarms"] or 0 for r in ff)
+            on = sum(r["onsets"] for r in ff)
+            print(f"| {level} | {n} | {sum(1 for r in st if r['step_ok'])}/{len(st)} | {fa} in {h:.1f} h | "
+                  f"{on / h if h else 0:.1f} |")
+    print("\n| level | wind k | fault-free flights over the bar | ramps caught (90 s) | median accumulated at detection (m/s) |")
+    print("|---|---|---|---|---|")
+    for level in LEVELS:
+        rr = [r for r in rows if r["level"] == level and r["variant"] == "off"]
+        ff = [r for r in rr if r["kind"] == "fault-free"]
+        rp = [r for r in rr if r["kind"] == "ramp"]
+        for kk in WIND_K:
+            nfa = sum(1 for r in ff if r["wind"][str(kk)] is not None)
+            acc = [r["wind"][str(kk)] for r in rp if r["wind"][str(kk)] is not None]
+            med = f"{np.median(acc):.2f}" if acc else "–"
+            print(f"| {level} | {kk:g} | {nfa}/{len(ff)} | {len(acc)}/{len(rp)} | {med} |")
+    if a.json:
+        a.json.write_text(json.dumps(rows, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
