@@ -97,8 +97,10 @@ class EstimatorSettings:
     airspeed_hypothesis_window: int = 100
     """Its adaptation window (decisions; the main model's is ``window``): the innovation variance of
     one gust-driven channel needs more samples than 40 to be trusted at a 4–5σ threshold."""
-    wind_k: float = 4.0
-    """The wind-triangle airspeed bias must exceed ``wind_k`` of its σ ..."""
+    wind_k: float = 5.0
+    """The wind-triangle airspeed bias must exceed ``wind_k`` of its σ ... (5: with 4, 9 of 30
+    fault-free 20-minute flights in severe turbulence raised a false drift alert, with 4.5 two,
+    with 5 none; ``tools/calibrate_airspeed_hypothesis.py``)"""
     wind_floor: float = 2.0
     """... and ``wind_floor`` m/s to raise a drift alert."""
 
