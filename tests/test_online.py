@@ -174,6 +174,16 @@ def test_airspeed_hypothesis_isolates_a_step_at_onset() -> None:
     assert "airspeed_rearms" not in est.counters.extra
 
 
+def test_airspeed_hypothesis_keeps_time_while_the_pitot_is_stuck() -> None:
+    """A frozen airspeed is not fused, so the airspeed hypothesis gets no airspeed sample for 20 s:
+    it predicts on its own every ``airspeed_hypothesis_max_dt_s`` instead of one 20-s step."""
+    est, _ = run(uav_samples(40.0, stuck_from=20.0))
+    assert est.counters.numerical_failures == 0 and est.counters.resets == 0
+    assert est.dmae_v is not None
+    assert est.dmae_v.t == pytest.approx(est.dmae.t, abs=est.settings.airspeed_hypothesis_max_dt_s)
+    assert est.dmae_v.counters["predictions"] >= 20.0 / est.settings.airspeed_hypothesis_max_dt_s
+
+
 def test_airspeed_hypothesis_rearms_when_it_wins_without_a_significant_bias() -> None:
     """Winning with a bias under the floor is taken for a gust: after ``airspeed_hypothesis_rearm_s``
     the hypothesis returns to no-fault from the main filter's state instead of locking in."""
@@ -182,6 +192,7 @@ def test_airspeed_hypothesis_rearms_when_it_wins_without_a_significant_bias() ->
     assert est.counters.extra["airspeed_rearms"] >= 1
     status = [p for k, p in outs if k == "status"][-1]
     assert status["counters"]["airspeed_rearms"] == est.counters.extra["airspeed_rearms"]
+    assert est.dmae_v.t == pytest.approx(est.dmae.t, abs=0.2)
     est_off, _ = run(uav_samples(5.0), airspeed_hypothesis=False)
     assert est_off.dmae_v is None
 

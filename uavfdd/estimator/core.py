@@ -77,16 +77,19 @@ class Dmae:
         self.S[K.FSOUT:K.FSOUT + 3] = np.nan
         self.initialized = True
 
-    def rearm(self, x: np.ndarray, P: np.ndarray) -> None:
-        """Return to the no-fault hypothesis from another filter's state ``(x, P)`` (6, 6×6): the no-fault
-        filter takes it, the fault filter is reinitialised from it with the fault prior, and the
-        hypotheses go back to their priors; the adaptation windows are kept (no new warm-up)."""
+    def rearm(self, x: np.ndarray, P: np.ndarray, t: float | None = None) -> None:
+        """Return to the no-fault hypothesis from another filter's state ``(x, P)`` (6, 6×6), at its
+        time ``t`` if given: the no-fault filter takes it, the fault filter is reinitialised from it
+        with the fault prior, and the hypotheses go back to their priors; the adaptation windows are
+        kept (no new warm-up)."""
         self.S[K.XNF:K.XNF + 6] = x
         self.Pn[:, :] = 0.5 * (P + P.T)
         K._reinit_af(self.S, self.Pn, self.Pa, self.I, self.Pm)
         self.S[K.LOGP] = np.log1p(-self.params.p0_af)
         self.S[K.LOGP + 1] = np.log(self.params.p0_af)
         self.S[K.LL:K.LL + 2] = 0.0
+        if t is not None:
+            self.S[K.T] = t
 
     # ---- steps -------------------------------------------------------------------------------
     def predict(self, u: np.ndarray, dt: float, u_start: np.ndarray | None = None) -> bool:

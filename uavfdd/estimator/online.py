@@ -89,6 +89,8 @@ class EstimatorSettings:
     """m/s: the airspeed hypothesis's bias estimate must reach this (and 3σ) to make the airspeed a candidate."""
     airspeed_hypothesis_rearm_s: float = 1.0
     """Winning this long without such a bias is a gust it took for a step: it returns to no-fault."""
+    airspeed_hypothesis_max_dt_s: float = 0.2
+    """s: its longest time update without an airspeed sample (it predicts on its own past this)."""
     airspeed_hypothesis_attitude_s: float = 0.03
     """s: the latest attitude is fused with an airspeed sample this close in time (else airspeed alone)."""
     airspeed_hypothesis_p_floor: float = 3e-4
@@ -178,6 +180,7 @@ class VehicleEstimator:
         self.dmae: Dmae | None = None
         self.dmae_v: Dmae | None = None  # airspeed-only fault hypothesis (vane vehicles, dmae-uav)
         self._vu: list[tuple[float, np.ndarray, np.ndarray]] = []  # (Δt, u₀, u₁) of the steps since its last
+        self._vdt = 0.0
         self._v_since = math.nan
         self._v_won = False
         self.wind: WindTriangle | None = None
@@ -336,6 +339,7 @@ class VehicleEstimator:
         if self.dmae_v is not None:
             self.dmae_v.reset(x0, t)
         self._vu.clear()
+        self._vdt = 0.0
         self.t_filter = t
         self.pending_any = False
         self.state = "active"
@@ -358,6 +362,10 @@ class VehicleEstimator:
         self.t_filter = t
         if self.dmae_v is not None:  # the airspeed hypothesis integrates once per airspeed sample
             self._vu.append((dt, u if u_start is None else u_start, u))  # Δt, input at start, at end
+            self._vdt += dt
+            if self._vdt > self.settings.airspeed_hypothesis_max_dt_s and not self._predict_airspeed():
+                self.counters.numerical_failures += 1
+                self._stop(out, t, "numerical failure (covariance not positive definite): restarting")
 
     def _on_imu(self, s: Imu, out: list[Output]) -> None:
         isf = math.isfinite
@@ -501,6 +509,18 @@ class VehicleEstimator:
                 out[0] = v
         return out
 
+    def _predict_airspeed(self) -> bool:
+        """Time update of the airspeed hypothesis over the IMU steps since its last one, the input
+        linear from the first step's start to the last step's end (also when no airspeed comes for
+        ``airspeed_hypothesis_max_dt_s``: a stuck or silent pitot)."""
+        assert self.dmae_v is not None
+        if not self._vu:
+            return True
+        dt, u0, u1 = self._vdt, self._vu[0][1], self._vu[-1][2]
+        self._vu.clear()
+        self._vdt = 0.0
+        return self.dmae_v.predict(u1, dt, u0)
+
     def _step_airspeed(self, t: float) -> bool:
         """Airspeed hypothesis at an airspeed sample: one time update over the interval since its last
         step (one air-data epoch, 0.1 s at 10 Hz), the input linear from the IMU sample at its start
@@ -508,12 +528,8 @@ class VehicleEstimator:
         following every IMU sample; what it leaves out (the IMU noise and the manoeuvre inside one
         epoch) moves V by millimetres per second against 0.35 m/s of airspeed noise."""
         assert self.dmae_v is not None
-        if self._vu:
-            dt = sum(h for h, _, _ in self._vu)
-            u0, u1 = self._vu[0][1], self._vu[-1][2]
-            self._vu.clear()
-            if not self.dmae_v.predict(u1, dt, u0):
-                return False
+        if not self._predict_airspeed():
+            return False
         y, m = self._yv, self._mv
         m[:] = False
         y[0] = self.latest[0][1]
@@ -549,8 +565,9 @@ class VehicleEstimator:
         elif math.isnan(self._v_since):
             self._v_since = t
         elif t - self._v_since >= self.settings.airspeed_hypothesis_rearm_s:
-            self.dmae_v.rearm(self.dmae.S[K.XNF:K.XNF + 6], self.dmae.Pn)
+            self.dmae_v.rearm(self.dmae.S[K.XNF:K.XNF + 6], self.dmae.Pn, self.dmae.t)
             self._vu.clear()  # both now at the main filter's time
+            self._vdt = 0.0
             self._v_since = math.nan
             self._v_won = False
             ex["airspeed_rearms"] = ex.get("airspeed_rearms", 0) + 1
