@@ -144,7 +144,7 @@ def test_minimum_detectable_fault_is_the_onset_threshold() -> None:
     mdf = est.mdf()
     S = est._S_last
 
-    def llr(p, channels, b):
+    def llr(p, channels, b, S=S):
         Sa = S + np.array(p.p0f())
         cost = 0.5 * sum(math.log(Sa[j] / S[j]) for j in channels)
         return 0.5 * b**2 * (1 / S - 1 / Sa) - cost
@@ -156,7 +156,8 @@ def test_minimum_detectable_fault_is_the_onset_threshold() -> None:
         if mdf[c] > floors[c] + 1e-12:
             assert llr(p, (0, 1, 2), mdf[c])[c] == pytest.approx(odds, rel=1e-9)
     assert mdf[0] > est.settings.airspeed_hypothesis_floor + 1e-12
-    assert llr(pv, (0,), mdf[0])[0] == pytest.approx(math.log(pv.p_max / (1 - pv.p_max)), rel=1e-9)
+    Sv = np.array([est.dmae_v.innovations()["S_nf"][0], 1.0, 1.0])  # its own airspeed innovation variance
+    assert llr(pv, (0,), mdf[0], Sv)[0] == pytest.approx(math.log(pv.p_max / (1 - pv.p_max)), rel=1e-9)
     assert llr(p, (0, 1, 2), mdf[0])[0] < odds
     e = [p for k, p in outs if k == "estimate"][-1]
     assert set(e["mdf"]) == {"V", "alpha", "beta"} and all(v > 0 for v in e["mdf"].values())

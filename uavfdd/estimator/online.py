@@ -494,18 +494,19 @@ class VehicleEstimator:
         (turbulence included through ``Q_d``) and ``S′_j = S_j + P₀_f,j``, the freshly reinitialised
         fault filter pays ``½ ln(S′_j/S_j)`` on every channel it updates in the epoch, so
         ``½ b² (1/S_c − 1/S′_c) = ln(p_max/(1 − p_max)) + Σ_j ½ ln(S′_j/S_j)`` (from the clipped
-        ``p_nf = p_max`` to even odds); then at least the
-        isolation floor. Where the airspeed hypothesis runs, the airspeed's is the smaller of the two
-        models' (it pays only the airspeed prior, against its own clip and floor). A step below it
-        is seen only by chance.
+        ``p_nf = p_max`` to even odds); then at least the isolation floor. Where the airspeed
+        hypothesis runs, the airspeed's is the smaller of the two models' (it pays only the airspeed
+        prior, with its own innovation variance, clip and floor). A step below it is seen only by
+        chance.
         """
         assert self.dmae is not None
         S = self._S_last
         out = _onset_mdf(S, self.dmae.params, self.fault_channels, self._floors)
         if self.dmae_v is not None:
             floors = np.array([self.settings.airspeed_hypothesis_floor, 0.0, 0.0])
-            v = _onset_mdf(S, self.dmae_v.params, (0,), floors)[0]
-            if not out[0] <= v:
+            Sv = np.array([self.dmae_v.S[K.SNF], 0.0, 0.0])
+            v = _onset_mdf(Sv, self.dmae_v.params, (0,), floors)[0]
+            if math.isfinite(v) and not out[0] <= v:  # NaN (not yet updated) never replaces a value
                 out[0] = v
         return out
 
