@@ -130,6 +130,42 @@ def test_periodic_flush_makes_chunks_readable_before_close(tmp_path, payload_fac
     sink.close()
 
 
+def _stream_messages(path) -> int:
+    """Messages readable from an unfinished MCAP, read as a stream up to where it ends."""
+    n = 0
+    with open(path, "rb") as fh:
+        try:
+            for rec in StreamReader(fh).records:
+                n += type(rec).__name__ == "Message"
+        except Exception:
+            pass
+    return n
+
+
+def test_threaded_sink_flushes_when_the_link_goes_quiet(tmp_path, payload_factory):
+    """Live MCAP on its own thread: after ``idle_flush_s`` without calls, what came last is in the file
+    (no periodic flush can fire here: a one-hour interval); without the idle flush it is not."""
+    import time
+
+    from uavfdd.monitor.pipeline import ThreadedSink
+
+    counts = {}
+    for name, idle in (("idle", 0.2), ("off", 3600.0)):
+        path = tmp_path / f"{name}.mcap"
+        sink = ThreadedSink(McapSink(McapSettings(path=str(path), flush_interval_s=3600.0)), idle_flush_s=idle)
+        for i in range(20):
+            sink.on_estimate(payload_factory["estimate"](t_boot=i * 0.1))
+        deadline = time.monotonic() + 5.0
+        while name == "idle" and sink.idle_flushes == 0 and time.monotonic() < deadline:
+            time.sleep(0.05)
+        time.sleep(0.3)
+        counts[name] = (_stream_messages(path), sink.idle_flushes)
+        sink.close()
+        assert read_all(path)[0].statistics.message_count == 20  # close still finishes the file
+    assert counts["idle"] == (20, 1)  # one flush per quiet spell, not one every timeout
+    assert counts["off"] == (0, 0)
+
+
 def test_close_from_signal_handler_while_writing(tmp_path, payload_factory):
     """A real SIGALRM handler calls close() at an arbitrary point of a write loop; the file is finished."""
     path = tmp_path / "s.mcap"
