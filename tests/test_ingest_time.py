@@ -8,7 +8,7 @@ import numpy as np
 from helpers_mavlink import Encoder
 
 from uavfdd.ingest import BytesSource, Ingester, IngestSettings
-from uavfdd.samples import Airspeed, AngleOfAttack, Attitude, Heartbeat, Imu, Reboot, Sideslip
+from uavfdd.samples import Airspeed, AngleOfAttack, Attitude, Heartbeat, Imu, RawMessage, Reboot, Sideslip
 
 
 def run(frames: list[bytes], settings: IngestSettings | None = None) -> tuple[list, Ingester]:
@@ -65,6 +65,15 @@ def test_other_components_ignored_for_data():
     assert [round(x.roll, 3) for x in items if isinstance(x, Attitude)] == [0.1]
     assert ing.stats.counters["other_component"] == 1
     assert ing.stats.vehicles[1]["compid"] == 1
+
+
+def test_raw_records_keep_the_source_component():
+    """The record of every message says which component sent it (the gimbal's too, though its data is ignored)."""
+    ap, gimbal = Encoder(sysid=1, compid=1), Encoder(sysid=1, compid=154)
+    frames = [ap.heartbeat(), att(ap, 1000, 0.1), att(gimbal, 1010, 0.9)]
+    items, _ = run(frames, IngestSettings(keep_raw=True))
+    raw = [(x.name, x.compid) for x in items if isinstance(x, RawMessage)]
+    assert raw == [("HEARTBEAT", 1), ("ATTITUDE", 1), ("ATTITUDE", 154)]
 
 
 def test_mixed_rates_each_sample_from_exactly_one_message():

@@ -353,3 +353,15 @@ def test_dataflash_mcap_rerun(tmp_path):
     assert b.n_estimates == a.n_estimates > 100
     assert [(r["sensor"], r["raised"], r["cleared"]) for r in b.alert_rows] == \
         [(r["sensor"], r["raised"], r["cleared"]) for r in a.alert_rows]
+
+
+def test_mcap_raw_records_are_rebuilt_with_their_component() -> None:
+    """A gimbal's ATTITUDE in an MCAP comes back from component 154 (and is then ignored as data, as on
+    the live link); a record written before ``_compid`` existed comes back from the autopilot."""
+    from uavfdd.review.collect import rebuild_mavlink
+
+    fields = {"time_boot_ms": 1000, "roll": 0.9, "pitch": 0.0, "yaw": 0.0, "rollspeed": 0.0,
+              "pitchspeed": 0.0, "yawspeed": 0.0, "_sysid": 1, "_host_time": None}
+    msg = rebuild_mavlink("ATTITUDE", {**fields, "_compid": 154})
+    assert msg.get_srcSystem() == 1 and msg.get_srcComponent() == 154 and msg.roll == 0.9
+    assert rebuild_mavlink("ATTITUDE", fields).get_srcComponent() == 1

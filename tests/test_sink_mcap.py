@@ -41,6 +41,7 @@ def test_channels_schemas_times_and_payloads(tmp_path, payload_factory):
         name="VFR_HUD",
         fields={"mavpackettype": "VFR_HUD", "airspeed": 54.5, "groundspeed": float("nan"), "heading": 90},
         host_time=1700000000.25,
+        compid=1,
     )
     for fn, p in ((sink.on_status, status), (sink.on_estimate, est), (sink.on_estimate, est_nan)):
         fn(p)
@@ -86,7 +87,7 @@ def test_channels_schemas_times_and_payloads(tmp_path, payload_factory):
     assert logs[0]["timestamp"] == {"sec": 12, "nsec": 340_000_000}
     assert logs[0]["message"] == alert["message"] and logs[0]["name"] == "uavfdd/sys1"
     hud = json.loads(by_topic["/mavlink/VFR_HUD"][0].data)
-    assert hud["airspeed"] == 54.5 and hud["groundspeed"] is None and hud["_sysid"] == 1
+    assert hud["airspeed"] == 54.5 and hud["groundspeed"] is None and hud["_sysid"] == 1 and hud["_compid"] == 1
     assert hud["_host_time"] == 1700000000.25
     assert by_topic["/mavlink/VFR_HUD"][0].log_time == 11_000_000_000
 

@@ -131,6 +131,8 @@ class RawMessage:
     name: str
     fields: dict = field(default_factory=dict)
     host_time: float = float("nan")
+    compid: int = 0
+    """MAVLink source component (0 where there is none: DataFlash records)."""
 
 
 Sample = Imu | Attitude | Airspeed | AngleOfAttack | Sideslip | GroundVelocity | Heartbeat | Text | Reboot

@@ -425,9 +425,14 @@ class Ingester:
                 d = {}
             d.pop("mavpackettype", None)
             fields = {k: json_safe(val) for k, val in d.items()}
+            try:
+                compid = int(msg.get_srcComponent())
+            except Exception:
+                compid = 0
             out.append(
                 RawMessage(
-                    t=float("nan") if t is None else t, sysid=sysid, name=name, fields=fields, host_time=host_time
+                    t=float("nan") if t is None else t, sysid=sysid, name=name, fields=fields, host_time=host_time,
+                    compid=compid,
                 )
             )
             self.stats.count("raw")

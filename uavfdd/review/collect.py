@@ -277,7 +277,8 @@ def rebuild_mavlink(name: str, fields: dict[str, Any]) -> Any | None:
             kwargs[fn] = math.nan if v is None else v
         msg = cls(**kwargs)
         sysid = int(fields.get("_sysid", 1))
-        msg._header = mavlink.MAVLink_header(cls.id, seq=0, srcSystem=sysid, srcComponent=1)
+        compid = int(fields.get("_compid") or 1)  # files before _compid: the autopilot's 1
+        msg._header = mavlink.MAVLink_header(cls.id, seq=0, srcSystem=sysid, srcComponent=compid)
     except (KeyError, TypeError, ValueError):
         return None
     return msg

@@ -6,8 +6,8 @@ Foxglove can decode every topic):
 - ``/uavfdd/alert`` (``uavfdd.Alert``), ``/uavfdd/estimate`` (``uavfdd.Estimate``),
   ``/uavfdd/status`` (``uavfdd.Status``): the same JSON bytes as on Zenoh;
 - ``/uavfdd/log`` (``foxglove.Log``): every alert again as a log line (raised → WARNING, cleared → INFO);
-- ``/mavlink/<NAME>``: each raw MAVLink message's fields (``RawMessage.fields``) plus ``_sysid`` and
-  ``_host_time``; one channel and one generated schema (``mavlink.<NAME>``) per message name.
+- ``/mavlink/<NAME>``: each raw MAVLink message's fields (``RawMessage.fields``) plus ``_sysid``,
+  ``_compid`` and ``_host_time``; one channel and one generated schema (``mavlink.<NAME>``) per message name.
 
 Times: ``log_time`` and ``publish_time`` are the vehicle clock ``t_boot`` in nanoseconds, so the file
 plays back on the flight's own timeline. If ``t_boot`` goes backwards (the vehicle rebooted) the
@@ -148,6 +148,7 @@ def mavlink_schema(name: str, fields: dict[str, Any]) -> dict[str, Any]:
     """
     props = {k: _json_type(v) for k, v in fields.items()}
     props.setdefault("_sysid", {"type": "integer"})
+    props.setdefault("_compid", {"type": "integer", "description": "MAVLink source component (0: none)"})
     props.setdefault("_host_time", {"type": ["number", "null"], "description": "host time, s"})
     return {"title": f"mavlink.{name}", "type": "object", "properties": props, "additionalProperties": True}
 
@@ -278,6 +279,7 @@ class McapSink(BaseSink):
         try:
             fields = json_safe(dict(message.fields))
             fields["_sysid"] = int(message.sysid)
+            fields["_compid"] = int(message.compid)
             fields["_host_time"] = json_safe(message.host_time)
             data = encode(fields)
         except (ValueError, TypeError):
