@@ -158,3 +158,32 @@ def test_no_child_interpreter_falls_back_to_the_ingest_thread(monkeypatch: pytes
     assert any("cannot start the ingest process" in e and "thread instead" in e for e in s_fallback.errors)
     assert s_fallback.reason == "end of log" and s_fallback.imu_samples == 6001
     assert len(r_fallback.alerts) >= 2
+
+
+def test_a_read_error_in_the_child_is_reported_not_taken_for_a_gone_parent(monkeypatch) -> None:
+    """An ``OSError`` while reading the log (a disk error) reaches the parent as an error after what
+    was read; a broken pipe to the parent alone ends the child quietly. The child's own function on a
+    real pipe; only the read is made to fail."""
+    import multiprocessing
+
+    from uavfdd.ingest import process as P
+
+    def failing_events(src, *args, **kwargs):
+        yield from []
+        raise OSError(5, "Input/output error")
+
+    monkeypatch.setattr(P, "source_events", failing_events)
+    r, w = multiprocessing.Pipe(duplex=False)
+    P._child(str(SAMPLE), IngestSettings(), w, 2048, 16)
+    kinds = []
+    while r.poll(1.0):
+        try:
+            msg = r.recv()
+        except EOFError:
+            break
+        kinds.append((msg[0], msg[4]))
+    assert [k for k, _ in kinds] == [P._OPENED, P._ITEMS, P._ERROR]
+    assert kinds[-1][1] == "ingest: OSError: [Errno 5] Input/output error"
+    r2, w2 = multiprocessing.Pipe(duplex=False)
+    r2.close()
+    P._child(str(SAMPLE), IngestSettings(), w2, 2048, 16)  # parent gone: returns, raises nothing

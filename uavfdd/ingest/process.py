@@ -78,22 +78,33 @@ def _child_main() -> None:
     _child(path, settings, conn, batch, stats_every)
 
 
+class _ParentGone(Exception):
+    """The pipe to the parent broke: it stopped reading."""
+
+
 def _child(path: str, settings: IngestSettings, conn: Connection, batch: int, stats_every: int) -> None:
-    """Open the log, ingest it, send batches. Ends quietly if the parent goes away."""
+    """Open the log, ingest it, send batches. Ends quietly if the parent goes away; any other error,
+    an ``OSError`` reading the log included, is reported to the parent after what was read."""
     ing = Ingester(settings)
     progress = [0.0]
 
     def set_progress(p: float) -> None:
         progress[0] = p
 
+    def send(msg: tuple) -> None:
+        try:
+            conn.send(msg)
+        except (BrokenPipeError, EOFError, OSError) as exc:
+            raise _ParentGone from exc
+
     try:
         try:
             src = open_source(path, settings)
         except IngestError as exc:
-            conn.send((_ERROR, [], 0.0, None, f"open: {exc}"))
+            send((_ERROR, [], 0.0, None, f"open: {exc}"))
             return
         ing.attach(src)
-        conn.send((_OPENED, [], 0.0, None, ""))
+        send((_OPENED, [], 0.0, None, ""))
         buf: list[Any] = []
         sent = 0
         process = ing.process
@@ -102,20 +113,20 @@ def _child(path: str, settings: IngestSettings, conn: Connection, batch: int, st
                 buf.extend(process(ev))
                 if len(buf) >= batch:
                     sent += 1
-                    conn.send((_ITEMS, buf, progress[0], ing.stats if sent % stats_every == 0 else None, ""))
+                    send((_ITEMS, buf, progress[0], ing.stats if sent % stats_every == 0 else None, ""))
                     buf = []
-        except (BrokenPipeError, EOFError, OSError):
+        except _ParentGone:
             raise
         except Exception as exc:  # noqa: BLE001 - report what was read, then the error
-            conn.send((_ITEMS, buf, progress[0], ing.stats, ""))
-            conn.send((_ERROR, [], progress[0], ing.stats, f"ingest: {type(exc).__name__}: {exc}"))
+            send((_ITEMS, buf, progress[0], ing.stats, ""))
+            send((_ERROR, [], progress[0], ing.stats, f"ingest: {type(exc).__name__}: {exc}"))
             return
         finally:
             with contextlib.suppress(Exception):
                 src.close()
-        conn.send((_ITEMS, buf, 1.0, ing.stats, ""))
-        conn.send((_END, [], 1.0, ing.stats, ""))
-    except (BrokenPipeError, EOFError, OSError):
+        send((_ITEMS, buf, 1.0, ing.stats, ""))
+        send((_END, [], 1.0, ing.stats, ""))
+    except _ParentGone:
         pass  # the parent stopped reading: nothing left to do
     finally:
         with contextlib.suppress(Exception):
