@@ -53,6 +53,7 @@ from typing import Any
 import numpy as np
 
 from .estimator.alerts import AlertSettings
+from .payloads import json_safe
 from .scoring import GRACE_S, SENSORS, faults_on_boot_clock, score
 from .sim.faults import DEG, Fault
 
@@ -736,25 +737,10 @@ def evaluate(settings: EvaluateSettings, progress: Progress | None = None) -> di
         "rows": rows,
         "summary": summary,
     }
-    doc = _jsonable(doc)
+    doc = json_safe(doc)
     (out / "evaluation.json").write_text(json.dumps(doc, indent=1, allow_nan=False) + "\n")
     (out / "evaluation.md").write_text(format_markdown(doc))
     return doc
-
-
-def _jsonable(v: Any) -> Any:
-    if isinstance(v, Mapping):
-        return {str(k): _jsonable(x) for k, x in v.items()}
-    if isinstance(v, (list, tuple)):
-        return [_jsonable(x) for x in v]
-    if isinstance(v, (bool, np.bool_)):
-        return bool(v)
-    if isinstance(v, (np.integer,)):
-        return int(v)
-    if isinstance(v, (float, np.floating)):
-        f = float(v)
-        return f if math.isfinite(f) else None
-    return v
 
 
 __all__ = [

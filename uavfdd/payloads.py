@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Mapping
 from typing import Any
 
 SENSORS = ("airspeed", "aoa", "sideslip")
@@ -79,6 +80,34 @@ SCHEMAS = {"alert": ALERT_SCHEMA, "estimate": ESTIMATE_SCHEMA, "status": STATUS_
 def vehicle_name(sysid: int) -> str:
     """Default vehicle name, SPEC §7: ``sys<MAVLink system id>``."""
     return f"sys{int(sysid)}"
+
+
+def json_safe(value: Any) -> Any:
+    """Recursively convert ``value`` to plain JSON types; non-finite floats become ``None`` (sink
+    payloads, MCAP raw records, the evaluation and reproduction documents).
+
+    Handles numpy scalars/arrays (anything with ``tolist``/``item``), bytes (decoded as Latin-1 text
+    with trailing NULs stripped, the way MAVLink char arrays arrive), tuples and sets.
+    """
+    if value is None or isinstance(value, (bool, str)):
+        return value
+    if isinstance(value, int):
+        return value
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, Mapping):
+        return {str(k): json_safe(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple, set, frozenset)):
+        return [json_safe(v) for v in value]
+    if isinstance(value, (bytes, bytearray, memoryview)):
+        return bytes(value).rstrip(b"\x00").decode("latin-1")
+    tolist = getattr(value, "tolist", None)
+    if callable(tolist):
+        return json_safe(tolist())
+    try:
+        return json_safe(float(value))
+    except (TypeError, ValueError):
+        return str(value)
 
 
 def finite(v: float) -> float | None:

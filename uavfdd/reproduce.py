@@ -19,6 +19,7 @@ import numpy as np
 from .estimator.alerts import AlertSettings, AlertTracker
 from .estimator.core import Dmae
 from .estimator.params import DmaeParams
+from .payloads import json_safe
 from .scoring import score
 from .sim.faults import apply_faults, paper_schedule
 from .sim.truth import PROFILES, generate_truth, measure
@@ -184,22 +185,9 @@ def reproduce(settings: ReproduceSettings) -> dict[str, Any]:
     doc = {
         "settings": {"duration_s": settings.duration_s, "seed": settings.seed, "rate_hz": 100.0,
                      "profile": "paper", "turbulence_cases": {c: TURBULENCE_CASES[c] for c in settings.cases}},
-        "runs": [_jsonable(r.result) for r in runs],
+        "runs": [json_safe(r.result) for r in runs],
     }
     (out / "results.json").write_text(json.dumps(doc, indent=1))
     return doc
 
 
-def _jsonable(v: Any) -> Any:
-    if isinstance(v, dict):
-        return {str(k): _jsonable(x) for k, x in v.items()}
-    if isinstance(v, (list, tuple)):
-        return [_jsonable(x) for x in v]
-    if isinstance(v, (np.floating, float)):
-        f = float(v)
-        return f if math.isfinite(f) else None
-    if isinstance(v, np.integer):
-        return int(v)
-    if isinstance(v, np.bool_):
-        return bool(v)
-    return v

@@ -1,43 +1,16 @@
-"""Helpers shared by the sinks: NaN-safe JSON and a close guard that tolerates signal handlers.
+"""Helpers shared by the sinks: NaN-safe JSON encoding and a close guard that tolerates signal handlers.
 
 Not part of the public API.
 """
 
 from __future__ import annotations
 
-import math
 import threading
 from collections.abc import Callable
 from typing import Any
 
 from .. import payloads
-
-
-def json_safe(value: Any) -> Any:
-    """Recursively convert ``value`` to plain JSON types; non-finite floats become ``None``.
-
-    Handles numpy scalars/arrays (anything with ``tolist``/``item``), bytes (decoded as Latin-1 text
-    with trailing NULs stripped, the way MAVLink char arrays arrive), tuples and sets.
-    """
-    if value is None or isinstance(value, (bool, str)):
-        return value
-    if isinstance(value, int):
-        return value
-    if isinstance(value, float):
-        return value if math.isfinite(value) else None
-    if isinstance(value, dict):
-        return {str(k): json_safe(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple, set, frozenset)):
-        return [json_safe(v) for v in value]
-    if isinstance(value, (bytes, bytearray, memoryview)):
-        return bytes(value).rstrip(b"\x00").decode("latin-1")
-    tolist = getattr(value, "tolist", None)
-    if callable(tolist):
-        return json_safe(tolist())
-    try:
-        return json_safe(float(value))
-    except (TypeError, ValueError):
-        return str(value)
+from ..payloads import json_safe
 
 
 def encode(payload: dict[str, Any]) -> bytes:

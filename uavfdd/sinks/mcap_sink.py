@@ -49,9 +49,10 @@ from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 
 from .. import __version__, payloads
+from ..payloads import json_safe
 from ..pipeline import BaseSink
 from ..samples import RawMessage
-from ._common import CloseGuard, encode, json_safe
+from ._common import CloseGuard, encode
 
 LIBRARY = f"uavfdd {__version__}"
 
