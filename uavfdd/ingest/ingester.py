@@ -355,17 +355,17 @@ class Ingester:
             mtype, ap = int(msg.type), int(msg.autopilot)
             if mtype in NON_VEHICLE_TYPES or ap == MAV_AUTOPILOT_INVALID:
                 st.count("gcs_heartbeat")
-                return self._raw(out, msg, name, sysid, v.latest_t, host_time)
+                return self._raw(out, msg, name, sysid, compid, v.latest_t, host_time)
             if v.autopilot_compid is None:
                 v.autopilot_compid = compid
         data_msg = name not in ("HEARTBEAT", "STATUSTEXT")
         if data_msg and v.autopilot_compid is not None and compid != v.autopilot_compid:
             st.count("other_component")
             st.dropped[f"other_component:{name}"] += 1
-            return self._raw(out, msg, name, sysid, v.latest_t, host_time)
+            return self._raw(out, msg, name, sysid, compid, v.latest_t, host_time)
         if name == "HEARTBEAT" and compid != v.autopilot_compid:
             st.count("other_component")
-            return self._raw(out, msg, name, sysid, v.latest_t, host_time)
+            return self._raw(out, msg, name, sysid, compid, v.latest_t, host_time)
 
         t_msg = message_time(msg)
         inst = getattr(msg, "id", None) if name in ("RAW_IMU", "HIGHRES_IMU", "AIRSPEED") else None
@@ -388,7 +388,7 @@ class Ingester:
                     st.dropped[f"duplicate:{name}"] += 1
                     return out
                 v.untimed_last[key] = (t, bytes(payload))
-        self._raw(out, msg, name, sysid, t, host_time)
+        self._raw(out, msg, name, sysid, compid, t, host_time)
         handler = self._mav_handlers.get(name)
         if handler is not None:
             handler(msg, name, key, sysid, t, v, out)
@@ -416,7 +416,7 @@ class Ingester:
         return True
 
     def _raw(
-        self, out: list, msg: Any, name: str, sysid: int, t: float | None, host_time: float
+        self, out: list, msg: Any, name: str, sysid: int, compid: int, t: float | None, host_time: float
     ) -> list[Sample | RawMessage]:
         if self.settings.keep_raw:
             try:
@@ -425,10 +425,6 @@ class Ingester:
                 d = {}
             d.pop("mavpackettype", None)
             fields = {k: json_safe(val) for k, val in d.items()}
-            try:
-                compid = int(msg.get_srcComponent())
-            except Exception:
-                compid = 0
             out.append(
                 RawMessage(
                     t=float("nan") if t is None else t, sysid=sysid, name=name, fields=fields, host_time=host_time,
