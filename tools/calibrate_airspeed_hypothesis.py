@@ -31,7 +31,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from uavfdd import evaluate as E  # noqa: E402
-from uavfdd.estimator.online import EstimatorSettings, VehicleEstimator  # noqa: E402
+from uavfdd.estimator.online import EstimatorSettings  # noqa: E402
 from uavfdd.sim.faults import Fault  # noqa: E402
 
 LEVELS = ("light", "moderate", "severe")
@@ -49,22 +49,15 @@ def variants(floors: list[float], windows: list[int]) -> dict[str, EstimatorSett
 
 
 def run(samples: list[Any], es: EstimatorSettings) -> tuple[E.EstimatorRun, np.ndarray]:
-    """Estimator over the samples → the evaluation's run record and the wind trace ``(t, b, σ)``."""
-    est = VehicleEstimator(1, es)
-    alerts, ts, flags, fw, wind = [], [], [], [], []
-    for s in samples:
-        for kind, p in est.feed(s):
-            if kind == "alert":
-                alerts.append(p)
-            elif kind == "estimate":
-                ts.append(p["t_boot"])
-                flags.append(p["fault"])
-                fw.append([math.nan if p["f_weighted"][k] is None else p["f_weighted"][k] for k in ("V", "alpha", "beta")])
-                w = p.get("wind")
-                if w and w["ready"] and w["airspeed_bias"] is not None:
-                    wind.append((p["t_boot"], w["airspeed_bias"], w["sigma"]))
-    r = E.EstimatorRun(alerts, np.asarray(ts), np.asarray(flags, dtype=bool), np.asarray(fw).reshape(-1, 3),
-                       dict(est.status()["counters"]))
+    """The evaluation's run record and the wind trace ``(t, b, σ)`` from the estimates."""
+    wind: list[tuple[float, float, float]] = []
+
+    def take_wind(p: dict[str, Any]) -> None:
+        w = p.get("wind")
+        if w and w["ready"] and w["airspeed_bias"] is not None:
+            wind.append((p["t_boot"], w["airspeed_bias"], w["sigma"]))
+
+    r = E.run_estimator(samples, es.method, es.profile, settings=es, on_estimate=take_wind)
     return r, np.asarray(wind).reshape(-1, 3)
 
 

@@ -343,9 +343,11 @@ class EstimatorRun:
 
 
 def run_estimator(samples: Sequence[Any], method: str, profile: str = "uav",
-                  alert_settings: AlertSettings | None = None, settings: Any = None) -> EstimatorRun:
+                  alert_settings: AlertSettings | None = None, settings: Any = None,
+                  on_estimate: Callable[[dict[str, Any]], None] | None = None) -> EstimatorRun:
     """Feed every sample to a fresh :class:`VehicleEstimator` (``settings``: an ``EstimatorSettings`` to use
-    instead of the method's defaults); an exception on a sample is counted, not raised."""
+    instead of the method's defaults; ``on_estimate`` sees every estimate payload); an exception on a
+    sample is counted, not raised."""
     from .estimator.online import EstimatorSettings, VehicleEstimator
 
     es = settings if settings is not None else EstimatorSettings(method=method, profile=profile)
@@ -365,6 +367,8 @@ def run_estimator(samples: Sequence[Any], method: str, profile: str = "uav",
                 flags.append(bool(p["fault"]))
                 w = p.get("f_weighted") or {}
                 fw.append(tuple(math.nan if w.get(k) is None else float(w[k]) for k in ("V", "alpha", "beta")))
+                if on_estimate is not None:
+                    on_estimate(p)
 
     for s in samples:
         try:
