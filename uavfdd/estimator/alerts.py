@@ -40,6 +40,11 @@ class AlertSettings:
         return np.array([self.floor_airspeed, math.radians(self.floor_aoa_deg), math.radians(self.floor_sideslip_deg)])
 
 
+def significant(f: float, sigma: float, z: float, floor: float) -> bool:
+    """``|f| ≥ max(z σ, floor)``: statistically and practically significant (NaN ``f`` or ``σ`` never is)."""
+    return math.isfinite(f) and abs(f) >= max(z * sigma, floor)  # max(nan, floor) is nan: False
+
+
 def isolate(fault: bool, f: np.ndarray, f_sigma: np.ndarray, z: float, floors: np.ndarray) -> np.ndarray:
     """Per-sensor candidates: ``fault ∧ |f̂_i| ≥ max(z σ_i, floor_i)`` (NaN channels are never candidates).
 
@@ -49,9 +54,7 @@ def isolate(fault: bool, f: np.ndarray, f_sigma: np.ndarray, z: float, floors: n
     if not fault:
         return out
     for i in range(len(floors)):
-        fi, si = float(f[i]), float(f_sigma[i])
-        if math.isfinite(fi) and abs(fi) >= max(z * si, float(floors[i])):  # a NaN σ is never a candidate
-            out[i] = True
+        out[i] = significant(float(f[i]), float(f_sigma[i]), z, float(floors[i]))
     return out
 
 

@@ -26,7 +26,7 @@ import numpy as np
 from ..payloads import FAULT_KEYS, STATE_KEYS, finite, vehicle_name
 from ..samples import Airspeed, AngleOfAttack, Attitude, GroundVelocity, Heartbeat, Imu, Reboot, Sideslip
 from . import kernel as K
-from .alerts import AlertSettings, AlertTracker
+from .alerts import AlertSettings, AlertTracker, significant
 from .core import Dmae
 from .params import Q_REF, R_REF, DmaeParams
 from .wind import WindTriangle, air_direction_ned
@@ -355,17 +355,16 @@ class VehicleEstimator:
             self._decide(out)
             if self.dmae is None:
                 return
-        if not self.dmae.predict(u, dt, u_start):
+        ok = self.dmae.predict(u, dt, u_start)
+        if ok and self.dmae_v is not None:  # the airspeed hypothesis integrates once per airspeed sample
+            self._vu.append((dt, u if u_start is None else u_start, u))  # Δt, input at start, at end
+            self._vdt += dt
+            ok = self._vdt <= self.settings.airspeed_hypothesis_max_dt_s or self._predict_airspeed()
+        if not ok:
             self.counters.numerical_failures += 1
             self._stop(out, t, "numerical failure (covariance not positive definite): restarting")
             return
         self.t_filter = t
-        if self.dmae_v is not None:  # the airspeed hypothesis integrates once per airspeed sample
-            self._vu.append((dt, u if u_start is None else u_start, u))  # Δt, input at start, at end
-            self._vdt += dt
-            if self._vdt > self.settings.airspeed_hypothesis_max_dt_s and not self._predict_airspeed():
-                self.counters.numerical_failures += 1
-                self._stop(out, t, "numerical failure (covariance not positive definite): restarting")
 
     def _on_imu(self, s: Imu, out: list[Output]) -> None:
         isf = math.isfinite
@@ -560,7 +559,7 @@ class VehicleEstimator:
         self._v_won = won
         if not won:
             self._v_since = math.nan
-        elif abs(fv) >= max(self.alerts.settings.z * sv, self.settings.airspeed_hypothesis_floor):
+        elif significant(fv, sv, self.alerts.settings.z, self.settings.airspeed_hypothesis_floor):
             self._v_since = math.nan
             extra.setdefault(0, ("bias", fv, sv))
         elif math.isnan(self._v_since):
@@ -599,10 +598,10 @@ class VehicleEstimator:
                 extra[c] = ("stuck", self.latest[c][1] - d.x[c], math.sqrt(self._S_last[c]))
         if self.dmae_v is not None:
             self._decide_airspeed(t, extra)
-        if self.wind is not None and self.wind.ready and 0 not in extra:
-            b, sb = self.wind.bias
-            if abs(b) >= max(self.settings.wind_k * sb, self.settings.wind_floor):
-                extra[0] = ("drift", b, sb)
+        wb = self.wind.bias if self.wind is not None else None
+        if wb is not None and self.wind.ready and 0 not in extra and significant(
+                wb[0], wb[1], self.settings.wind_k, self.settings.wind_floor):
+            extra[0] = ("drift", *wb)
         alerts = self.alerts.update(t, fault, d.f, d.f_sigma, d.p_af, extra)
         mdf = self.mdf()
         self.n_decisions += 1
@@ -622,9 +621,8 @@ class VehicleEstimator:
             "mdf": {k: finite(v) for k, v in zip(FAULT_KEYS, mdf, strict=True)},
             "stuck": [s for s, st in zip(("airspeed", "aoa", "sideslip"), self.stuck, strict=True) if st],
         }
-        if self.wind is not None:
-            b, sb = self.wind.bias
-            est["wind"] = {"ready": self.wind.ready, "airspeed_bias": finite(b), "sigma": finite(sb),
+        if wb is not None:
+            est["wind"] = {"ready": self.wind.ready, "airspeed_bias": finite(wb[0]), "sigma": finite(wb[1]),
                            "wind_ned": [finite(v) for v in self.wind.x[:3]]}
         self.last_estimate = est
         if self.n_decisions % max(1, self.settings.estimate_every) == 0:
