@@ -50,6 +50,22 @@ def test_false_alarms_outside_every_window_plus_grace():
     assert r["false_alarms"] == 3
 
 
+def test_alerts_held_past_a_fault_and_raised_at_its_end():
+    t = np.arange(0.0, 60.0, 0.1)
+    flag = np.zeros(t.size, dtype=bool)
+    # airspeed: raised in its window, cleared 1 s after its end (not held); aoa: raised, never
+    # cleared, data go on for 20 s after its end (held 19.9 s); a sideslip alert 0.5 s after the
+    # airspeed fault's end (an end alert: inside the grace, inside no fault window)
+    alerts = [alert(10.2), alert(21.0, state="cleared"), alert(30.2, sensor="aoa"), alert(20.5, sensor="sideslip")]
+    r = score(FAULTS, alerts, t, flag)
+    air, aoa = r["detected"]
+    assert air["held_after_s"] == pytest.approx(1.0) and not air["held"]
+    assert aoa["held_after_s"] == pytest.approx(59.9 - 40.0) and aoa["held"]
+    assert r["end_alerts"] == 1 and r["false_alarms"] == 0
+    # a fault that runs to the end of the data is never held
+    assert not score(FAULTS, [alert(30.2, sensor="aoa")], t[t <= 41.0], flag[t <= 41.0])["detected"][1]["held"]
+
+
 def test_false_alarm_fraction_counts_only_fault_free_epochs():
     t = np.arange(0.0, 60.0, 0.1)
     flag = np.zeros(t.size, dtype=bool)

@@ -434,7 +434,7 @@ def score_run(scenario: Scenario, method: str, flight: Any, run: EstimatorRun, w
         "seed": scenario.seed, "n_faults": len(per), "detected": sum(1 for p in per if p["detected"]),
         "isolated": iso["isolated"], "wrong_sensor_alerts": iso["wrong_sensor_alerts"],
         "delay_s": max((p["delay_s"] for p in per if p["delay_s"] is not None), default=None),
-        "false_alarms": res["false_alarms"], "fault_free_s": free_s,
+        "false_alarms": res["false_alarms"], "end_alerts": res["end_alerts"], "fault_free_s": free_s,
         "false_alarms_per_h": res["false_alarms"] / (free_s / 3600.0) if free_s > 0 else None,
         "false_alarm_fraction": res["false_alarm_fraction"], "rmse_f_weighted": res.get("rmse_f_weighted"),
         "per_fault": per, "alerts_raised": sum(1 for a in run.alerts if a.get("state") == "raised"),
@@ -503,10 +503,17 @@ def _worse(row: Mapping[str, Any], ref: Mapping[str, Any]) -> list[str]:
         why.append("isolation lost")
     if (row["false_alarms"] or 0) > (ref["false_alarms"] or 0):
         why.append("more false alarms")
+    if (row.get("end_alerts") or 0) > (ref.get("end_alerts") or 0):
+        why.append("more alerts at a fault's end")
     for k in TARGETS:
         if ref["targets"].get(k) is True and row["targets"].get(k) is False:
             why.append(f"fails {k}")
     return why
+
+
+def _held(row: Mapping[str, Any]) -> int:
+    """Detected faults whose alert was still raised ``GRACE_S`` after the fault ended."""
+    return sum(1 for p in row.get("per_fault") or () if p.get("held"))
 
 
 def summarise(rows: Sequence[Mapping[str, Any]], methods: Sequence[str], reference: str = "dmae-ca") -> list[dict[str, Any]]:
@@ -540,6 +547,8 @@ def summarise(rows: Sequence[Mapping[str, Any]], methods: Sequence[str], referen
                 "method": m, "variant": variant, "flights": len(rr),
                 "faults": sum(r["n_faults"] for r in faulty), "faults_detected": sum(r["detected"] for r in faulty),
                 "fault_flights_isolated": sum(1 for r in faulty if r["isolated"]), "fault_flights": len(faulty),
+                "alerts_held": sum(_held(r) for r in faulty),
+                "end_alerts": sum(r.get("end_alerts") or 0 for r in faulty),
                 "step_delay_median_s": float(np.median(delays)) if delays else None,
                 "fault_free_hours": ff_h, "fault_free_false_alarms": ff_fa,
                 "fault_free_false_alarms_per_h": ff_fa / ff_h if ff_h > 0 else None,
@@ -610,8 +619,9 @@ def _targets_cell(r: Mapping[str, Any]) -> str:
 def format_summary_md(summary: Sequence[Mapping[str, Any]]) -> str:
     """Compact per-method table with pass/fail per target."""
     head = ("| method | variant | detected | isolated flights | median step delay (s) | "
-            "step ≤ 1 s | ramp < 3 m/s | stuck ≤ 3 s | fault-free FA (h) | all FA (h) | worse than dmae-ca |")
-    lines = [head, "|" + "---|" * 11]
+            "step ≤ 1 s | ramp < 3 m/s | stuck ≤ 3 s | fault-free FA (h) | all FA (h) | held past the fault | "
+            "worse than dmae-ca |")
+    lines = [head, "|" + "---|" * 12]
     for s in summary:
         t = s["targets"]
 
@@ -624,7 +634,7 @@ def format_summary_md(summary: Sequence[Mapping[str, Any]]) -> str:
         lines.append(f"| {s['method']} | {s['variant']} | {s['faults_detected']}/{s['faults']} | "
                      f"{s['fault_flights_isolated']}/{s['fault_flights']} | {_fmt(s['step_delay_median_s'])} | "
                      f"{cell('step_1s')} | {cell('ramp_3ms')} | {cell('stuck_3s')} | {ff} | "
-                     f"{s['all_false_alarms']} in {s['all_fault_free_hours']:.2f} h | {worse} |")
+                     f"{s['all_false_alarms']} in {s['all_fault_free_hours']:.2f} h | {s['alerts_held']} / {s['end_alerts']} | {worse} |")
     return "\n".join(lines)
 
 

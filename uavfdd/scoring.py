@@ -14,6 +14,12 @@ Definitions:
   (the paper's own criterion); an epoch is fault-free when it lies outside every
   ``[t_on, t_off + grace_s]`` — the same grace, so the filters' recovery after a fault ends is not
   counted as a false alarm;
+- ``end_alerts`` counts ``raised`` alerts in some ``(t_off, t_off + grace_s]`` and inside no
+  ``[t_on, t_off]``: a sensor that has just healed called faulty (typically by a model that missed
+  the onset, absorbed the bias, and sees its end as a new fault of the opposite sign);
+- a detected fault's alert is **held** past its end when it is still raised ``grace_s`` after
+  ``t_off`` (``held_after_s`` = its clearing time, or the end of the data, − ``t_off``): a monitor
+  that keeps reporting a fault that has gone away;
 - estimation error, for bias faults only: ``bias_error`` = estimated − true bias, where the estimate
   is the mean ``f̂`` the alert reported when it cleared (or, if it never cleared, the value at raising);
   and, when the probability-weighted estimates ``f̂_w = p_af f̂`` (eq. 27) are given,
@@ -136,14 +142,20 @@ def score(
     ``estimates_t`` / ``estimates_fault_flag``: each epoch's time and raw ``p_af > p_nf``.
     ``estimates_f_weighted``: optional N×3 array of ``f̂_w`` (m/s, rad, rad; NaN where absent).
 
-    Returns ``{"injected", "detected", "false_alarms", "false_alarm_fraction", "fault_free_epochs",
+    Returns ``{"injected", "detected", "false_alarms", "end_alerts", "false_alarm_fraction", "fault_free_epochs",
     "rmse_f_weighted"?}``; ``detected`` has one entry per injected fault with ``sensor``, ``kind``,
     ``t_on``, ``t_off``, ``detected``, ``delay_s`` (None if missed), ``bias_true`` (None unless a bias),
-    and for detected biases ``bias_est``, ``bias_sigma``, ``bias_error``. ``false_alarm_fraction`` is None without fault-free epochs.
+    for detected faults ``held_after_s`` and ``held``, and for detected biases ``bias_est``, ``bias_sigma``, ``bias_error``. ``false_alarm_fraction`` is None without fault-free epochs.
     """
     faults = normalise_faults(injected_faults)
     alerts = list(alerts)
     raised = sorted(_raised(alerts), key=lambda a: float(a["t_boot"]))
+    t = np.asarray(estimates_t, dtype=float).ravel()
+    t_fin = t[np.isfinite(t)]
+    t_end = max((float(a["t_boot"]) for a in alerts if math.isfinite(float(a.get("t_boot", math.nan)))),
+                default=float(t_fin.max()) if t_fin.size else -math.inf)  # the end of the data
+    if t_fin.size:
+        t_end = max(t_end, float(t_fin.max()))
     detected = []
     for f in faults:
         hits = [a for a in raised if a.get("sensor") == f["sensor"] and f["t_on"] <= float(a["t_boot"]) <= f["t_off"]]
@@ -152,8 +164,11 @@ def score(
         if hits:
             first = hits[0]
             entry["delay_s"] = float(first["t_boot"]) - f["t_on"]
+            cleared = _clearing(alerts, first)
+            held = (float(cleared["t_boot"]) if cleared is not None else t_end) - f["t_off"]
+            entry["held_after_s"] = held
+            entry["held"] = held > grace_s and t_end - f["t_off"] > grace_s
             if f["kind"] == "bias" and f["bias"] is not None:
-                cleared = _clearing(alerts, first)
                 src = cleared if cleared is not None and math.isfinite(float(cleared.get("bias", math.nan))) else first
                 est = float(src.get("bias", math.nan))
                 entry.update(bias_est=est, bias_sigma=float(src.get("bias_sigma", math.nan)),
@@ -161,8 +176,9 @@ def score(
         detected.append(entry)
     t_alert = np.array([float(a["t_boot"]) for a in raised])
     false_alarms = int(np.count_nonzero(~in_any_window(t_alert, faults, grace_s))) if raised else 0
+    end_alerts = int(np.count_nonzero(in_any_window(t_alert, faults, grace_s)
+                                      & ~in_any_window(t_alert, faults, 0.0))) if raised else 0
 
-    t = np.asarray(estimates_t, dtype=float).ravel()
     flag = np.asarray(estimates_fault_flag, dtype=bool).ravel()
     if t.shape != flag.shape:
         raise ValueError(f"estimates_t ({t.size}) and estimates_fault_flag ({flag.size}) differ in length")
@@ -172,6 +188,7 @@ def score(
         "injected": [{k: f[k] for k in ("sensor", "kind", "t_on", "t_off", "bias")} for f in faults],
         "detected": detected,
         "false_alarms": false_alarms,
+        "end_alerts": end_alerts,
         "false_alarm_fraction": float(np.count_nonzero(flag & free)) / n_free if n_free else None,
         "fault_free_epochs": n_free,
     }
