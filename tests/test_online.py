@@ -18,7 +18,7 @@ UAV = PROFILES["uav"]
 
 def uav_samples(duration: float = 40.0, seed: int = 0, t0: float = 100.0, aoa: bool = True,
                 airspeed_bias: tuple[float, float, float] | None = None, stuck_from: float | None = None,
-                turbulence: tuple[float, float] = (200.0, 0.5)):
+                aoa_bias: tuple[float, float, float] | None = None, turbulence: tuple[float, float] = (200.0, 0.5)):
     """Samples at telemetry rates: IMU/attitude 50 Hz, airspeed 10 Hz, AoA/sideslip 20 Hz."""
     tr = generate_truth(UAV, duration, turbulence=turbulence, seed=seed)
     um, y = measure(tr, UAV, np.random.default_rng(seed + 1))
@@ -37,7 +37,8 @@ def uav_samples(duration: float = 40.0, seed: int = 0, t0: float = 100.0, aoa: b
                 v = stuck_val
             out.append(Airspeed(tb, 1, v))
         if aoa and k % 5 in (0, 2):
-            out.append(AngleOfAttack(tb, 1, y[k, 1]))
+            a = y[k, 1] + (aoa_bias[2] if aoa_bias and aoa_bias[0] <= t < aoa_bias[1] else 0.0)
+            out.append(AngleOfAttack(tb, 1, a))
             out.append(Sideslip(tb, 1, y[k, 2]))
     return out
 
@@ -55,16 +56,21 @@ def run(samples, **kw):
     return est, outs
 
 
-def test_each_measurement_is_used_once_and_decisions_follow_airspeed_epochs() -> None:
+@pytest.mark.parametrize("vane_epochs", [True, False])
+def test_each_measurement_is_used_once_and_decisions_follow_air_data_epochs(vane_epochs: bool) -> None:
     samples = uav_samples(20.0)
-    est, outs = run(samples)
+    est, outs = run(samples, vane_epochs=vane_epochs)
     n_meas_after_start = sum(1 for s in samples if isinstance(s, (Attitude, Airspeed, AngleOfAttack, Sideslip))
                              and s.t >= 100.5)
     c = est.dmae.counters
     # one kernel update per measurement sample after the start (the start itself uses the latest ones)
     assert abs(c["updates"] - n_meas_after_start) <= 2
-    n_air = sum(1 for s in samples if isinstance(s, Airspeed) and s.t >= 100.5)
-    assert abs(c["decisions"] - n_air) <= 2  # one decision per airspeed epoch, AoA folded in
+    # one decision per air-data time stamp: the vanes' (the airspeed's coincide with every other
+    # one), or the airspeed's with the vanes folded in
+    kinds = (Airspeed, AngleOfAttack) if vane_epochs else (Airspeed,)
+    n_epochs = len({s.t for s in samples if isinstance(s, kinds) and s.t >= 100.5})
+    assert n_epochs == pytest.approx((20 if vane_epochs else 10) * 19.5, abs=2)
+    assert abs(c["decisions"] - n_epochs) <= 2
     est_t = [p["t_boot"] for k, p in outs if k == "estimate"]
     assert np.all(np.diff(est_t) > 0)
 
@@ -118,6 +124,27 @@ def test_airspeed_bias_raises_and_clears_one_alert() -> None:
     assert 115.0 <= raised[0]["t_boot"] <= 116.0
     assert 125.0 <= cleared[0]["t_boot"] <= 127.0
     assert raised[0]["bias"] == pytest.approx(6.0, abs=1.0)
+
+
+def test_vane_step_on_the_airspeed_time_stamp_is_caught_estimated_and_cleared() -> None:
+    """A +6° AoA step whose first sample shares the airspeed's time stamp (AoA 20 Hz, airspeed
+    10 Hz). With every vane sample opening its own epoch (dmae-uav) the fault filter meets it with
+    its fresh prior: raised within 0.3 s on all 4 flights, the bias within 0.5°, cleared within 1.5 s
+    of the end. Folded into the airspeed epoch (vane_epochs off), the prior had been spent on the
+    vane sample before, and the same flights catch it at most once."""
+    caught = {True: 0, False: 0}
+    for seed in range(4):
+        samples = uav_samples(40.0, seed=seed, aoa_bias=(15.0, 25.0, math.radians(6.0)))
+        for on in (True, False):
+            est, outs = run(samples, vane_epochs=on)
+            alerts = [p for k, p in outs if k == "alert"]
+            raised = [a for a in alerts if a["state"] == "raised" and 115.0 <= a["t_boot"] <= 115.3]
+            caught[on] += bool(raised)
+            if on:
+                assert [(a["sensor"], a["state"]) for a in alerts] == [("aoa", "raised"), ("aoa", "cleared")]
+                assert math.degrees(raised[0]["bias"]) == pytest.approx(6.0, abs=0.5)
+                assert 125.0 <= alerts[1]["t_boot"] <= 126.5
+    assert caught == {True: 4, False: caught[False]} and caught[False] <= 1
 
 
 @pytest.mark.parametrize("method,expect", [("dmae-uav", True), ("dmae-ca", False)])

@@ -6,9 +6,11 @@ Fusion of multi-rate telemetry (SPEC §8, issue 3 "Time and rates"):
   time first propagates to its own time with the latest input held;
 - each measurement is used once, when it arrives (a held value is never reused);
 - attitude updates run as they come; the hypothesis update and reinitialisation happen once per
-  **air-data epoch**: an airspeed sample opens a decision at its time, and the decision is taken
-  when time moves past it, so channels stamped with the same time are fused into one epoch.
-  AoA/sideslip without airspeed for ``epoch_timeout_s`` decide on their own.
+  **air-data epoch**: an air-data sample opens a decision at its time, and the decision is taken
+  when time moves past it, so channels stamped with the same time are fused into one epoch. For
+  ``dmae-uav`` every airspeed and every AoA/sideslip sample opens one (``vane_epochs``: each vane
+  sample meets a fault filter with its fresh prior); for the paper's methods the vanes fold into
+  the next airspeed epoch, and decide on their own only without airspeed for ``epoch_timeout_s``.
 - gating: the estimator runs only while airborne (measured airspeed above a floor, and armed where a
   heartbeat says so); it resets on reboot, on an IMU gap, or on a numerical failure — each counted.
 
@@ -82,7 +84,7 @@ class EstimatorSettings:
     """On vehicles with vanes, a second DMAE whose fault model biases the airspeed alone, fed the IMU,
     attitude and airspeed (not the vanes): an airspeed step no longer pays the vane fault priors at
     its onset epoch. ``None`` → on for ``dmae-uav`` only. Calibrated with
-    ``tools/calibrate_airspeed_hypothesis.py`` (20 seeds × ±3 m/s and 4 fault-free hours per
+    ``tools/calibrate.py`` (20 seeds × ±3 m/s and 4 fault-free hours per
     turbulence level): ±3 m/s steps isolated within 1 s 40/40, 36/40, 20/40 (light, moderate,
     severe; 17, 10, 2 without it), and no false alarm of its own."""
     airspeed_hypothesis_floor: float = 2.0
@@ -99,10 +101,18 @@ class EstimatorSettings:
     airspeed_hypothesis_window: int = 100
     """Its adaptation window (decisions; the main model's is ``window``): the innovation variance of
     one gust-driven channel needs more samples than 40 to be trusted at a 4–5σ threshold."""
+    vane_epochs: bool | None = None
+    """Every AoA/sideslip sample opens its own decision epoch (an airspeed sample with the same time
+    stamp joins it), instead of folding into the next airspeed epoch. Folded, with vanes at 20 Hz
+    and airspeed at 10 Hz, the fault filter restarted at a decision spent its fresh vane priors on
+    the vane sample between two airspeed samples, so a vane step whose first sample shared the
+    airspeed's time stamp met a fault filter that could no longer absorb it: ±4° AoA steps in light
+    turbulence were caught 4/40 on that stamp and 39/40 between (``tools/calibrate.py --sensor
+    aoa --size 4``); with vane epochs 39/40 on both. ``None`` → on for ``dmae-uav`` only."""
     wind_k: float = 5.0
     """The wind-triangle airspeed bias must exceed ``wind_k`` of its σ ... (5: with 4, 9 of 30
     fault-free 20-minute flights in severe turbulence raised a false drift alert, with 4.5 two,
-    with 5 none; ``tools/calibrate_airspeed_hypothesis.py``)"""
+    with 5 none; ``tools/calibrate.py``)"""
     wind_floor: float = 2.0
     """... and ``wind_floor`` m/s to raise a drift alert."""
 
@@ -111,6 +121,9 @@ class EstimatorSettings:
 
     def airspeed_hypothesis_on(self) -> bool:
         return self.method == "dmae-uav" if self.airspeed_hypothesis is None else bool(self.airspeed_hypothesis)
+
+    def vane_epochs_on(self) -> bool:
+        return self.method == "dmae-uav" if self.vane_epochs is None else bool(self.vane_epochs)
 
     def stuck_on(self) -> bool:
         return self.method == "dmae-uav" if self.stuck_detection is None else bool(self.stuck_detection)
@@ -152,14 +165,20 @@ class Counters:
         return d
 
 
-def _onset_mdf(S: np.ndarray, p: DmaeParams, channels: tuple[int, ...], floors: np.ndarray) -> np.ndarray:
-    """The onset threshold of :meth:`VehicleEstimator.mdf` for one model (fault on ``channels``)."""
+def _finite_map(keys: tuple[str, ...], values: list[float]) -> dict[str, float | None]:
+    """``{key: value}`` with non-finite values as ``None`` (JSON has no NaN); plain floats in."""
+    return {k: (v if math.isfinite(v) else None) for k, v in zip(keys, values, strict=True)}
+
+
+def _onset_mdf(S: list[float], p: DmaeParams, channels: tuple[int, ...], floors: list[float]) -> list[float]:
+    """The onset threshold of :meth:`VehicleEstimator.mdf` for one model (fault on ``channels``);
+    plain floats (three per decision: NumPy's per-call cost is larger than the arithmetic)."""
     P0 = p.p0f()
     need = 2.0 * math.log(p.p_max / (1.0 - p.p_max))  # from the clip p_af = 1 − p_max to p_af = ½
     for c in channels:
         if S[c] > 0.0:
             need += math.log1p(P0[c] / S[c])
-    out = np.full(3, np.nan)
+    out = [math.nan, math.nan, math.nan]
     for c in channels:
         if S[c] > 0.0:
             out[c] = max(math.sqrt(need / (1.0 / S[c] - 1.0 / (S[c] + P0[c]))), floors[c])
@@ -183,6 +202,8 @@ class VehicleEstimator:
         self._vdt = 0.0
         self._v_since = math.nan
         self._v_won = False
+        self._v_new = False  # an airspeed sample since its last decision
+        self._v_extra: tuple[str, float, float] | None = None  # its verdict, held between its decisions
         self.wind: WindTriangle | None = None
         self.fault_channels: tuple[int, ...] = ()
         self.state = "waiting"
@@ -202,11 +223,14 @@ class VehicleEstimator:
         self.n_decisions = 0
         self.last_estimate: dict[str, Any] | None = None
         self._air_times: list[float] = []
+        self._vane_times: list[float] = []
+        self._vane_epochs = self.settings.vane_epochs_on()
+        self._stuck_on = self.settings.stuck_on()
         self._hist: dict[int, list[tuple[float, float]]] = {0: [], 1: [], 2: []}
-        self.stuck = np.zeros(3, dtype=bool)
+        self.stuck = [False, False, False]
         self._S_last = np.full(3, np.nan)
         self._stuck_tol = [self.settings.stuck_tol * math.sqrt(r) for r in self.settings.noise()[1][:3]]
-        self._floors = self.alerts.settings.floors()
+        self._floor_list = self.alerts.settings.floors().tolist()
         self._y = np.zeros(6)
         self._mask = np.zeros(6, dtype=np.bool_)
         self._yv = np.zeros(6)
@@ -323,10 +347,12 @@ class VehicleEstimator:
         if 0 not in recent or 3 not in recent:
             return
         self.fault_channels = tuple(c for c in (0, 1, 2) if c in self.seen_channels)
-        self.dmae = Dmae(self.settings.dmae_params(self.fault_channels, self._airspeed_rate()))
+        self.dmae = Dmae(self.settings.dmae_params(self.fault_channels, self._epoch_rate()))
         self.dmae_v = None
         self._v_since = math.nan
         self._v_won = False
+        self._v_new = False
+        self._v_extra = None
         if self.settings.airspeed_hypothesis_on() and 0 in self.fault_channels and len(self.fault_channels) > 1:
             pv = self.settings.dmae_params((0,), self._airspeed_rate())
             self.dmae_v = Dmae(replace(pv, p_max=1.0 - self.settings.airspeed_hypothesis_p_floor,
@@ -412,6 +438,9 @@ class VehicleEstimator:
             self._air_times.append(t)
             del self._air_times[:-10]
             self._gate(out, t)
+        elif rows[0] < 3 and self._vane_epochs and (not self._vane_times or t != self._vane_times[-1]):
+            self._vane_times.append(t)
+            del self._vane_times[:-10]
         if self.dmae is None:
             self._try_start(out, t)
             return
@@ -423,18 +452,18 @@ class VehicleEstimator:
         if t < self.t_filter - self.settings.late_tolerance_s:
             self.counters.skipped_late += 1
             return
-        if rows[0] < 3 and self.settings.stuck_on():
+        if rows[0] < 3 and self._stuck_on:
             self._track_stuck(rows[0], t, vals[0])
         if t > self.t_filter and self.u_last is not None:
             self._propagate_to(t, self.u_last, out)
             if self.dmae is None:
                 return
         y, m = self._y, self._mask
-        m[:] = False
+        m.fill(False)
         fused = False
         for r, v in zip(rows, vals, strict=True):
             y[r] = v
-            if not (r < 3 and self.stuck[r]):  # a frozen reading is not fused
+            if r >= 3 or not self.stuck[r]:  # a frozen reading is not fused
                 m[r] = True
                 fused = True
         if not fused:
@@ -445,9 +474,9 @@ class VehicleEstimator:
             return
         elif rows[0] < 3:
             self._S_last[rows[0]] = self.dmae.S[K.SNF + rows[0]]
-        if rows[0] == 0 or (rows[0] < 3 and not self._airspeed_recent(t)):
-            # airspeed opens the epoch; AoA/sideslip fold into the next airspeed epoch, unless the
-            # airspeed has been silent for epoch_timeout_s (then they decide on their own)
+        if rows[0] == 0 or (rows[0] < 3 and (self._vane_epochs or not self._airspeed_recent(t))):
+            # airspeed opens the epoch; AoA/sideslip open their own (vane_epochs) or fold into the
+            # next airspeed epoch, unless the airspeed has been silent for epoch_timeout_s
             self.pending_any = True
             self.pending_t = max(t, self.t_filter)
 
@@ -476,16 +505,19 @@ class VehicleEstimator:
             h.pop(0)
         frozen = False
         if len(h) >= 5 and t - h[0][0] >= 0.9 * w:
+            tol = self._stuck_tol[c]
             lo = hi = v
-            for _, x in h:
+            for _, x in reversed(h):  # a live sensor leaves the band within a sample or two
                 lo = x if x < lo else lo
                 hi = x if x > hi else hi
-            frozen = hi - lo <= self._stuck_tol[c]
+                if hi - lo > tol:
+                    break
+            frozen = hi - lo <= tol
         if frozen and not self.stuck[c]:
             self.counters.extra["stuck_detected"] = self.counters.extra.get("stuck_detected", 0) + 1
         self.stuck[c] = frozen
 
-    def mdf(self) -> np.ndarray:
+    def mdf(self) -> list[float]:
         """Minimum detectable fault per channel right now (m/s, rad; NaN where unknown).
 
         The smallest step on channel ``c`` that makes the fault hypothesis win at its onset epoch
@@ -499,12 +531,10 @@ class VehicleEstimator:
         chance.
         """
         assert self.dmae is not None
-        S = self._S_last
-        out = _onset_mdf(S, self.dmae.params, self.fault_channels, self._floors)
+        out = _onset_mdf(self._S_last.tolist(), self.dmae.params, self.fault_channels, self._floor_list)
         if self.dmae_v is not None:
-            floors = np.array([self.settings.airspeed_hypothesis_floor, 0.0, 0.0])
-            Sv = np.array([self.dmae_v.S[K.SNF], 0.0, 0.0])
-            v = _onset_mdf(Sv, self.dmae_v.params, (0,), floors)[0]
+            Sv = [float(self.dmae_v.S[K.SNF]), 0.0, 0.0]
+            v = _onset_mdf(Sv, self.dmae_v.params, (0,), [self.settings.airspeed_hypothesis_floor, 0.0, 0.0])[0]
             if math.isfinite(v) and not out[0] <= v:  # NaN (not yet updated) never replaces a value
                 out[0] = v
         return out
@@ -539,9 +569,10 @@ class VehicleEstimator:
             for r in (3, 4, 5):
                 y[r] = self.latest[r][1]
                 m[r] = True
+        self._v_new = True
         return self.dmae_v.update(y, m)
 
-    def _decide_airspeed(self, t: float, extra: dict[int, tuple[str, float, float]]) -> None:
+    def _decide_airspeed(self, t: float) -> None:
         """Decision of the airspeed fault hypothesis (``dmae_v``). Its fault model winning with a bias
         of at least ``max(z σ, airspeed_hypothesis_floor)`` makes the airspeed a candidate. Winning
         without such a bias for ``airspeed_hypothesis_rearm_s`` is a gust it took for a step: without
@@ -557,11 +588,12 @@ class VehicleEstimator:
         if won and not self._v_won:
             ex["airspeed_onsets"] = ex.get("airspeed_onsets", 0) + 1
         self._v_won = won
+        self._v_extra = None
         if not won:
             self._v_since = math.nan
         elif significant(fv, sv, self.alerts.settings.z, self.settings.airspeed_hypothesis_floor):
             self._v_since = math.nan
-            extra.setdefault(0, ("bias", fv, sv))
+            self._v_extra = ("bias", fv, sv)
         elif math.isnan(self._v_since):
             self._v_since = t
         elif t - self._v_since >= self.settings.airspeed_hypothesis_rearm_s:
@@ -580,45 +612,69 @@ class VehicleEstimator:
         d = float(np.median(np.diff(ts)))
         return 1.0 / d if d > 1e-3 else 10.0
 
+    def _epoch_rate(self) -> float:
+        """Decision rate (Hz): the airspeed's, or the vanes' where they open epochs and are faster."""
+        a = self._airspeed_rate()
+        ts = self._vane_times
+        if len(ts) < 3:
+            return a
+        d = float(np.median(np.diff(ts)))
+        return max(a, 1.0 / d) if d > 1e-3 else a
+
     def _airspeed_recent(self, t: float) -> bool:
         a = self.latest.get(0)
         return a is not None and t - a[0] <= self.settings.epoch_timeout_s
 
     def _decide(self, out: list[Output]) -> None:
         assert self.dmae is not None
-        d = self.dmae.decide()
+        dm = self.dmae
+        K.decide_step(dm.S, dm.Pn, dm.Pa, dm.I, dm.Pm)  # what Dmae.decide does, read as plain floats
+        S = dm.S
+        p_nf, p_af = math.exp(S[K.LOGP]), math.exp(S[K.LOGP + 1])
+        x = S[K.XOUT:K.XOUT + 6].tolist()
+        f = S[K.FOUT:K.FOUT + 3].tolist()
+        fs = S[K.FSOUT:K.FSOUT + 3].tolist()
         self.pending_any = False
         t = self.pending_t if math.isfinite(self.pending_t) else self.t_filter
         self.t_last_decision = t
         self.counters.epochs += 1
-        fault = d.p_af > d.p_nf
+        fault = p_af > p_nf
         extra: dict[int, tuple[str, float, float]] = {}
         for c in range(3):
             if self.stuck[c] and c in self.latest:
-                extra[c] = ("stuck", self.latest[c][1] - d.x[c], math.sqrt(self._S_last[c]))
+                extra[c] = ("stuck", self.latest[c][1] - x[c], math.sqrt(self._S_last[c]))
+        f_alert = f
         if self.dmae_v is not None:
-            self._decide_airspeed(t, extra)
+            if self._v_new:  # the airspeed hypothesis decides once per airspeed sample
+                self._v_new = False
+                self._decide_airspeed(t)
+            if self._v_extra is not None:
+                extra.setdefault(0, self._v_extra)
+            # the airspeed is the airspeed hypothesis's to call: the all-channel model, which misses
+            # most airspeed steps it pays the vane priors for, would see the end of one it missed
+            # as a new fault of the opposite sign (its no-fault state had absorbed the bias)
+            f_alert = [math.nan, f[1], f[2]]
         wb = self.wind.bias if self.wind is not None else None
         if wb is not None and self.wind.ready and 0 not in extra and significant(
                 wb[0], wb[1], self.settings.wind_k, self.settings.wind_floor):
             extra[0] = ("drift", *wb)
-        alerts = self.alerts.update(t, fault, d.f, d.f_sigma, d.p_af, extra)
+        alerts = self.alerts.update(t, fault, f_alert, fs, p_af, extra)
         mdf = self.mdf()
         self.n_decisions += 1
         est = {
             "vehicle": self.vehicle,
             "t_boot": float(t),
             "active": True,
-            "p_nf": d.p_nf,
-            "p_af": d.p_af,
-            "fault": bool(fault),
-            "x": {k: finite(v) for k, v in zip(STATE_KEYS, d.x, strict=True)},
-            "f": {k: finite(v) for k, v in zip(FAULT_KEYS, d.f, strict=True)},
-            "f_sigma": {k: finite(v) for k, v in zip(FAULT_KEYS, d.f_sigma, strict=True)},
-            "f_weighted": {k: finite(d.p_af * v) for k, v in zip(FAULT_KEYS, d.f, strict=True)},
-            "qd0": [float(v) for v in d.qd0],
+            "p_nf": p_nf,
+            "p_af": p_af,
+            "fault": fault,
+            "x": _finite_map(STATE_KEYS, x),
+            "f": _finite_map(FAULT_KEYS, f),
+            "f_sigma": _finite_map(FAULT_KEYS, fs),
+            "f_weighted": _finite_map(FAULT_KEYS, [p_af * v for v in f]),
+            "qd0": S[K.QD0:K.QD0 + 3].tolist(),
             "method": self.settings.method,
-            "mdf": {k: finite(v) for k, v in zip(FAULT_KEYS, mdf, strict=True)},
+            "mdf": _finite_map(FAULT_KEYS, mdf),
             "stuck": [s for s, st in zip(("airspeed", "aoa", "sideslip"), self.stuck, strict=True) if st],
         }
         if wb is not None:

@@ -1,18 +1,22 @@
-"""Monte Carlo calibration of dmae-uav's airspeed detectors on vane-equipped flights.
+"""Monte Carlo calibration of dmae-uav's detectors on vane-equipped flights.
 
 ``uavfdd evaluate`` flies one seed per scenario: too few to set a threshold that trades detection
-against false alarms. This tool flies many seeds per turbulence level — airspeed ±3 m/s steps,
-−0.1 m/s per s ramps, and hours of fault-free flight — runs the estimator once per candidate
-setting of the airspeed hypothesis on the same samples, and prints per level:
+against false alarms. This tool flies many seeds per turbulence level — steps on one sensor (±3 m/s
+airspeed, or ±2° AoA / sideslip with ``--sensor``), −0.1 m/s per s airspeed ramps, and hours of
+fault-free flight — runs the estimator once per candidate setting on the same samples, and prints
+per level:
 
-- **airspeed hypothesis**: the share of ±3 m/s steps alerted and isolated to the airspeed within
-  1 s, the alerts (any sensor, any detector) in the fault-free hours, and the hypothesis's onsets
-  (its fault model winning) per fault-free hour;
-- **wind-triangle check**: for each candidate ``k``, the fault-free flights where
+- **steps**: the share alerted and isolated to the right sensor within 1 s, the alerts raised as a
+  step ended (a missed onset seen as a new fault when the sensor heals) and held past its end, the
+  alerts (any sensor, any detector) in the fault-free hours, and the airspeed hypothesis's onsets
+  (its fault model winning) per fault-free hour. Candidates: the airspeed hypothesis off and with
+  each ``--floors`` × ``--windows`` setting (airspeed steps), or vane epochs on and off (vane steps);
+- **wind-triangle check** (airspeed): for each candidate ``k``, the fault-free flights where
   ``|b̂| ≥ max(k σ_b, floor)`` at any epoch (a false alarm) and the median bias a ramp had
   accumulated when it first held (from the ``wind`` field of the estimates).
 
-    python tools/calibrate_airspeed_hypothesis.py --seeds 20 --hours 4 --jobs 2
+    python tools/calibrate.py --seeds 20 --hours 4 --jobs 2
+    python tools/calibrate.py --sensor aoa --seeds 20 --hours 0 --jobs 2
 """
 
 from __future__ import annotations
@@ -38,8 +42,13 @@ LEVELS = ("light", "moderate", "severe")
 WIND_K = (4.0, 4.5, 5.0, 5.5, 6.0)
 
 
-def variants(floors: list[float], windows: list[int]) -> dict[str, EstimatorSettings]:
+STEP = {"airspeed": 3.0, "aoa": math.radians(2.0), "sideslip": math.radians(2.0)}
+
+
+def variants(floors: list[float], windows: list[int], sensor: str = "airspeed") -> dict[str, EstimatorSettings]:
     base = EstimatorSettings(method="dmae-uav")
+    if sensor != "airspeed":
+        return {"off": replace(base, vane_epochs=False), "vane epochs": base}
     out = {"off": replace(base, airspeed_hypothesis=False)}
     for p in floors:
         for w in windows:
@@ -70,11 +79,11 @@ def wind_first(trace: np.ndarray, k: float, floor: float, t_from: float = -math.
     return float(t[np.argmax(hit)]) if hit.any() else None
 
 
-def fly(job: tuple[E.Scenario, list[float], list[int]]) -> list[dict]:
-    sc, floors, windows = job
+def fly(job: tuple[E.Scenario, list[float], list[int], str]) -> list[dict]:
+    sc, floors, windows, sensor = job
     flight, samples, _ = E.simulate_samples(sc)
     rows = []
-    for name, es in variants(floors, windows).items():
+    for name, es in variants(floors, windows, sensor).items():
         if sc.kind == "ramp" and name != "off":
             continue  # the wind check does not depend on the airspeed hypothesis
         r, trace = run(samples, es)
@@ -86,7 +95,9 @@ def fly(job: tuple[E.Scenario, list[float], list[int]]) -> list[dict]:
             p = row["per_fault"][0]
             out["step_ok"] = bool(p["detected"] and p["delay_s"] is not None
                                   and p["delay_s"] <= E.STEP_DELAY_MAX_S and row["isolated"])
-        if name == "off":
+            out["end_alerts"] = row["end_alerts"]
+            out["held"] = bool(p.get("held"))
+        if name == "off" and sensor == "airspeed":
             t_on = row["per_fault"][0]["t_on"] if sc.faults else None
             wf = {}
             for k in WIND_K:
@@ -99,6 +110,10 @@ def fly(job: tuple[E.Scenario, list[float], list[int]]) -> list[dict]:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--sensor", choices=tuple(STEP), default="airspeed", help="the stepped sensor")
+    ap.add_argument("--size", type=float, help="step size (m/s or degrees; default 3 m/s, 2°)")
+    ap.add_argument("--offset", type=float, default=0.0,
+                    help="s added to the onset (0: on an airspeed sample's time stamp; 0.05: between two)")
     ap.add_argument("--seeds", type=int, default=20, help="step flights per sign and level; ramp flights per level")
     ap.add_argument("--hours", type=float, default=4.0, help="fault-free hours per level (20-min flights)")
     ap.add_argument("--floors", type=float, nargs="*", default=[1e-3, 3e-4], help="airspeed-hypothesis p floors")
@@ -107,29 +122,34 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=100)
     ap.add_argument("--json", type=Path)
     a = ap.parse_args(argv)
+    size = STEP[a.sensor] if a.size is None else (a.size if a.sensor == "airspeed" else math.radians(a.size))
     jobs: list[E.Scenario] = []
     k = a.seed * 10000
-    t0, t1 = E.FAULT_T_ON, E.FAULT_T_ON + E.STEP_LEN_S
+    t0, t1 = E.FAULT_T_ON + a.offset, E.FAULT_T_ON + a.offset + E.STEP_LEN_S
     for level in LEVELS:
         for sign in (+1, -1):
             for i in range(a.seeds):
-                f = Fault("airspeed", "bias", t0, t1, 3.0 * sign)
+                f = Fault(a.sensor, "bias", t0, t1, size * sign)
                 jobs.append(E.Scenario(f"{level}/step{sign:+d}/{i}", "step", level, E.FAULT_FLIGHT_S, k, (f,)))
                 k += 1
         for i in range(int(round(a.hours * 3))):
             jobs.append(E.Scenario(f"{level}/ff/{i}", "fault-free", level, 1200.0, k))
             k += 1
-        for i in range(a.seeds):
+        for i in range(a.seeds if a.sensor == "airspeed" else 0):
             f = Fault("airspeed", "ramp", t0, t0 + 90.0, -0.1)
             jobs.append(E.Scenario(f"{level}/ramp/{i}", "ramp", level, 180.0, k, (f,)))
             k += 1
     jobs.sort(key=lambda s: -s.duration_s)  # long flights first
     with ProcessPoolExecutor(a.jobs) as pool:
-        rows = [r for rs in pool.map(fly, [(s, a.floors, a.windows) for s in jobs]) for r in rs]
-    names = list(variants(a.floors, a.windows))
+        rows = [r for rs in pool.map(fly, [(s, a.floors, a.windows, a.sensor) for s in jobs]) for r in rs]
+    if a.json:
+        a.json.write_text(json.dumps(rows, indent=1))
+    names = list(variants(a.floors, a.windows, a.sensor))
+    unit = f"{size:g} m/s" if a.sensor == "airspeed" else f"{math.degrees(size):g}°"
     print(f"{a.seeds} seeds per step sign and ramp, {a.hours:g} fault-free h per level (seed {a.seed})\n")
-    print("| level | airspeed hypothesis | ±3 m/s steps within 1 s | fault-free alerts (all detectors) | onsets /h |")
-    print("|---|---|---|---|---|")
+    print(f"| level | variant | ±{unit} {a.sensor} steps within 1 s | alerts at a step's end / held past it | "
+          "fault-free alerts (all detectors) | airspeed onsets /h |")
+    print("|---|---|---|---|---|---|")
     for level in LEVELS:
         for n in names:
             rr = [r for r in rows if r["level"] == level and r["variant"] == n]
@@ -138,8 +158,12 @@ def main(argv: list[str] | None = None) -> int:
             h = sum(r["fault_free_s"] for r in ff) / 3600.0
             fa = sum(r["false_alarms"] or 0 for r in ff)
             on = sum(r["onsets"] for r in ff)
-            print(f"| {level} | {n} | {sum(1 for r in st if r['step_ok'])}/{len(st)} | {fa} in {h:.1f} h | "
-                  f"{on / h if h else 0:.1f} |")
+            ends = sum(r["end_alerts"] for r in st)
+            held = sum(1 for r in st if r["held"])
+            print(f"| {level} | {n} | {sum(1 for r in st if r['step_ok'])}/{len(st)} | {ends} / {held} | "
+                  f"{fa} in {h:.1f} h | {on / h if h else 0:.1f} |")
+    if a.sensor != "airspeed":
+        return 0
     print("\n| level | wind k | fault-free flights over the bar | ramps caught (90 s) | median accumulated at detection (m/s) |")
     print("|---|---|---|---|---|")
     for level in LEVELS:
@@ -151,8 +175,6 @@ def main(argv: list[str] | None = None) -> int:
             acc = [r["wind"][str(kk)] for r in rp if r["wind"][str(kk)] is not None]
             med = f"{np.median(acc):.2f}" if acc else "–"
             print(f"| {level} | {kk:g} | {nfa}/{len(ff)} | {len(acc)}/{len(rp)} | {med} |")
-    if a.json:
-        a.json.write_text(json.dumps(rows, indent=1))
     return 0
 
 
