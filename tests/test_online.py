@@ -147,6 +147,37 @@ def test_vane_step_on_the_airspeed_time_stamp_is_caught_estimated_and_cleared() 
     assert caught == {True: 4, False: caught[False]} and caught[False] <= 1
 
 
+def test_the_end_of_a_missed_step_heals_instead_of_raising() -> None:
+    """+2.5° AoA steps at 15–25 s. On seeds 1, 8, 10 the onset is missed (a near miss of ≥ 4.5σ)
+    and, without ``heal``, the sensor healing at 25 s is raised as a −2.7…−3.3° fault and held to
+    the end of the flight; with it the model returns to no-fault at once: no alert, one heal. On
+    seeds 4 and 7 the onset is caught, and healing changes nothing."""
+    for seed, missed in ((1, True), (8, True), (10, True), (4, False), (7, False)):
+        samples = uav_samples(40.0, seed=seed, aoa_bias=(15.0, 25.0, math.radians(2.5)))
+        runs = {h: run(samples, heal=h) for h in (False, True)}
+        alerts = {h: [(a["sensor"], a["state"], round(a["t_boot"], 1)) for k, a in outs if k == "alert"]
+                  for h, (_, outs) in runs.items()}
+        heals = runs[True][0].counters.extra.get("heals", 0)
+        if missed:
+            assert alerts[False] == [("aoa", "raised", 125.2)]
+            assert alerts[True] == [] and heals == 1
+        else:
+            assert alerts[True] == alerts[False] == [("aoa", "raised", 115.2), ("aoa", "cleared", 126.0)]
+            assert heals == 0
+
+
+def test_a_fault_undoes_a_near_miss_only_with_the_opposite_sign_and_its_size() -> None:
+    from uavfdd.estimator.online import _undoes
+
+    near = (10.0, 2.0, 0.25)  # γ = +2 with S = 0.25 (σ 0.5) at t = 10
+    sf = 0.3  # 3 sqrt(S + sf²) = 1.749
+    assert _undoes(near, -2.0, sf, 20.0, 300.0)
+    assert _undoes(near, -2.0 - 1.74, sf, 20.0, 300.0) and not _undoes(near, -2.0 - 1.76, sf, 20.0, 300.0)
+    assert _undoes(near, -0.26, sf, 20.0, 300.0) and not _undoes(near, -0.24, sf, 20.0, 300.0)
+    assert not _undoes(near, +2.0, sf, 20.0, 300.0)  # same sign: a second step, not the end of one
+    assert not _undoes(near, -2.0, sf, 310.1, 300.0) and not _undoes(None, -2.0, sf, 20.0, 300.0)
+
+
 @pytest.mark.parametrize("method,expect", [("dmae-uav", True), ("dmae-ca", False)])
 def test_stuck_airspeed(method: str, expect: bool) -> None:
     """A frozen reading is detected by dmae-uav within ~1 s (window) and not fused any more; the

@@ -45,7 +45,8 @@ def test_kf_without_process_noise_is_weighted_least_squares() -> None:
     assert x[3] == pytest.approx(b, abs=0.2)
 
 
-def _samples(duration: float, ramp: float = 0.0, t_ramp: float = 30.0, seed: int = 0):
+def _samples(duration: float, ramp: float = 0.0, t_ramp: float = 30.0, seed: int = 0,
+             step: tuple[float, float, float] | None = None):
     prof = PROFILES["uav"]
     tr = generate_truth(prof, duration, turbulence=(200.0, 0.5), seed=seed)
     um, y = measure(tr, prof, np.random.default_rng(seed + 1))
@@ -54,7 +55,8 @@ def _samples(duration: float, ramp: float = 0.0, t_ramp: float = 30.0, seed: int
         tb = 100.0 + t
         out += [Imu(tb, 1, *um[k]), Attitude(tb, 1, *y[k, 3:])]
         if k % 5 == 0:
-            out.append(Airspeed(tb, 1, y[k, 0] + (ramp * (t - t_ramp) if t > t_ramp else 0.0)))
+            b = (ramp * (t - t_ramp) if t > t_ramp else 0.0) + (step[2] if step and step[0] <= t < step[1] else 0.0)
+            out.append(Airspeed(tb, 1, y[k, 0] + b))
             out += [AngleOfAttack(tb, 1, y[k, 1]), Sideslip(tb, 1, y[k, 2])]
         if k % 10 == 0:
             out.append(GroundVelocity(tb, 1, *tr.vel_ned[k]))
@@ -79,6 +81,25 @@ def test_pitot_drift_is_seen_against_gnss_and_a_healthy_pitot_is_not() -> None:
     assert healthy == []
     off, est_ca = _drift_alerts(_samples(150.0, ramp=-0.1), method="dmae-ca")  # the paper's method: no check
     assert off == [] and est_ca.wind is None
+
+
+def test_the_wind_check_lets_go_when_the_airspeed_hypothesis_sees_a_step_end() -> None:
+    """A +4 m/s pitot step at 30–100 s. By its end the wind triangle has converged on it (b̂ above
+    its 5σ alert level), and its random walk would hold it there for seconds after the pitot heals,
+    keeping the alert up as a "drift". The airspeed hypothesis sees the step end at once and widens
+    the wind filter's bias variance: the alert clears 1 s after the end, as for any bias."""
+    samples = _samples(150.0, step=(30.0, 100.0, 4.0))
+    est = VehicleEstimator(1, EstimatorSettings())
+    alerts, before_end = [], None
+    for s in samples:
+        alerts += [p for k, p in est.feed(s) if k == "alert" and p["sensor"] == "airspeed"]
+        if before_end is None and s.t >= 199.9 and est.wind is not None:
+            before_end = est.wind.bias
+    assert before_end is not None and before_end[0] >= max(5.0 * before_end[1], 2.0)
+    assert [(a["state"], a["kind"]) for a in alerts] == [("raised", "bias"), ("cleared", "bias")]
+    assert 130.0 <= alerts[0]["t_boot"] <= 130.3 and 200.9 <= alerts[1]["t_boot"] <= 201.5
+    b, sb = est.wind.bias
+    assert abs(b) < 5.0 * sb
 
 
 def test_wind_triangle_needs_enough_samples_before_it_speaks() -> None:

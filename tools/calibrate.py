@@ -48,8 +48,9 @@ STEP = {"airspeed": 3.0, "aoa": math.radians(2.0), "sideslip": math.radians(2.0)
 def variants(floors: list[float], windows: list[int], sensor: str = "airspeed") -> dict[str, EstimatorSettings]:
     base = EstimatorSettings(method="dmae-uav")
     if sensor != "airspeed":
-        return {"off": replace(base, vane_epochs=False), "vane epochs": base}
-    out = {"off": replace(base, airspeed_hypothesis=False)}
+        return {"off": replace(base, vane_epochs=False, heal=False), "vane epochs, no heal": replace(base, heal=False),
+                "default": base}
+    out = {"off": replace(base, airspeed_hypothesis=False), "default, no heal": replace(base, heal=False)}
     for p in floors:
         for w in windows:
             out[f"p_floor={p:g}, window={w}"] = replace(base, airspeed_hypothesis_p_floor=p,

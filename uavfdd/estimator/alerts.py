@@ -113,6 +113,11 @@ class AlertTracker:
     def active(self) -> list[str]:
         return [s for s, tr in zip(SENSORS, self._tracks, strict=True) if tr.active]
 
+    def idle(self, i: int) -> bool:
+        """Sensor ``i`` has neither an active alert nor a candidacy running."""
+        tr = self._tracks[i]
+        return not tr.active and math.isnan(tr.since)
+
     def reset(self, t: float) -> list[dict]:
         """Estimator restarted: clear every active alert (reported, not silently dropped)."""
         out = []

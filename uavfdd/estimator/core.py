@@ -88,6 +88,7 @@ class Dmae:
         self.S[K.LOGP] = np.log1p(-self.params.p0_af)
         self.S[K.LOGP + 1] = np.log(self.params.p0_af)
         self.S[K.LL:K.LL + 2] = 0.0
+        self.I[K.I_IMAX] = 0
         if t is not None:
             self.S[K.T] = t
 

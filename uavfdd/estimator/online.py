@@ -109,6 +109,15 @@ class EstimatorSettings:
     airspeed's time stamp met a fault filter that could no longer absorb it: ±4° AoA steps in light
     turbulence were caught 4/40 on that stamp and 39/40 between (``tools/calibrate.py --sensor
     aoa --size 4``); with vane epochs 39/40 on both. ``None`` → on for ``dmae-uav`` only."""
+    heal: bool | None = None
+    """A fault whose onset a model missed is seen, when the sensor heals, as a new fault of the
+    opposite sign, and held (the model's state had absorbed the bias). Each model remembers the
+    latest no-fault innovation of at least ``heal_k`` σ per channel (a near miss); a new fault
+    estimate that undoes it (opposite sign, within 3σ of its size) within ``heal_memory_s`` is the
+    end of that fault: the model returns to no-fault from the measurement-consistent state instead
+    of raising. ``None`` → on for ``dmae-uav`` only."""
+    heal_k: float = 4.5
+    heal_memory_s: float = 300.0
     wind_k: float = 5.0
     """The wind-triangle airspeed bias must exceed ``wind_k`` of its σ ... (5: with 4, 9 of 30
     fault-free 20-minute flights in severe turbulence raised a false drift alert, with 4.5 two,
@@ -124,6 +133,9 @@ class EstimatorSettings:
 
     def vane_epochs_on(self) -> bool:
         return self.method == "dmae-uav" if self.vane_epochs is None else bool(self.vane_epochs)
+
+    def heal_on(self) -> bool:
+        return self.method == "dmae-uav" if self.heal is None else bool(self.heal)
 
     def stuck_on(self) -> bool:
         return self.method == "dmae-uav" if self.stuck_detection is None else bool(self.stuck_detection)
@@ -168,6 +180,24 @@ class Counters:
 def _finite_map(keys: tuple[str, ...], values: list[float]) -> dict[str, float | None]:
     """``{key: value}`` with non-finite values as ``None`` (JSON has no NaN); plain floats in."""
     return {k: (v if math.isfinite(v) else None) for k, v in zip(keys, values, strict=True)}
+
+
+def _near_miss(d: Dmae, c: int, t: float, k: float,
+               prev: tuple[float, float, float] | None) -> tuple[float, float, float] | None:
+    """``(t, γ, S)`` of channel ``c``'s last no-fault innovation if it was at least ``k`` σ while the
+    no-fault hypothesis held after the warm-up (an onset the model may have missed), else ``prev``."""
+    g, S = float(d.S[K.GNF + c]), float(d.S[K.SNF + c])
+    if d.I[K.I_IMAX] == 0 and d.I[K.I_NDECIDE] >= d.Pm[K.P_WARMUP] and S > 0.0 and g * g >= k * k * S:
+        return (t, g, S)
+    return prev
+
+
+def _undoes(near: tuple[float, float, float] | None, f: float, sf: float, t: float, memory_s: float) -> bool:
+    """A new fault estimate ``f ± sf`` undoes the near miss: opposite sign, within 3σ of its size."""
+    if near is None or t - near[0] > memory_s:
+        return False
+    g, S = near[1], near[2]
+    return g * f < 0.0 and abs(g + f) <= 3.0 * math.sqrt(S + sf * sf)
 
 
 def _onset_mdf(S: list[float], p: DmaeParams, channels: tuple[int, ...], floors: list[float]) -> list[float]:
@@ -226,6 +256,12 @@ class VehicleEstimator:
         self._vane_times: list[float] = []
         self._vane_epochs = self.settings.vane_epochs_on()
         self._stuck_on = self.settings.stuck_on()
+        self._heal_on = self.settings.heal_on()
+        # near misses (t, γ, S) per channel, and the one of the epoch being decided (kept if it is missed)
+        self._near: list[tuple[float, float, float] | None] = [None, None, None]
+        self._near_new: list[tuple[float, float, float] | None] = [None, None, None]
+        self._near_v: tuple[float, float, float] | None = None  # the airspeed hypothesis's
+        self._near_v_new: tuple[float, float, float] | None = None
         self._hist: dict[int, list[tuple[float, float]]] = {0: [], 1: [], 2: []}
         self.stuck = [False, False, False]
         self._S_last = np.full(3, np.nan)
@@ -353,6 +389,9 @@ class VehicleEstimator:
         self._v_won = False
         self._v_new = False
         self._v_extra = None
+        self._near = [None, None, None]
+        self._near_new = [None, None, None]
+        self._near_v = self._near_v_new = None
         if self.settings.airspeed_hypothesis_on() and 0 in self.fault_channels and len(self.fault_channels) > 1:
             pv = self.settings.dmae_params((0,), self._airspeed_rate())
             self.dmae_v = Dmae(replace(pv, p_max=1.0 - self.settings.airspeed_hypothesis_p_floor,
@@ -473,7 +512,10 @@ class VehicleEstimator:
             self._stop(out, t, "numerical failure (innovation covariance): restarting")
             return
         elif rows[0] < 3:
-            self._S_last[rows[0]] = self.dmae.S[K.SNF + rows[0]]
+            c = rows[0]
+            self._S_last[c] = self.dmae.S[K.SNF + c]
+            if self._heal_on:
+                self._near_new[c] = _near_miss(self.dmae, c, t, self.settings.heal_k, self._near_new[c])
         if rows[0] == 0 or (rows[0] < 3 and (self._vane_epochs or not self._airspeed_recent(t))):
             # airspeed opens the epoch; AoA/sideslip open their own (vane_epochs) or fold into the
             # next airspeed epoch, unless the airspeed has been silent for epoch_timeout_s
@@ -570,7 +612,34 @@ class VehicleEstimator:
                 y[r] = self.latest[r][1]
                 m[r] = True
         self._v_new = True
-        return self.dmae_v.update(y, m)
+        if not self.dmae_v.update(y, m):
+            return False
+        if self._heal_on:
+            self._near_v_new = _near_miss(self.dmae_v, 0, t, self.settings.heal_k, self._near_v_new)
+        return True
+
+    def _heal(self, t: float, f: list[float], fs: list[float]) -> bool:
+        """The main model's new fault is the end of one it missed (``heal``): every channel it would
+        make a candidate undoes that channel's near miss, and none of its channels is alerting.
+        Then it returns to no-fault from the fault filter's state moved onto the measurements."""
+        dm = self.dmae
+        assert dm is not None
+        chans = [c for c in self.fault_channels if c > 0 or self.dmae_v is None]
+        z = self.alerts.settings.z
+        sig = [c for c in chans if significant(f[c], fs[c], z, self._floor_list[c])]
+        if not sig or not all(self.alerts.idle(c) for c in chans) or not all(
+                _undoes(self._near[c], f[c], fs[c], t, self.settings.heal_memory_s) for c in sig):
+            return False
+        x = dm.S[K.XAF:K.XAF + 6].copy()
+        P = dm.Pa[:6, :6].copy()
+        for c in sig:
+            x[c] += f[c]
+            P[c, c] += fs[c] ** 2
+            self._near[c] = None
+        dm.rearm(x, P)
+        ex = self.counters.extra
+        ex["heals"] = ex.get("heals", 0) + 1
+        return True
 
     def _decide_airspeed(self, t: float) -> None:
         """Decision of the airspeed fault hypothesis (``dmae_v``). Its fault model winning with a bias
@@ -588,21 +657,45 @@ class VehicleEstimator:
         if won and not self._v_won:
             ex["airspeed_onsets"] = ex.get("airspeed_onsets", 0) + 1
         self._v_won = won
-        self._v_extra = None
+        held, self._v_extra = self._v_extra, None
         if not won:
             self._v_since = math.nan
-        elif significant(fv, sv, self.alerts.settings.z, self.settings.airspeed_hypothesis_floor):
+            if held is not None and self.wind is not None:  # it saw the step end: so must the wind check
+                self.wind.release_bias(held[1] ** 2)
+        elif not significant(fv, sv, self.alerts.settings.z, self.settings.airspeed_hypothesis_floor):
+            if math.isnan(self._v_since):
+                self._v_since = t
+            elif t - self._v_since >= self.settings.airspeed_hypothesis_rearm_s:
+                self._rearm_airspeed(self.dmae.S[K.XNF:K.XNF + 6], self.dmae.Pn, self.dmae.t)
+                ex["airspeed_rearms"] = ex.get("airspeed_rearms", 0) + 1
+        elif (self._heal_on and self.alerts.idle(0)
+              and _undoes(self._near_v, fv, sv, t, self.settings.heal_memory_s)):
+            x = dv.S[K.XAF:K.XAF + 6].copy()  # the end of a step it missed: onto the measurement
+            x[0] += fv
+            P = dv.Pa[:6, :6].copy()
+            P[0, 0] += sv * sv
+            self._rearm_airspeed(x, P, None)
+            self._near_v = None
+            ex["heals"] = ex.get("heals", 0) + 1
+            if self.wind is not None:
+                self.wind.release_bias(fv * fv)
+        else:
             self._v_since = math.nan
             self._v_extra = ("bias", fv, sv)
-        elif math.isnan(self._v_since):
-            self._v_since = t
-        elif t - self._v_since >= self.settings.airspeed_hypothesis_rearm_s:
-            self.dmae_v.rearm(self.dmae.S[K.XNF:K.XNF + 6], self.dmae.Pn, self.dmae.t)
+        if self._near_v_new is not None:  # this sample's near miss, if it missed it
+            if not won:
+                self._near_v = self._near_v_new
+            self._near_v_new = None
+
+    def _rearm_airspeed(self, x: np.ndarray, P: np.ndarray, t: float | None) -> None:
+        """The airspeed hypothesis back to no-fault from ``(x, P)`` (at time ``t``: the main filter's)."""
+        assert self.dmae_v is not None
+        self.dmae_v.rearm(x, P, t)
+        if t is not None:
             self._vu.clear()  # both now at the main filter's time
             self._vdt = 0.0
-            self._v_since = math.nan
-            self._v_won = False
-            ex["airspeed_rearms"] = ex.get("airspeed_rearms", 0) + 1
+        self._v_since = math.nan
+        self._v_won = False
 
     def _airspeed_rate(self) -> float:
         """Air-data epoch rate (Hz) from the recent airspeed sample times (10 Hz if unknown)."""
@@ -638,7 +731,17 @@ class VehicleEstimator:
         t = self.pending_t if math.isfinite(self.pending_t) else self.t_filter
         self.t_last_decision = t
         self.counters.epochs += 1
-        fault = p_af > p_nf
+        fault = won = p_af > p_nf
+        if fault and self._heal_on:
+            if self._heal(t, f, fs):
+                p_nf, p_af = math.exp(S[K.LOGP]), math.exp(S[K.LOGP + 1])
+                x = S[K.XNF:K.XNF + 6].tolist()
+                fault = False
+        for c in range(3):  # this epoch's near miss, if the model missed it (a caught onset is none)
+            if self._near_new[c] is not None:
+                if not won:
+                    self._near[c] = self._near_new[c]
+                self._near_new[c] = None
         extra: dict[int, tuple[str, float, float]] = {}
         for c in range(3):
             if self.stuck[c] and c in self.latest:

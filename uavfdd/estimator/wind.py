@@ -110,6 +110,13 @@ class WindTriangle:
         self.x, self.P, _ = kf_step(self.x, self.P, z, d, R, self._q, dt)
         self.n += 1
 
+    def release_bias(self, var: float) -> None:
+        """A step in the airspeed bias seen by a faster detector (a fault ending): widen the bias
+        variance by ``var`` (m²/s²), so the filter re-estimates the bias from the next samples instead
+        of holding the old one for the seconds its random walk needs (which kept a healed pitot's
+        alert up as a "drift"). At that moment it can only lower ``|b̂|/σ_b``."""
+        self.P[3, 3] += var
+
     @property
     def ready(self) -> bool:
         return self.n >= self.min_samples
