@@ -619,7 +619,7 @@ def _targets_cell(r: Mapping[str, Any]) -> str:
 def format_summary_md(summary: Sequence[Mapping[str, Any]]) -> str:
     """Compact per-method table with pass/fail per target."""
     head = ("| method | variant | detected | isolated flights | median step delay (s) | "
-            "step ≤ 1 s | ramp < 3 m/s | stuck ≤ 3 s | fault-free FA (h) | all FA (h) | held past the fault | "
+            "step ≤ 1 s | ramp < 3 m/s | stuck ≤ 3 s | fault-free FA (h) | all FA (h) | alerts held past / raised at a fault's end | "
             "worse than dmae-ca |")
     lines = [head, "|" + "---|" * 12]
     for s in summary:
