@@ -85,8 +85,8 @@ class EstimatorSettings:
     attitude and airspeed (not the vanes): an airspeed step no longer pays the vane fault priors at
     its onset epoch. ``None`` → on for ``dmae-uav`` only. Calibrated with
     ``tools/calibrate.py`` (20 seeds × ±3 m/s and 4 fault-free hours per
-    turbulence level): ±3 m/s steps isolated within 1 s 40/40, 36/40, 20/40 (light, moderate,
-    severe; 17, 10, 2 without it), and no false alarm of its own."""
+    turbulence level): ±3 m/s steps isolated within 1 s 39/40, 37/40, 20/40 (light, moderate,
+    severe; 15, 10, 4 without it), and no false alarm of its own."""
     airspeed_hypothesis_floor: float = 2.0
     """m/s: the airspeed hypothesis's bias estimate must reach this (and 3σ) to make the airspeed a candidate."""
     airspeed_hypothesis_rearm_s: float = 1.0
@@ -642,12 +642,14 @@ class VehicleEstimator:
         return True
 
     def _decide_airspeed(self, t: float) -> None:
-        """Decision of the airspeed fault hypothesis (``dmae_v``). Its fault model winning with a bias
-        of at least ``max(z σ, airspeed_hypothesis_floor)`` makes the airspeed a candidate. Winning
-        without such a bias for ``airspeed_hypothesis_rearm_s`` is a gust it took for a step: without
-        the vanes its fault filter cannot tell the two apart later (V and the bias separate only
-        through the IMU) and would hold on, so it returns to the no-fault hypothesis from the main
-        filter's no-fault state."""
+        """Decision of the airspeed fault hypothesis (``dmae_v``), once per airspeed sample; its verdict
+        holds until the next. Its fault model winning with a bias of at least ``max(z σ,
+        airspeed_hypothesis_floor)`` makes the airspeed a candidate, unless that bias undoes its
+        near miss (``heal``). Winning without such a bias for ``airspeed_hypothesis_rearm_s`` is a
+        gust it took for a step: without the vanes its fault filter cannot tell the two apart later
+        (V and the bias separate only through the IMU) and would hold on, so it returns to the
+        no-fault hypothesis from the main filter's no-fault state. When it lets go of a bias it
+        held, the wind triangle's bias variance is widened by its square."""
         assert self.dmae_v is not None and self.dmae is not None
         dv = self.dmae_v
         K.decide_step(dv.S, dv.Pn, dv.Pa, dv.I, dv.Pm)
