@@ -151,11 +151,8 @@ def score(
     alerts = list(alerts)
     raised = sorted(_raised(alerts), key=lambda a: float(a["t_boot"]))
     t = np.asarray(estimates_t, dtype=float).ravel()
-    t_fin = t[np.isfinite(t)]
-    t_end = max((float(a["t_boot"]) for a in alerts if math.isfinite(float(a.get("t_boot", math.nan)))),
-                default=float(t_fin.max()) if t_fin.size else -math.inf)  # the end of the data
-    if t_fin.size:
-        t_end = max(t_end, float(t_fin.max()))
+    t_end = max([float(a["t_boot"]) for a in alerts if math.isfinite(float(a.get("t_boot", math.nan)))]
+                + t[np.isfinite(t)].tolist(), default=-math.inf)  # the end of the data
     detected = []
     for f in faults:
         hits = [a for a in raised if a.get("sensor") == f["sensor"] and f["t_on"] <= float(a["t_boot"]) <= f["t_off"]]

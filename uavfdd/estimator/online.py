@@ -182,6 +182,14 @@ def _finite_map(keys: tuple[str, ...], values: list[float]) -> dict[str, float |
     return {k: (v if math.isfinite(v) else None) for k, v in zip(keys, values, strict=True)}
 
 
+def _rate_hz(times: list[float]) -> float | None:
+    """Sample rate (Hz) from the median interval of recent sample times (None if unknown)."""
+    if len(times) < 3:
+        return None
+    d = float(np.median(np.diff(times)))
+    return 1.0 / d if d > 1e-3 else None
+
+
 def _near_miss(d: Dmae, c: int, t: float, k: float,
                prev: tuple[float, float, float] | None) -> tuple[float, float, float] | None:
     """``(t, γ, S)`` of channel ``c``'s last no-fault innovation if it was at least ``k`` σ while the
@@ -198,6 +206,24 @@ def _undoes(near: tuple[float, float, float] | None, f: float, sf: float, t: flo
         return False
     g, S = near[1], near[2]
     return g * f < 0.0 and abs(g + f) <= 3.0 * math.sqrt(S + sf * sf)
+
+
+def _kept_near(near: tuple[float, float, float] | None, new: tuple[float, float, float] | None,
+               won: bool) -> tuple[float, float, float] | None:
+    """The near miss to remember after a decision: the epoch's own, if the decision missed it (a
+    caught onset is none), else the one before."""
+    return new if new is not None and not won else near
+
+
+def _onto_measurement(d: Dmae, f: dict[int, tuple[float, float]]) -> tuple[np.ndarray, np.ndarray]:
+    """The fault filter's kinematic state moved onto the measurements, ``x_c + f_c`` for each channel
+    ``c`` in ``f`` (with ``σ_c²`` added to its variance): where a healed sensor says the vehicle is."""
+    x = d.S[K.XAF:K.XAF + 6].copy()
+    P = d.Pa[:6, :6].copy()
+    for c, (fc, sc) in f.items():
+        x[c] += fc
+        P[c, c] += sc * sc
+    return x, P
 
 
 def _onset_mdf(S: list[float], p: DmaeParams, channels: tuple[int, ...], floors: list[float]) -> list[float]:
@@ -630,13 +656,9 @@ class VehicleEstimator:
         if not sig or not all(self.alerts.idle(c) for c in chans) or not all(
                 _undoes(self._near[c], f[c], fs[c], t, self.settings.heal_memory_s) for c in sig):
             return False
-        x = dm.S[K.XAF:K.XAF + 6].copy()
-        P = dm.Pa[:6, :6].copy()
+        dm.rearm(*_onto_measurement(dm, {c: (f[c], fs[c]) for c in sig}))
         for c in sig:
-            x[c] += f[c]
-            P[c, c] += fs[c] ** 2
             self._near[c] = None
-        dm.rearm(x, P)
         ex = self.counters.extra
         ex["heals"] = ex.get("heals", 0) + 1
         return True
@@ -672,11 +694,7 @@ class VehicleEstimator:
                 ex["airspeed_rearms"] = ex.get("airspeed_rearms", 0) + 1
         elif (self._heal_on and self.alerts.idle(0)
               and _undoes(self._near_v, fv, sv, t, self.settings.heal_memory_s)):
-            x = dv.S[K.XAF:K.XAF + 6].copy()  # the end of a step it missed: onto the measurement
-            x[0] += fv
-            P = dv.Pa[:6, :6].copy()
-            P[0, 0] += sv * sv
-            self._rearm_airspeed(x, P, None)
+            self._rearm_airspeed(*_onto_measurement(dv, {0: (fv, sv)}), None)  # the end of a step it missed
             self._near_v = None
             ex["heals"] = ex.get("heals", 0) + 1
             if self.wind is not None:
@@ -684,10 +702,7 @@ class VehicleEstimator:
         else:
             self._v_since = math.nan
             self._v_extra = ("bias", fv, sv)
-        if self._near_v_new is not None:  # this sample's near miss, if it missed it
-            if not won:
-                self._near_v = self._near_v_new
-            self._near_v_new = None
+        self._near_v, self._near_v_new = _kept_near(self._near_v, self._near_v_new, won), None
 
     def _rearm_airspeed(self, x: np.ndarray, P: np.ndarray, t: float | None) -> None:
         """The airspeed hypothesis back to no-fault from ``(x, P)`` (at time ``t``: the main filter's)."""
@@ -701,20 +716,14 @@ class VehicleEstimator:
 
     def _airspeed_rate(self) -> float:
         """Air-data epoch rate (Hz) from the recent airspeed sample times (10 Hz if unknown)."""
-        ts = self._air_times
-        if len(ts) < 3:
-            return 10.0
-        d = float(np.median(np.diff(ts)))
-        return 1.0 / d if d > 1e-3 else 10.0
+        r = _rate_hz(self._air_times)
+        return 10.0 if r is None else r
 
     def _epoch_rate(self) -> float:
         """Decision rate (Hz): the airspeed's, or the vanes' where they open epochs and are faster."""
         a = self._airspeed_rate()
-        ts = self._vane_times
-        if len(ts) < 3:
-            return a
-        d = float(np.median(np.diff(ts)))
-        return max(a, 1.0 / d) if d > 1e-3 else a
+        v = _rate_hz(self._vane_times)
+        return a if v is None else max(a, v)
 
     def _airspeed_recent(self, t: float) -> bool:
         a = self.latest.get(0)
@@ -739,11 +748,8 @@ class VehicleEstimator:
                 p_nf, p_af = math.exp(S[K.LOGP]), math.exp(S[K.LOGP + 1])
                 x = S[K.XNF:K.XNF + 6].tolist()
                 fault = False
-        for c in range(3):  # this epoch's near miss, if the model missed it (a caught onset is none)
-            if self._near_new[c] is not None:
-                if not won:
-                    self._near[c] = self._near_new[c]
-                self._near_new[c] = None
+        self._near = [_kept_near(n, new, won) for n, new in zip(self._near, self._near_new, strict=True)]
+        self._near_new = [None, None, None]
         extra: dict[int, tuple[str, float, float]] = {}
         for c in range(3):
             if self.stuck[c] and c in self.latest:
