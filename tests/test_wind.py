@@ -46,7 +46,7 @@ def test_kf_without_process_noise_is_weighted_least_squares() -> None:
 
 
 def _samples(duration: float, ramp: float = 0.0, t_ramp: float = 30.0, seed: int = 0,
-             step: tuple[float, float, float] | None = None):
+             step: tuple[float, float, float] | None = None, vanes: bool = True):
     prof = PROFILES["uav"]
     tr = generate_truth(prof, duration, turbulence=(200.0, 0.5), seed=seed)
     um, y = measure(tr, prof, np.random.default_rng(seed + 1))
@@ -57,7 +57,8 @@ def _samples(duration: float, ramp: float = 0.0, t_ramp: float = 30.0, seed: int
         if k % 5 == 0:
             b = (ramp * (t - t_ramp) if t > t_ramp else 0.0) + (step[2] if step and step[0] <= t < step[1] else 0.0)
             out.append(Airspeed(tb, 1, y[k, 0] + b))
-            out += [AngleOfAttack(tb, 1, y[k, 1]), Sideslip(tb, 1, y[k, 2])]
+            if vanes:
+                out += [AngleOfAttack(tb, 1, y[k, 1]), Sideslip(tb, 1, y[k, 2])]
         if k % 10 == 0:
             out.append(GroundVelocity(tb, 1, *tr.vel_ned[k]))
     return out
@@ -100,6 +101,25 @@ def test_the_wind_check_lets_go_when_the_airspeed_hypothesis_sees_a_step_end() -
     assert 130.0 <= alerts[0]["t_boot"] <= 130.3 and 200.9 <= alerts[1]["t_boot"] <= 201.5
     b, sb = est.wind.bias
     assert abs(b) < 5.0 * sb
+
+
+def test_the_wind_check_lets_go_when_the_main_model_sees_a_step_end_without_vanes() -> None:
+    """The same on an airspeed-only vehicle, where the main model calls the airspeed (no airspeed
+    hypothesis): a +5 m/s step at 30–200 s, the wind triangle converged on it by its end; the main
+    model letting go of the bias widens the wind filter's bias variance, so the alert clears 1 s
+    after the end instead of being held as a "drift" (without the release it cleared 2.4 s after
+    the end on this seed)."""
+    samples = _samples(260.0, step=(30.0, 200.0, 5.0), vanes=False)
+    est = VehicleEstimator(1, EstimatorSettings())
+    alerts, before_end = [], None
+    for s in samples:
+        alerts += [p for k, p in est.feed(s) if k == "alert" and p["sensor"] == "airspeed"]
+        if before_end is None and s.t >= 299.9 and est.wind is not None:
+            before_end = est.wind.bias
+    assert est.dmae_v is None and est.fault_channels == (0,)
+    assert before_end is not None and before_end[0] >= max(5.0 * before_end[1], 2.0)
+    assert [(a["state"], a["kind"]) for a in alerts] == [("raised", "bias"), ("cleared", "bias")]
+    assert 130.0 <= alerts[0]["t_boot"] <= 130.3 and 300.9 <= alerts[1]["t_boot"] <= 301.5
 
 
 def test_wind_triangle_needs_enough_samples_before_it_speaks() -> None:

@@ -260,6 +260,7 @@ class VehicleEstimator:
         self._v_won = False
         self._v_new = False  # an airspeed sample since its last decision
         self._v_extra: tuple[str, float, float] | None = None  # its verdict, held between its decisions
+        self._air_held = math.nan  # the airspeed bias the main model holds where it calls the airspeed
         self.wind: WindTriangle | None = None
         self.fault_channels: tuple[int, ...] = ()
         self.state = "waiting"
@@ -415,6 +416,7 @@ class VehicleEstimator:
         self._v_won = False
         self._v_new = False
         self._v_extra = None
+        self._air_held = math.nan
         self._near = [None, None, None]
         self._near_new = [None, None, None]
         self._near_v = self._near_v_new = None
@@ -704,6 +706,21 @@ class VehicleEstimator:
             self._v_extra = ("bias", fv, sv)
         self._near_v, self._near_v_new = _kept_near(self._near_v, self._near_v_new, won), None
 
+    def _release_wind(self, fault: bool, healed: bool, f: float, fs: float) -> None:
+        """Where the main model calls the airspeed (no airspeed hypothesis: airspeed-only vehicles),
+        it letting go of an airspeed bias it held (the fault over), or healing the end of one it
+        missed, widens the wind triangle's bias variance by the bias squared, as the airspeed
+        hypothesis does: otherwise a wind check that converged on a long fault's bias keeps the
+        alert up as a "drift" after the pitot has healed."""
+        assert self.wind is not None
+        held = fault and significant(f, fs, self.alerts.settings.z, self._floor_list[0])
+        if healed and held:
+            self.wind.release_bias(f * f)
+            held = False
+        if not held and math.isfinite(self._air_held):
+            self.wind.release_bias(self._air_held ** 2)
+        self._air_held = f if held else math.nan
+
     def _rearm_airspeed(self, x: np.ndarray, P: np.ndarray, t: float | None) -> None:
         """The airspeed hypothesis back to no-fault from ``(x, P)`` (at time ``t``: the main filter's)."""
         assert self.dmae_v is not None
@@ -743,11 +760,15 @@ class VehicleEstimator:
         self.t_last_decision = t
         self.counters.epochs += 1
         fault = won = p_af > p_nf
+        healed = False
         if fault and self._heal_on:
             if self._heal(t, f, fs):
                 p_nf, p_af = math.exp(S[K.LOGP]), math.exp(S[K.LOGP + 1])
                 x = S[K.XNF:K.XNF + 6].tolist()
                 fault = False
+                healed = True
+        if self.wind is not None and self.dmae_v is None:
+            self._release_wind(fault or healed, healed, f[0], fs[0])
         self._near = [_kept_near(n, new, won) for n, new in zip(self._near, self._near_new, strict=True)]
         self._near_new = [None, None, None]
         extra: dict[int, tuple[str, float, float]] = {}
@@ -790,7 +811,7 @@ class VehicleEstimator:
         }
         if wb is not None:
             est["wind"] = {"ready": self.wind.ready, "airspeed_bias": finite(wb[0]), "sigma": finite(wb[1]),
-                           "wind_ned": [finite(v) for v in self.wind.x[:3]]}
+                           "residual_rms": finite(self.wind.residual_rms), "wind_ned": [finite(v) for v in self.wind.x[:3]]}
         self.last_estimate = est
         if self.n_decisions % max(1, self.settings.estimate_every) == 0:
             out.append(("estimate", est))

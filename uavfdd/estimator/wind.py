@@ -122,6 +122,11 @@ class WindTriangle:
         return self.n >= self.min_samples
 
     @property
+    def residual_rms(self) -> float:
+        """RMS of the apparent-wind residual over the window (m/s): the turbulence the check sees."""
+        return math.sqrt(sum(self._res) / len(self._res)) if self._res else math.nan
+
+    @property
     def bias(self) -> tuple[float, float]:
         """Airspeed bias estimate and its σ (m/s)."""
         return float(self.x[3]), float(math.sqrt(max(self.P[3, 3], 0.0)))
