@@ -280,3 +280,43 @@ def test_alert_tracker_confirms_and_clears_without_flicker() -> None:
     assert ev[1]["bias"] == pytest.approx(5.0)
     # isolation: a fault flag with an insignificant estimate is not a sensor alert
     assert tr.update(20.0, True, np.array([0.5, 0.0, 0.0]), s, 0.9) == []
+
+
+def test_a_healthy_vane_does_not_join_a_long_airspeed_fault_late() -> None:
+    """A −4 m/s pitot fault of 180 s (simulated MAVLink, light turbulence, manoeuvres). The main model
+    holds its fault hypothesis throughout, and its estimates of the healthy vanes wander: without
+    ``late_join`` a sideslip alert (−0.85°) at 223 s and an AoA alert (+0.85°) at 268 s, 130 s and
+    180 s into the fault. With it the vanes, not candidates at the onset and below their minimum
+    detectable fault, stay quiet: one airspeed alert, raised at the onset and cleared at the end."""
+    from uavfdd import evaluate as E
+    from uavfdd.sim.faults import Fault
+
+    sc = E.Scenario("late-join", "step", "light", 300.0, 525266, (Fault("airspeed", "bias", 60.0, 240.0, -4.0),))
+    _, samples, _ = E.simulate_samples(sc)
+    alerts = {}
+    for lj in (False, True):
+        r = E.run_estimator(samples, "dmae-uav", "uav", settings=EstimatorSettings(late_join=lj))
+        alerts[lj] = [(a["sensor"], a["state"], round(a["t_boot"], 1)) for a in r.alerts]
+    assert alerts[True] == [("airspeed", "raised", 90.2), ("airspeed", "cleared", 271.0)]
+    late = [(s, t) for s, st, t in alerts[False] if s != "airspeed" and st == "raised"]
+    assert late and all(t > 200.0 for _, t in late)
+
+
+def test_late_joiners_need_their_minimum_detectable_fault() -> None:
+    """The rule itself: within ``late_join_s`` of the main model's fault onset any significant
+    channel is a candidate (and stays one); afterwards a new one only with ``|f̂| ≥ MDF``; a new
+    fault episode starts the window again."""
+    est = VehicleEstimator(1, EstimatorSettings())
+    est.fault_channels = (0, 1, 2)
+    d = math.radians
+    fs, mdf = [0.1, d(0.1), d(0.1)], [2.0, d(2.6), d(2.6)]
+    f = [3.0, d(1.0), d(1.0)]
+    assert est._late_joiners(10.0, True, [3.0, d(1.0), 0.0], fs, mdf) == [3.0, d(1.0), 0.0]  # onset: AoA joins
+    out = est._late_joiners(12.0, True, f, fs, mdf)  # 2 s later: sideslip may not join at 1°
+    assert out[:2] == f[:2] and math.isnan(out[2])
+    assert est._late_joiners(13.0, True, [3.0, d(1.0), d(3.0)], fs, mdf)[2] == d(3.0)  # above its MDF
+    assert est._late_joiners(14.0, True, f, fs, mdf) == f  # and it stays a candidate
+    assert est._late_joiners(15.0, False, f, fs, mdf) == f  # no fault: nothing to filter
+    assert est._late_joiners(16.0, True, f, fs, mdf) == f  # a new episode: its window
+    assert est._late_joiners(17.5, True, f, fs, mdf) == f  # both joined within it
+    assert math.isnan(est._late_joiners(17.6, True, [3.0, d(1.0), float("nan")], fs, mdf)[2])  # NaN stays NaN

@@ -118,6 +118,15 @@ class EstimatorSettings:
     of raising. ``None`` → on for ``dmae-uav`` only."""
     heal_k: float = 4.5
     heal_memory_s: float = 300.0
+    late_join: bool | None = None
+    """While the main model holds a fault, its fault filter runs on for as long as the fault lasts,
+    and its estimates of the healthy channels wander with the coloured gusts while their σ shrinks
+    as if the noise were white: over minutes ``|f̂|/σ`` crosses the isolation bar by chance (±4 m/s
+    airspeed faults of 180 s in light turbulence: AoA/sideslip alerts of 0.7–1.1° in 4 of 16
+    flights). A channel that was not a candidate within ``late_join_s`` of the fault's onset
+    joins later only with a bias of at least its minimum detectable fault: one the monitor could
+    have caught at an onset. ``None`` → on for ``dmae-uav`` only."""
+    late_join_s: float = 1.0
     wind_k: float = 5.0
     """The wind-triangle airspeed bias must exceed ``wind_k`` of its σ ... (5: with 4, 9 of 30
     fault-free 20-minute flights in severe turbulence raised a false drift alert, with 4.5 two,
@@ -136,6 +145,9 @@ class EstimatorSettings:
 
     def heal_on(self) -> bool:
         return self.method == "dmae-uav" if self.heal is None else bool(self.heal)
+
+    def late_join_on(self) -> bool:
+        return self.method == "dmae-uav" if self.late_join is None else bool(self.late_join)
 
     def stuck_on(self) -> bool:
         return self.method == "dmae-uav" if self.stuck_detection is None else bool(self.stuck_detection)
@@ -284,6 +296,9 @@ class VehicleEstimator:
         self._vane_epochs = self.settings.vane_epochs_on()
         self._stuck_on = self.settings.stuck_on()
         self._heal_on = self.settings.heal_on()
+        self._late_on = self.settings.late_join_on()
+        self._episode_t0 = math.nan  # onset of the main model's current fault (late_join)
+        self._episode_chans: set[int] = set()  # its channels that were candidates within late_join_s
         # near misses (t, γ, S) per channel, and the one of the epoch being decided (kept if it is missed)
         self._near: list[tuple[float, float, float] | None] = [None, None, None]
         self._near_new: list[tuple[float, float, float] | None] = [None, None, None]
@@ -417,6 +432,8 @@ class VehicleEstimator:
         self._v_new = False
         self._v_extra = None
         self._air_held = math.nan
+        self._episode_t0 = math.nan
+        self._episode_chans = set()
         self._near = [None, None, None]
         self._near_new = [None, None, None]
         self._near_v = self._near_v_new = None
@@ -706,6 +723,30 @@ class VehicleEstimator:
             self._v_extra = ("bias", fv, sv)
         self._near_v, self._near_v_new = _kept_near(self._near_v, self._near_v_new, won), None
 
+    def _late_joiners(self, t: float, fault: bool, f: list[float], fs: list[float], mdf: list[float]) -> list[float]:
+        """``f`` with the channels that may not join the main model's fault yet set to NaN
+        (``late_join``): not candidates within ``late_join_s`` of its onset, not alerting, and
+        below their minimum detectable fault."""
+        if not fault:
+            self._episode_t0 = math.nan
+            return f
+        if math.isnan(self._episode_t0):
+            self._episode_t0 = t
+            self._episode_chans = set()
+        z = self.alerts.settings.z
+        early = t - self._episode_t0 <= self.settings.late_join_s
+        out = f
+        for c in self.fault_channels:
+            if c in self._episode_chans or not significant(f[c], fs[c], z, self._floor_list[c]):
+                continue
+            if early or not self.alerts.idle(c) or abs(f[c]) >= mdf[c]:
+                self._episode_chans.add(c)
+            else:
+                if out is f:
+                    out = list(f)
+                out[c] = math.nan
+        return out
+
     def _release_wind(self, fault: bool, healed: bool, f: float, fs: float) -> None:
         """Where the main model calls the airspeed (no airspeed hypothesis: airspeed-only vehicles),
         it letting go of an airspeed bias it held (the fault over), or healing the end of one it
@@ -786,12 +827,14 @@ class VehicleEstimator:
             # most airspeed steps it pays the vane priors for, would see the end of one it missed
             # as a new fault of the opposite sign (its no-fault state had absorbed the bias)
             f_alert = [math.nan, f[1], f[2]]
+        mdf = self.mdf()
+        if self._late_on:
+            f_alert = self._late_joiners(t, fault, f_alert, fs, mdf)
         wb = self.wind.bias if self.wind is not None else None
         if wb is not None and self.wind.ready and 0 not in extra and significant(
                 wb[0], wb[1], self.settings.wind_k, self.settings.wind_floor):
             extra[0] = ("drift", *wb)
         alerts = self.alerts.update(t, fault, f_alert, fs, p_af, extra)
-        mdf = self.mdf()
         self.n_decisions += 1
         est = {
             "vehicle": self.vehicle,
