@@ -86,7 +86,7 @@ def test_pitot_drift_is_seen_against_gnss_and_a_healthy_pitot_is_not() -> None:
 
 def test_the_wind_check_lets_go_when_the_airspeed_hypothesis_sees_a_step_end() -> None:
     """A +4 m/s pitot step at 30–100 s. By its end the wind triangle has converged on it (b̂ above
-    its 5σ alert level), and its random walk would hold it there for seconds after the pitot heals,
+    5σ, beyond its alert level), and its random walk would hold it there for seconds after the pitot heals,
     keeping the alert up as a "drift". The airspeed hypothesis sees the step end at once and widens
     the wind filter's bias variance: the alert clears 1 s after the end, as for any bias."""
     samples = _samples(150.0, step=(30.0, 100.0, 4.0))
@@ -132,11 +132,55 @@ def test_wind_triangle_needs_enough_samples_before_it_speaks() -> None:
     assert w.ready and math.isfinite(w.bias[1])
 
 
+def test_the_drift_alert_level_follows_the_turbulence() -> None:
+    """``k = clip(3.5 + 1.25 (ρ − 0.5), 3.5, 6.5)`` in the slow residual RMS ρ; unknown ρ → the highest."""
+    es = EstimatorSettings()
+    assert [es.wind_level(r) for r in (0.1, 0.5, 1.3, 2.9, 10.0)] == pytest.approx([3.5, 3.5, 4.5, 6.5, 6.5])
+    assert es.wind_level(math.nan) == 6.5
+
+
+def test_light_turbulence_lowers_the_drift_level_and_flags_a_ramp_sooner() -> None:
+    """A −0.1 m/s per s pitot drift from 30 s in light turbulence (4 seeds): the check sees ρ ≈ 0.7 m/s,
+    so its level is ~3.8σ and the drift is flagged 28–36 s into it; a fixed 5σ flags it at 41–42 s."""
+    for seed in range(4):
+        samples = _samples(150.0, ramp=-0.1, seed=seed)
+        (first, *_), est = _drift_alerts(samples)
+        (fixed, *_), _ = _drift_alerts(samples, wind_k=5.0, wind_k_max=5.0)
+        assert est.wind is not None and 3.5 <= est.settings.wind_level(est.wind.turbulence) <= 4.0
+        assert first["t_boot"] - 130.0 <= 37.0 and fixed["t_boot"] - first["t_boot"] >= 5.0
+
+
+def test_slow_residual_rms_is_a_running_then_exponential_mean() -> None:
+    """The slow RMS against an oracle built from the windowed variance after every update: their
+    running mean from the moment the filter is ready until ``rms_tau_s``, then an exponential mean
+    with that time constant; after 200 s of 1 m/s residuals per axis it is 1 m/s within 10 %, and a
+    step to 3 m/s moves it by ``1 − e^(−1)`` of the way in one time constant (within 20 %)."""
+    rng = np.random.default_rng(3)
+    w = WindTriangle(min_samples=20, window=20, rms_tau_s=10.0)
+    d = air_direction_ned(0, 0, 0, 0, 0)
+    t, t0, m = 0.0, math.nan, math.nan
+    for k in range(2100):  # 1 m/s per axis for 200 s, then 3 m/s for 10 s
+        t += 0.1
+        w.update(t, np.array([5.0, 0.0, 0.0]) + rng.normal(0.0, 1.0 if k < 2000 else 3.0, 3), 22.0, d)
+        if w.ready:
+            v = w.residual_rms ** 2
+            if math.isnan(m):
+                t0, m = t, v
+            else:
+                m += 0.1 / min(10.0, max(t - t0, 0.1)) * (v - m)
+            assert w.turbulence ** 2 == pytest.approx(m, rel=1e-9)
+        if k == 1999:
+            assert w.turbulence == pytest.approx(1.0, rel=0.1)
+            before = w.turbulence ** 2
+    assert (w.turbulence ** 2 - before) / (9.0 - before) == pytest.approx(1.0 - math.exp(-1.0), rel=0.2)
+
+
 @pytest.mark.parametrize("sigma_w", [0.5, 1.5])
 def test_bias_sigma_is_calibrated_on_fault_free_flights(sigma_w: float) -> None:
     """On a fault-free 20-minute flight the bias estimate over its own σ spreads by 0.5–1.1 (fixed seed;
     measured 0.70 / 0.91 on three seeds): σ_b is neither far too cautious (a slow check) nor
-    overconfident (false drift alerts), and never reaches the 4σ alert level."""
+    overconfident (false drift alerts). The slow residual RMS (the turbulence the check sees) is σ_w
+    within 20 %, and ``|b̂|/σ_b`` never reaches the alert level it sets."""
     prof = PROFILES["uav"]
     tr = generate_truth(prof, 1200.0, turbulence=(200.0, sigma_w), seed=100)
     _, y = measure(tr, prof, np.random.default_rng(101))
@@ -150,4 +194,5 @@ def test_bias_sigma_is_calibrated_on_fault_free_flights(sigma_w: float) -> None:
     z = np.asarray(z)
     assert len(z) > 5000
     assert 0.5 <= float(np.std(z)) <= 1.1
-    assert float(np.max(np.abs(z))) < 4.0
+    assert w.turbulence == pytest.approx(sigma_w, rel=0.2)  # 0.56 and 1.50 measured
+    assert float(np.max(np.abs(z))) < EstimatorSettings().wind_level(w.turbulence)

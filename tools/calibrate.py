@@ -11,7 +11,8 @@ per level:
   alerts (any sensor, any detector) in the fault-free hours, and the airspeed hypothesis's onsets
   (its fault model winning) per fault-free hour. Candidates: the airspeed hypothesis off and with
   each ``--floors`` × ``--windows`` setting (airspeed steps), or vane epochs on and off (vane steps);
-- **wind-triangle check** (airspeed): for each candidate ``k``, the fault-free flights where
+- **wind-triangle check** (airspeed): for each candidate ``k`` (fixed, or the default that
+  follows the turbulence, ``alert_k`` in the estimates), the fault-free flights where
   ``|b̂| ≥ max(k σ_b, floor)`` at any epoch (a false alarm) and the median bias a ramp had
   accumulated when it first held (from the ``wind`` field of the estimates).
 
@@ -39,7 +40,7 @@ from uavfdd.estimator.online import EstimatorSettings  # noqa: E402
 from uavfdd.sim.faults import Fault  # noqa: E402
 
 LEVELS = ("light", "moderate", "severe")
-WIND_K = (4.0, 4.5, 5.0, 5.5, 6.0)
+WIND_K: tuple[float | str, ...] = (3.5, 4.0, 4.5, 5.0, 5.5, 6.0, "by turbulence")
 
 
 STEP = {"airspeed": 3.0, "aoa": math.radians(2.0), "sideslip": math.radians(2.0)}
@@ -59,24 +60,24 @@ def variants(floors: list[float], windows: list[int], sensor: str = "airspeed") 
 
 
 def run(samples: list[Any], es: EstimatorSettings) -> tuple[E.EstimatorRun, np.ndarray]:
-    """The evaluation's run record and the wind trace ``(t, b, σ)`` from the estimates."""
-    wind: list[tuple[float, float, float]] = []
+    """The evaluation's run record and the wind trace ``(t, b, σ, alert k)`` from the estimates."""
+    wind: list[tuple[float, float, float, float]] = []
 
     def take_wind(p: dict[str, Any]) -> None:
         w = p.get("wind")
         if w and w["ready"] and w["airspeed_bias"] is not None:
-            wind.append((p["t_boot"], w["airspeed_bias"], w["sigma"]))
+            wind.append((p["t_boot"], w["airspeed_bias"], w["sigma"], w["alert_k"]))
 
     r = E.run_estimator(samples, es.method, es.profile, settings=es, on_estimate=take_wind)
-    return r, np.asarray(wind).reshape(-1, 3)
+    return r, np.asarray(wind).reshape(-1, 4)
 
 
-def wind_first(trace: np.ndarray, k: float, floor: float, t_from: float = -math.inf) -> float | None:
-    """First time ``|b̂| ≥ max(k σ, floor)`` at or after ``t_from``."""
+def wind_first(trace: np.ndarray, k: float | str, floor: float, t_from: float = -math.inf) -> float | None:
+    """First time ``|b̂| ≥ max(k σ, floor)`` at or after ``t_from`` (``k`` a string: the estimate's own)."""
     if not len(trace):
         return None
-    t, b, s = trace.T
-    hit = (np.abs(b) >= np.maximum(k * s, floor)) & (t >= t_from)
+    t, b, s, ke = trace.T
+    hit = (np.abs(b) >= np.maximum((ke if isinstance(k, str) else k) * s, floor)) & (t >= t_from)
     return float(t[np.argmax(hit)]) if hit.any() else None
 
 
@@ -175,7 +176,7 @@ def main(argv: list[str] | None = None) -> int:
             nfa = sum(1 for r in ff if r["wind"][str(kk)] is not None)
             acc = [r["wind"][str(kk)] for r in rp if r["wind"][str(kk)] is not None]
             med = f"{np.median(acc):.2f}" if acc else "–"
-            print(f"| {level} | {kk:g} | {nfa}/{len(ff)} | {len(acc)}/{len(rp)} | {med} |")
+            print(f"| {level} | {kk} | {nfa}/{len(ff)} | {len(acc)}/{len(rp)} | {med} |")
     return 0
 
 

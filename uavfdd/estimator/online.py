@@ -127,12 +127,26 @@ class EstimatorSettings:
     joins later only with a bias of at least its minimum detectable fault: one the monitor could
     have caught at an onset. ``None`` → on for ``dmae-uav`` only."""
     late_join_s: float = 1.0
-    wind_k: float = 5.0
-    """The wind-triangle airspeed bias must exceed ``wind_k`` of its σ ... (5: with 4, 9 of 30
-    fault-free 20-minute flights in severe turbulence raised a false drift alert, with 4.5 two,
-    with 5 none; ``tools/calibrate.py``)"""
+    wind_k: float = 3.5
+    """The wind-triangle airspeed bias must exceed ``k`` of its σ to raise a drift alert, with ``k``
+    following the turbulence the check sees (the slow residual RMS ``ρ``, ``WindTriangle.turbulence``):
+    ``k = clip(wind_k + wind_k_per_rms (ρ − wind_rms0), wind_k, wind_k_max)``, 3.5 in light
+    turbulence, ~4.6 in moderate, ~6.4 in severe. The apparent-wind noise departs further from
+    the filter's model as turbulence grows: over 60 fault-free 20-minute flights per level the
+    largest ``|b̂|/σ_b`` of a flight reached 2.9 / 4.5 / 5.9 (light / moderate / severe), so one
+    level is either too high for light turbulence (5: ramps flagged after 4.0 m/s) or too low for
+    severe (5: 1 false alarm in 20 h). ``tools/calibrate.py``."""
+    wind_k_per_rms: float = 1.25
+    wind_rms0: float = 0.5
+    wind_k_max: float = 6.5
     wind_floor: float = 2.0
     """... and ``wind_floor`` m/s to raise a drift alert."""
+
+    def wind_level(self, rms: float) -> float:
+        """The drift alert's level in σ at slow residual RMS ``rms`` (m/s; NaN → the highest)."""
+        if not math.isfinite(rms):
+            return self.wind_k_max
+        return min(max(self.wind_k + self.wind_k_per_rms * (rms - self.wind_rms0), self.wind_k), self.wind_k_max)
 
     def wind_on(self) -> bool:
         return self.method == "dmae-uav" if self.wind_check is None else bool(self.wind_check)
@@ -832,7 +846,7 @@ class VehicleEstimator:
             f_alert = self._late_joiners(t, fault, f_alert, fs, mdf)
         wb = self.wind.bias if self.wind is not None else None
         if wb is not None and self.wind.ready and 0 not in extra and significant(
-                wb[0], wb[1], self.settings.wind_k, self.settings.wind_floor):
+                wb[0], wb[1], self.settings.wind_level(self.wind.turbulence), self.settings.wind_floor):
             extra[0] = ("drift", *wb)
         alerts = self.alerts.update(t, fault, f_alert, fs, p_af, extra)
         self.n_decisions += 1
@@ -854,7 +868,9 @@ class VehicleEstimator:
         }
         if wb is not None:
             est["wind"] = {"ready": self.wind.ready, "airspeed_bias": finite(wb[0]), "sigma": finite(wb[1]),
-                           "residual_rms": finite(self.wind.residual_rms), "wind_ned": [finite(v) for v in self.wind.x[:3]]}
+                           "residual_rms": finite(self.wind.residual_rms),
+                           "turbulence": finite(self.wind.turbulence),
+                           "alert_k": self.settings.wind_level(self.wind.turbulence), "wind_ned": [finite(v) for v in self.wind.x[:3]]}
         self.last_estimate = est
         if self.n_decisions % max(1, self.settings.estimate_every) == 0:
             out.append(("estimate", est))

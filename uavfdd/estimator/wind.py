@@ -74,6 +74,9 @@ class WindTriangle:
     """Random walk of the airspeed bias (m²/s³): loose enough to follow a drifting pitot."""
     window: int = 150
     min_samples: int = 150
+    rms_tau_s: float = 180.0
+    """Time constant of the slow residual RMS (:attr:`turbulence`): a running mean from the moment
+    the filter is ready until ``rms_tau_s``, then an exponential one."""
 
     def __post_init__(self) -> None:
         self._q = np.array([self.q_wind] * 3 + [self.q_bias])
@@ -86,6 +89,8 @@ class WindTriangle:
         self.n = 0
         self._res: list[float] = []
         self.initialised = False
+        self._slow = math.nan  # slow mean of the windowed residual variance (m²/s²)
+        self._t_slow = math.nan  # when it started
 
     def update(self, t: float, v_g: np.ndarray, V_m: float, d: np.ndarray) -> None:
         z = v_g - V_m * d
@@ -109,6 +114,12 @@ class WindTriangle:
         R = var * 2.0 * self.tau_s / dt  # coloured noise: one sample is worth dt/(2τ) of an independent one
         self.x, self.P, _ = kf_step(self.x, self.P, z, d, R, self._q, dt)
         self.n += 1
+        if self.n >= self.min_samples:
+            v = sum(self._res) / len(self._res)
+            if math.isnan(self._slow):
+                self._slow, self._t_slow = v, t
+            else:
+                self._slow += dt / min(self.rms_tau_s, max(t - self._t_slow, dt)) * (v - self._slow)
 
     def release_bias(self, var: float) -> None:
         """A step in the airspeed bias seen by a faster detector (a fault ending): widen the bias
@@ -125,6 +136,12 @@ class WindTriangle:
     def residual_rms(self) -> float:
         """RMS of the apparent-wind residual over the window (m/s): the turbulence the check sees."""
         return math.sqrt(sum(self._res) / len(self._res)) if self._res else math.nan
+
+    @property
+    def turbulence(self) -> float:
+        """Slow RMS of the apparent-wind residual (m/s; NaN until ready): the turbulence level the
+        check has seen over the last minutes, which sets its alert level (``wind_level``)."""
+        return math.sqrt(self._slow) if self._slow >= 0.0 else math.nan
 
     @property
     def bias(self) -> tuple[float, float]:
