@@ -282,24 +282,54 @@ def test_alert_tracker_confirms_and_clears_without_flicker() -> None:
     assert tr.update(20.0, True, np.array([0.5, 0.0, 0.0]), s, 0.9) == []
 
 
-def test_a_healthy_vane_does_not_join_a_long_airspeed_fault_late() -> None:
-    """A −4 m/s pitot fault of 180 s (simulated MAVLink, light turbulence, manoeuvres). The main model
-    holds its fault hypothesis throughout, and its estimates of the healthy vanes wander: without
-    ``late_join`` a sideslip alert (−0.85°) at 223 s and an AoA alert (+0.85°) at 268 s, 130 s and
-    180 s into the fault. With it the vanes, not candidates at the onset and below their minimum
-    detectable fault, stay quiet: one airspeed alert, raised at the onset and cleared at the end."""
+def _flight(seed: int, *faults, duration: float = 300.0):
+    """Samples of a simulated MAVLink flight (light turbulence, manoeuvres)."""
     from uavfdd import evaluate as E
+
+    return E.simulate_samples(E.Scenario("t", "step", "light", duration, seed, tuple(faults)))[1]
+
+
+def _alerts(samples, **kw) -> list[tuple[str, str, float, float]]:
+    """(sensor, state, time, bias in m/s or deg) of every alert of a dmae-uav run."""
+    from uavfdd import evaluate as E
+
+    r = E.run_estimator(samples, "dmae-uav", "uav", settings=EstimatorSettings(**kw))
+    return [(a["sensor"], a["state"], round(a["t_boot"], 1),
+             round(a["bias"] if a["sensor"] == "airspeed" else math.degrees(a["bias"]), 2)) for a in r.alerts]
+
+
+def test_a_healthy_vane_does_not_join_a_long_fault_late() -> None:
+    """A +4° AoA fault of 180 s. The main model holds its fault hypothesis throughout, and its
+    estimate of the healthy sideslip wanders: without ``late_join`` three sideslip alerts of about
+    +1°, from 112 s into the fault. With it the sideslip, not a candidate at the onset and below its
+    minimum detectable fault, stays quiet: one AoA alert, raised at the onset and cleared at the end."""
     from uavfdd.sim.faults import Fault
 
-    sc = E.Scenario("late-join", "step", "light", 300.0, 525266, (Fault("airspeed", "bias", 60.0, 240.0, -4.0),))
-    _, samples, _ = E.simulate_samples(sc)
-    alerts = {}
-    for lj in (False, True):
-        r = E.run_estimator(samples, "dmae-uav", "uav", settings=EstimatorSettings(late_join=lj))
-        alerts[lj] = [(a["sensor"], a["state"], round(a["t_boot"], 1)) for a in r.alerts]
-    assert alerts[True] == [("airspeed", "raised", 90.2), ("airspeed", "cleared", 271.0)]
-    late = [(s, t) for s, st, t in alerts[False] if s != "airspeed" and st == "raised"]
-    assert late and all(t > 200.0 for _, t in late)
+    samples = _flight(535356, Fault("aoa", "bias", 60.0, 240.0, math.radians(4.0)))
+    on, off = _alerts(samples), _alerts(samples, late_join=False)
+    assert [a[:3] for a in on] == [("aoa", "raised", 90.2), ("aoa", "cleared", 271.0)]
+    late = [a for a in off if a[0] == "sideslip" and a[1] == "raised"]
+    assert len(late) >= 2 and all(t > 200.0 and 0.5 <= b <= 1.5 for _, _, t, b in late)
+
+
+def test_a_vane_fault_during_a_long_airspeed_fault_is_seen_at_its_onset() -> None:
+    """A +5° AoA fault at 150–200 s inside a −4 m/s airspeed fault at 60–240 s (three flights: each
+    sign of the airspeed fault, and a −4° sideslip fault instead). With ``main_vanes_only`` the main
+    model, whose fault the airspeed alone explained, went back to no-fault at the airspeed onset, so
+    the vane fault meets a fresh prior: raised at its onset with its size, cleared at its end. When
+    the main model instead holds the airspeed fault (off), its fault filter has no prior left for
+    the vane: missed, or only its end raised (as a fault of the opposite sign) and held."""
+    from uavfdd.sim.faults import Fault
+
+    d = math.radians
+    for seed, air, vane, size in ((525266, -4.0, "aoa", 5.0), (525255, 4.0, "aoa", 5.0),
+                                  (525262, -4.0, "sideslip", -4.0)):
+        samples = _flight(seed, Fault("airspeed", "bias", 60.0, 240.0, air), Fault(vane, "bias", 150.0, 200.0, d(size)))
+        on = [a for a in _alerts(samples) if a[0] == vane]
+        assert [a[1:3] for a in on] == [("raised", 180.2), ("cleared", 231.0)]
+        assert on[0][3] == pytest.approx(size, abs=0.6)
+        off = [a for a in _alerts(samples, main_vanes_only=False) if a[0] == vane]
+        assert not any(st == "raised" and 180.0 <= t <= 181.0 for _, st, t, _ in off)
 
 
 def test_late_joiners_need_their_minimum_detectable_fault() -> None:

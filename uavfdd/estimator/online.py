@@ -127,6 +127,12 @@ class EstimatorSettings:
     joins later only with a bias of at least its minimum detectable fault: one the monitor could
     have caught at an onset. ``None`` → on for ``dmae-uav`` only."""
     late_join_s: float = 1.0
+    main_vanes_only: bool | None = None
+    """On vehicles with vanes the airspeed is the airspeed hypothesis's to call, so the main model's
+    fault hypothesis serves the vanes only: when it wins with an airspeed bias and no vane bias,
+    it returns to no-fault with the bias absorbed into its state (as when it misses an airspeed
+    onset), instead of running its fault filter for as long as the airspeed fault lasts — during
+    which a vane fault finds no fresh prior to be seen by. ``None`` → on for ``dmae-uav`` only."""
     wind_k: float = 3.5
     """The wind-triangle airspeed bias must exceed ``k`` of its σ to raise a drift alert, with ``k``
     following the turbulence the check sees (the slow residual RMS ``ρ``, ``WindTriangle.turbulence``):
@@ -159,6 +165,9 @@ class EstimatorSettings:
 
     def heal_on(self) -> bool:
         return self.method == "dmae-uav" if self.heal is None else bool(self.heal)
+
+    def main_vanes_only_on(self) -> bool:
+        return self.method == "dmae-uav" if self.main_vanes_only is None else bool(self.main_vanes_only)
 
     def late_join_on(self) -> bool:
         return self.method == "dmae-uav" if self.late_join is None else bool(self.late_join)
@@ -311,6 +320,7 @@ class VehicleEstimator:
         self._stuck_on = self.settings.stuck_on()
         self._heal_on = self.settings.heal_on()
         self._late_on = self.settings.late_join_on()
+        self._vanes_only = self.settings.main_vanes_only_on()
         self._episode_t0 = math.nan  # onset of the main model's current fault (late_join)
         self._episode_chans: set[int] = set()  # its channels that were candidates within late_join_s
         # near misses (t, γ, S) per channel, and the one of the epoch being decided (kept if it is missed)
@@ -737,6 +747,14 @@ class VehicleEstimator:
             self._v_extra = ("bias", fv, sv)
         self._near_v, self._near_v_new = _kept_near(self._near_v, self._near_v_new, won), None
 
+    def _airspeed_alone(self, f: list[float], fs: list[float]) -> bool:
+        """The main model's fault is an airspeed bias alone: significant on the airspeed, on no vane,
+        and no vane alerting (``main_vanes_only``)."""
+        z = self.alerts.settings.z
+        fl = self._floor_list
+        return significant(f[0], fs[0], z, fl[0]) and all(
+            not significant(f[c], fs[c], z, fl[c]) and self.alerts.idle(c) for c in self.fault_channels if c > 0)
+
     def _late_joiners(self, t: float, fault: bool, f: list[float], fs: list[float], mdf: list[float]) -> list[float]:
         """``f`` with the channels that may not join the main model's fault yet set to NaN
         (``late_join``): not candidates within ``late_join_s`` of its onset, not alerting, and
@@ -822,6 +840,13 @@ class VehicleEstimator:
                 x = S[K.XNF:K.XNF + 6].tolist()
                 fault = False
                 healed = True
+        if fault and self.dmae_v is not None and self._vanes_only and self._airspeed_alone(f, fs):
+            dm.rearm(*_onto_measurement(dm, {0: (f[0], fs[0])}))
+            p_nf, p_af = math.exp(S[K.LOGP]), math.exp(S[K.LOGP + 1])
+            x = S[K.XNF:K.XNF + 6].tolist()
+            fault = False
+            ex = self.counters.extra
+            ex["airspeed_absorbed"] = ex.get("airspeed_absorbed", 0) + 1
         if self.wind is not None and self.dmae_v is None:
             self._release_wind(fault or healed, healed, f[0], fs[0])
         self._near = [_kept_near(n, new, won) for n, new in zip(self._near, self._near_new, strict=True)]
@@ -841,6 +866,14 @@ class VehicleEstimator:
             # most airspeed steps it pays the vane priors for, would see the end of one it missed
             # as a new fault of the opposite sign (its no-fault state had absorbed the bias)
             f_alert = [math.nan, f[1], f[2]]
+        fw = [p_af * v for v in f]
+        if self.dmae_v is not None:
+            # what is published for the airspeed is the airspeed hypothesis's, which calls it: its
+            # airspeed, bias, σ and weighted bias (the main model may have absorbed the bias)
+            dv = self.dmae_v.S
+            x, f, fs = list(x), list(f), list(fs)
+            x[0], f[0], fs[0] = float(dv[K.XOUT]), float(dv[K.FOUT]), float(dv[K.FSOUT])
+            fw[0] = math.exp(dv[K.LOGP + 1]) * f[0]
         mdf = self.mdf()
         if self._late_on:
             f_alert = self._late_joiners(t, fault, f_alert, fs, mdf)
@@ -860,7 +893,7 @@ class VehicleEstimator:
             "x": _finite_map(STATE_KEYS, x),
             "f": _finite_map(FAULT_KEYS, f),
             "f_sigma": _finite_map(FAULT_KEYS, fs),
-            "f_weighted": _finite_map(FAULT_KEYS, [p_af * v for v in f]),
+            "f_weighted": _finite_map(FAULT_KEYS, fw),
             "qd0": S[K.QD0:K.QD0 + 3].tolist(),
             "method": self.settings.method,
             "mdf": _finite_map(FAULT_KEYS, mdf),
