@@ -18,6 +18,7 @@ per level:
 
     python tools/calibrate.py --seeds 20 --hours 4 --jobs 2
     python tools/calibrate.py --sensor aoa --seeds 20 --hours 0 --jobs 2
+    python tools/calibrate.py --seeds 0 --ramps 20 --hours 10 --wind-only --seed 500 --jobs 2
 """
 
 from __future__ import annotations
@@ -81,12 +82,12 @@ def wind_first(trace: np.ndarray, k: float | str, floor: float, t_from: float = 
     return float(t[np.argmax(hit)]) if hit.any() else None
 
 
-def fly(job: tuple[E.Scenario, list[float], list[int], str]) -> list[dict]:
-    sc, floors, windows, sensor = job
+def fly(job: tuple[E.Scenario, list[float], list[int], str, bool]) -> list[dict]:
+    sc, floors, windows, sensor, wind_only = job
     flight, samples, _ = E.simulate_samples(sc)
     rows = []
     for name, es in variants(floors, windows, sensor).items():
-        if sc.kind == "ramp" and name != "off":
+        if (sc.kind == "ramp" or wind_only) and name != "off":
             continue  # the wind check does not depend on the airspeed hypothesis
         r, trace = run(samples, es)
         row = E.score_run(sc, "dmae-uav", flight, r, warmup_s=es.warmup_s + es.startup_s)
@@ -116,10 +117,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--size", type=float, help="step size (m/s or degrees; default 3 m/s, 2°)")
     ap.add_argument("--offset", type=float, default=0.0,
                     help="s added to the onset (0: on an airspeed sample's time stamp; 0.05: between two)")
-    ap.add_argument("--seeds", type=int, default=20, help="step flights per sign and level; ramp flights per level")
+    ap.add_argument("--seeds", type=int, default=20, help="step flights per sign and level")
+    ap.add_argument("--ramps", type=int, help="airspeed ramp flights per level (default: --seeds)")
     ap.add_argument("--hours", type=float, default=4.0, help="fault-free hours per level (20-min flights)")
     ap.add_argument("--floors", type=float, nargs="*", default=[1e-3, 3e-4], help="airspeed-hypothesis p floors")
     ap.add_argument("--windows", type=int, nargs="+", default=[100], help="airspeed-hypothesis adaptation windows")
+    ap.add_argument("--wind-only", action="store_true",
+                    help="fault-free flights with the airspeed hypothesis off only (the drift check's table)")
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--seed", type=int, default=100)
     ap.add_argument("--json", type=Path)
@@ -137,13 +141,13 @@ def main(argv: list[str] | None = None) -> int:
         for i in range(int(round(a.hours * 3))):
             jobs.append(E.Scenario(f"{level}/ff/{i}", "fault-free", level, 1200.0, k))
             k += 1
-        for i in range(a.seeds if a.sensor == "airspeed" else 0):
+        for i in range((a.seeds if a.ramps is None else a.ramps) if a.sensor == "airspeed" else 0):
             f = Fault("airspeed", "ramp", t0, t0 + 90.0, -0.1)
             jobs.append(E.Scenario(f"{level}/ramp/{i}", "ramp", level, 180.0, k, (f,)))
             k += 1
     jobs.sort(key=lambda s: -s.duration_s)  # long flights first
     with ProcessPoolExecutor(a.jobs) as pool:
-        rows = [r for rs in pool.map(fly, [(s, a.floors, a.windows, a.sensor) for s in jobs]) for r in rs]
+        rows = [r for rs in pool.map(fly, [(s, a.floors, a.windows, a.sensor, a.wind_only) for s in jobs]) for r in rs]
     if a.json:
         a.json.write_text(json.dumps(rows, indent=1))
     names = list(variants(a.floors, a.windows, a.sensor))
