@@ -84,18 +84,23 @@ def test_pitot_drift_is_seen_against_gnss_and_a_healthy_pitot_is_not() -> None:
     assert off == [] and est_ca.wind is None
 
 
+def _through_step_end(samples, t_end: float):
+    """Feed a flight: the estimator, its airspeed alerts, and the wind bias just before ``t_end``."""
+    est = VehicleEstimator(1, EstimatorSettings())
+    alerts, before_end = [], None
+    for s in samples:
+        alerts += [p for k, p in est.feed(s) if k == "alert" and p["sensor"] == "airspeed"]
+        if before_end is None and s.t >= t_end - 0.1 and est.wind is not None:
+            before_end = est.wind.bias
+    return est, alerts, before_end
+
+
 def test_the_wind_check_lets_go_when_the_airspeed_hypothesis_sees_a_step_end() -> None:
     """A +4 m/s pitot step at 30–100 s. By its end the wind triangle has converged on it (b̂ above
     5σ, beyond its alert level), and its random walk would hold it there for seconds after the pitot heals,
     keeping the alert up as a "drift". The airspeed hypothesis sees the step end at once and widens
     the wind filter's bias variance: the alert clears 1 s after the end, as for any bias."""
-    samples = _samples(150.0, step=(30.0, 100.0, 4.0))
-    est = VehicleEstimator(1, EstimatorSettings())
-    alerts, before_end = [], None
-    for s in samples:
-        alerts += [p for k, p in est.feed(s) if k == "alert" and p["sensor"] == "airspeed"]
-        if before_end is None and s.t >= 199.9 and est.wind is not None:
-            before_end = est.wind.bias
+    est, alerts, before_end = _through_step_end(_samples(150.0, step=(30.0, 100.0, 4.0)), 200.0)
     assert before_end is not None and before_end[0] >= max(5.0 * before_end[1], 2.0)
     assert [(a["state"], a["kind"]) for a in alerts] == [("raised", "bias"), ("cleared", "bias")]
     assert 130.0 <= alerts[0]["t_boot"] <= 130.3 and 200.9 <= alerts[1]["t_boot"] <= 201.5
@@ -109,13 +114,7 @@ def test_the_wind_check_lets_go_when_the_main_model_sees_a_step_end_without_vane
     model letting go of the bias widens the wind filter's bias variance, so the alert clears 1 s
     after the end instead of being held as a "drift" (without the release it cleared 2.4 s after
     the end on this seed)."""
-    samples = _samples(260.0, step=(30.0, 200.0, 5.0), vanes=False)
-    est = VehicleEstimator(1, EstimatorSettings())
-    alerts, before_end = [], None
-    for s in samples:
-        alerts += [p for k, p in est.feed(s) if k == "alert" and p["sensor"] == "airspeed"]
-        if before_end is None and s.t >= 299.9 and est.wind is not None:
-            before_end = est.wind.bias
+    est, alerts, before_end = _through_step_end(_samples(260.0, step=(30.0, 200.0, 5.0), vanes=False), 300.0)
     assert est.dmae_v is None and est.fault_channels == (0,)
     assert before_end is not None and before_end[0] >= max(5.0 * before_end[1], 2.0)
     assert [(a["state"], a["kind"]) for a in alerts] == [("raised", "bias"), ("cleared", "bias")]
