@@ -138,10 +138,11 @@ class EstimatorSettings:
     following the turbulence the check sees (the slow residual RMS ``ρ``, ``WindTriangle.turbulence``):
     ``k = clip(wind_k + wind_k_per_rms (ρ − wind_rms0), wind_k, wind_k_max)``, 3.5 in light
     turbulence, ~4.6 in moderate, ~6.4 in severe. The apparent-wind noise departs further from
-    the filter's model as turbulence grows: over 60 fault-free 20-minute flights per level the
-    largest ``|b̂|/σ_b`` of a flight reached 2.9 / 4.5 / 5.9 (light / moderate / severe), so one
-    level is either too high for light turbulence (5: ramps flagged after 4.0 m/s) or too low for
-    severe (5: 1 false alarm in 20 h). ``tools/calibrate.py``."""
+    the filter's model as turbulence grows: over 90 fault-free 20-minute flights per level (three
+    seed sets) the largest ``|b̂|/σ_b`` of a flight reached 3.1 / 4.5 / 5.9 (light / moderate /
+    severe), so one level is either too high for light turbulence (5: ramps flagged after a median
+    4.0 m/s, 2.9–3.2 with this schedule) or too low for severe (5: false drift alerts on 3 of the
+    90 severe flights, none with it). ``tools/calibrate.py``."""
     wind_k_per_rms: float = 1.25
     wind_rms0: float = 0.5
     wind_k_max: float = 6.5

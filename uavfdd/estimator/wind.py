@@ -110,16 +110,16 @@ class WindTriangle:
         self._res.append(float(r @ r) / 3.0)
         if len(self._res) > self.window:
             del self._res[0]
-        var = max(sum(self._res) / len(self._res), 0.05)
+        mean_sq = sum(self._res) / len(self._res)
+        var = max(mean_sq, 0.05)
         R = var * 2.0 * self.tau_s / dt  # coloured noise: one sample is worth dt/(2τ) of an independent one
         self.x, self.P, _ = kf_step(self.x, self.P, z, d, R, self._q, dt)
         self.n += 1
         if self.n >= self.min_samples:
-            v = sum(self._res) / len(self._res)
             if math.isnan(self._slow):
-                self._slow, self._t_slow = v, t
+                self._slow, self._t_slow = mean_sq, t
             else:
-                self._slow += dt / min(self.rms_tau_s, max(t - self._t_slow, dt)) * (v - self._slow)
+                self._slow += dt / min(self.rms_tau_s, max(t - self._t_slow, dt)) * (mean_sq - self._slow)
 
     def release_bias(self, var: float) -> None:
         """A step in the airspeed bias seen by a faster detector (a fault ending): widen the bias
