@@ -141,7 +141,7 @@ class EstimatorSettings:
     the filter's model as turbulence grows: over 90 fault-free 20-minute flights per level (three
     seed sets) the largest ``|b̂|/σ_b`` of a flight reached 3.1 / 4.5 / 5.9 (light / moderate /
     severe), so one level is either too high for light turbulence (5: ramps flagged after a median
-    4.0 m/s, 2.9–3.2 with this schedule) or too low for severe (5: false drift alerts on 3 of the
+    4.0 m/s, 2.7–3.2 with this schedule) or too low for severe (5: false drift alerts on 3 of the
     90 severe flights, none with it). ``tools/calibrate.py``."""
     wind_k_per_rms: float = 1.25
     wind_rms0: float = 0.5
