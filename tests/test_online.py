@@ -223,12 +223,16 @@ def test_minimum_detectable_fault_is_the_onset_threshold() -> None:
 
 def test_airspeed_hypothesis_isolates_a_step_at_onset() -> None:
     """+3 m/s on a vane vehicle in light turbulence: the airspeed hypothesis wins once, at onset,
-    and the alert is raised after the 0.2 s confirmation, for the airspeed alone, with the bias."""
+    and the alert is raised after the 0.2 s confirmation, for the airspeed alone, with the bias and
+    the airspeed hypothesis's fault probability; the estimates publish its bias for the airspeed."""
     est, outs = run(uav_samples(40.0, airspeed_bias=(20.0, 40.0, 3.0)))
     raised = [p for k, p in outs if k == "alert" and p["state"] == "raised"]
     assert [a["sensor"] for a in raised] == ["airspeed"]
     assert 120.0 < raised[0]["t_boot"] <= 120.5
     assert raised[0]["bias"] == pytest.approx(3.0, abs=1.0) and raised[0]["kind"] == "bias"
+    assert raised[0]["p_fault"] > 0.99
+    late = [p for k, p in outs if k == "estimate" and 125.0 <= p["t_boot"] <= 135.0]
+    assert late and all(p["f_weighted"]["V"] == pytest.approx(3.0, abs=1.0) for p in late)
     assert est.counters.extra["airspeed_onsets"] == 1
     assert "airspeed_rearms" not in est.counters.extra
 

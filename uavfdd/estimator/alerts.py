@@ -19,6 +19,7 @@ Defaults and why:
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -127,9 +128,12 @@ class AlertTracker:
             self._tracks[i] = _Track()
         return out
 
-    def update(self, t: float, fault: bool, f: np.ndarray, f_sigma: np.ndarray, p_af: float,
+    def update(self, t: float, fault: bool, f: np.ndarray, f_sigma: np.ndarray, p_af: float | Sequence[float],
                extra: dict[int, tuple[str, float, float]] | None = None) -> list[dict]:
         """One epoch: model candidates (``isolate``) and, where given, other detectors' findings.
+
+        ``p_af`` is the fault probability an event reports: one for every sensor, or one per sensor
+        (where another model calls a sensor, its own).
 
         ``extra`` maps a channel to ``(kind, bias, sigma)`` from a detector beside the DMAE decision:
         ``"stuck"`` (a frozen reading; bias = reading − the estimator's IMU-propagated value) or
@@ -147,6 +151,7 @@ class AlertTracker:
                     f[c] = b
                     f_sigma[c] = sig if math.isfinite(sig) else 0.0
                     self._kinds[c] = kind
+        p = p_af if isinstance(p_af, (list, tuple)) else (p_af, p_af, p_af)
         out: list[dict] = []
         for i, tr in enumerate(self._tracks):
             c = bool(cand[i])
@@ -160,7 +165,7 @@ class AlertTracker:
                     if t - tr.since >= self.settings.confirm_s - 1e-9:
                         tr.active = True
                         tr.since = math.nan
-                        out.append(self._event(i, "raised", t, tr, p_af, bias=float(f[i]), sigma=float(f_sigma[i])))
+                        out.append(self._event(i, "raised", t, tr, p[i], bias=float(f[i]), sigma=float(f_sigma[i])))
                 else:
                     self._tracks[i] = _Track()
             else:
@@ -173,7 +178,7 @@ class AlertTracker:
                     if math.isnan(tr.since):
                         tr.since = t
                     if t - tr.since >= self.settings.clear_s - 1e-9:
-                        out.append(self._event(i, "cleared", t, tr, p_af))
+                        out.append(self._event(i, "cleared", t, tr, p[i]))
                         self._tracks[i] = _Track()
         return out
 

@@ -868,13 +868,16 @@ class VehicleEstimator:
             # as a new fault of the opposite sign (its no-fault state had absorbed the bias)
             f_alert = [math.nan, f[1], f[2]]
         fw = [p_af * v for v in f]
+        p_alert: float | list[float] = p_af
         if self.dmae_v is not None:
             # what is published for the airspeed is the airspeed hypothesis's, which calls it: its
             # airspeed, bias, σ and weighted bias (the main model may have absorbed the bias)
             dv = self.dmae_v.S
             x, f, fs = list(x), list(f), list(fs)
             x[0], f[0], fs[0] = float(dv[K.XOUT]), float(dv[K.FOUT]), float(dv[K.FSOUT])
-            fw[0] = math.exp(dv[K.LOGP + 1]) * f[0]
+            p_v = math.exp(dv[K.LOGP + 1])
+            fw[0] = p_v * f[0]
+            p_alert = [p_v, p_af, p_af]
         mdf = self.mdf()
         if self._late_on:
             f_alert = self._late_joiners(t, fault, f_alert, fs, mdf)
@@ -882,7 +885,7 @@ class VehicleEstimator:
         if wb is not None and self.wind.ready and 0 not in extra and significant(
                 wb[0], wb[1], self.settings.wind_level(self.wind.turbulence), self.settings.wind_floor):
             extra[0] = ("drift", *wb)
-        alerts = self.alerts.update(t, fault, f_alert, fs, p_af, extra)
+        alerts = self.alerts.update(t, fault, f_alert, fs, p_alert, extra)
         self.n_decisions += 1
         est = {
             "vehicle": self.vehicle,
