@@ -155,26 +155,30 @@ class EstimatorSettings:
             return self.wind_k_max
         return min(max(self.wind_k + self.wind_k_per_rms * (rms - self.wind_rms0), self.wind_k), self.wind_k_max)
 
+    def _uav_default(self, flag: bool | None) -> bool:
+        """A ``dmae-uav`` addition's switch: ``None`` → on for ``dmae-uav`` only."""
+        return self.method == "dmae-uav" if flag is None else bool(flag)
+
     def wind_on(self) -> bool:
-        return self.method == "dmae-uav" if self.wind_check is None else bool(self.wind_check)
+        return self._uav_default(self.wind_check)
 
     def airspeed_hypothesis_on(self) -> bool:
-        return self.method == "dmae-uav" if self.airspeed_hypothesis is None else bool(self.airspeed_hypothesis)
+        return self._uav_default(self.airspeed_hypothesis)
 
     def vane_epochs_on(self) -> bool:
-        return self.method == "dmae-uav" if self.vane_epochs is None else bool(self.vane_epochs)
+        return self._uav_default(self.vane_epochs)
 
     def heal_on(self) -> bool:
-        return self.method == "dmae-uav" if self.heal is None else bool(self.heal)
+        return self._uav_default(self.heal)
 
     def main_vanes_only_on(self) -> bool:
-        return self.method == "dmae-uav" if self.main_vanes_only is None else bool(self.main_vanes_only)
+        return self._uav_default(self.main_vanes_only)
 
     def late_join_on(self) -> bool:
-        return self.method == "dmae-uav" if self.late_join is None else bool(self.late_join)
+        return self._uav_default(self.late_join)
 
     def stuck_on(self) -> bool:
-        return self.method == "dmae-uav" if self.stuck_detection is None else bool(self.stuck_detection)
+        return self._uav_default(self.stuck_detection)
 
     def noise(self) -> tuple[tuple[float, ...], tuple[float, ...]]:
         if self.profile not in NOISE_PROFILES:
@@ -787,10 +791,10 @@ class VehicleEstimator:
         hypothesis does: otherwise a wind check that converged on a long fault's bias keeps the
         alert up as a "drift" after the pitot has healed."""
         assert self.wind is not None
-        held = fault and significant(f, fs, self.alerts.settings.z, self._floor_list[0])
-        if healed and held:
+        sig = significant(f, fs, self.alerts.settings.z, self._floor_list[0])
+        if healed and sig:
             self.wind.release_bias(f * f)
-            held = False
+        held = fault and sig
         if not held and math.isfinite(self._air_held):
             self.wind.release_bias(self._air_held ** 2)
         self._air_held = f if held else math.nan
@@ -834,22 +838,19 @@ class VehicleEstimator:
         self.t_last_decision = t
         self.counters.epochs += 1
         fault = won = p_af > p_nf
-        healed = False
-        if fault and self._heal_on:
-            if self._heal(t, f, fs):
-                p_nf, p_af = math.exp(S[K.LOGP]), math.exp(S[K.LOGP + 1])
-                x = S[K.XNF:K.XNF + 6].tolist()
-                fault = False
-                healed = True
-        if fault and self.dmae_v is not None and self._vanes_only and self._airspeed_alone(f, fs):
+        healed = fault and self._heal_on and self._heal(t, f, fs)
+        absorbed = (fault and not healed and self.dmae_v is not None and self._vanes_only
+                    and self._airspeed_alone(f, fs))
+        if absorbed:
             dm.rearm(*_onto_measurement(dm, {0: (f[0], fs[0])}))
+            ex = self.counters.extra
+            ex["airspeed_absorbed"] = ex.get("airspeed_absorbed", 0) + 1
+        if healed or absorbed:  # the model is back at no-fault
             p_nf, p_af = math.exp(S[K.LOGP]), math.exp(S[K.LOGP + 1])
             x = S[K.XNF:K.XNF + 6].tolist()
             fault = False
-            ex = self.counters.extra
-            ex["airspeed_absorbed"] = ex.get("airspeed_absorbed", 0) + 1
         if self.wind is not None and self.dmae_v is None:
-            self._release_wind(fault or healed, healed, f[0], fs[0])
+            self._release_wind(fault, healed, f[0], fs[0])
         self._near = [_kept_near(n, new, won) for n, new in zip(self._near, self._near_new, strict=True)]
         self._near_new = [None, None, None]
         extra: dict[int, tuple[str, float, float]] = {}
@@ -857,6 +858,8 @@ class VehicleEstimator:
             if self.stuck[c] and c in self.latest:
                 extra[c] = ("stuck", self.latest[c][1] - x[c], math.sqrt(self._S_last[c]))
         f_alert = f
+        fw = [p_af * v for v in f]
+        p_alert: float | list[float] = p_af
         if self.dmae_v is not None:
             if self._v_new:  # the airspeed hypothesis decides once per airspeed sample
                 self._v_new = False
@@ -867,13 +870,9 @@ class VehicleEstimator:
             # most airspeed steps it pays the vane priors for, would see the end of one it missed
             # as a new fault of the opposite sign (its no-fault state had absorbed the bias)
             f_alert = [math.nan, f[1], f[2]]
-        fw = [p_af * v for v in f]
-        p_alert: float | list[float] = p_af
-        if self.dmae_v is not None:
-            # what is published for the airspeed is the airspeed hypothesis's, which calls it: its
-            # airspeed, bias, σ and weighted bias (the main model may have absorbed the bias)
+            # and what is published for the airspeed is the airspeed hypothesis's: its airspeed,
+            # bias, σ, weighted bias and probability (the main model may have absorbed the bias)
             dv = self.dmae_v.S
-            x, f, fs = list(x), list(f), list(fs)
             x[0], f[0], fs[0] = float(dv[K.XOUT]), float(dv[K.FOUT]), float(dv[K.FSOUT])
             p_v = math.exp(dv[K.LOGP + 1])
             fw[0] = p_v * f[0]
@@ -882,8 +881,9 @@ class VehicleEstimator:
         if self._late_on:
             f_alert = self._late_joiners(t, fault, f_alert, fs, mdf)
         wb = self.wind.bias if self.wind is not None else None
+        wk = self.settings.wind_level(self.wind.turbulence) if self.wind is not None else math.nan
         if wb is not None and self.wind.ready and 0 not in extra and significant(
-                wb[0], wb[1], self.settings.wind_level(self.wind.turbulence), self.settings.wind_floor):
+                wb[0], wb[1], wk, self.settings.wind_floor):
             extra[0] = ("drift", *wb)
         alerts = self.alerts.update(t, fault, f_alert, fs, p_alert, extra)
         self.n_decisions += 1
@@ -907,7 +907,7 @@ class VehicleEstimator:
             est["wind"] = {"ready": self.wind.ready, "airspeed_bias": finite(wb[0]), "sigma": finite(wb[1]),
                            "residual_rms": finite(self.wind.residual_rms),
                            "turbulence": finite(self.wind.turbulence),
-                           "alert_k": self.settings.wind_level(self.wind.turbulence), "wind_ned": [finite(v) for v in self.wind.x[:3]]}
+                           "alert_k": wk, "wind_ned": [finite(v) for v in self.wind.x[:3]]}
         self.last_estimate = est
         if self.n_decisions % max(1, self.settings.estimate_every) == 0:
             out.append(("estimate", est))

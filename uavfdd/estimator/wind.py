@@ -89,7 +89,8 @@ class WindTriangle:
         self.n = 0
         self._res: list[float] = []
         self.initialised = False
-        self._slow = math.nan  # slow mean of the windowed residual variance (m²/s²)
+        self._mean_sq = math.nan  # windowed residual variance (m²/s²)
+        self._slow = math.nan  # its slow mean
         self._t_slow = math.nan  # when it started
 
     def update(self, t: float, v_g: np.ndarray, V_m: float, d: np.ndarray) -> None:
@@ -110,7 +111,7 @@ class WindTriangle:
         self._res.append(float(r @ r) / 3.0)
         if len(self._res) > self.window:
             del self._res[0]
-        mean_sq = sum(self._res) / len(self._res)
+        self._mean_sq = mean_sq = sum(self._res) / len(self._res)
         var = max(mean_sq, 0.05)
         R = var * 2.0 * self.tau_s / dt  # coloured noise: one sample is worth dt/(2τ) of an independent one
         self.x, self.P, _ = kf_step(self.x, self.P, z, d, R, self._q, dt)
@@ -135,7 +136,7 @@ class WindTriangle:
     @property
     def residual_rms(self) -> float:
         """RMS of the apparent-wind residual over the window (m/s): the turbulence the check sees."""
-        return math.sqrt(sum(self._res) / len(self._res)) if self._res else math.nan
+        return math.sqrt(self._mean_sq) if self._mean_sq >= 0.0 else math.nan
 
     @property
     def turbulence(self) -> float:
