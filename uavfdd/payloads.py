@@ -12,11 +12,7 @@ import math
 from collections.abc import Mapping
 from typing import Any
 
-SENSORS = ("airspeed", "aoa", "sideslip")
-STATE_KEYS = ("V", "alpha", "beta", "phi", "theta", "psi")
-FAULT_KEYS = ("V", "alpha", "beta")
-SENSOR_OF_FAULT = dict(zip(FAULT_KEYS, SENSORS, strict=True))
-FAULT_OF_SENSOR = dict(zip(SENSORS, FAULT_KEYS, strict=True))
+from .channels import FAULT_KEYS, SENSORS, STATE_KEYS
 
 _num = {"type": ["number", "null"]}
 _fault_obj = {"type": "object", "properties": {k: _num for k in FAULT_KEYS}}
