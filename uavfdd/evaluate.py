@@ -52,6 +52,7 @@ from typing import Any
 
 import numpy as np
 
+from .channels import FAULT_KEYS
 from .estimator.alerts import AlertSettings
 from .payloads import json_safe
 from .scoring import GRACE_S, SENSORS, faults_on_boot_clock, score
@@ -345,18 +346,19 @@ class EstimatorRun:
 def run_estimator(samples: Sequence[Any], method: str, profile: str = "uav",
                   alert_settings: AlertSettings | None = None, settings: Any = None,
                   on_estimate: Callable[[dict[str, Any]], None] | None = None) -> EstimatorRun:
-    """Feed every sample to a fresh :class:`VehicleEstimator` (``settings``: an ``EstimatorSettings`` to use
-    instead of the method's defaults; ``on_estimate`` sees every estimate payload); an exception on a
-    sample is counted, not raised."""
-    from .estimator.online import EstimatorSettings, VehicleEstimator
+    """Feed every sample through a fresh :class:`~uavfdd.estimator.fleet.Fleet` (``settings``: an
+    ``EstimatorSettings`` to use instead of the method's defaults; ``on_estimate`` sees every
+    estimate payload); an exception on a sample is counted, not raised. The flight is one vehicle's:
+    its alerts, estimates and counters are returned."""
+    from .estimator.fleet import Fleet
+    from .estimator.online import EstimatorSettings
 
     es = settings if settings is not None else EstimatorSettings(method=method, profile=profile)
-    est = VehicleEstimator(1, es, alert_settings or AlertSettings())
+    fleet = Fleet(es, alert_settings or AlertSettings())
     alerts: list[dict[str, Any]] = []
     ts: list[float] = []
     flags: list[bool] = []
     fw: list[tuple[float, float, float]] = []
-    errors, first = 0, ""
 
     def take(outs: list[tuple[str, dict[str, Any]]]) -> None:
         for kind, p in outs:
@@ -366,24 +368,18 @@ def run_estimator(samples: Sequence[Any], method: str, profile: str = "uav",
                 ts.append(float(p["t_boot"]))
                 flags.append(bool(p["fault"]))
                 w = p.get("f_weighted") or {}
-                fw.append(tuple(math.nan if w.get(k) is None else float(w[k]) for k in ("V", "alpha", "beta")))
+                fw.append(tuple(math.nan if w.get(k) is None else float(w[k]) for k in FAULT_KEYS))
                 if on_estimate is not None:
                     on_estimate(p)
 
     for s in samples:
-        try:
-            take(est.feed(s))
-        except Exception as exc:  # noqa: BLE001 - a bad sample is counted and reported, never fatal
-            errors += 1
-            first = first or f"{type(exc).__name__}: {exc}"
-    try:
-        take(est.flush())
-    except Exception as exc:  # noqa: BLE001
-        errors += 1
-        first = first or f"{type(exc).__name__}: {exc}"
-    counters = est.status().get("counters", {})
+        take(fleet.feed(s)[1])
+    for _, outs in fleet.flush():
+        take(outs)
+    counters = next(iter(fleet)).status().get("counters", {}) if len(fleet) else {}
+    first = fleet.errors.texts[0].split(": ", 1)[1] if fleet.errors.texts else ""
     return EstimatorRun(alerts, np.asarray(ts), np.asarray(flags, dtype=bool),
-                        np.asarray(fw, dtype=float).reshape(-1, 3), dict(counters), errors, first)
+                        np.asarray(fw, dtype=float).reshape(-1, 3), dict(counters), fleet.errors.count, first)
 
 
 def _stuck_reference(flight: Any, fault: Fault) -> tuple[float | None, float | None]:

@@ -1,0 +1,79 @@
+"""One estimator per vehicle: the driver that the live monitor, review and the evaluation share.
+
+Samples carry the MAVLink system id of the vehicle that sent them; :class:`Fleet` routes each to
+that vehicle's :class:`~uavfdd.estimator.online.VehicleEstimator` (made on the first sample) and
+hands back what it produced. A sample that makes an estimator raise is counted per vehicle, the
+first few errors kept as text, and never stops the others: bad data must not end a monitor.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from typing import Any
+
+from .alerts import AlertSettings
+from .online import EstimatorSettings, Output, VehicleEstimator
+
+MAX_ERROR_TEXTS = 3
+"""Error texts kept per fleet (every error is counted)."""
+
+
+@dataclass
+class FleetErrors:
+    """Estimator exceptions: how many, per vehicle, and the first few as text."""
+
+    count: int = 0
+    per_vehicle: dict[str, int] = field(default_factory=dict)
+    texts: list[str] = field(default_factory=list)
+
+    def add(self, est: VehicleEstimator, exc: BaseException, where: str = "") -> None:
+        self.count += 1
+        self.per_vehicle[est.vehicle] = self.per_vehicle.get(est.vehicle, 0) + 1
+        if len(self.texts) < MAX_ERROR_TEXTS:
+            self.texts.append(f"estimator {est.vehicle}{where}: {type(exc).__name__}: {exc}")
+
+
+class Fleet:
+    """The vehicles' estimators, by system id; ``feed`` a sample, ``flush`` at the end of data."""
+
+    def __init__(self, settings: EstimatorSettings | None = None, alerts: AlertSettings | None = None) -> None:
+        self.settings = settings or EstimatorSettings()
+        self.alert_settings = alerts or AlertSettings()
+        self.estimators: dict[int, VehicleEstimator] = {}
+        self.errors = FleetErrors()
+
+    def __len__(self) -> int:
+        return len(self.estimators)
+
+    def __iter__(self) -> Iterator[VehicleEstimator]:
+        return iter(list(self.estimators.values()))
+
+    def get(self, sysid: int) -> VehicleEstimator:
+        """The estimator of vehicle ``sysid`` (made on first use)."""
+        est = self.estimators.get(sysid)
+        if est is None:
+            est = self.estimators[sysid] = VehicleEstimator(sysid, self.settings, self.alert_settings)
+        return est
+
+    def feed(self, sample: Any) -> tuple[VehicleEstimator, list[Output]]:
+        """Route one sample to its vehicle; returns that estimator and what it produced (``[]`` if it raised)."""
+        est = self.estimators.get(sample.sysid) or self.get(sample.sysid)
+        try:
+            return est, est.feed(sample)
+        except Exception as exc:  # noqa: BLE001 - bad data must never stop the other vehicles
+            self.errors.add(est, exc)
+            return est, []
+
+    def flush_one(self, est: VehicleEstimator) -> list[Output]:
+        """End of one vehicle's data (its link went quiet): take its pending decision, report status."""
+        try:
+            return est.flush()
+        except Exception as exc:  # noqa: BLE001
+            self.errors.add(est, exc, " (flush)")
+            return []
+
+    def flush(self) -> Iterator[tuple[VehicleEstimator, list[Output]]]:
+        """End of data: every vehicle's last outputs."""
+        for est in self:
+            yield est, self.flush_one(est)
