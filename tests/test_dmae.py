@@ -9,6 +9,7 @@ import pytest
 
 from uavfdd.estimator.core import Dmae
 from uavfdd.estimator.dmae import ReferenceDmae, hypothesis_update, qd0_estimate
+from uavfdd.estimator.methods import get_method
 from uavfdd.estimator.params import Q_REF, DmaeParams
 from uavfdd.sim.truth import PROFILES, generate_truth, measure
 
@@ -60,7 +61,7 @@ def test_kernel_matches_reference_multirate(method: str, channels: tuple[int, ..
     y[300:500, 0] += 5.0
     # P0 small on the angles: an angle without a sensor is weakly observable, and from P0 = I rad²
     # its sigma points would sit at ±1 rad, where rounding differences grow chaotically
-    p = DmaeParams(method=method, fault_channels=channels, window=10, P0=(1.0,) + (1e-4,) * 5)
+    p = get_method(method).dmae_params(fault_channels=channels, window=10, P0=(1.0,) + (1e-4,) * 5)
     k = Dmae(p)
     k.reset(y[0])
     r = ReferenceDmae(p, y[0])
@@ -83,7 +84,7 @@ def test_kernel_matches_reference_multirate(method: str, channels: tuple[int, ..
             dr = r.decide()
             assert dk.i_max == dr.i_max
             np.testing.assert_allclose([dk.p_nf, dk.p_af], [dr.p_nf, dr.p_af], rtol=1e-7, atol=1e-9)
-            np.testing.assert_allclose(dk.f[list(channels)], dr.f[list(channels)], rtol=1e-5, atol=1e-7)
+            np.testing.assert_allclose(np.take(dk.f, list(channels)), dr.f[list(channels)], rtol=1e-5, atol=1e-7)
             np.testing.assert_allclose(dk.qd0, dr.qd0, rtol=1e-5, atol=1e-10)
     np.testing.assert_allclose(k.x_nf, r.x[0], rtol=1e-7, atol=1e-7)
     for Pk, Pr in ((k.P_nf, r.P[0]), (k.P_af, r.P[1])):
@@ -116,7 +117,7 @@ def test_rearm_returns_to_the_no_fault_hypothesis_from_the_given_state() -> None
     from uavfdd.estimator import kernel as K
 
     tr, um, y, dt = paper_flight(3.0, turbulence=(300.0, 1.0), seed=5)
-    d = Dmae(DmaeParams(method="dmae-uav", fault_channels=(0,)))
+    d = Dmae(get_method("dmae-uav").dmae_params(fault_channels=(0,)))
     d.reset(y[0])
     d.run(dt[1:], um[1:], y[1:])
     win = d.S[K.WIN:].copy()
@@ -148,7 +149,7 @@ def test_nees_and_nis_consistent_on_fault_free_flights() -> None:
     nees, nis = [], []
     for seed in range(5):
         tr, um, y, dt = paper_flight(30.0, seed=seed)
-        d = Dmae(DmaeParams(method="dmae", Q=tuple(np.array(Q_REF) * 0.01), Qf=(0.0, 0.0, 0.0)))
+        d = Dmae(DmaeParams(adaptive=False, Q=tuple(np.array(Q_REF) * 0.01), Qf=(0.0, 0.0, 0.0)))
         d.reset(y[0])
         for i in range(1, len(dt)):
             d.predict(um[i], dt[i], um[i - 1])

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from uavfdd.cli import main
-from uavfdd.estimator import params
+from uavfdd.estimator.methods import METHODS
 from uavfdd.evaluate import (
     TARGETS,
     EvaluateError,
@@ -189,7 +189,7 @@ def test_default_scenarios_cover_the_issue():
 
 
 def test_methods_validated():
-    assert validate_methods(()) == tuple(params.METHODS)
+    assert validate_methods(()) == tuple(METHODS)
     assert validate_methods(["dmae"]) == ("dmae",)
     with pytest.raises(EvaluateError, match="nope"):
         validate_methods(["nope"])

@@ -6,10 +6,14 @@ import math
 
 import numpy as np
 import pytest
+from helpers_estimator import estimator_settings
 
 from uavfdd import payloads
 from uavfdd.estimator.alerts import AlertSettings, AlertTracker
-from uavfdd.estimator.online import EstimatorSettings, VehicleEstimator
+from uavfdd.estimator.findings import isolate
+from uavfdd.estimator.late_join import LateJoin
+from uavfdd.estimator.online import VehicleEstimator
+from uavfdd.estimator.settings import AirspeedHypothesisSettings, LateJoinSettings
 from uavfdd.samples import Airspeed, AngleOfAttack, Attitude, Heartbeat, Imu, Reboot, Sideslip
 from uavfdd.sim.truth import PROFILES, generate_truth, measure
 
@@ -44,8 +48,8 @@ def uav_samples(duration: float = 40.0, seed: int = 0, t0: float = 100.0, aoa: b
 
 
 def run(samples, **kw):
-    """Feed every sample; every payload emitted must fit its SPEC §7 schema and encode as JSON."""
-    est = VehicleEstimator(1, EstimatorSettings(**kw))
+    """Feed every sample; every payload emitted must fit its schema (``uavfdd.payloads``) and encode as JSON."""
+    est = VehicleEstimator(1, estimator_settings(**kw))
     outs = []
     for s in samples:
         outs.extend(est.feed(s))
@@ -62,7 +66,7 @@ def test_each_measurement_is_used_once_and_decisions_follow_air_data_epochs(vane
     est, outs = run(samples, vane_epochs=vane_epochs)
     n_meas_after_start = sum(1 for s in samples if isinstance(s, (Attitude, Airspeed, AngleOfAttack, Sideslip))
                              and s.t >= 100.5)
-    c = est.dmae.counters
+    c = est.parts.main.dmae.counters
     # one kernel update per measurement sample after the start (the start itself uses the latest ones)
     assert abs(c["updates"] - n_meas_after_start) <= 2
     # one decision per air-data time stamp: the vanes' (the airspeed's coincide with every other
@@ -78,8 +82,8 @@ def test_each_measurement_is_used_once_and_decisions_follow_air_data_epochs(vane
 def test_airspeed_only_vehicle_runs_with_one_fault_state() -> None:
     est, outs = run(uav_samples(20.0, aoa=False))
     assert est.fault_channels == (0,)
-    assert est.dmae.params.n_f == 1
-    assert est.dmae_v is None  # its one model already is the airspeed hypothesis
+    assert est.parts.main.dmae.params.n_f == 1
+    assert est.parts.airspeed is None  # its one model already is the airspeed hypothesis
     e = [p for k, p in outs if k == "estimate"][-1]
     assert e["f"]["alpha"] is None and e["f"]["V"] is not None
 
@@ -109,10 +113,10 @@ def test_reboot_and_imu_gap_restart_cleanly() -> None:
 def test_gating_idles_on_the_ground() -> None:
     samples = [s if not isinstance(s, Airspeed) else Airspeed(s.t, 1, 3.0) for s in uav_samples(5.0)]
     est, outs = run(samples)
-    assert est.dmae is None and est.state == "grounded"
+    assert est.parts is None and est.state == "grounded"
     disarmed = [Heartbeat(100.0, 1, 1, 3, False)] + uav_samples(5.0)[1:]
     est, _ = run(disarmed)
-    assert est.dmae is None
+    assert est.parts is None
 
 
 def test_airspeed_bias_raises_and_clears_one_alert() -> None:
@@ -167,7 +171,7 @@ def test_the_end_of_a_missed_step_heals_instead_of_raising() -> None:
 
 
 def test_a_fault_undoes_a_near_miss_only_with_the_opposite_sign_and_its_size() -> None:
-    from uavfdd.estimator.online import _undoes
+    from uavfdd.estimator.heal import undoes as _undoes
 
     near = (10.0, 2.0, 0.25)  # γ = +2 with S = 0.25 (σ 0.5) at t = 10
     sf = 0.3  # 3 sqrt(S + sf²) = 1.749
@@ -200,21 +204,21 @@ def test_minimum_detectable_fault_is_the_onset_threshold() -> None:
     needs more."""
     est, outs = run(uav_samples(15.0), method="dmae-uav")
     mdf = est.mdf()
-    S = est._S_last
+    S = np.array(est.innovation_var)
 
     def llr(p, channels, b, S=S):
         Sa = S + np.array(p.p0f())
         cost = 0.5 * sum(math.log(Sa[j] / S[j]) for j in channels)
         return 0.5 * b**2 * (1 / S - 1 / Sa) - cost
 
-    p, pv = est.dmae.params, est.dmae_v.params
+    p, pv = est.parts.main.dmae.params, est.parts.airspeed.dmae.params
     odds = math.log(p.p_max / (1 - p.p_max))
     floors = AlertSettings().floors()
     for c in (1, 2):
         if mdf[c] > floors[c] + 1e-12:
             assert llr(p, (0, 1, 2), mdf[c])[c] == pytest.approx(odds, rel=1e-9)
-    assert mdf[0] > est.settings.airspeed_hypothesis_floor + 1e-12
-    Sv = np.array([est.dmae_v.innovations()["S_nf"][0], 1.0, 1.0])  # its own airspeed innovation variance
+    assert mdf[0] > est.settings.airspeed_hypothesis.floor + 1e-12
+    Sv = np.array([est.parts.airspeed.dmae.innovations()["S_nf"][0], 1.0, 1.0])  # its own airspeed innovation variance
     assert llr(pv, (0,), mdf[0], Sv)[0] == pytest.approx(math.log(pv.p_max / (1 - pv.p_max)), rel=1e-9)
     assert llr(p, (0, 1, 2), mdf[0])[0] < odds
     e = [p for k, p in outs if k == "estimate"][-1]
@@ -242,48 +246,54 @@ def test_airspeed_hypothesis_keeps_time_while_the_pitot_is_stuck() -> None:
     it predicts on its own every ``airspeed_hypothesis_max_dt_s`` instead of one 20-s step."""
     est, _ = run(uav_samples(40.0, stuck_from=20.0))
     assert est.counters.numerical_failures == 0 and est.counters.resets == 0
-    assert est.dmae_v is not None
-    assert est.dmae_v.t == pytest.approx(est.dmae.t, abs=est.settings.airspeed_hypothesis_max_dt_s)
-    assert est.dmae_v.counters["predictions"] >= 20.0 / est.settings.airspeed_hypothesis_max_dt_s
+    hyp, max_dt = est.parts.airspeed, est.settings.airspeed_hypothesis.max_dt_s
+    assert hyp is not None
+    assert hyp.dmae.t == pytest.approx(est.parts.main.dmae.t, abs=max_dt)
+    assert hyp.dmae.counters["predictions"] >= 20.0 / max_dt
 
 
 def test_airspeed_hypothesis_rearms_when_it_wins_without_a_significant_bias() -> None:
     """Winning with a bias under the floor is taken for a gust: after ``airspeed_hypothesis_rearm_s``
     the hypothesis returns to no-fault from the main filter's state instead of locking in."""
-    est, outs = run(uav_samples(40.0, airspeed_bias=(20.0, 40.0, 3.0)), airspeed_hypothesis_floor=5.0)
+    est, outs = run(uav_samples(40.0, airspeed_bias=(20.0, 40.0, 3.0)), airspeed_hypothesis=AirspeedHypothesisSettings(floor=5.0))
     assert not [p for k, p in outs if k == "alert" and p["state"] == "raised"]
     assert est.counters.extra["airspeed_rearms"] >= 1
     status = [p for k, p in outs if k == "status"][-1]
     assert status["counters"]["airspeed_rearms"] == est.counters.extra["airspeed_rearms"]
-    assert est.dmae_v.t == pytest.approx(est.dmae.t, abs=0.2)
+    assert est.parts.airspeed.dmae.t == pytest.approx(est.parts.main.dmae.t, abs=0.2)
     est_off, _ = run(uav_samples(5.0), airspeed_hypothesis=False)
-    assert est_off.dmae_v is None
+    assert est_off.parts.airspeed is None
 
 
 def test_alert_tracker_confirms_and_clears_without_flicker() -> None:
     tr = AlertTracker(AlertSettings(confirm_s=0.2, clear_s=1.0))
+    floors = AlertSettings().floors()
+
+    def update(t: float, fault: bool, f, s, p: float) -> list[dict]:  # the main model's isolation, then the tracker
+        return tr.update(t, isolate(fault, f, s, 3.0, floors), [p] * 3)
+
     f = np.array([5.0, 0.0, 0.0])
     s = np.array([0.3, 0.01, 0.01])
     ev = []
     t = 0.0
     for _ in range(3):  # 0.1 s blips shorter than the confirmation time
-        ev += tr.update(t, True, f, s, 0.9)
-        ev += tr.update(t + 0.1, False, f, s, 0.1)
+        ev += update(t, True, f, s, 0.9)
+        ev += update(t + 0.1, False, f, s, 0.1)
         t += 0.2
     assert ev == []
     for k in range(4):
-        ev += tr.update(10.0 + 0.1 * k, True, f, s, 0.9)
+        ev += update(10.0 + 0.1 * k, True, f, s, 0.9)
     assert [e["state"] for e in ev] == ["raised"] and ev[0]["t_boot"] == pytest.approx(10.2)
     for k in range(9):  # absent for 0.8 s, then back: same fault, no new event
-        ev += tr.update(10.4 + 0.1 * k, False, f, s, 0.1)
-    ev += tr.update(11.3, True, f, s, 0.9)
+        ev += update(10.4 + 0.1 * k, False, f, s, 0.1)
+    ev += update(11.3, True, f, s, 0.9)
     assert len(ev) == 1
     for k in range(12):
-        ev += tr.update(11.4 + 0.1 * k, False, f, s, 0.1)
+        ev += update(11.4 + 0.1 * k, False, f, s, 0.1)
     assert [e["state"] for e in ev] == ["raised", "cleared"]
     assert ev[1]["bias"] == pytest.approx(5.0)
     # isolation: a fault flag with an insignificant estimate is not a sensor alert
-    assert tr.update(20.0, True, np.array([0.5, 0.0, 0.0]), s, 0.9) == []
+    assert update(20.0, True, np.array([0.5, 0.0, 0.0]), s, 0.9) == []
 
 
 def _flight(seed: int, *faults, duration: float = 300.0):
@@ -297,7 +307,7 @@ def _alerts(samples, **kw) -> list[tuple[str, str, float, float]]:
     """(sensor, state, time, bias in m/s or deg) of every alert of a dmae-uav run."""
     from uavfdd import evaluate as E
 
-    r = E.run_estimator(samples, "dmae-uav", "uav", settings=EstimatorSettings(**kw))
+    r = E.run_estimator(samples, "dmae-uav", "uav", settings=estimator_settings(**kw))
     return [(a["sensor"], a["state"], round(a["t_boot"], 1),
              round(a["bias"] if a["sensor"] == "airspeed" else math.degrees(a["bias"]), 2)) for a in r.alerts]
 
@@ -340,17 +350,20 @@ def test_late_joiners_need_their_minimum_detectable_fault() -> None:
     """The rule itself: within ``late_join_s`` of the main model's fault onset any significant
     channel is a candidate (and stays one); afterwards a new one only with ``|f̂| ≥ MDF``; a new
     fault episode starts the window again."""
-    est = VehicleEstimator(1, EstimatorSettings())
-    est.fault_channels = (0, 1, 2)
+    late = LateJoin(LateJoinSettings(), (0, 1, 2), 3.0, AlertSettings().floors())
+
+    def admit(t: float, fault: bool, f: list[float], fs: list[float], mdf: list[float]) -> list[float]:
+        return late.admit(t, fault, f, fs, mdf, idle=lambda c: True)
+
     d = math.radians
     fs, mdf = [0.1, d(0.1), d(0.1)], [2.0, d(2.6), d(2.6)]
     f = [3.0, d(1.0), d(1.0)]
-    assert est._late_joiners(10.0, True, [3.0, d(1.0), 0.0], fs, mdf) == [3.0, d(1.0), 0.0]  # onset: AoA joins
-    out = est._late_joiners(12.0, True, f, fs, mdf)  # 2 s later: sideslip may not join at 1°
+    assert admit(10.0, True, [3.0, d(1.0), 0.0], fs, mdf) == [3.0, d(1.0), 0.0]  # onset: AoA joins
+    out = admit(12.0, True, f, fs, mdf)  # 2 s later: sideslip may not join at 1°
     assert out[:2] == f[:2] and math.isnan(out[2])
-    assert est._late_joiners(13.0, True, [3.0, d(1.0), d(3.0)], fs, mdf)[2] == d(3.0)  # above its MDF
-    assert est._late_joiners(14.0, True, f, fs, mdf) == f  # and it stays a candidate
-    assert est._late_joiners(15.0, False, f, fs, mdf) == f  # no fault: nothing to filter
-    assert est._late_joiners(16.0, True, f, fs, mdf) == f  # a new episode: its window
-    assert est._late_joiners(17.5, True, f, fs, mdf) == f  # both joined within it
-    assert math.isnan(est._late_joiners(17.6, True, [3.0, d(1.0), float("nan")], fs, mdf)[2])  # NaN stays NaN
+    assert admit(13.0, True, [3.0, d(1.0), d(3.0)], fs, mdf)[2] == d(3.0)  # above its MDF
+    assert admit(14.0, True, f, fs, mdf) == f  # and it stays a candidate
+    assert admit(15.0, False, f, fs, mdf) == f  # no fault: nothing to filter
+    assert admit(16.0, True, f, fs, mdf) == f  # a new episode: its window
+    assert admit(17.5, True, f, fs, mdf) == f  # both joined within it
+    assert math.isnan(admit(17.6, True, [3.0, d(1.0), float("nan")], fs, mdf)[2])  # NaN stays NaN

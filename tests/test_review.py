@@ -265,7 +265,7 @@ def test_dataflash_bin_review(tmp_path):
 def test_settings_paper_limits_config_and_bad_values(tmp_path, flights, capsys):
     from dataclasses import replace
 
-    from uavfdd.estimator.online import EstimatorSettings
+    from uavfdd.estimator.settings import EstimatorSettings
     from uavfdd.ingest import IngestSettings
     from uavfdd.review.run import PAPER_SPEED_LIMIT, with_profile_limits
 

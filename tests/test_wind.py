@@ -8,7 +8,8 @@ import math
 import numpy as np
 import pytest
 
-from uavfdd.estimator.online import EstimatorSettings, VehicleEstimator
+from uavfdd.estimator.online import VehicleEstimator
+from uavfdd.estimator.settings import EstimatorSettings, WindCheckSettings
 from uavfdd.estimator.wind import WindTriangle, air_direction_ned, kf_step
 from uavfdd.samples import Airspeed, AngleOfAttack, Attitude, GroundVelocity, Heartbeat, Imu, Sideslip
 from uavfdd.sim.truth import PROFILES, generate_truth, measure
@@ -77,11 +78,11 @@ def test_pitot_drift_is_seen_against_gnss_and_a_healthy_pitot_is_not() -> None:
     airspeed, reading low; the same flight without the drift raises none."""
     raised, est = _drift_alerts(_samples(150.0, ramp=-0.1))
     assert raised and raised[0]["sensor"] == "airspeed" and raised[0]["bias"] < -2.0
-    assert est.wind is not None and est.wind.ready
+    assert est.parts.drift is not None and est.parts.drift.triangle.ready
     healthy, _ = _drift_alerts(_samples(150.0))
     assert healthy == []
     off, est_ca = _drift_alerts(_samples(150.0, ramp=-0.1), method="dmae-ca")  # the paper's method: no check
-    assert off == [] and est_ca.wind is None
+    assert off == [] and est_ca.parts.drift is None
 
 
 def _through_step_end(samples, t_end: float):
@@ -90,8 +91,8 @@ def _through_step_end(samples, t_end: float):
     alerts, before_end = [], None
     for s in samples:
         alerts += [p for k, p in est.feed(s) if k == "alert" and p["sensor"] == "airspeed"]
-        if before_end is None and s.t >= t_end - 0.1 and est.wind is not None:
-            before_end = est.wind.bias
+        if before_end is None and s.t >= t_end - 0.1 and est.parts is not None and est.parts.drift is not None:
+            before_end = est.parts.drift.triangle.bias
     return est, alerts, before_end
 
 
@@ -104,7 +105,7 @@ def test_the_wind_check_lets_go_when_the_airspeed_hypothesis_sees_a_step_end() -
     assert before_end is not None and before_end[0] >= max(5.0 * before_end[1], 2.0)
     assert [(a["state"], a["kind"]) for a in alerts] == [("raised", "bias"), ("cleared", "bias")]
     assert 130.0 <= alerts[0]["t_boot"] <= 130.3 and 200.9 <= alerts[1]["t_boot"] <= 201.5
-    b, sb = est.wind.bias
+    b, sb = est.parts.drift.triangle.bias
     assert abs(b) < 5.0 * sb
 
 
@@ -115,7 +116,7 @@ def test_the_wind_check_lets_go_when_the_main_model_sees_a_step_end_without_vane
     after the end instead of being held as a "drift" (without the release it cleared 2.4 s after
     the end on this seed)."""
     est, alerts, before_end = _through_step_end(_samples(260.0, step=(30.0, 200.0, 5.0), vanes=False), 300.0)
-    assert est.dmae_v is None and est.fault_channels == (0,)
+    assert est.parts.airspeed is None and est.fault_channels == (0,)
     assert before_end is not None and before_end[0] >= max(5.0 * before_end[1], 2.0)
     assert [(a["state"], a["kind"]) for a in alerts] == [("raised", "bias"), ("cleared", "bias")]
     assert 130.0 <= alerts[0]["t_boot"] <= 130.3 and 300.9 <= alerts[1]["t_boot"] <= 301.5
@@ -133,9 +134,9 @@ def test_wind_triangle_needs_enough_samples_before_it_speaks() -> None:
 
 def test_the_drift_alert_level_follows_the_turbulence() -> None:
     """``k = clip(3.5 + 1.25 (ρ − 0.5), 3.5, 6.5)`` in the slow residual RMS ρ; unknown ρ → the highest."""
-    es = EstimatorSettings()
-    assert [es.wind_level(r) for r in (0.1, 0.5, 1.3, 2.9, 10.0)] == pytest.approx([3.5, 3.5, 4.5, 6.5, 6.5])
-    assert es.wind_level(math.nan) == 6.5
+    es = WindCheckSettings()
+    assert [es.level(r) for r in (0.1, 0.5, 1.3, 2.9, 10.0)] == pytest.approx([3.5, 3.5, 4.5, 6.5, 6.5])
+    assert es.level(math.nan) == 6.5
 
 
 def test_light_turbulence_lowers_the_drift_level_and_flags_a_ramp_sooner() -> None:
@@ -144,8 +145,9 @@ def test_light_turbulence_lowers_the_drift_level_and_flags_a_ramp_sooner() -> No
     for seed in range(4):
         samples = _samples(150.0, ramp=-0.1, seed=seed)
         (first, *_), est = _drift_alerts(samples)
-        (fixed, *_), _ = _drift_alerts(samples, wind_k=5.0, wind_k_max=5.0)
-        assert est.wind is not None and 3.5 <= est.settings.wind_level(est.wind.turbulence) <= 4.0
+        (fixed, *_), _ = _drift_alerts(samples, wind_check=WindCheckSettings(k_min=5.0, k_max=5.0))
+        drift = est.parts.drift
+        assert drift is not None and 3.5 <= est.settings.wind_check.level(drift.triangle.turbulence) <= 4.0
         assert first["t_boot"] - 130.0 <= 37.0 and fixed["t_boot"] - first["t_boot"] >= 5.0
 
 
@@ -194,4 +196,4 @@ def test_bias_sigma_is_calibrated_on_fault_free_flights(sigma_w: float) -> None:
     assert len(z) > 5000
     assert 0.5 <= float(np.std(z)) <= 1.1
     assert w.turbulence == pytest.approx(sigma_w, rel=0.2)  # 0.56 and 1.50 measured
-    assert float(np.max(np.abs(z))) < EstimatorSettings().wind_level(w.turbulence)
+    assert float(np.max(np.abs(z))) < WindCheckSettings().level(w.turbulence)

@@ -37,7 +37,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from uavfdd import evaluate as E  # noqa: E402
-from uavfdd.estimator.online import EstimatorSettings  # noqa: E402
+from uavfdd.estimator.settings import EstimatorSettings  # noqa: E402
 from uavfdd.sim.faults import Fault  # noqa: E402
 
 LEVELS = ("light", "moderate", "severe")

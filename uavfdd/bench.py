@@ -19,8 +19,8 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from .estimator.core import Dmae
+from .estimator.methods import get_method
 from .estimator.model import wrap_angle
-from .estimator.params import DmaeParams
 from .estimator.ukf import integrate
 
 
@@ -92,7 +92,7 @@ def run_bench(seconds: float = 600.0, method: str = "dmae-ca", filterpy_steps: i
               live_steps: int = 20000, seed: int = 0) -> BenchResult:
     """Time the estimator; ``seconds`` of 100 Hz flight go through the batch path."""
     dt, um, y = _flight(seconds, seed)
-    est = Dmae(DmaeParams(method=method))
+    est = Dmae(get_method(method).dmae_params())
     est.reset(y[0])
     est.run(dt[1:50], um[1:50], y[1:50])  # compile / load the cached kernel outside the timing
     est.reset(y[0])

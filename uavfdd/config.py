@@ -82,6 +82,10 @@ def _coerce(tp: Any, value: Any, where: str) -> Any:
     return value
 
 
+def _is_settings(tp: Any) -> bool:
+    return isinstance(tp, type) and dataclasses.is_dataclass(tp)
+
+
 def load(
     cls: type[T],
     section: str,
@@ -92,27 +96,60 @@ def load(
     """Build the frozen dataclass ``cls`` from defaults < file ``[section]`` < env < ``overrides``.
 
     ``overrides`` are the CLI values; entries that are ``None`` mean "not given" and are skipped.
-    Unknown keys in the file section raise :class:`ConfigError` so typos do not pass silently.
+    A field whose type is itself a settings dataclass is a nested table: ``[estimator.stuck]`` in
+    the file, ``UAVFDD_ESTIMATOR_STUCK_<FIELD>`` in the environment, a mapping (or an instance) in
+    ``overrides``. Unknown keys in the file section, and environment variables under the section's
+    prefix that name no setting, raise :class:`ConfigError` so typos do not pass silently; so does
+    a value the dataclass rejects, with the field named.
     """
     environ = os.environ if environ is None else environ
     hints = typing.get_type_hints(cls)
     fields = {f.name: f for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
-    values: dict[str, Any] = {}
-    table = dict((file_data or {}).get(section, {}) or {})
+    nested = {n for n in fields if _is_settings(hints[n])}
+    table = _table(file_data, section)
     unknown = set(table) - set(fields)
     if unknown:
         raise ConfigError(f"[{section}]: unknown setting(s) {sorted(unknown)}; known: {sorted(fields)}")
+    prefix = "UAVFDD_" + section.upper().replace(".", "_") + "_"
+    known_env = {prefix + n.upper() for n in fields if n not in nested}
+    nested_env = tuple(prefix + n.upper() + "_" for n in nested)
+    stray = [k for k in environ if k.startswith(prefix) and k not in known_env and not k.startswith(nested_env)]
+    if stray:
+        raise ConfigError(f"environment: unknown setting(s) {sorted(stray)}; known under {prefix}*: "
+                          f"{sorted(n.upper() for n in fields)}")
+    values: dict[str, Any] = {}
     for name, v in table.items():
-        values[name] = _coerce(hints[name], v, f"[{section}].{name}")
-    prefix = f"UAVFDD_{section.upper()}_"
+        if name not in nested:
+            values[name] = _coerce(hints[name], v, f"[{section}].{name}")
     for name in fields:
-        key = prefix + name.upper()
-        if key in environ:
-            values[name] = _coerce(hints[name], environ[key], key)
-    for name, v in (overrides or {}).items():
+        if name not in nested and prefix + name.upper() in environ:
+            values[name] = _coerce(hints[name], environ[prefix + name.upper()], prefix + name.upper())
+    overrides = dict(overrides or {})
+    for name, v in overrides.items():
         if v is None:
             continue
         if name not in fields:
             raise ConfigError(f"{section}: unknown setting {name!r}")
-        values[name] = _coerce(hints[name], v, f"--{name.replace('_', '-')}")
-    return cls(**values)
+        if name not in nested:
+            values[name] = _coerce(hints[name], v, f"--{name.replace('_', '-')}")
+    for name in nested:
+        sub = overrides.get(name)
+        if _is_settings(type(sub)):
+            values[name] = sub
+        else:
+            values[name] = load(hints[name], f"{section}.{name}", file_data, sub, environ)
+    try:
+        return cls(**values)
+    except (TypeError, ValueError) as exc:
+        msg = str(exc)
+        raise ConfigError(msg if msg.startswith("[") else f"[{section}]: {msg}") from exc
+
+
+def _table(file_data: Mapping[str, Any] | None, section: str) -> dict[str, Any]:
+    """The file's table for a dotted section name (``{}`` if absent)."""
+    table: Any = file_data or {}
+    for part in section.split("."):
+        table = table.get(part, {}) if isinstance(table, Mapping) else {}
+    if not isinstance(table, Mapping):
+        raise ConfigError(f"[{section}] must be a table")
+    return dict(table)

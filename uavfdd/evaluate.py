@@ -301,10 +301,10 @@ def row_targets(row: Mapping[str, Any]) -> dict[str, bool | None]:
 
 def validate_methods(methods: Sequence[str], profile: str = "uav") -> tuple[str, ...]:
     """The method names, checked the way the monitor checks them (empty → every method in ``METHODS``)."""
-    from .estimator import params
-    from .estimator.online import EstimatorSettings
+    from .estimator.methods import METHODS
+    from .estimator.settings import EstimatorSettings
 
-    names = tuple(methods) if methods else tuple(params.METHODS)
+    names = tuple(methods) if methods else tuple(METHODS)
     if len(set(names)) != len(names):
         raise EvaluateError(f"duplicate method in {names}")
     for m in names:
@@ -313,7 +313,7 @@ def validate_methods(methods: Sequence[str], profile: str = "uav") -> tuple[str,
             s.noise()
             s.dmae_params((0, 1, 2))
         except ValueError as exc:
-            raise EvaluateError(f"method {m!r}: {exc} (known: {', '.join(params.METHODS)})") from exc
+            raise EvaluateError(f"method {m!r}: {exc} (known: {', '.join(METHODS)})") from exc
     return names
 
 
@@ -351,7 +351,7 @@ def run_estimator(samples: Sequence[Any], method: str, profile: str = "uav",
     estimate payload); an exception on a sample is counted, not raised. The flight is one vehicle's:
     its alerts, estimates and counters are returned."""
     from .estimator.fleet import Fleet
-    from .estimator.online import EstimatorSettings
+    from .estimator.settings import EstimatorSettings
 
     es = settings if settings is not None else EstimatorSettings(method=method, profile=profile)
     fleet = Fleet(es, alert_settings or AlertSettings())
@@ -468,7 +468,7 @@ def run_scenario(scenario: Scenario, methods: Sequence[str], profile: str = "uav
     for m in methods:
         t1 = time.perf_counter()
         try:
-            from .estimator.online import EstimatorSettings
+            from .estimator.settings import EstimatorSettings
 
             es = EstimatorSettings(method=m, profile=profile)
             run = run_estimator(samples, m, profile, alert_settings)
@@ -667,7 +667,7 @@ def format_markdown(doc: Mapping[str, Any]) -> str:
 
 @dataclass(frozen=True)
 class EvaluateSettings:
-    """``uavfdd evaluate`` settings. ``methods`` empty → every method in ``params.METHODS`` at run time;
+    """``uavfdd evaluate`` settings. ``methods`` empty → every method in ``estimator.methods.METHODS`` at run time;
     ``jobs`` 0 → all cores; ``scenarios`` ``None`` → :func:`default_scenarios` (``seed``, ``quick``)."""
 
     out: str = "evaluation"

@@ -18,7 +18,7 @@ import numpy as np
 
 from .estimator.alerts import AlertSettings, AlertTracker
 from .estimator.core import Dmae
-from .estimator.params import DmaeParams
+from .estimator.methods import get_method
 from .payloads import json_safe
 from .scoring import score
 from .sim.faults import apply_faults, paper_schedule
@@ -67,7 +67,7 @@ def run_one(case: int, scenario: str, method: str, duration_s: float = 60.0, see
     y = y.copy()
     y[:, :3] = apply_faults(tr.t, y[:, :3], faults, np.random.default_rng(rs + 2))
     dt = np.diff(tr.t, prepend=tr.t[0])
-    est = Dmae(DmaeParams(method=method))
+    est = Dmae(get_method(method).dmae_params())
     est.reset(y[0], float(tr.t[0]))
     out = est.run(dt, um, y)
     tracker = AlertTracker(alert_settings or AlertSettings(), vehicle="paper", method=method)

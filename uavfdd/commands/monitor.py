@@ -10,7 +10,7 @@ import argparse
 import sys
 from typing import Any
 
-from ..estimator.params import METHODS
+from ..estimator.methods import METHODS
 
 MCAP_HELP = "MCAP file to write (default logs/uavfdd-<UTC time>.mcap; 'none' records nothing)"
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from ..estimator.params import METHODS
+from ..estimator.methods import METHODS
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
@@ -41,7 +41,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
 def run(args: argparse.Namespace) -> int:
     from ..config import ConfigError, load, read_file
     from ..estimator.alerts import AlertSettings
-    from ..estimator.online import EstimatorSettings
+    from ..estimator.settings import EstimatorSettings
     from ..ingest import IngestSettings
     from ..review.collect import ReviewInputError
     from ..review.run import ReviewSettings, with_profile_limits

@@ -1,10 +1,11 @@
-"""Per-sensor alerts on top of the raw DMAE decision (SPEC §7 ``uavfdd.Alert``).
+"""Per-sensor alerts (the ``uavfdd.Alert`` payload, README "Live monitor") from the detectors' findings.
 
-The raw detector ``p_af > p_nf`` says *that* something is wrong; isolation says *which* sensor:
-sensor ``i`` is a candidate while the fault hypothesis wins **and** its fault estimate is both
-statistically and practically significant, ``|f̂_i| ≥ max(z·σ_i, floor_i)``. A candidate must hold
-for ``confirm_s`` of vehicle time before one ``raised`` event, and be absent for ``clear_s`` before
-one ``cleared`` event, so a sensor never flickers.
+The raw detector ``p_af > p_nf`` says *that* something is wrong; isolation says *which* sensor
+(:func:`~uavfdd.estimator.findings.isolate`): sensor ``i`` is a candidate while the fault
+hypothesis wins **and** its fault estimate is both statistically and practically significant,
+``|f̂_i| ≥ max(z·σ_i, floor_i)``; the other detectors add findings of their own. A channel with a
+finding must keep one for ``confirm_s`` of vehicle time before one ``raised`` event, and have none
+for ``clear_s`` before one ``cleared`` event, so a sensor never flickers.
 
 Defaults and why:
 - ``z = 3``: a fault-free channel's estimate exceeds 3σ in 0.27 % of epochs; with confirmation that
@@ -19,72 +20,61 @@ Defaults and why:
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
-import numpy as np
-
-from ..payloads import SENSORS
+from ..channels import DEG_TO_RAD, SENSORS, format_value
+from .findings import Finding
 
 
 @dataclass(frozen=True)
 class AlertSettings:
+    """``[alerts]``: isolation and the confirmation of alerts."""
+
     z: float = 3.0
+    """A fault estimate must reach ``z`` of its σ to make its channel a candidate."""
     floor_airspeed: float = 1.0
-    """m/s"""
+    """m/s: ... and this, on the airspeed."""
     floor_aoa_deg: float = 0.5
+    """deg: ... and this, on the angle of attack."""
     floor_sideslip_deg: float = 0.5
+    """deg: ... and this, on the sideslip."""
     confirm_s: float = 0.2
+    """s of vehicle time a candidate must hold before one ``raised`` event."""
     clear_s: float = 1.0
+    """s without candidacy before one ``cleared`` event."""
 
-    def floors(self) -> np.ndarray:
-        return np.array([self.floor_airspeed, math.radians(self.floor_aoa_deg), math.radians(self.floor_sideslip_deg)])
+    def __post_init__(self) -> None:
+        for name in ("z", "floor_airspeed", "floor_aoa_deg", "floor_sideslip_deg", "confirm_s", "clear_s"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+                raise ValueError(f"[alerts].{name} must be a finite number >= 0, got {v!r}")
+        if self.z == 0:
+            raise ValueError("[alerts].z must be > 0 (0 would isolate every channel on any fault)")
 
-
-def significant(f: float, sigma: float, z: float, floor: float) -> bool:
-    """``|f| ≥ max(z σ, floor)``: statistically and practically significant (NaN ``f`` or ``σ`` never is)."""
-    return math.isfinite(f) and abs(f) >= max(z * sigma, floor)  # max(nan, floor) is nan: False
-
-
-def isolate(fault: bool, f: np.ndarray, f_sigma: np.ndarray, z: float, floors: np.ndarray) -> np.ndarray:
-    """Per-sensor candidates: ``fault ∧ |f̂_i| ≥ max(z σ_i, floor_i)`` (NaN channels are never candidates).
-
-    Three scalars per epoch: a plain loop (NumPy's per-call overhead and ``errstate`` cost more than
-    the comparison)."""
-    out = np.zeros(len(floors), dtype=bool)
-    if not fault:
-        return out
-    for i in range(len(floors)):
-        out[i] = significant(float(f[i]), float(f_sigma[i]), z, float(floors[i]))
-    return out
+    def floors(self) -> tuple[float, float, float]:
+        """The isolation floors per channel in SI (m/s, rad, rad)."""
+        return (self.floor_airspeed, self.floor_aoa_deg * DEG_TO_RAD, self.floor_sideslip_deg * DEG_TO_RAD)
 
 
 def describe(sensor: str, state: str, bias: float, sigma: float) -> str:
-    """Human text, e.g. ``airspeed fault: reads +4.8 ± 0.3 m/s high``."""
-    if sensor == "airspeed":
-        b, s, unit = bias, sigma, "m/s"
-    else:
-        b, s, unit = math.degrees(bias), math.degrees(sigma), "deg"
+    """Human text, e.g. ``airspeed fault: reads +4.80 ± 0.30 m/s high``."""
+    size = f"{format_value(sensor, bias, unit=False)} ± {format_value(sensor, sigma, signed=False)}"
     if state == "raised":
-        word = "high" if b >= 0 else "low"
-        return f"{sensor} fault: reads {b:+.2f} ± {s:.2f} {unit} {word}"
-    return f"{sensor} fault cleared (mean bias {b:+.2f} ± {s:.2f} {unit})"
+        return f"{sensor} fault: reads {size} {'high' if bias >= 0 else 'low'}"
+    return f"{sensor} fault cleared (mean bias {size})"
 
 
 def _message(sensor: str, state: str, kind: str, bias: float, sigma: float) -> str:
     if kind == "stuck":
         if state == "raised":
-            return f"{sensor} stuck: reading frozen, {_fmt(sensor, bias)} off the estimate"
-        return f"{sensor} stuck cleared: reading moving again (mean offset {_fmt(sensor, bias)})"
+            return f"{sensor} stuck: reading frozen, {format_value(sensor, bias)} off the estimate"
+        return f"{sensor} stuck cleared: reading moving again (mean offset {format_value(sensor, bias)})"
     if kind == "drift":
         if state == "raised":
-            return f"{sensor} drift against the GNSS wind triangle: reads {_fmt(sensor, bias)} ± {sigma:.2f}"
-        return f"{sensor} drift cleared (mean {_fmt(sensor, bias)})"
+            return f"{sensor} drift against the GNSS wind triangle: reads {format_value(sensor, bias)} ± {sigma:.2f}"
+        return f"{sensor} drift cleared (mean {format_value(sensor, bias)})"
     return describe(sensor, state, bias, sigma)
-
-
-def _fmt(sensor: str, v: float) -> str:
-    return f"{v:+.2f} m/s" if sensor == "airspeed" else f"{math.degrees(v):+.2f} deg"
 
 
 @dataclass
@@ -106,9 +96,7 @@ class AlertTracker:
     method: str = "dmae-uav"
 
     def __post_init__(self) -> None:
-        self._floors = self.settings.floors()
         self._tracks = [_Track() for _ in SENSORS]
-        self._kinds = ["bias", "bias", "bias"]
 
     @property
     def active(self) -> list[str]:
@@ -128,65 +116,46 @@ class AlertTracker:
             self._tracks[i] = _Track()
         return out
 
-    def update(self, t: float, fault: bool, f: np.ndarray, f_sigma: np.ndarray, p_af: float | Sequence[float],
-               extra: dict[int, tuple[str, float, float]] | None = None) -> list[dict]:
-        """One epoch: model candidates (``isolate``) and, where given, other detectors' findings.
-
-        ``p_af`` is the fault probability an event reports: one for every sensor, or one per sensor
-        (where another model calls a sensor, its own).
-
-        ``extra`` maps a channel to ``(kind, bias, sigma)`` from a detector beside the DMAE decision:
-        ``"stuck"`` (a frozen reading; bias = reading − the estimator's IMU-propagated value) or
-        ``"drift"`` (the GNSS wind-triangle check of the airspeed). Such a channel is a candidate
-        with that bias; the alert says which detector raised it.
-        """
-        cand = isolate(fault, f, f_sigma, self.settings.z, self._floors)
-        self._kinds = ["bias", "bias", "bias"]
-        if extra:
-            f = np.array(f, dtype=float)
-            f_sigma = np.array(f_sigma, dtype=float)
-            for c, (kind, b, sig) in extra.items():
-                if not cand[c]:
-                    cand[c] = True
-                    f[c] = b
-                    f_sigma[c] = sig if math.isfinite(sig) else 0.0
-                    self._kinds[c] = kind
-        p = p_af if isinstance(p_af, (list, tuple)) else (p_af, p_af, p_af)
+    def update(self, t: float, findings: Mapping[int, Finding], p_fault: Sequence[float]) -> list[dict]:
+        """One decision: the findings, at most one per channel (a channel without one is no
+        candidate), and per channel the fault probability of the model that calls it (what an
+        event reports). Returns the events this decision raised or cleared."""
         out: list[dict] = []
         for i, tr in enumerate(self._tracks):
-            c = bool(cand[i])
+            fd = findings.get(i)
             if not tr.active:
-                if c:
+                if fd is not None:
+                    sigma = fd.sigma if math.isfinite(fd.sigma) else 0.0
                     if math.isnan(tr.since):
                         tr.since = t
-                    tr.sum_f += float(f[i])
-                    tr.sum_s2 += float(f_sigma[i]) ** 2
+                    tr.sum_f += fd.bias
+                    tr.sum_s2 += sigma**2
                     tr.n += 1
                     if t - tr.since >= self.settings.confirm_s - 1e-9:
                         tr.active = True
                         tr.since = math.nan
-                        out.append(self._event(i, "raised", t, tr, p[i], bias=float(f[i]), sigma=float(f_sigma[i])))
+                        tr.kind = fd.kind
+                        out.append(self._event(i, "raised", t, tr, p_fault[i], bias=fd.bias, sigma=sigma))
                 else:
                     self._tracks[i] = _Track()
             else:
-                if c:
+                if fd is not None:
+                    sigma = fd.sigma if math.isfinite(fd.sigma) else 0.0
                     tr.since = math.nan
-                    tr.sum_f += float(f[i])
-                    tr.sum_s2 += float(f_sigma[i]) ** 2
+                    tr.sum_f += fd.bias
+                    tr.sum_s2 += sigma**2
                     tr.n += 1
                 else:
                     if math.isnan(tr.since):
                         tr.since = t
                     if t - tr.since >= self.settings.clear_s - 1e-9:
-                        out.append(self._event(i, "cleared", t, tr, p[i]))
+                        out.append(self._event(i, "cleared", t, tr, p_fault[i]))
                         self._tracks[i] = _Track()
         return out
 
     def _event(self, i: int, state: str, t: float, tr: _Track, p_fault: float, bias: float | None = None,
                sigma: float | None = None, note: str = "") -> dict:
         sensor = SENSORS[i]
-        if state == "raised":
-            tr.kind = self._kinds[i]
         kind = tr.kind
         if bias is None:
             bias = tr.sum_f / tr.n if tr.n else math.nan

@@ -1,19 +1,47 @@
 """Stateful DMAE estimator around the fused kernel: what the live monitor and replay drive.
 
-``Dmae(params)`` holds the state arrays; ``reset(x0)`` initialises (SPEC §6: ``x₀`` = first
-measurement, ``P₀``), then per IMU sample ``predict(u, dt)``, per measurement set
-``update(y, mask)``, and once per air-data epoch ``decide()`` (SPEC §8). ``run(...)`` runs a whole
-array of steps in one compiled call (the paper's 100 Hz every-channel case, benchmarks, replay).
+``Dmae(params)`` holds the state arrays; ``reset(x0)`` initialises (the paper's Section IV:
+``x₀`` = first measurement, ``P₀``), then per IMU sample ``predict(u, dt)``, per measurement set
+``update(y, mask)``, and once per air-data epoch ``decide()`` (README, "Multi-rate telemetry").
+``run(...)`` runs a whole array of steps in one compiled call (the paper's 100 Hz every-channel
+case, benchmarks). This module and :mod:`.kernel` are the only ones that know the layout of the
+kernel's flat arrays; everything else reads plain floats from :class:`Verdict` and the accessors.
 """
 
 from __future__ import annotations
 
+import math
+from typing import NamedTuple
+
 import numpy as np
 
 from . import kernel as K
-from .dmae import Decision
 from .params import DmaeParams
-from .ukf import RK2_MAX_DT, ukf_weights
+from .ukf import ukf_weights
+
+
+class Verdict(NamedTuple):
+    """What one decision said, as plain floats: the hypotheses' probabilities (clipped, eq. 26),
+    the winning filter's state (6) and the fault filter's estimate and σ per channel (V, α, β;
+    NaN where the vehicle has no such sensor), read before the reinitialisation (Fig. 2)."""
+
+    t: float
+    p_nf: float
+    p_af: float
+    i_max: int
+    """The more probable filter before clipping, which reinitialised the other (0 no-fault, 1 fault)."""
+    x: list[float]
+    f: list[float]
+    f_sigma: list[float]
+    qd0: list[float]
+    """Raw ``Q_d⁰`` of eq. (34) on V, α, β."""
+    log_odds: float
+    """``ln p_af − ln p_nf`` (clipped)."""
+
+    @property
+    def won(self) -> bool:
+        """The fault hypothesis is the more probable: ``p_af > p_nf``."""
+        return self.p_af > self.p_nf
 
 
 def pack_params(params: DmaeParams) -> tuple[np.ndarray, np.ndarray]:
@@ -35,7 +63,7 @@ def pack_params(params: DmaeParams) -> tuple[np.ndarray, np.ndarray]:
         Pm[off:off + 4] = (w.lam, w.Wm[0], w.Wc[0], w.Wm[1])
     c = params.angle_var_cap
     Pm[K.P_CAPS:K.P_CAPS + 6] = (50.0**2, c, c, c, c, np.pi**2)
-    Pm[K.P_ORDER_DT] = float(params.extra.get("rk2_max_dt", RK2_MAX_DT))
+    Pm[K.P_ORDER_DT] = float(params.rk2_max_dt)
     Pm[K.P_WARMUP] = params.warmup
     I = np.zeros(K.I_SIZE, dtype=np.int64)
     I[K.I_NF] = params.n_f
@@ -49,7 +77,7 @@ def pack_params(params: DmaeParams) -> tuple[np.ndarray, np.ndarray]:
 
 
 class Dmae:
-    """Double-model adaptive estimator (no-fault UKF + fault-augmented UKF), SPEC §3–5."""
+    """Double-model adaptive estimator (no-fault UKF + fault-augmented UKF), Section III and eqs. 26–49."""
 
     def __init__(self, params: DmaeParams | None = None):
         self.params = params or DmaeParams()
@@ -108,10 +136,14 @@ class Dmae:
             mask = np.asarray(mask, dtype=np.bool_)
         return K.update1(self.S, self.Pn, self.Pa, self.I, self.Pm, y, mask)
 
-    def decide(self) -> Decision:
+    def decide(self) -> Verdict:
         """Hypothesis update, adaptation and selective reinitialisation (once per air-data epoch)."""
         K.decide_step(self.S, self.Pn, self.Pa, self.I, self.Pm)
-        return self.last_decision()
+        S = self.S
+        return Verdict(float(S[K.T]), math.exp(S[K.LOGP]), math.exp(S[K.LOGP + 1]), int(self.I[K.I_IMAX]),
+                       S[K.XOUT:K.XOUT + 6].tolist(), S[K.FOUT:K.FOUT + 3].tolist(),
+                       S[K.FSOUT:K.FSOUT + 3].tolist(), S[K.QD0:K.QD0 + 3].tolist(),
+                       float(S[K.LOGP + 1] - S[K.LOGP]))
 
     def run(self, dt: np.ndarray, U: np.ndarray, Y: np.ndarray, M: np.ndarray | None = None,
             D: np.ndarray | None = None) -> np.ndarray:
@@ -125,19 +157,48 @@ class Dmae:
         return out
 
     # ---- views -------------------------------------------------------------------------------
-    def last_decision(self) -> Decision:
+    @property
+    def i_max(self) -> int:
+        """The filter the last decision found more probable before clipping (0 no-fault, 1 fault)."""
+        return int(self.I[K.I_IMAX])
+
+    @property
+    def probabilities(self) -> tuple[float, float]:
+        """``(p_nf, p_af)`` now (after a :meth:`rearm`, the priors)."""
+        return math.exp(self.S[K.LOGP]), math.exp(self.S[K.LOGP + 1])
+
+    @property
+    def watching(self) -> bool:
+        """Past the warm-up, with the no-fault hypothesis holding: an innovation now is an onset the
+        decision either catches or misses."""
+        return self.I[K.I_IMAX] == 0 and self.I[K.I_NDECIDE] >= self.Pm[K.P_WARMUP]
+
+    def nf_innovation(self, c: int) -> tuple[float, float]:
+        """The no-fault filter's last innovation of row ``c`` and its variance (NaN if not updated)."""
+        return float(self.S[K.GNF + c]), float(self.S[K.SNF + c])
+
+    def nf_state(self) -> tuple[np.ndarray, np.ndarray]:
+        """The no-fault filter's state (6) and covariance (6×6), as views."""
+        return self.S[K.XNF:K.XNF + 6], self.Pn
+
+    def nf_x(self, c: int) -> float:
+        """Row ``c`` of the no-fault filter's state."""
+        return float(self.S[K.XNF + c])
+
+    def last_output(self, c: int) -> tuple[float, float, float]:
+        """Row ``c`` of the last decision's state, fault estimate and its σ (NaN before the first)."""
         S = self.S
-        p_nf = float(np.exp(S[K.LOGP]))
-        return Decision(
-            t=float(S[K.T]),
-            p_nf=p_nf,
-            p_af=float(np.exp(S[K.LOGP + 1])),
-            i_max=int(self.I[K.I_IMAX]),
-            x=S[K.XOUT:K.XOUT + 6].copy(),
-            f=S[K.FOUT:K.FOUT + 3].copy(),
-            f_sigma=S[K.FSOUT:K.FSOUT + 3].copy(),
-            qd0=S[K.QD0:K.QD0 + 3].copy(),
-        )
+        return float(S[K.XOUT + c]), float(S[K.FOUT + c]), float(S[K.FSOUT + c])
+
+    def on_measurement(self, f: dict[int, tuple[float, float]]) -> tuple[np.ndarray, np.ndarray]:
+        """The fault filter's kinematic state moved onto the measurements, ``x_c + f_c`` for each channel
+        ``c`` in ``f`` (with ``σ_c²`` added to its variance): where a healed sensor says the vehicle is."""
+        x = self.S[K.XAF:K.XAF + 6].copy()
+        P = self.Pa[:6, :6].copy()
+        for c, (fc, sc) in f.items():
+            x[c] += fc
+            P[c, c] += sc * sc
+        return x, P
 
     @property
     def t(self) -> float:

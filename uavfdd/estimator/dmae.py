@@ -1,11 +1,11 @@
-"""Double-model adaptive estimation, Section III of Lu et al. (2021), SPEC §3 and §5.
+"""Double-model adaptive estimation, Section III of Lu et al. (2021).
 
 Pure functions for the hypothesis update (eq. 26), selective reinitialisation (Fig. 2) and the
 covariance adaptation (eqs. 33–34), plus :class:`ReferenceDmae`, a plain NumPy composition of
 them and of :mod:`uavfdd.estimator.ukf`. The reference is the oracle the fused kernel
 (:mod:`uavfdd.estimator.kernel`) is tested against; it is far too slow for live use.
 
-Multi-rate telemetry (SPEC §8): propagation and attitude-only updates run as they come;
+Multi-rate telemetry (README, "The method"): propagation and attitude-only updates run as they come;
 :meth:`ReferenceDmae.decide` makes the hypothesis update and the reinitialisation once per
 air-data epoch, from the log-likelihoods accumulated over the epoch's updates (chain rule:
 the sum of the sequential updates' ``log N(γ; 0, S)``).
@@ -19,13 +19,13 @@ import numpy as np
 
 from .model import G_matrix, wrap_angle
 from .params import DmaeParams
-from .ukf import PSI, RK2_MAX_DT, kalman_update, predict, ukf_weights
+from .ukf import PSI, kalman_update, predict, ukf_weights
 
 NF, AF = 0, 1
 
 
 def hypothesis_update(logp: np.ndarray, loglik: np.ndarray, p_min: float, p_max: float) -> tuple[np.ndarray, int]:
-    """Recursive hypothesis probabilities, eq. (26), in log space, then clipping (SPEC §3).
+    """Recursive hypothesis probabilities, eq. (26), in log space, then clipping to ``[p_min, p_max]``.
 
     ``p_i,k = L_i p_i,k−1 / Σ_j L_j p_j,k−1``. Returns the clipped log-probabilities and the index of
     the most probable hypothesis *before* clipping (which drives reinitialisation).
@@ -133,7 +133,7 @@ class ReferenceDmae:
         for i, n_f in ((NF, 0), (AF, self.n_f)):
             n = 6 + n_f
             x, P = predict(self.x[i], self.P[i], u0, u1, dt, self.W[i], np.zeros((n, n)),
-                           float(self.params.extra.get("rk2_max_dt", RK2_MAX_DT)))
+                           float(self.params.rk2_max_dt))
             self.x[i], self.P[i] = x, P + self._Qc(x[:6], dt, n_f)  # G, E at the predicted mean
         self.t += dt
 

@@ -6,9 +6,9 @@ arrays (``S`` float64 vectors and scalars, ``Pn`` 6×6, ``Pa`` 9×9, ``I`` int64
 layout below, so a step is a single call and the state is four plain arrays. The hot loop
 (sigma-point integration) works on scalars, not arrays: numba reference-counts every array passed
 to a function, and that alone cost more than the arithmetic. Every function mirrors a reference function and is tested
-against it (``tests/test_kernel.py``).
+against it (``tests/test_dmae.py``, ``tests/test_estimator_math.py``).
 
-Exploited structure (SPEC §4): the measurement model is linear (exact Kalman update, no sigma
+Exploited structure (Appendix): the measurement model is linear (exact Kalman update, no sigma
 points); fault states have no dynamics, and with the lower Cholesky factor the sigma points
 along fault directions share the central point's kinematic part, so the 9-state filter
 integrates 13 sigma points, not 19.
@@ -188,7 +188,7 @@ def chol_k(A, n, L) -> bool:
 
 @njit(cache=True, fastmath=FASTMATH)
 def gqg_k(x, Q, out, G):
-    """``G(x) diag(Q) G(x)ᵀ`` (6×6), G from SPEC §1."""
+    """``G(x) diag(Q) G(x)ᵀ`` (6×6), G from eq. (21)."""
     V = x[0] if x[0] > V_MIN else V_MIN
     ca = math.cos(x[1])
     sa = math.sin(x[1])
@@ -421,7 +421,7 @@ def _reinit_af(S, Pn, Pa, I, Pm):
 
 @njit(cache=True, fastmath=FASTMATH)
 def init_state(S, Pn, Pa, I, Pm, x0, P0):
-    """Filters from ``x₀`` and ``P₀`` (SPEC §6), fault filter reinitialised, priors from ``logp`` kept."""
+    """Filters from ``x₀`` and ``P₀`` (Section IV), fault filter reinitialised, priors from ``logp`` kept."""
     for i in range(6):
         S[XNF + i] = x0[i]
         for j in range(6):

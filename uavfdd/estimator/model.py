@@ -1,4 +1,4 @@
-"""Kinematic air-data model with turbulence, eqs. (13)–(21) of Lu et al. (2021), SPEC §1–2.
+"""Kinematic air-data model with turbulence, eqs. (13)–(25) of Lu et al. (2021).
 
 State ``x = [V, α, β, φ, θ, ψ]``, input ``u = [A_x, A_y, A_z, p, q, r]``. All functions are pure and
 vectorised over leading axes: ``x`` of shape ``(..., 6)`` and ``u`` of shape ``(..., 6)``.
@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 G0 = 9.81
-"""Gravity used by the model (SPEC §1)."""
+"""Gravity used by the model (m/s²)."""
 
 V_MIN = 1.0
 """Airspeed floor inside the model (m/s): keeps 1/V finite for any sigma point."""
@@ -25,7 +25,7 @@ def _safe_cos(a: np.ndarray) -> np.ndarray:
 
 
 def f_bar(x: np.ndarray, u: np.ndarray, g: float = G0) -> np.ndarray:
-    """Process model ``f̄(x, u_m)``, eqs. (13)–(18) (eq. (14) with ``+ q``, SPEC §1)."""
+    """Process model ``f̄(x, u_m)``, eqs. (13)–(18) (eq. (14) with ``+ q``: the paper prints ``+ a``, a misprint)."""
     x = np.asarray(x, dtype=float)
     u = np.asarray(u, dtype=float)
     V = np.maximum(x[..., 0], V_MIN)
@@ -51,7 +51,7 @@ def f_bar(x: np.ndarray, u: np.ndarray, g: float = G0) -> np.ndarray:
 
 
 def G_matrix(x: np.ndarray) -> np.ndarray:
-    """Input-noise matrix ``G(x) = −∂f̄/∂u`` (6×6), eq. (21) and SPEC §1."""
+    """Input-noise matrix ``G(x) = −∂f̄/∂u`` (6×6), eq. (21)."""
     x = np.asarray(x, dtype=float)
     V = np.maximum(x[..., 0], V_MIN)
     a, b, ph, th = x[..., 1], x[..., 2], x[..., 3], x[..., 4]
@@ -123,5 +123,5 @@ def air_data_from_body_velocity(v_air_body: np.ndarray) -> np.ndarray:
 
 
 def wrap_angle(a: np.ndarray | float) -> np.ndarray:
-    """Wrap to (−π, π] (SPEC §2, heading residuals)."""
+    """Wrap to (−π, π] (heading residuals, eq. 25)."""
     return np.pi - np.mod(np.pi - np.asarray(a, dtype=float), 2.0 * np.pi)

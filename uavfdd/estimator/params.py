@@ -1,26 +1,23 @@
-"""Estimator parameters: one frozen dataclass, SPEC §3–6 reference values as defaults."""
+"""DMAE parameters: one frozen dataclass, the paper's reference values (Section IV) as defaults."""
 
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
-METHODS = ("dmae-ca", "dmae", "dmae-uav")
-"""``dmae-ca``: covariance adaptation (Section III-B, the default); ``dmae``: the paper's baseline;
-``dmae-uav``: DMAE-CA with fault priors in each channel's own units (:data:`P0F_CHANNEL`); the
-monitor adds stuck-sensor detection on top of it (:mod:`uavfdd.estimator.online`)."""
+from ..channels import DEG_TO_RAD
+from .ukf import RK2_MAX_DT
 
-DEG = math.pi / 180.0
+P0F_REF = (100.0, 100.0, 100.0)
+"""The reference fault prior variances (V, α, β) of Fig. 2: 100 in every channel, m²/s² for the
+airspeed but rad² for the angles (the mixed units are the paper's)."""
 P0F_CHANNEL = (3.0**2, 100.0, 100.0)
-"""dmae-uav fault prior: σ = 3 m/s on airspeed (the size of fault worth detecting, in its own unit,
-instead of the reference 100 m²/s²); the angles keep the reference 100 rad². Measured with
-``uavfdd evaluate``: priors of 2° or 3° on the angles catch more vane steps but let turbulence
-gusts lock the fault filter in (14–25 false alarms in 3 fault-free hours), see the README."""
+"""``dmae-uav`` fault prior (V, α, β): σ = 3 m/s on the airspeed, in its own unit and the size of
+fault worth detecting; the angles keep the reference 100 rad² (README, "The method")."""
 
 Q_REF = (1e-4, 1e-4, 1e-4, 3e-8, 3e-8, 3e-8)
 R_REF = (1e-2, 3e-6, 3e-6, 3e-8, 3e-8, 3e-8)
-QF_BASELINE = (1e-4, (1e-2 * math.pi / 180) ** 2, (1e-2 * math.pi / 180) ** 2)
-FAULT_NAMES = ("V", "alpha", "beta")
+QF_BASELINE = (1e-4, (1e-2 * DEG_TO_RAD) ** 2, (1e-2 * DEG_TO_RAD) ** 2)
+"""Fault random-walk intensities (V, α, β) of the baseline without adaptation (Section III-A)."""
 
 
 @dataclass(frozen=True)
@@ -32,17 +29,17 @@ class DmaeParams:
     fault state: the fault vector follows the channels actually measured.
     """
 
-    method: str = "dmae-ca"
+    adaptive: bool = True
+    """Covariance adaptation against turbulence, eqs. (33)–(34) (DMAE-CA); False is the baseline."""
     Q: tuple[float, ...] = Q_REF
     R: tuple[float, ...] = R_REF
     P0: tuple[float, ...] = (1.0,) * 6
     fault_channels: tuple[int, ...] = (0, 1, 2)
     Qf: tuple[float, ...] | None = None
-    """Fault random-walk intensity; ``None`` → the method's reference (0 with adaptation, else QF_BASELINE)."""
+    """Fault random-walk intensity (V, α, β; per s); ``None`` → 0 with adaptation, else :data:`QF_BASELINE`."""
     x0_f: float = 0.001
-    P0_f: tuple[float, ...] | None = None
-    """Fault prior variances (V, α, β); ``None`` → the method's: the reference 100 for all three for
-    ``dmae``/``dmae-ca``, :data:`P0F_CHANNEL` for ``dmae-uav``."""
+    P0_f: tuple[float, ...] = P0F_REF
+    """Fault prior variances (V, α, β: m²/s², rad², rad²), one value for all three, or three."""
     p0_af: float = 0.1
     p_min: float = 0.001
     p_max: float = 0.999
@@ -54,13 +51,12 @@ class DmaeParams:
     ut_alpha: float = 0.8
     ut_beta: float = 2.0
     ut_kappa: float = 0.0
-    angle_var_cap: float = math.radians(30.0) ** 2
+    angle_var_cap: float = (30.0 * DEG_TO_RAD) ** 2
     """Numerical safety net: variance cap of α, β, φ, θ (rad²); ψ capped at π²; V at (50 m/s)²."""
-    extra: dict = field(default_factory=dict, compare=False, hash=False)
+    rk2_max_dt: float = RK2_MAX_DT
+    """s: time updates up to this long integrate with Heun's method, longer ones with RK4."""
 
     def __post_init__(self) -> None:
-        if self.method not in METHODS:
-            raise ValueError(f"unknown method {self.method!r}; choose one of {METHODS}")
         if len(self.Q) != 6 or len(self.R) != 6 or len(self.P0) != 6:
             raise ValueError("Q, R and P0 need 6 diagonal entries")
         if not self.fault_channels or any(c not in (0, 1, 2) for c in self.fault_channels):
@@ -73,15 +69,11 @@ class DmaeParams:
             raise ValueError("R, P0 and P0_f must be positive")
 
     @property
-    def adaptive(self) -> bool:
-        return self.method in ("dmae-ca", "dmae-uav")
-
-    @property
     def n_f(self) -> int:
         return len(self.fault_channels)
 
     def qf(self) -> tuple[float, float, float]:
-        """Fault process intensity for the full (V, α, β) set (SPEC §5)."""
+        """Fault process intensity for the full (V, α, β) set (eq. 31; 0 with adaptation, eq. 34)."""
         if self.Qf is not None:
             q = tuple(self.Qf)
             if len(q) != 3:
@@ -90,8 +82,7 @@ class DmaeParams:
         return (0.0, 0.0, 0.0) if self.adaptive else QF_BASELINE
 
     def p0f(self) -> tuple[float, float, float]:
-        if self.P0_f is None:
-            return P0F_CHANNEL if self.method == "dmae-uav" else (100.0, 100.0, 100.0)
+        """Fault prior variances for the full (V, α, β) set."""
         p = tuple(self.P0_f)
         if len(p) == 1:
             p = p * 3

@@ -1,4 +1,4 @@
-"""Unscented Kalman filter pieces, Appendix eqs. (38)–(49), SPEC §4. Reference NumPy forms.
+"""Unscented Kalman filter pieces, Appendix eqs. (38)–(49) of Lu et al. (2021). Reference NumPy forms.
 
 Arrays in, arrays out: no state lives here. The fused kernel (:mod:`uavfdd.estimator.kernel`)
 implements the same arithmetic for speed and is tested against these functions.
@@ -129,7 +129,7 @@ class Update(NamedTuple):
 
 def kalman_update(x: np.ndarray, P: np.ndarray, y: np.ndarray, H: np.ndarray, R: np.ndarray,
                   angle_rows: np.ndarray | None = None) -> Update:
-    """Exact Kalman measurement update for the linear model ``y = H x + ν`` (SPEC §4, eqs. 44–49).
+    """Exact Kalman measurement update for the linear model ``y = H x + ν`` (eqs. 44–49).
 
     ``S = H P Hᵀ + R``, ``K = P Hᵀ S⁻¹`` by Cholesky solve, Joseph-form covariance (stays symmetric
     positive definite). ``angle_rows`` flags rows of ``y`` whose residual is wrapped (heading).

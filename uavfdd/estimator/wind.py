@@ -61,13 +61,11 @@ _EYE3 = np.eye(3)
 
 @dataclass
 class WindTriangle:
-    """Online wind-triangle filter of one vehicle (fed by :class:`~uavfdd.estimator.online.VehicleEstimator`)."""
+    """Online wind-triangle filter of one vehicle (the state of :class:`~uavfdd.estimator.drift.DriftCheck`)."""
 
     tau_s: float = 3.0
     """Effective correlation time of the apparent-wind noise (s): each sample counts as ``Δt/(2τ)`` of an
-    independent one. Calibrated on fault-free simulated flights (3 × 20 min per turbulence level): with
-    10 s (≈ L/V) the spread of ``b̂/σ_b`` was 0.41–0.50, the filter 2× too cautious; with 3 s it is
-    0.70–0.92, and the largest ``|b̂|/σ_b`` in an hour 2.4 / 3.1 / 3.8 (light / moderate / severe)."""
+    independent one (calibrated on fault-free flights: README, "Calibration over many seeds")."""
     q_wind: float = 0.01**2
     """Random walk of the steady wind (m²/s³)."""
     q_bias: float = 0.2**2
@@ -141,7 +139,7 @@ class WindTriangle:
     @property
     def turbulence(self) -> float:
         """Slow RMS of the apparent-wind residual (m/s; NaN until ready): the turbulence level the
-        check has seen over the last minutes, which sets its alert level (``wind_level``)."""
+        check has seen over the last minutes, which sets its alert level (``WindCheckSettings.level``)."""
         return math.sqrt(self._slow) if self._slow >= 0.0 else math.nan
 
     @property

@@ -43,7 +43,8 @@ from typing import IO, Any
 
 from ..config import load, read_file
 from ..estimator.alerts import AlertSettings
-from ..estimator.online import EstimatorSettings, VehicleEstimator
+from ..estimator.online import VehicleEstimator
+from ..estimator.settings import EstimatorSettings
 from ..ingest import (
     Ingester,
     IngestError,

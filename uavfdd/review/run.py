@@ -18,7 +18,8 @@ from pathlib import Path
 from typing import Any
 
 from ..estimator.alerts import AlertSettings
-from ..estimator.online import EstimatorSettings, VehicleEstimator
+from ..estimator.online import VehicleEstimator
+from ..estimator.settings import EstimatorSettings
 from ..ingest import IngestSettings
 from ..samples import RawMessage, Reboot
 from ..scoring import faults_on_boot_clock, score, summary_counts

@@ -1,0 +1,233 @@
+"""Estimator settings (``[estimator]`` in the config file): the coordinator's, and one table per part.
+
+Each part of a method (:mod:`uavfdd.estimator.methods`) with settings has its own frozen
+dataclass, nested in :class:`EstimatorSettings` under the part's name, so a config file says
+``[estimator.stuck] window_s = 1.5`` and the environment ``UAVFDD_ESTIMATOR_STUCK_WINDOW_S=1.5``.
+The settings apply where the method has the part; ``without`` leaves parts of the method out.
+Why the defaults are what they are is in the README's calibration tables.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, fields, replace
+
+from ..channels import DEG_TO_RAD
+from .methods import DEFAULT_METHOD, PARTS, get_method
+from .params import Q_REF, R_REF, DmaeParams
+
+NOISE_PROFILES: dict[str, tuple[tuple[float, ...], tuple[float, ...]]] = {
+    # the paper's reference Q and R (Section IV; Q is used as in eq. 41: G Q Gᵀ Δt)
+    "paper": (Q_REF, R_REF),
+    # MEMS-grade small UAV at 50 Hz: accelerometer ~0.08 m/s², gyro ~0.005 rad/s per sample
+    # (Q = σ²·Δt so that G Q Gᵀ Δt is the per-step variance), vane/pitot/AHRS noise as measured values
+    "uav": ((2e-4, 2e-4, 2e-4, 1e-6, 1e-6, 1e-6),
+            (0.35**2, (0.25 * DEG_TO_RAD) ** 2, (0.25 * DEG_TO_RAD) ** 2, (0.2 * DEG_TO_RAD) ** 2,
+             (0.2 * DEG_TO_RAD) ** 2, (1.0 * DEG_TO_RAD) ** 2)),
+}
+"""Noise profiles: ``(Q, R)`` diagonals by name."""
+
+
+def _check(obj: object, table: str) -> None:
+    """Every number of a settings dataclass finite; the message names ``[table].field``."""
+    for f in fields(obj):  # type: ignore[arg-type]
+        v = getattr(obj, f.name)
+        values = v if isinstance(v, tuple) else (v,)
+        for x in values:
+            if isinstance(x, (int, float)) and not isinstance(x, bool) and not math.isfinite(x):
+                raise ValueError(f"[{table}].{f.name} must be finite, got {v!r}")
+
+
+def _positive(obj: object, table: str, *names: str) -> None:
+    for name in names:
+        if not getattr(obj, name) > 0:
+            raise ValueError(f"[{table}].{name} must be > 0, got {getattr(obj, name)!r}")
+
+
+@dataclass(frozen=True)
+class AirspeedHypothesisSettings:
+    """``[estimator.airspeed_hypothesis]``: the airspeed-only DMAE of vehicles with vanes."""
+
+    floor: float = 2.0
+    """m/s: its bias estimate must reach this (and z σ) to make the airspeed a candidate."""
+    rearm_s: float = 1.0
+    """s: winning this long without such a bias is a gust it took for a step: it returns to no-fault."""
+    max_dt_s: float = 0.2
+    """s: its longest time update without an airspeed sample (it predicts on its own past this)."""
+    attitude_s: float = 0.03
+    """s: the latest attitude is fused with an airspeed sample this close in time (else airspeed alone)."""
+    p_floor: float = 3e-4
+    """Its ``p_af`` clip (the main model's is ``1 − p_max`` = 1e-3): the onset must gain ``ln((1 − p)/p)`` nats."""
+    window: int = 100
+    """Its adaptation window (decisions, eq. 33)."""
+    rk2_max_dt: float = 0.25
+    """s: its time updates (one per airspeed sample) up to this long integrate with Heun's method."""
+
+    def __post_init__(self) -> None:
+        _check(self, "estimator.airspeed_hypothesis")
+        _positive(self, "estimator.airspeed_hypothesis", "rearm_s", "max_dt_s", "window", "rk2_max_dt")
+        if not 0.0 < self.p_floor < 0.5:
+            raise ValueError(f"[estimator.airspeed_hypothesis].p_floor must be in (0, 0.5), got {self.p_floor}")
+        if self.floor < 0 or self.attitude_s < 0:
+            raise ValueError("[estimator.airspeed_hypothesis].floor and .attitude_s must be >= 0")
+
+
+@dataclass(frozen=True)
+class StuckSettings:
+    """``[estimator.stuck]``: the frozen-reading detector."""
+
+    window_s: float = 1.0
+    """s: a reading frozen this long, over at least 5 samples, is stuck."""
+    tol: float = 0.1
+    """Frozen: the reading's range stays within this fraction of the channel's noise σ."""
+
+    def __post_init__(self) -> None:
+        _check(self, "estimator.stuck")
+        _positive(self, "estimator.stuck", "window_s", "tol")
+
+
+@dataclass(frozen=True)
+class WindCheckSettings:
+    """``[estimator.wind_check]``: the GNSS wind-triangle drift check of the airspeed.
+
+    A drift alert needs ``|b̂| ≥ max(k σ_b, floor)``, with ``k`` following the turbulence the check
+    sees (its slow residual RMS ``ρ``): ``k = clip(k_min + k_per_rms (ρ − rms0), k_min, k_max)``.
+    """
+
+    k_min: float = 3.5
+    """The level in σ in light turbulence (and the least)."""
+    k_per_rms: float = 1.25
+    """Its growth per m/s of slow residual RMS."""
+    rms0: float = 0.5
+    """m/s: the slow residual RMS up to which the level is ``k_min``."""
+    k_max: float = 6.5
+    """The highest level (also while the turbulence is unknown)."""
+    floor: float = 2.0
+    """m/s: the smallest bias a drift alert is raised for."""
+
+    def __post_init__(self) -> None:
+        _check(self, "estimator.wind_check")
+        _positive(self, "estimator.wind_check", "k_min")
+        if self.k_max < self.k_min or self.k_per_rms < 0 or self.floor < 0:
+            raise ValueError("[estimator.wind_check]: need k_max >= k_min, k_per_rms >= 0, floor >= 0")
+
+    def level(self, rms: float) -> float:
+        """The drift alert's level in σ at slow residual RMS ``rms`` (m/s; NaN → the highest)."""
+        if not math.isfinite(rms):
+            return self.k_max
+        return min(max(self.k_min + self.k_per_rms * (rms - self.rms0), self.k_min), self.k_max)
+
+
+@dataclass(frozen=True)
+class HealSettings:
+    """``[estimator.heal]``: near misses remembered, so the end of a missed fault is no new fault."""
+
+    k: float = 4.5
+    """A no-fault innovation of at least ``k`` σ after the warm-up is a near miss."""
+    memory_s: float = 300.0
+    """s: how long a near miss is remembered."""
+
+    def __post_init__(self) -> None:
+        _check(self, "estimator.heal")
+        _positive(self, "estimator.heal", "k", "memory_s")
+
+
+@dataclass(frozen=True)
+class LateJoinSettings:
+    """``[estimator.late_join]``: channels joining a running fault late."""
+
+    window_s: float = 1.0
+    """s: a channel that is a candidate within this long of the fault's onset joins it freely."""
+
+    def __post_init__(self) -> None:
+        _check(self, "estimator.late_join")
+        if self.window_s < 0:
+            raise ValueError(f"[estimator.late_join].window_s must be >= 0, got {self.window_s}")
+
+
+@dataclass(frozen=True)
+class EstimatorSettings:
+    """``[estimator]``: the method, its noise, and how telemetry is turned into decisions."""
+
+    method: str = DEFAULT_METHOD
+    """``dmae-uav``, ``dmae-ca`` or ``dmae`` (:data:`uavfdd.estimator.methods.METHODS`)."""
+    without: tuple[str, ...] = ()
+    """Parts of the method to leave out (e.g. ``("heal",)``; :data:`~uavfdd.estimator.methods.PARTS`)."""
+    profile: str = "uav"
+    """Noise profile: ``uav`` (MEMS, 10–50 Hz telemetry) or ``paper`` (the paper's reference)."""
+    Q: tuple[float, ...] | None = None
+    """Override of the input-noise diagonal (6; per s, as in eq. 41)."""
+    R: tuple[float, ...] | None = None
+    """Override of the measurement-noise diagonal (6; m²/s², rad²)."""
+    window: int = 40
+    """Adaptation window of the main model (decisions, eq. 33)."""
+    warmup_s: float = 5.0
+    """s: after each (re)start decisions are held this long (the filters converge from ``P₀`` and
+    the adaptation window fills); no alert can be raised meanwhile."""
+    airspeed_floor: float = 8.0
+    """m/s: below this the vehicle is considered on the ground and the estimator idles."""
+    require_armed: bool = True
+    """Idle while a heartbeat says the vehicle is disarmed."""
+    max_imu_gap_s: float = 1.0
+    """s: an IMU gap longer than this restarts the estimator."""
+    late_tolerance_s: float = 0.1
+    """s: a measurement this far behind the filter time is still used (older ones are counted, skipped)."""
+    epoch_timeout_s: float = 0.5
+    """s: without airspeed for this long, AoA/sideslip samples decide on their own."""
+    startup_s: float = 0.5
+    """s: telemetry seen before the first start, so every air-data channel present is in the fault vector."""
+    status_period_s: float = 1.0
+    """s of vehicle time between status payloads."""
+    estimate_every: int = 1
+    """Emit every k-th estimate (decisions still run every epoch)."""
+    airspeed_hypothesis: AirspeedHypothesisSettings = field(default_factory=AirspeedHypothesisSettings)
+    stuck: StuckSettings = field(default_factory=StuckSettings)
+    wind_check: WindCheckSettings = field(default_factory=WindCheckSettings)
+    heal: HealSettings = field(default_factory=HealSettings)
+    late_join: LateJoinSettings = field(default_factory=LateJoinSettings)
+
+    def __post_init__(self) -> None:
+        m = get_method(self.method)
+        bad = [p for p in self.without if p not in m.parts]
+        if bad:
+            raise ValueError(f"[estimator].without: method {self.method} has no part(s) {bad}; "
+                             f"its parts: {list(m.parts) or 'none'}")
+        self.noise()
+        _check(self, "estimator")
+        _positive(self, "estimator", "window", "airspeed_floor", "max_imu_gap_s", "epoch_timeout_s",
+                  "status_period_s", "estimate_every")
+        for name in ("warmup_s", "late_tolerance_s", "startup_s"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"[estimator].{name} must be >= 0, got {getattr(self, name)}")
+
+    @property
+    def parts(self) -> frozenset[str]:
+        """The parts that run: the method's, less ``without``."""
+        return frozenset(get_method(self.method).parts) - frozenset(self.without)
+
+    def has(self, part: str) -> bool:
+        """Does part ``part`` run (a name of :data:`~uavfdd.estimator.methods.PARTS`)?"""
+        if part not in PARTS:
+            raise KeyError(f"unknown part {part!r}; known: {list(PARTS)}")
+        return part in self.parts
+
+    def noise(self) -> tuple[tuple[float, ...], tuple[float, ...]]:
+        """``(Q, R)`` diagonals: the profile's, or the overrides."""
+        if self.profile not in NOISE_PROFILES:
+            raise ValueError(f"unknown noise profile {self.profile!r}; choose one of {sorted(NOISE_PROFILES)}")
+        Q, R = NOISE_PROFILES[self.profile]
+        return (tuple(self.Q) if self.Q else Q), (tuple(self.R) if self.R else R)
+
+    def dmae_params(self, fault_channels: tuple[int, ...], epoch_rate_hz: float = 10.0) -> DmaeParams:
+        """The main model's DMAE for a vehicle with these air-data channels, deciding at this rate."""
+        Q, R = self.noise()
+        return get_method(self.method).dmae_params(
+            Q=Q, R=R, fault_channels=fault_channels, window=self.window,
+            warmup=max(self.window, int(round(self.warmup_s * epoch_rate_hz))))
+
+    def airspeed_params(self, epoch_rate_hz: float) -> DmaeParams:
+        """The airspeed hypothesis's DMAE (fault on the airspeed alone), deciding at the airspeed's rate."""
+        a = self.airspeed_hypothesis
+        p = self.dmae_params((0,), epoch_rate_hz)
+        return replace(p, p_max=1.0 - a.p_floor, window=a.window, warmup=max(p.warmup, a.window),
+                       rk2_max_dt=a.rk2_max_dt)
