@@ -18,6 +18,7 @@ import numpy as np
 
 from .estimator.alerts import AlertSettings, AlertTracker
 from .estimator.core import Dmae
+from .estimator.findings import isolate
 from .estimator.methods import get_method
 from .payloads import json_safe
 from .scoring import score
@@ -70,11 +71,14 @@ def run_one(case: int, scenario: str, method: str, duration_s: float = 60.0, see
     est = Dmae(get_method(method).dmae_params())
     est.reset(y[0], float(tr.t[0]))
     out = est.run(dt, um, y)
-    tracker = AlertTracker(alert_settings or AlertSettings(), vehicle="paper", method=method)
+    als = alert_settings or AlertSettings()
+    tracker = AlertTracker(als, vehicle="paper", method=method)
+    floors = als.floors()
     alerts: list[dict] = []
     fault_flag = out[:, 2] > out[:, 1]
     for k in range(len(out)):
-        alerts.extend(tracker.update(float(tr.t[k]), bool(fault_flag[k]), out[k, 10:13], out[k, 13:16], float(out[k, 2])))
+        found = isolate(bool(fault_flag[k]), out[k, 10:13], out[k, 13:16], als.z, floors)
+        alerts.extend(tracker.update(float(tr.t[k]), found, [float(out[k, 2])] * 3))
     fw = out[:, 2:3] * out[:, 10:13]
     res = score(faults, alerts, tr.t, fault_flag, estimates_f_weighted=fw)
     res = {"case": case, "faults": scenario, "method": method, **res}

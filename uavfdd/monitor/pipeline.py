@@ -865,7 +865,7 @@ def warm_up_estimator(settings: EstimatorSettings, alerts: AlertSettings | None 
             est.feed(Airspeed(t, 255, v))
             est.feed(AngleOfAttack(t, 255, 0.0))
     est.flush()
-    return est.n_decisions
+    return est.counters.epochs
 
 
 # ---------------------------------------------------------------------------------------- runners

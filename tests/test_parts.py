@@ -1,0 +1,276 @@
+"""Each part of a method on its own: hand-made readings, innovations and decisions, no simulated flight.
+
+The closed forms are the parts' own rules (README, "The method"); a synthetic level flight (the
+IMU reading −g, a constant airspeed) drives the two DMAE models where a rule needs a real decision.
+"""
+
+from __future__ import annotations
+
+import math
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from uavfdd.config import ConfigError, load
+from uavfdd.estimator.airspeed import AirspeedHypothesis
+from uavfdd.estimator.alerts import AlertSettings, AlertTracker
+from uavfdd.estimator.counters import Tally
+from uavfdd.estimator.drift import DriftCheck
+from uavfdd.estimator.epochs import EpochClock, rate_hz
+from uavfdd.estimator.findings import Finding, isolate, significant
+from uavfdd.estimator.heal import HealMemory, kept_near, near_miss, undoes
+from uavfdd.estimator.late_join import LateJoin
+from uavfdd.estimator.main import MainModel
+from uavfdd.estimator.methods import METHODS, PARTS, get_method
+from uavfdd.estimator.settings import (
+    AirspeedHypothesisSettings,
+    EstimatorSettings,
+    HealSettings,
+    LateJoinSettings,
+    StuckSettings,
+    WindCheckSettings,
+)
+from uavfdd.estimator.stuck import StuckDetector
+
+D = math.radians
+FLOORS = AlertSettings().floors()
+
+
+# ---- findings and alerts -------------------------------------------------------------------------
+def test_significance_is_z_sigma_and_the_floor_and_never_nan() -> None:
+    assert significant(3.0, 1.0, 3.0, 1.0) and not significant(2.99, 1.0, 3.0, 1.0)
+    assert significant(-1.0, 0.1, 3.0, 1.0) and not significant(0.99, 0.1, 3.0, 1.0)
+    assert not significant(math.nan, 0.1, 3.0, 1.0) and not significant(5.0, math.nan, 3.0, 1.0)
+    out = isolate(True, [5.0, D(0.3), math.nan], [0.5, D(0.05), 0.1], 3.0, FLOORS)
+    assert list(out) == [0] and out[0] == Finding(0, "bias", 5.0, 0.5)
+    assert isolate(False, [5.0, 1.0, 1.0], [0.1, 0.1, 0.1], 3.0, FLOORS) == {}
+
+
+def test_alert_tracker_takes_kind_and_size_from_the_finding_and_reports_the_callers_probability() -> None:
+    tr = AlertTracker(AlertSettings(confirm_s=0.2, clear_s=1.0))
+    p = [0.7, 0.2, 0.2]
+    ev = []
+    for k in range(3):
+        ev += tr.update(10.0 + 0.1 * k, {1: Finding(1, "stuck", D(2.0), math.nan)}, p)
+    assert [(e["sensor"], e["state"], e["kind"]) for e in ev] == [("aoa", "raised", "stuck")]
+    assert ev[0]["bias"] == pytest.approx(D(2.0)) and ev[0]["bias_sigma"] == 0.0 and ev[0]["p_fault"] == 0.2
+    assert not tr.idle(1) and tr.idle(0)
+    for k in range(11):
+        ev += tr.update(10.3 + 0.1 * k, {}, p)
+    assert [e["state"] for e in ev] == ["raised", "cleared"] and "stuck cleared" in ev[1]["message"]
+
+
+# ---- stuck --------------------------------------------------------------------------------------
+def test_a_reading_frozen_for_the_window_is_stuck_and_one_that_moves_is_not() -> None:
+    """Tolerance ``tol · σ``: with σ = 0.35 m/s and tol 0.1 a band of 0.035 m/s, over ≥ 5 samples and
+    90 % of the 1 s window."""
+    tally = Tally()
+    det = StuckDetector(StuckSettings(window_s=1.0, tol=0.1), [0.35**2, 1e-4, 1e-4], tally)
+    frozen = [det.observe(0, 0.1 * k, 20.0 + 0.01 * (k % 2)) for k in range(12)]  # 0.01 m/s wiggle
+    assert frozen[:9] == [False] * 9 and all(frozen[9:])  # t = 0.9 s: 90 % of the window, 10 samples
+    assert det.names == [0] and tally == {"stuck_detected": 1}
+    assert not det.observe(0, 1.2, 20.05)  # 0.05 m/s > 0.035: a live sensor
+    assert det.observe(0, 1.3, 20.05) is False and tally == {"stuck_detected": 1}
+    det.observe(0, 1.4, 20.05)
+    f = det.findings({0: (1.4, 20.05)}, [19.0, 0.0, 0.0], [0.25, 1e-4, 1e-4])
+    assert f == {} or f[0] == Finding(0, "stuck", pytest.approx(1.05), 0.5)
+
+
+def test_a_slowly_sampled_reading_needs_five_samples() -> None:
+    det = StuckDetector(StuckSettings(window_s=1.0), [0.35**2] * 3, Tally())
+    assert not any(det.observe(2, 0.3 * k, 0.0) for k in range(4))  # 4 samples over 0.9 s
+    assert det.observe(2, 1.2, 0.0)
+    f = det.findings({2: (1.2, 0.0)}, [0.0, 0.0, D(1.0)], [0.0, 0.0, D(0.5) ** 2])
+    assert f[2].kind == "stuck" and f[2].bias == pytest.approx(-D(1.0)) and f[2].sigma == pytest.approx(D(0.5))
+
+
+# ---- heal memory -----------------------------------------------------------------------------------
+def test_near_misses_are_k_sigma_innovations_while_watching() -> None:
+    assert near_miss(5.0, 2.25, 0.25, True, 4.5, None) == (5.0, 2.25, 0.25)  # 4.5 σ exactly
+    assert near_miss(5.0, 2.2, 0.25, True, 4.5, None) is None
+    assert near_miss(5.0, -3.0, 0.25, False, 4.5, "prev") == "prev"  # warm-up or a fault held: no
+    assert kept_near("old", "new", won=False) == "new" and kept_near("old", "new", won=True) == "old"
+    assert kept_near("old", None, won=False) == "old"
+    near = (10.0, 2.0, 0.25)  # γ = +2 with σ 0.5; 3 sqrt(S + sf²) = 1.749 for sf = 0.3
+    assert undoes(near, -2.0 - 1.74, 0.3, 20.0, 300.0) and not undoes(near, -2.0 - 1.76, 0.3, 20.0, 300.0)
+    assert not undoes(near, 2.0, 0.3, 20.0, 300.0) and not undoes(near, -2.0, 0.3, 310.1, 300.0)
+
+
+def test_heal_memory_keeps_the_near_miss_of_a_missed_epoch_until_it_is_spent() -> None:
+    mem = HealMemory(HealSettings(k=4.5, memory_s=300.0), 3)
+    model = SimpleNamespace(nf_innovation=lambda c: (3.0, 0.25), watching=True)  # 6 σ on every row
+    mem.observe(1, 10.0, model)
+    mem.commit(won=True)  # a caught onset is no near miss
+    assert mem.near == [None, None, None]
+    mem.observe(1, 11.0, model)
+    mem.commit(won=False)
+    assert mem.near[1] == (11.0, 3.0, 0.25) and mem.undoes(1, -3.0, 0.1, 50.0)
+    mem.forget(1)
+    assert not mem.undoes(1, -3.0, 0.1, 50.0)
+
+
+# ---- late joiners -----------------------------------------------------------------------------------
+def test_late_joiners_within_the_window_or_above_their_mdf() -> None:
+    late = LateJoin(LateJoinSettings(window_s=1.0), (0, 1, 2), 3.0, FLOORS)
+    fs, mdf = [0.1, D(0.1), D(0.1)], [2.0, D(2.6), D(2.6)]
+    busy = {2}
+    out = late.admit(0.0, True, [3.0, 0.0, 0.0], fs, mdf, idle=lambda c: c not in busy)
+    assert out == [3.0, 0.0, 0.0] and late.joined == {0}
+    out = late.admit(5.0, True, [3.0, D(1.0), D(1.0)], fs, mdf, idle=lambda c: c not in busy)
+    assert math.isnan(out[1]) and out[2] == D(1.0)  # AoA idle and under its MDF; sideslip already alerting
+    assert late.joined == {0, 2}
+    assert late.admit(6.0, False, [3.0, D(1.0), 0.0], fs, mdf, idle=lambda c: True)[1] == D(1.0)
+    assert math.isnan(late.t0)
+
+
+# ---- drift check ------------------------------------------------------------------------------------
+def _ready(check: DriftCheck, bias: float, sigma: float) -> None:
+    w = check.triangle
+    w.n = w.min_samples
+    w.x[3] = bias
+    w.P[3, 3] = sigma**2
+
+
+def test_drift_finding_needs_the_level_in_sigma_and_the_floor() -> None:
+    check = DriftCheck(WindCheckSettings(), 3.0, 1.0)
+    _ready(check, -2.5, 0.5)  # 5 σ, above the floor; turbulence unknown → the highest level 6.5
+    assert check.finding() is None and check.level == 6.5
+    check.triangle._slow = 0.5**2  # light turbulence: level 3.5
+    assert check.finding() == Finding(0, "drift", -2.5, 0.5) and check.level == 3.5
+    _ready(check, -1.9, 0.1)
+    assert check.finding() is None  # under the 2 m/s floor
+    assert check.payload()["alert_k"] == 3.5 and check.payload()["airspeed_bias"] == -1.9
+
+
+def test_the_drift_check_lets_go_of_what_the_caller_held_or_healed() -> None:
+    check = DriftCheck(WindCheckSettings(), 3.0, 1.0)
+    P = check.triangle.P
+    v0 = P[3, 3]
+    check.follow(True, False, 4.0, 0.2)  # the main model holds +4 m/s
+    assert P[3, 3] == v0
+    check.follow(True, False, 4.1, 0.2)
+    check.follow(False, False, 0.1, 0.2)  # and lets go: the last held bias squared
+    assert P[3, 3] == pytest.approx(v0 + 4.1**2)
+    check.follow(False, True, -3.0, 0.2)  # healed the end of a missed one
+    assert P[3, 3] == pytest.approx(v0 + 4.1**2 + 9.0)
+    check.release(1.0)
+    assert P[3, 3] == pytest.approx(v0 + 4.1**2 + 10.0)
+
+
+# ---- epochs -----------------------------------------------------------------------------------------
+def test_epochs_open_close_and_their_rates() -> None:
+    e = EpochClock(vane_epochs=True)
+    assert not e.due(1.0) and e.airspeed_rate() == 10.0 and e.rate() == 10.0
+    e.open(1.0, 1.2)
+    assert e.t == 1.2 and not e.due(1.2) and e.due(1.21)
+    assert e.close(1.3) == 1.2 and not e.pending
+    for k in range(5):
+        e.note_airspeed(0.1 * k)
+        e.note_vane(0.05 * k)
+        e.note_vane(0.05 * k)  # the same time stamp counts once
+    assert e.airspeed_rate() == pytest.approx(10.0) and e.rate() == pytest.approx(20.0)
+    assert EpochClock(vane_epochs=False).rate() == 10.0 and rate_hz([0.0, 0.0, 0.0]) is None
+
+
+# ---- the two DMAE models on a synthetic level flight ------------------------------------------------
+U_LEVEL = np.array([0.0, 0.0, -9.81, 0.0, 0.0, 0.0])
+
+
+def _level(model_update, predict, steps: int, v: float, t0: float = 0.0, dt: float = 0.02):
+    """``steps`` IMU steps of straight and level flight; ``model_update(t, k)`` at every 5th."""
+    for k in range(steps):
+        assert predict(dt)
+        if k % 5 == 4:
+            model_update(t0 + (k + 1) * dt, k)
+
+
+def _main(absorb: bool, tally: Tally) -> MainModel:
+    s = EstimatorSettings()
+    m = MainModel(s.dmae_params((0, 1, 2), 10.0), 3.0, FLOORS, HealMemory(HealSettings()), calls_airspeed=False,
+                  absorb_airspeed=absorb, tally=tally)
+    m.dmae.reset(np.array([22.0, 0.0, 0.0, 0.0, 0.0, 0.0]), 0.0)
+    return m
+
+
+@pytest.mark.parametrize("absorb", [True, False])
+def test_main_model_absorbs_an_airspeed_bias_alone_when_the_airspeed_is_called_elsewhere(absorb: bool) -> None:
+    """A +6 m/s airspeed step on noiseless level flight: the main model's fault hypothesis wins with
+    an airspeed bias and none on the vanes. With the rule it returns to no-fault at once with the
+    bias absorbed (its state moved onto the measurement); without, it holds the fault."""
+    tally = Tally()
+    m = _main(absorb, tally)
+    verdicts = []
+
+    def step(t: float, k: int) -> None:
+        v = 22.0 + (6.0 if t > 8.0 else 0.0)
+        assert m.update((0, 1, 2, 3, 4, 5), (v, 0.0, 0.0, 0.0, 0.0, 0.0))
+        verdicts.append(m.decide(t, idle=lambda c: True))
+
+    _level(step, lambda dt: m.dmae.predict(U_LEVEL, dt), 500, 22.0)
+    won = [v for v in verdicts if v.verdict.won]
+    assert won and won[0].verdict.f[0] == pytest.approx(6.0, abs=0.5)
+    if absorb:
+        assert not won[0].fault and tally["airspeed_absorbed"] >= 1 and won[0].x[0] == pytest.approx(28.0, abs=0.5)
+    else:
+        assert won[0].fault and "airspeed_absorbed" not in tally
+
+
+def test_airspeed_hypothesis_finds_a_step_and_releases_it_when_it_ends() -> None:
+    """Airspeed +5 m/s at 15–21 s (after its 100-decision warm-up) on noiseless level flight: a
+    ``bias`` finding of +5 m/s held between its decisions while the step lasts; when the step ends it
+    lets go, and says by how much."""
+    s = EstimatorSettings()
+    tally = Tally()
+    hyp = AirspeedHypothesis(s.airspeed_params(10.0), AirspeedHypothesisSettings(), 3.0, None, tally)
+    hyp.reset(np.array([22.0, 0.0, 0.0, 0.0, 0.0, 0.0]), 0.0)
+    said = []
+
+    def main_nf() -> tuple[np.ndarray, np.ndarray, float]:
+        return np.array([22.0, 0, 0, 0, 0, 0.0]), np.eye(6) * 0.01, 0.0
+
+    def step(t: float, k: int) -> None:
+        v = 22.0 + (5.0 if 15.0 < t <= 21.0 else 0.0)
+        assert hyp.step(t, {0: (t, v), 3: (t, 0.0), 4: (t, 0.0), 5: (t, 0.0)})
+        said.append((t, hyp.verdict(t, main_nf, idle=lambda c: True)))
+
+    _level(step, lambda dt: hyp.follow(dt, U_LEVEL, U_LEVEL), 1500, 22.0)
+    during = [a for t, a in said if 15.5 < t <= 21.0]
+    assert during and all(a.finding is not None and a.finding.bias == pytest.approx(5.0, abs=0.5) for a in during)
+    assert all(a.p_fault > 0.5 for a in during)
+    after = [a for t, a in said if t > 21.0]
+    releases = [a.release for a in after if a.release is not None]
+    assert releases and releases[0] == pytest.approx(25.0, rel=0.2)
+    assert after[-1].finding is None and tally["airspeed_onsets"] == 1
+
+
+# ---- methods and settings ---------------------------------------------------------------------------
+def test_methods_are_named_sets_of_parts_with_one_default() -> None:
+    assert list(METHODS) == ["dmae-ca", "dmae", "dmae-uav"]
+    assert set(get_method("dmae-uav").parts) == set(PARTS) and get_method("dmae-ca").parts == ()
+    assert EstimatorSettings().method == "dmae-uav" and EstimatorSettings().parts == frozenset(PARTS)
+    assert not EstimatorSettings(without=("heal",)).has("heal")
+    with pytest.raises(ValueError, match="has no part"):
+        EstimatorSettings(method="dmae-ca", without=("heal",))
+    with pytest.raises(ValueError, match="unknown method"):
+        EstimatorSettings(method="dmae-x")
+    assert not get_method("dmae").adaptive and get_method("dmae-uav").fault_prior[0] == 9.0
+
+
+def test_part_settings_load_from_nested_tables_and_the_environment_and_are_validated() -> None:
+    s = load(EstimatorSettings, "estimator", {"estimator": {"stuck": {"window_s": 2.0}, "without": ["heal"]}},
+             {"profile": "paper"}, {"UAVFDD_ESTIMATOR_WIND_CHECK_K_MIN": "4"})
+    assert s.stuck.window_s == 2.0 and s.wind_check.k_min == 4.0 and s.profile == "paper" and not s.has("heal")
+    with pytest.raises(ConfigError, match="UAVFDD_ESTIMATOR_BOGUS"):
+        load(EstimatorSettings, "estimator", {}, None, {"UAVFDD_ESTIMATOR_BOGUS": "1"})
+    with pytest.raises(ConfigError, match=r"estimator\.stuck.*tol"):
+        load(EstimatorSettings, "estimator", {}, None, {"UAVFDD_ESTIMATOR_STUCK_TOL": "nan"})
+    with pytest.raises(ConfigError, match=r"\[estimator\.heal\]: unknown"):
+        load(EstimatorSettings, "estimator", {"estimator": {"heal": {"kk": 1}}})
+    for bad in ({"airspeed_floor": "nan"}, {"window": 0}, {"warmup_s": -1}):
+        with pytest.raises(ConfigError):
+            load(EstimatorSettings, "estimator", {}, bad, {})
+    # no nested table's variables can be mistaken for a plain setting's
+    flat = {f.upper() for f in EstimatorSettings.__dataclass_fields__}
+    nested = {"AIRSPEED_HYPOTHESIS", "STUCK", "WIND_CHECK", "HEAL", "LATE_JOIN"}
+    assert not [f for f in flat - nested for n in nested if f.startswith(n + "_")]
