@@ -8,6 +8,7 @@ import math
 import numpy as np
 import pytest
 
+from uavfdd.channels import DEG_TO_RAD as DEG
 from uavfdd.cli import main
 from uavfdd.estimator import params
 from uavfdd.evaluate import (
@@ -27,7 +28,7 @@ from uavfdd.evaluate import (
     validate_methods,
 )
 from uavfdd.samples import Airspeed, AngleOfAttack, Sideslip
-from uavfdd.sim.faults import DEG, Fault
+from uavfdd.sim.faults import Fault
 from uavfdd.sim.vehicle import build_flight
 
 

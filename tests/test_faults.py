@@ -7,8 +7,8 @@ import json
 import numpy as np
 import pytest
 
+from uavfdd.channels import DEG_TO_RAD as DEG
 from uavfdd.sim.faults import (
-    DEG,
     Fault,
     FaultSpecError,
     apply_channel,

@@ -37,6 +37,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from uavfdd import evaluate as E  # noqa: E402
+from uavfdd.channels import DEG_TO_RAD, channel  # noqa: E402
 from uavfdd.estimator.online import EstimatorSettings  # noqa: E402
 from uavfdd.sim.faults import Fault  # noqa: E402
 
@@ -44,7 +45,8 @@ LEVELS = ("light", "moderate", "severe")
 WIND_K: tuple[float | str, ...] = (3.5, 4.0, 4.5, 5.0, 5.5, 6.0, "by turbulence")
 
 
-STEP = {"airspeed": 3.0, "aoa": math.radians(2.0), "sideslip": math.radians(2.0)}
+STEP = {"airspeed": 3.0, "aoa": 2.0 * DEG_TO_RAD, "sideslip": 2.0 * DEG_TO_RAD}
+"""Default step size per sensor (SI: m/s, rad)."""
 
 
 def variants(floors: list[float], windows: list[int], sensor: str = "airspeed") -> dict[str, EstimatorSettings]:
@@ -128,7 +130,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=100)
     ap.add_argument("--json", type=Path)
     a = ap.parse_args(argv)
-    size = STEP[a.sensor] if a.size is None else (a.size if a.sensor == "airspeed" else math.radians(a.size))
+    size = STEP[a.sensor] if a.size is None else (a.size if a.sensor == "airspeed" else a.size * DEG_TO_RAD)
     jobs: list[E.Scenario] = []
     k = a.seed * 10000
     t0, t1 = E.FAULT_T_ON + a.offset, E.FAULT_T_ON + a.offset + E.STEP_LEN_S
@@ -151,7 +153,8 @@ def main(argv: list[str] | None = None) -> int:
     if a.json:
         a.json.write_text(json.dumps(rows, indent=1))
     names = list(variants(a.floors, a.windows, a.sensor))
-    unit = f"{size:g} m/s" if a.sensor == "airspeed" else f"{math.degrees(size):g}°"
+    ch = channel(a.sensor)
+    unit = ch.with_symbol(f"{ch.to_display(size):g}")
     print(f"{a.seeds} seeds per step sign and ramp, {a.hours:g} fault-free h per level (seed {a.seed})\n")
     print(f"| level | variant | ±{unit} {a.sensor} steps within 1 s | alerts at a step's end / held past it | "
           "fault-free alerts (all detectors) | airspeed onsets /h |")

@@ -49,6 +49,16 @@ class Channel:
         """Display unit → SI."""
         return value / self.scale
 
+    @property
+    def symbol(self) -> str:
+        """The unit as written after a number in text for people: ``m/s``, or ``°`` for the angles."""
+        return "°" if self.unit == "deg" else self.unit
+
+    def with_symbol(self, number: str, sep: str = " ") -> str:
+        """``number`` followed by :attr:`symbol`: ``4.8 m/s``, ``2.1°`` (the degree sign follows the
+        number directly, so ``sep`` goes only before other symbols)."""
+        return f"{number}{'' if self.symbol == '°' else sep}{self.symbol}"
+
 
 CHANNELS: tuple[Channel, ...] = (
     Channel(AIRSPEED, "airspeed", "V", "airspeed", "m/s", 1.0),
@@ -75,10 +85,14 @@ def channel(which: int | str) -> Channel:
 
 
 def format_value(which: int | str, value: float | None, *, signed: bool = True, digits: int = 2,
-                 unit: bool = True, sep: str = " ") -> str:
-    """An SI value of a channel in its display unit: ``+4.80 m/s``, ``-2.00 deg`` (``n/a`` if unknown)."""
+                 unit: bool = True, sep: str = " ", symbol: bool = False, missing: str = "n/a") -> str:
+    """An SI value of a channel in its display unit: ``+4.80 m/s``, ``-2.00 deg`` (``missing``, by
+    default ``n/a``, if unknown). With ``symbol`` the unit is :attr:`Channel.symbol` as placed by
+    :meth:`Channel.with_symbol`: ``+4.80 m/s``, ``-2.00°``."""
     ch = channel(which)
     if value is None or not math.isfinite(value):
-        return "n/a"
+        return missing
     text = f"{ch.to_display(value):{'+' if signed else ''}.{digits}f}"
-    return f"{text}{sep}{ch.unit}" if unit else text
+    if not unit:
+        return text
+    return ch.with_symbol(text, sep) if symbol else f"{text}{sep}{ch.unit}"

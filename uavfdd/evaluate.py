@@ -52,11 +52,11 @@ from typing import Any
 
 import numpy as np
 
-from .channels import FAULT_KEYS
+from .channels import DEG_TO_RAD, FAULT_KEYS, format_value
 from .estimator.alerts import AlertSettings
 from .payloads import json_safe
-from .scoring import GRACE_S, SENSORS, faults_on_boot_clock, score
-from .sim.faults import DEG, Fault
+from .scoring import GRACE_S, faults_on_boot_clock, score
+from .sim.faults import Fault
 
 TURBULENCE = ("light", "moderate", "severe")
 KINDS = ("step", "simultaneous", "ramp", "stuck", "fault-free")
@@ -71,7 +71,7 @@ TARGET_TEXT = {
 STEP_DELAY_MAX_S = 1.0
 RAMP_ACCUM_MAX = 3.0
 STUCK_DELAY_MAX_S = 3.0
-STUCK_THRESHOLD = {"airspeed": 2.0, "aoa": 2.0 * DEG, "sideslip": 2.0 * DEG}
+STUCK_THRESHOLD = {"airspeed": 2.0, "aoa": 2.0 * DEG_TO_RAD, "sideslip": 2.0 * DEG_TO_RAD}
 """``|x_true − x_stuck|`` (m/s, rad) at which a stuck sensor starts to matter."""
 
 FAULT_T_ON = 60.0
@@ -136,10 +136,10 @@ def _fault_templates(airspeed_only: bool) -> list[tuple[str, str, str, tuple[Fau
     ]
     if not airspeed_only:
         out += [
-            ("aoa_step_+2", "AoA +2° step", "step", (Fault("aoa", "bias", t0, t1, 2.0 * DEG),)),
-            ("aoa_step_-2", "AoA −2° step", "step", (Fault("aoa", "bias", t0, t1, -2.0 * DEG),)),
-            ("sideslip_step_+2", "sideslip +2° step", "step", (Fault("sideslip", "bias", t0, t1, 2.0 * DEG),)),
-            ("sideslip_step_-2", "sideslip −2° step", "step", (Fault("sideslip", "bias", t0, t1, -2.0 * DEG),)),
+            ("aoa_step_+2", "AoA +2° step", "step", (Fault("aoa", "bias", t0, t1, 2.0 * DEG_TO_RAD),)),
+            ("aoa_step_-2", "AoA −2° step", "step", (Fault("aoa", "bias", t0, t1, -2.0 * DEG_TO_RAD),)),
+            ("sideslip_step_+2", "sideslip +2° step", "step", (Fault("sideslip", "bias", t0, t1, 2.0 * DEG_TO_RAD),)),
+            ("sideslip_step_-2", "sideslip −2° step", "step", (Fault("sideslip", "bias", t0, t1, -2.0 * DEG_TO_RAD),)),
         ]
     out += [
         ("airspeed_ramp_-0.1", "airspeed ramp −0.1 m/s per s", "ramp", (Fault("airspeed", "ramp", t0, t2, -0.1),)),
@@ -149,7 +149,7 @@ def _fault_templates(airspeed_only: bool) -> list[tuple[str, str, str, tuple[Fau
         out += [
             ("aoa_stuck", "AoA stuck", "stuck", (Fault("aoa", "stuck", t0, t2, 0.0),)),
             ("airspeed+aoa_step", "airspeed +3 m/s and AoA +2° together", "simultaneous",
-             (Fault("airspeed", "bias", t0, t1, 3.0), Fault("aoa", "bias", t0, t1, 2.0 * DEG))),
+             (Fault("airspeed", "bias", t0, t1, 3.0), Fault("aoa", "bias", t0, t1, 2.0 * DEG_TO_RAD))),
         ]
     return out
 
@@ -561,14 +561,6 @@ def summarise(rows: Sequence[Mapping[str, Any]], methods: Sequence[str], referen
 # formatting
 
 
-def _unit(sensor: str, v: float | None, signed: bool = True, digits: int = 2) -> str:
-    if v is None or not math.isfinite(v):
-        return "–"
-    x = v if sensor == "airspeed" else math.degrees(v)
-    u = "m/s" if sensor == "airspeed" else "°"
-    return f"{x:+.{digits}f}{u}" if signed else f"{x:.{digits}f}{u}"
-
-
 def _fmt(v: float | None, spec: str = ".2f") -> str:
     return "–" if v is None or (isinstance(v, float) and not math.isfinite(v)) else format(v, spec)
 
@@ -596,7 +588,8 @@ def format_rows_md(rows: Sequence[Mapping[str, Any]]) -> str:
             iso += f" ({r['wrong_sensor_alerts']} wrong)"
         fa = f"{r['false_alarms']} ({_fmt(r['false_alarms_per_h'], '.1f')})"
         frac = _fmt(None if r["false_alarm_fraction"] is None else 100 * r["false_alarm_fraction"], ".1f") + "%"
-        err = ", ".join(_unit(p["sensor"], p.get("bias_error")) for p in per if p.get("bias_true") is not None) or "–"
+        err = ", ".join(format_value(p["sensor"], p.get("bias_error"), sep="", symbol=True, missing="–")
+                        for p in per if p.get("bias_true") is not None) or "–"
         ramp = ", ".join(_fmt(p["accumulated_at_detection"]) + " m/s" if p["accumulated_at_detection"] is not None
                          else "miss" for p in per if p["kind"] == "ramp") or "–"
         stuck = ", ".join(_fmt(p["delay_vs_threshold_s"]) if p["delay_vs_threshold_s"] is not None
@@ -754,7 +747,6 @@ def evaluate(settings: EvaluateSettings, progress: Progress | None = None) -> di
 
 
 __all__ = [
-    "SENSORS",
     "TARGETS",
     "EvaluateError",
     "EvaluateSettings",

@@ -9,13 +9,13 @@ every step, one decision per step) with fixed seeds. Each run is scored with :mo
 from __future__ import annotations
 
 import json
-import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from .channels import FAULT_KEYS, RAD_TO_DEG, channel
 from .estimator.alerts import AlertSettings, AlertTracker
 from .estimator.core import Dmae
 from .estimator.params import DmaeParams
@@ -49,7 +49,6 @@ class Run:
     method: str
     t: np.ndarray
     out: np.ndarray  # kernel rows: t, p_nf, p_af, i_max, x(6), f(3), f_sigma(3), qd0(3)
-    truth_x: np.ndarray
     faults: list
     alerts: list[dict]
     result: dict[str, Any]
@@ -78,7 +77,7 @@ def run_one(case: int, scenario: str, method: str, duration_s: float = 60.0, see
     fw = out[:, 2:3] * out[:, 10:13]
     res = score(faults, alerts, tr.t, fault_flag, estimates_f_weighted=fw)
     res = {"case": case, "faults": scenario, "method": method, **res}
-    return Run(case, scenario, method, tr.t, out, tr.x, faults, alerts, res)
+    return Run(case, scenario, method, tr.t, out, faults, alerts, res)
 
 
 def _plot_run(run: Run, path: Path) -> None:
@@ -100,16 +99,16 @@ def _plot_run(run: Run, path: Path) -> None:
     truth = np.zeros((len(t), 3))
     for f in run.faults:
         on = (t >= f.t_on) & (t < f.t_off)
-        truth[on, ["airspeed", "aoa", "sideslip"].index(f.sensor)] += f.magnitude
+        truth[on, f.channel] += f.magnitude
     fw = o[:, 2:3] * o[:, 10:13]
     ax[1].plot(t, fw[:, 0], color="tab:green", label=r"$\hat f_{w,V}$")
     ax[1].plot(t, truth[:, 0], "k--", lw=1, label="injected")
     ax[1].set_ylabel("airspeed fault (m/s)")
     ax[1].legend(loc="upper right")
-    ax[2].plot(t, np.degrees(fw[:, 1]), color="tab:purple", label=r"$\hat f_{w,\alpha}$")
-    ax[2].plot(t, np.degrees(fw[:, 2]), color="tab:orange", label=r"$\hat f_{w,\beta}$")
-    ax[2].plot(t, np.degrees(truth[:, 1]), "k--", lw=1, label="injected α")
-    ax[2].plot(t, np.degrees(truth[:, 2]), "k:", lw=1, label="injected β")
+    ax[2].plot(t, fw[:, 1] * RAD_TO_DEG, color="tab:purple", label=r"$\hat f_{w,\alpha}$")
+    ax[2].plot(t, fw[:, 2] * RAD_TO_DEG, color="tab:orange", label=r"$\hat f_{w,\beta}$")
+    ax[2].plot(t, truth[:, 1] * RAD_TO_DEG, "k--", lw=1, label="injected α")
+    ax[2].plot(t, truth[:, 2] * RAD_TO_DEG, "k:", lw=1, label="injected β")
     ax[2].set_ylabel("angle faults (deg)")
     ax[2].legend(loc="upper right", ncol=2)
     q = o[:, 16:19]
@@ -161,8 +160,7 @@ def format_table(results: list[dict[str, Any]]) -> str:
         n = sum(d["detected"] for d in det)
         delays = ",".join(f"{d['delay_s']:.2f}" if d["detected"] else "miss" for d in det)
         rm = r.get("rmse_f_weighted", {})
-        rms = (f"{rm.get('V') or 0:.3f}, {math.degrees(rm.get('alpha') or 0):.3f}, "
-               f"{math.degrees(rm.get('beta') or 0):.3f}")
+        rms = ", ".join(f"{channel(k).to_display(rm.get(k) or 0):.3f}" for k in FAULT_KEYS)
         lines.append(f"{r['case']:>4} {r['faults']:<12} {r['method']:<8} {n:>3}/{len(det):<4} {delays:<22} "
                      f"{r['false_alarms']:>12} {100 * (r['false_alarm_fraction'] or 0):>8.1f}%  {rms}")
     return "\n".join(lines)

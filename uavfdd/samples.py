@@ -9,10 +9,6 @@ The ingester converts MAVLink at the boundary; the estimator imports only this m
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Literal
-
-Channel = Literal["airspeed", "aoa", "sideslip"]
-AIR_DATA_CHANNELS: tuple[Channel, ...] = ("airspeed", "aoa", "sideslip")
 
 
 @dataclass(frozen=True, slots=True)

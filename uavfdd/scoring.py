@@ -35,8 +35,8 @@ from typing import Any
 
 import numpy as np
 
-SENSORS = ("airspeed", "aoa", "sideslip")
-FAULT_KEYS = ("V", "alpha", "beta")
+from .channels import FAULT_KEYS, SENSORS
+
 GRACE_S = 2.0
 
 

@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from .. import atmosphere as atm
+from ..channels import DEG_TO_RAD
 from ..samples import (
     Airspeed,
     AngleOfAttack,
@@ -36,7 +37,6 @@ from .frames import BadData, Event, Frame, LinkEvent
 from .settings import AUTO_PRIORITY, CHANNEL_NAMES, IngestSettings
 
 G0 = atm.G0
-DEG = math.pi / 180.0
 MG = G0 * 1e-3  # milli-g → m/s²
 EPOCH_USEC = 1e15  # time_usec at or above this is Unix time, not boot time
 MAV_TYPE_GCS = 6
@@ -235,7 +235,7 @@ class Ingester:
         self.stats = IngestStats()
         s = self.settings
         self._acc_lim = s.max_accel_g * G0
-        self._ang_lim = s.max_angle_deg * DEG
+        self._ang_lim = s.max_angle_deg * DEG_TO_RAD
         self._mav_handlers = {
             "HEARTBEAT": self._heartbeat,
             "STATUSTEXT": self._statustext,
@@ -605,11 +605,11 @@ class Ingester:
             self._emit("sideslip", key, s, (beta,), lim, v, out, t)  # type: ignore[arg-type]
 
     def _aoa_ssa(self, msg: Any, name: str, key: str, sysid: int, t: float | None, v: _Vehicle, out: list) -> None:
-        self._angles(key, sysid, t, v, out, float(msg.AOA) * DEG, float(msg.SSA) * DEG)
+        self._angles(key, sysid, t, v, out, float(msg.AOA) * DEG_TO_RAD, float(msg.SSA) * DEG_TO_RAD)
 
     def _named_value(self, msg: Any, name: str, key: str, sysid: int, t: float | None, v: _Vehicle, out: list) -> None:
         nm = msg.name if isinstance(msg.name, str) else json_safe(msg.name)
-        scale = DEG if self.settings.named_value_degrees else 1.0
+        scale = DEG_TO_RAD if self.settings.named_value_degrees else 1.0
         value = float(msg.value) * scale
         if nm == self.settings.aoa_name:
             self._angles(key, sysid, t, v, out, value, None)
@@ -631,7 +631,7 @@ class Ingester:
         if int(msg.fix_type) < 3 or msg.vel == 65535 or msg.cog == 65535:
             self.stats.dropped["no_fix:GPS_RAW_INT"] += 1
             return
-        spd, cog = msg.vel * 0.01, msg.cog * 0.01 * DEG
+        spd, cog = msg.vel * 0.01, msg.cog * 0.01 * DEG_TO_RAD
         vn, ve = spd * math.cos(cog), spd * math.sin(cog)
         self._gv(key, sysid, t, v, out, vn, ve, math.nan, msg.alt * 1e-3, (vn, ve))
 
@@ -692,13 +692,13 @@ class Ingester:
         self._imu(key, sysid, t, v, out, vals)
 
     def _df_att(self, rec: Any, name: str, key: str, sysid: int, t: float, v: _Vehicle, out: list) -> None:
-        self._att(key, sysid, t, v, out, float(rec.Roll) * DEG, float(rec.Pitch) * DEG, float(rec.Yaw) * DEG)
+        self._att(key, sysid, t, v, out, float(rec.Roll) * DEG_TO_RAD, float(rec.Pitch) * DEG_TO_RAD, float(rec.Yaw) * DEG_TO_RAD)
 
     def _df_arsp(self, rec: Any, name: str, key: str, sysid: int, t: float, v: _Vehicle, out: list) -> None:
         self._airspeed(key, sysid, t, v, out, float(rec.Airspeed))
 
     def _df_aoa(self, rec: Any, name: str, key: str, sysid: int, t: float, v: _Vehicle, out: list) -> None:
-        self._angles(key, sysid, t, v, out, float(rec.AOA) * DEG, float(rec.SSA) * DEG)
+        self._angles(key, sysid, t, v, out, float(rec.AOA) * DEG_TO_RAD, float(rec.SSA) * DEG_TO_RAD)
 
     def _df_baro(self, rec: Any, name: str, key: str, sysid: int, t: float, v: _Vehicle, out: list) -> None:
         if key == "BARO":
@@ -708,7 +708,7 @@ class Ingester:
         if int(getattr(rec, "Status", 3)) < 3:
             self.stats.dropped["no_fix:GPS"] += 1
             return
-        spd, crs = float(rec.Spd), float(rec.GCrs) * DEG
+        spd, crs = float(rec.Spd), float(rec.GCrs) * DEG_TO_RAD
         vn, ve, vd = spd * math.cos(crs), spd * math.sin(crs), float(rec.VZ)
         alt = float(rec.Alt)
         if key == "GPS":

@@ -6,8 +6,10 @@ import re
 from dataclasses import dataclass
 
 from ..atmosphere import RHO0
+from ..channels import SENSORS
 
-CHANNEL_NAMES = ("imu", "attitude", "airspeed", "aoa", "sideslip", "ground_velocity")
+CHANNEL_NAMES = ("imu", "attitude", *SENSORS, "ground_velocity")
+"""The ingest's channels: one source is chosen for each (the air-data ones are :data:`~uavfdd.channels.SENSORS`)."""
 
 AUTO_PRIORITY: dict[str, tuple[str, ...]] = {
     # most preferred first; DataFlash record names (IMU, ATT, ARSP, AOA, GPS) only occur in .bin logs

@@ -36,6 +36,7 @@ from pathlib import Path
 from typing import Any
 
 from .. import scoring
+from ..channels import FAULT_KEYS, format_value
 from ..pipeline import BaseSink
 from .pipeline import MonitorSettings, Summary, mcap_enabled, run_pipeline
 
@@ -80,7 +81,7 @@ class _Collector(BaseSink):
         fw = payload.get("f_weighted") or {}
         self.t.append(float(payload.get("t_boot", math.nan)))
         self.flag.append(bool(payload.get("fault")))
-        self.fw.append(tuple(math.nan if fw.get(k) is None else float(fw[k]) for k in ("V", "alpha", "beta")))
+        self.fw.append(tuple(math.nan if fw.get(k) is None else float(fw[k]) for k in FAULT_KEYS))
 
     def on_alert(self, payload: dict[str, Any]) -> None:
         self.alerts.append(payload)
@@ -112,14 +113,14 @@ class DemoSummary:
                 lines.append("  simulator said: " + self.sim_stderr.strip().splitlines()[-1])
             return "\n".join(lines)
         for d in self.score["detected"]:
-            unit, scale = ("m/s", 1.0) if d["sensor"] == "airspeed" else ("deg", 180.0 / math.pi)
-            inj = next((f for f in self.score["injected"] if f["sensor"] == d["sensor"] and f["t_on"] == d["t_on"]), {})
+            sensor = d["sensor"]
+            inj = next((f for f in self.score["injected"] if f["sensor"] == sensor and f["t_on"] == d["t_on"]), {})
             mag = inj.get("bias")
-            what = f"{d['sensor']} {d['kind']}" + (f" {mag * scale:+.1f} {unit}" if mag is not None else "")
+            what = f"{sensor} {d['kind']}" + (f" {format_value(sensor, mag, digits=1)}" if mag is not None else "")
             when = f"{d['t_on']:.1f}–{d['t_off']:.1f} s"
             if d["detected"]:
                 est = d.get("bias_est")
-                tail = f", estimated {est * scale:+.1f} {unit}" if est is not None and math.isfinite(est) else ""
+                tail = f", estimated {format_value(sensor, est, digits=1)}" if est is not None and math.isfinite(est) else ""
                 lines.append(f"  {what} at {when}: detected after {d['delay_s']:.2f} s{tail}")
             else:
                 lines.append(f"  {what} at {when}: missed")

@@ -17,16 +17,18 @@ from typing import Any
 
 import numpy as np
 
+from ..channels import FAULT_KEYS, SENSORS, STATE_KEYS
 from ..ingest import FrameParser, Ingester, IngestSettings, open_source
 from ..ingest.links import DataFlashSource, TlogSource
-from ..payloads import FAULT_KEYS, STATE_KEYS, vehicle_name
+from ..payloads import vehicle_name
 from ..pipeline import BaseSink, Sink
 from ..samples import Airspeed, AngleOfAttack, Attitude, Imu, RawMessage, Sideslip
 
 Progress = Callable[[float, int], None]
 """``progress(fraction_done, samples_so_far)``."""
 
-TELEMETRY_KEYS = ("airspeed", "aoa", "sideslip", "attitude", "imu")
+TELEMETRY_KEYS = (*SENSORS, "attitude", "imu")
+"""Keys of :attr:`Series.tel`: the air-data channels, attitude and IMU."""
 
 
 class ReviewInputError(ValueError):
@@ -99,11 +101,11 @@ class VehicleData:
 
     def series(self) -> Series:
         tel = {}
-        widths = {"airspeed": 2, "aoa": 2, "sideslip": 2, "attitude": 4, "imu": 7}
+        widths = {**dict.fromkeys(SENSORS, 2), "attitude": 4, "imu": 7}
         for k, rows in self.tel.items():
             a = np.array(rows, dtype=float).reshape(-1, widths[k])
             tel[k] = a[np.argsort(a[:, 0], kind="stable")] if a.size else a
-        est = np.array(self.est, dtype=float).reshape(-1, 23)
+        est = np.array(self.est, dtype=float).reshape(-1, len(Series.COLUMNS))
         if est.size:
             est = est[np.argsort(est[:, 0], kind="stable")]
         alerts = sorted(self.alerts, key=lambda a: _nan(a.get("t_boot")))

@@ -17,11 +17,10 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.patches import Patch
 
-from .collect import Series
+from ..channels import CHANNELS, RAD_TO_DEG, SENSORS
+from .collect import TELEMETRY_KEYS, Series
 
-DEG = 180.0 / math.pi
-SENSOR_COLOUR = {"airspeed": "#1f77b4", "aoa": "#d62728", "sideslip": "#2ca02c"}
-SENSOR_LABEL = {"airspeed": "airspeed", "aoa": "angle of attack", "sideslip": "sideslip"}
+SENSOR_COLOUR = dict(zip(SENSORS, ("#1f77b4", "#d62728", "#2ca02c"), strict=True))
 TRUTH_STYLE = {"facecolor": "0.55", "alpha": 0.18, "hatch": "///", "edgecolor": "0.45", "linewidth": 0.0}
 ANY_ALERT_COLOUR = "#e377c2"
 WIDTH_IN = 11.0
@@ -125,17 +124,17 @@ def telemetry_figure(s: Series, truth: Sequence[dict[str, Any]], xlim: tuple[flo
         _shade(ax, truth, iv, key)
         a = tel[key]
         if a.size:
-            ax.plot(a[:, 0], a[:, 1] * DEG, lw=0.8, color=SENSOR_COLOUR[key], label="measured")
+            ax.plot(a[:, 0], a[:, 1] * RAD_TO_DEG, lw=0.8, color=SENSOR_COLOUR[key], label="measured")
         if s.est.size and a.size:
-            ax.plot(s.col("t"), s.col(col) * DEG, lw=0.8, color="k", alpha=0.65, label="estimated")
+            ax.plot(s.col("t"), s.col(col) * RAD_TO_DEG, lw=0.8, color="k", alpha=0.65, label="estimated")
         ax.set_ylabel(unit)
     ax = axes[3]
     a = tel["attitude"]
     if a.size:
-        ax.plot(a[:, 0], a[:, 1] * DEG, lw=0.8, label="roll φ")
-        ax.plot(a[:, 0], a[:, 2] * DEG, lw=0.8, label="pitch θ")
+        ax.plot(a[:, 0], a[:, 1] * RAD_TO_DEG, lw=0.8, label="roll φ")
+        ax.plot(a[:, 0], a[:, 2] * RAD_TO_DEG, lw=0.8, label="pitch θ")
         ax2 = ax.twinx()
-        ax2.plot(a[:, 0], np.degrees(np.unwrap(a[:, 3])) % 360.0, lw=0.7, color="0.5", ls="--", label="yaw ψ")
+        ax2.plot(a[:, 0], np.unwrap(a[:, 3]) * RAD_TO_DEG % 360.0, lw=0.7, color="0.5", ls="--", label="yaw ψ")
         ax2.set_ylabel("yaw (deg)", color="0.4")
         ax2.set_ylim(0, 360)
         ax2.set_yticks([0, 90, 180, 270, 360])
@@ -155,9 +154,9 @@ def telemetry_figure(s: Series, truth: Sequence[dict[str, Any]], xlim: tuple[flo
     ax = axes[5]
     if a.size:
         for c, lab in zip((4, 5, 6), ("p", "q", "r"), strict=True):
-            ax.plot(a[:, 0], a[:, c] * DEG, lw=0.6, label=lab)
+            ax.plot(a[:, 0], a[:, c] * RAD_TO_DEG, lw=0.6, label=lab)
     ax.set_ylabel("body rates\n(deg/s)")
-    for ax, key in zip(axes, ("airspeed", "aoa", "sideslip", "attitude", "imu", "imu"), strict=True):
+    for ax, key in zip(axes, (*TELEMETRY_KEYS, "imu"), strict=True):
         if not tel[key].size:
             _empty(ax, f"no {key} telemetry")
         elif ax.get_legend_handles_labels()[0]:
@@ -213,8 +212,8 @@ def fault_figure(s: Series, truth: Sequence[dict[str, Any]], xlim: tuple[float, 
     f, sig, fw = s.block("f"), s.block("s"), s.block("w")
     tt = np.linspace(xlim[0], xlim[1], 4000) if all(math.isfinite(v) for v in xlim) else np.zeros(0)
     true_f, known = true_fault_vector(tt, truth) if truth else (None, None)
-    for j, (ax, sensor) in enumerate(zip(axes, ("airspeed", "aoa", "sideslip"), strict=True)):
-        scale, unit = (1.0, "m/s") if j == 0 else (DEG, "deg")
+    for ax, ch in zip(axes, CHANNELS, strict=True):
+        j, sensor, scale, unit = ch.index, ch.sensor, ch.scale, ch.unit
         _shade(ax, truth, iv, sensor)
         c = SENSOR_COLOUR[sensor]
         if t.size and np.isfinite(f[:, j]).any():
@@ -235,7 +234,7 @@ def fault_figure(s: Series, truth: Sequence[dict[str, Any]], xlim: tuple[float, 
             y = np.where(known[:, j], true_f[:, j] * scale, np.nan)
             ax.plot(tt, y, color="0.2", lw=1.4, drawstyle="steps-post", label="true bias")
         ax.axhline(0.0, color="0.6", lw=0.6)
-        ax.set_ylabel(f"{SENSOR_LABEL[sensor]}\nfault ({unit})")
+        ax.set_ylabel(f"{ch.label}\nfault ({unit})")
         if ax.get_legend_handles_labels()[0]:
             ax.legend(loc="upper left", fontsize=8, ncols=4, framealpha=0.85)
     patches = _legend_patches(truth, iv)
@@ -255,8 +254,8 @@ def qd0_figure(s: Series, truth: Sequence[dict[str, Any]], xlim: tuple[float, fl
         _shade(ax, truth, [])
     if t.size and np.isfinite(q).any() and np.nanmax(np.abs(q)) > 0:
         axes[0].plot(t, q[:, 0], lw=0.8, color=SENSOR_COLOUR["airspeed"], label=r"$Q_d^0$ airspeed")
-        axes[1].plot(t, q[:, 1] * DEG**2, lw=0.8, color=SENSOR_COLOUR["aoa"], label=r"$Q_d^0$ AoA")
-        axes[1].plot(t, q[:, 2] * DEG**2, lw=0.8, color=SENSOR_COLOUR["sideslip"], label=r"$Q_d^0$ sideslip")
+        axes[1].plot(t, q[:, 1] * RAD_TO_DEG**2, lw=0.8, color=SENSOR_COLOUR["aoa"], label=r"$Q_d^0$ AoA")
+        axes[1].plot(t, q[:, 2] * RAD_TO_DEG**2, lw=0.8, color=SENSOR_COLOUR["sideslip"], label=r"$Q_d^0$ sideslip")
         for ax in axes:
             ax.axhline(0.0, color="0.6", lw=0.6)
             ax.legend(loc="upper left", fontsize=8, ncols=3, framealpha=0.85)

@@ -15,39 +15,31 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from ..channels import CHANNELS, SENSORS, channel, format_value
 from .plots import FIGURES, alert_intervals
 
 if TYPE_CHECKING:
     from .collect import Series
     from .run import FlightReview, ReviewSettings, VehicleReview
 
-DEG = 180.0 / math.pi
-UNIT = {"airspeed": "m/s", "aoa": "°", "sideslip": "°"}
-
-
-def in_units(sensor: str, value: float) -> float:
-    """SI (m/s, rad) → display units (m/s, degrees)."""
-    return value if sensor == "airspeed" else value * DEG
-
 
 def fmt_value(sensor: str, value: Any, sigma: Any = None, signed: bool = True) -> str:
-    """``+4.80 ± 0.30 m/s`` / ``+2.10 ± 0.20°`` from SI values (``–`` if unknown)."""
+    """``+4.80 ± 0.30 m/s`` / ``+2.10 ± 0.20°`` from SI values (``–`` if unknown, or for a sensor name
+    outside :data:`~uavfdd.channels.SENSORS`)."""
     try:
-        v = in_units(sensor, float(value))
+        v = float(value)
     except (TypeError, ValueError):
         return "–"
-    if not math.isfinite(v):
+    if sensor not in SENSORS or not math.isfinite(v):
         return "–"
-    unit = UNIT.get(sensor, "")
-    sep = "" if unit == "°" else " "
-    text = f"{v:+.2f}" if signed else f"{v:.2f}"
     try:
-        s = in_units(sensor, float(sigma))
-        if math.isfinite(s):
-            text += f" ± {s:.2f}"
+        s = float(sigma)
     except (TypeError, ValueError):
-        pass
-    return f"{text}{sep}{unit}"
+        s = math.nan
+    if math.isfinite(s):
+        return (f"{format_value(sensor, v, signed=signed, unit=False)} ± "
+                f"{format_value(sensor, s, signed=False, symbol=True)}")
+    return format_value(sensor, v, signed=signed, symbol=True)
 
 
 def alert_rows(alerts: Sequence[dict[str, Any]], t_end: float) -> list[dict[str, Any]]:
@@ -88,7 +80,7 @@ def _sentence_for(row: dict[str, Any], t_end: float) -> str:
     word = "high" if b >= 0 else "low"
     mag = fmt_value(s, abs(b), row.get("bias_sigma"), signed=False) if math.isfinite(b) else "by an unknown amount"
     end = f"to {row['cleared']:.1f} s" if row["cleared"] is not None else f"until the end of the log ({t_end:.1f} s)"
-    label = {"airspeed": "airspeed", "aoa": "angle of attack", "sideslip": "sideslip"}.get(s, s)
+    label = channel(s).label if s in SENSORS else s
     if row.get("kind") == "stuck":
         text = f"{label} was stuck (reading frozen) from {row['raised']:.1f} s {end}"
     else:
@@ -208,8 +200,7 @@ def _vehicle_html(v: VehicleReview, images: dict[str, bytes]) -> str:
         faf = v.score.get("false_alarm_fraction")
         rm = v.score.get("rmse_f_weighted") or {}
         rm_text = ", ".join(
-            f"{k} {fmt_value(s, rm[k], signed=False)}" for k, s in (("V", "airspeed"), ("alpha", "aoa"), ("beta", "sideslip"))
-            if rm.get(k) is not None)
+            f"{ch.key} {fmt_value(ch.sensor, rm[ch.key], signed=False)}" for ch in CHANNELS if rm.get(ch.key) is not None)
         parts.append(f"<p>False alarms (raised outside every fault window + grace): <b>{v.score['false_alarms']}</b>. "
                      f"Raw p_af &gt; p_nf in {_num(100 * faf if faf is not None else None, '.1f')} % of "
                      f"{v.score['fault_free_epochs']} fault-free epochs. RMSE of f̂_w against the true fault: "

@@ -17,6 +17,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
+from ..channels import SENSORS
 from ..estimator.alerts import AlertSettings
 from ..estimator.online import EstimatorSettings, VehicleEstimator
 from ..ingest import IngestSettings
@@ -105,7 +106,7 @@ class VehicleReview:
     """figure key → PNG file name (relative to the flight's directory)."""
 
     def alerts_per_sensor(self) -> dict[str, int]:
-        out = {"airspeed": 0, "aoa": 0, "sideslip": 0}
+        out = dict.fromkeys(SENSORS, 0)
         for a in self.alerts:
             if a.get("state") == "raised" and a.get("sensor") in out:
                 out[a["sensor"]] += 1

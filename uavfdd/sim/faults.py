@@ -25,9 +25,9 @@ from typing import Any
 
 import numpy as np
 
-SENSORS = ("airspeed", "aoa", "sideslip")
+from ..channels import DEG_TO_RAD, SENSORS
+
 KINDS = ("bias", "ramp", "stuck", "noise")
-DEG = np.pi / 180.0
 
 
 class FaultSpecError(ValueError):
@@ -36,7 +36,7 @@ class FaultSpecError(ValueError):
 
 @dataclass(frozen=True)
 class Fault:
-    """One fault: ``sensor`` in :data:`SENSORS`, ``kind`` in :data:`KINDS`, active ``t_on ≤ t < t_off``.
+    """One fault: ``sensor`` in :data:`~uavfdd.channels.SENSORS`, ``kind`` in :data:`KINDS`, active ``t_on ≤ t < t_off``.
 
     ``magnitude`` is SI (m/s, rad; per second for ramps; std for noise; ignored for stuck).
     """
@@ -82,7 +82,7 @@ class Fault:
 
     def to_spec(self) -> str:
         """Inverse of :func:`parse_fault` (angle magnitudes back to degrees)."""
-        mag = self.magnitude / DEG if self.sensor != "airspeed" else self.magnitude
+        mag = self.magnitude / DEG_TO_RAD if self.sensor != "airspeed" else self.magnitude
         return f"{self.sensor}:{self.kind}:{self.t_on:g}:{self.t_off:g}:{mag:.12g}"
 
 
@@ -158,7 +158,7 @@ def parse_fault(spec: str) -> Fault:
     except ValueError:
         raise FaultSpecError(f"fault spec {spec!r}: t_on, t_off and magnitude must be numbers") from None
     if sensor in ("aoa", "sideslip"):
-        mag *= DEG
+        mag *= DEG_TO_RAD
     return Fault(sensor, kind, t_on, t_off, mag)
 
 
@@ -212,16 +212,16 @@ def paper_schedule(name: str) -> list[Fault]:
     if name == "consecutive":
         return [
             Fault("airspeed", "bias", 10.0, 20.0, 5.0),
-            Fault("aoa", "bias", 30.0, 40.0, 2.0 * DEG),
-            Fault("sideslip", "bias", 50.0, 60.0, 2.0 * DEG),
+            Fault("aoa", "bias", 30.0, 40.0, 2.0 * DEG_TO_RAD),
+            Fault("sideslip", "bias", 50.0, 60.0, 2.0 * DEG_TO_RAD),
         ]
     if name == "simultaneous":
         out = []
         for (t0, t1), sgn in (((10.0, 20.0), 1.0), ((30.0, 40.0), -1.0)):
             out += [
                 Fault("airspeed", "bias", t0, t1, sgn * 3.0),
-                Fault("aoa", "bias", t0, t1, sgn * 2.0 * DEG),
-                Fault("sideslip", "bias", t0, t1, sgn * 2.0 * DEG),
+                Fault("aoa", "bias", t0, t1, sgn * 2.0 * DEG_TO_RAD),
+                Fault("sideslip", "bias", t0, t1, sgn * 2.0 * DEG_TO_RAD),
             ]
         return out
     raise FaultSpecError(f"unknown paper schedule {name!r}; use 'consecutive' or 'simultaneous'")

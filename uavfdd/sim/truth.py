@@ -32,10 +32,9 @@ from types import MappingProxyType
 import numpy as np
 
 from .. import atmosphere
+from ..channels import DEG_TO_RAD
 from ..estimator.model import G0, air_data_from_body_velocity, turbulence_term, wrap_angle
 from .turbulence import resolve_turbulence, simulate_dryden_with_rate
-
-DEG = np.pi / 180.0
 
 
 @dataclass(frozen=True)
@@ -121,7 +120,7 @@ PROFILES: dict[str, Profile] = {
         altitude=100.0,
         base_rate_hz=50.0,
         input_noise_std=(0.08, 0.08, 0.08, 0.005, 0.005, 0.005),
-        meas_noise_std=(0.35, 0.25 * DEG, 0.25 * DEG, 0.2 * DEG, 0.2 * DEG, 1.0 * DEG),
+        meas_noise_std=(0.35, 0.25 * DEG_TO_RAD, 0.25 * DEG_TO_RAD, 0.2 * DEG_TO_RAD, 0.2 * DEG_TO_RAD, 1.0 * DEG_TO_RAD),
         imu_quant=(_MG, 1e-3),
         airspeed_eas=True,
         rates=MappingProxyType({
@@ -229,13 +228,13 @@ class _Pulses:
 def _schedule(m: ManoeuvreSettings, V0: float, duration: float, enabled: bool) -> tuple[_Pulses, ...]:
     turn, pitch, speed = [], [], []
     if enabled:
-        r1 = G0 * np.tan(m.bank_deg * DEG) / V0
+        r1 = G0 * np.tan(m.bank_deg * DEG_TO_RAD) / V0
         P = m.period_s
         k = 0
         while k * P < duration + P:
             o = k * P
             turn += [(r1, o + 0.13 * P, o + 0.33 * P), (-r1, o + 0.78 * P, o + 0.95 * P)]
-            pitch += [(m.pitch_deg * DEG, o + 0.40 * P, o + 0.53 * P), (-m.pitch_deg * DEG, o + 0.57 * P, o + 0.70 * P)]
+            pitch += [(m.pitch_deg * DEG_TO_RAD, o + 0.40 * P, o + 0.53 * P), (-m.pitch_deg * DEG_TO_RAD, o + 0.57 * P, o + 0.70 * P)]
             speed += [(m.speed_delta, o + 0.75 * P, o + 0.92 * P)]
             k += 1
     w = m.transition_s
@@ -287,7 +286,7 @@ def generate_truth(
     # airspeed and angle of attack (constant lift: α ∝ 1/V²)
     V = V0 + speed.f(t)
     Vd = speed.d1(t)
-    a_trim = m.alpha_trim_deg * DEG
+    a_trim = m.alpha_trim_deg * DEG_TO_RAD
     alpha = a_trim * (V0 / V) ** 2
     alpha_d = -2.0 * alpha * Vd / V
     beta = np.zeros(n)
@@ -295,7 +294,7 @@ def generate_truth(
     # heading and coordinated bank
     psi_d = turn.f(t)
     psi_dd = turn.d1(t)
-    psi = m.heading0_deg * DEG + turn.integral(t)
+    psi = m.heading0_deg * DEG_TO_RAD + turn.integral(t)
     k = psi_d * V / G0
     phi = np.arctan(k)
     phi_d = (psi_dd * V + psi_d * Vd) / G0 / (1.0 + k**2)

@@ -33,6 +33,7 @@ from typing import Any
 import numpy as np
 
 from .. import atmosphere
+from ..channels import CHANNELS, DEG_TO_RAD, RAD_TO_DEG
 from ..estimator.model import wrap_angle
 from .faults import Fault, apply_channel
 from .truth import Profile, Truth, generate_truth, get_profile
@@ -187,9 +188,7 @@ def build_flight(settings: SimSettings) -> Flight:
     air = truth.x[:, :3] + rng.standard_normal((n, 3)) * rn[:3]
     frng = np.random.default_rng([settings.seed, 2])
     faults = list(settings.faults)
-    tas = apply_channel(truth.t, air[:, 0], "airspeed", faults, frng)
-    aoa = apply_channel(truth.t, air[:, 1], "aoa", faults, frng)
-    ssa = apply_channel(truth.t, air[:, 2], "sideslip", faults, frng)
+    tas, aoa, ssa = (apply_channel(truth.t, air[:, ch.index], ch.sensor, faults, frng) for ch in CHANNELS)
     reported = tas * np.sqrt(truth.density / atmosphere.RHO0) if prof.airspeed_eas else tas.copy()
     return Flight(settings, prof, truth, imu, att, tas, reported, aoa, ssa, rates)
 
@@ -217,7 +216,7 @@ class _Encoder:
         self.m = _mavlink_module()
         s = flight.settings
         self.mav = self.m.MAVLink(None, srcSystem=s.sysid, srcComponent=s.compid)
-        lat0 = math.radians(s.home_lat)
+        lat0 = s.home_lat * DEG_TO_RAD
         self.dlat = 1.0 / EARTH_RADIUS
         self.dlon = 1.0 / (EARTH_RADIUS * math.cos(lat0))
 
@@ -261,10 +260,10 @@ class _Encoder:
             return m.attitude_encode(self.boot_ms(k), *map(float, a), *map(float, g))
         if name == "GLOBAL_POSITION_INT":
             pos, vel = tr.pos_ned[k], tr.vel_ned[k]
-            lat = s.home_lat + math.degrees(pos[0] * self.dlat)
-            lon = s.home_lon + math.degrees(pos[1] * self.dlon)
+            lat = s.home_lat + pos[0] * self.dlat * RAD_TO_DEG
+            lon = s.home_lon + pos[1] * self.dlon * RAD_TO_DEG
             v = np.clip(np.round(vel * 100.0), -32767, 32767).astype(int)
-            hdg = int(round(math.degrees(tr.x[k, 5]) * 100.0)) % 36000
+            hdg = int(round(tr.x[k, 5] * RAD_TO_DEG * 100.0)) % 36000
             return m.global_position_int_encode(
                 self.boot_ms(k),
                 int(round(lat * 1e7)),
@@ -282,12 +281,12 @@ class _Encoder:
             return m.airspeed_encode(0, float(f.airspeed[k]), temp, float(self._q(k) / 100.0), self.m.AIRSPEED_SENSOR_USING)
         if name == "VFR_HUD":
             vel = tr.vel_ned[k]
-            hdg = int(round(math.degrees(tr.x[k, 5]))) % 360
+            hdg = int(round(tr.x[k, 5] * RAD_TO_DEG)) % 360
             return m.vfr_hud_encode(
                 float(f.airspeed[k]), float(math.hypot(vel[0], vel[1])), hdg, 50, float(tr.alt[k]), float(-vel[2])
             )
         if name == "AOA_SSA":
-            return m.aoa_ssa_encode(self.boot_us(k), float(math.degrees(f.aoa[k])), float(math.degrees(f.ssa[k])))
+            return m.aoa_ssa_encode(self.boot_us(k), float(f.aoa[k] * RAD_TO_DEG), float(f.ssa[k] * RAD_TO_DEG))
         raise ValueError(f"cannot encode {name}")
 
     def _q(self, k: int) -> float:

@@ -16,9 +16,8 @@ import time
 from collections.abc import Callable
 from typing import IO, Any
 
+from ..channels import CHANNELS, SENSORS, Channel, channel
 from ..pipeline import BaseSink
-
-_UNITS = {"airspeed": ("m/s", 1.0), "aoa": ("deg", 180.0 / math.pi), "sideslip": ("deg", 180.0 / math.pi)}
 
 
 def _num(v: Any) -> float:
@@ -33,13 +32,20 @@ def _fmt(v: Any, spec: str) -> str:
     return format(x, spec) if math.isfinite(x) else "?"
 
 
+def _shown(ch: Channel, v: Any, spec: str) -> str:
+    """An SI value of ``ch`` in its display unit with its symbol (``22.0 m/s``, ``+2.00°``; ``?`` if unknown)."""
+    return ch.with_symbol(_fmt(ch.to_display(_num(v)), spec))
+
+
 def format_alert(payload: dict[str, Any]) -> str:
     """One readable line, e.g. ``12.34 s sys1 RAISED airspeed bias +4.8 ± 0.3 m/s (p=0.99)``.
 
-    Angle biases (aoa, sideslip) are shown in degrees. Missing or non-numeric values show as ``?``.
+    Angle biases (aoa, sideslip) are shown in degrees. Missing or non-numeric values show as ``?``;
+    a sensor name outside :data:`~uavfdd.channels.SENSORS` shows its value as it is, without a unit.
     """
     sensor = str(payload.get("sensor", "?"))
-    unit, scale = _UNITS.get(sensor, ("", 1.0))
+    ch = channel(sensor) if sensor in SENSORS else None
+    unit, scale = (ch.unit, ch.scale) if ch is not None else ("", 1.0)
     bias = _num(payload.get("bias")) * scale
     sigma = _num(payload.get("bias_sigma")) * scale
     line = (
@@ -54,14 +60,13 @@ def format_estimate(payload: dict[str, Any]) -> str:
     """One readable line for an estimate: state, probabilities and fault estimate (angles in degrees)."""
     x = payload.get("x") or {}
     f = payload.get("f") or {}
-    deg = 180.0 / math.pi
+    state = " ".join(f"{name}={_shown(ch, x.get(ch.key), '.1f')}" for name, ch in zip("Vαβ", CHANNELS, strict=True))
+    faults = ", ".join(_shown(ch, f.get(ch.key), "+.2f") for ch in CHANNELS)
     return (
         f"{_fmt(payload.get('t_boot'), '.2f')} s {payload.get('vehicle', '?')} estimate "
-        f"{'active' if payload.get('active') else 'idle'} V={_fmt(x.get('V'), '.1f')} m/s "
-        f"α={_fmt(_num(x.get('alpha')) * deg, '.1f')}° β={_fmt(_num(x.get('beta')) * deg, '.1f')}° "
+        f"{'active' if payload.get('active') else 'idle'} {state} "
         f"p_af={_fmt(payload.get('p_af'), '.2f')}{' FAULT' if payload.get('fault') else ''} "
-        f"f=[{_fmt(f.get('V'), '+.2f')} m/s, {_fmt(_num(f.get('alpha')) * deg, '+.2f')}°, "
-        f"{_fmt(_num(f.get('beta')) * deg, '+.2f')}°]"
+        f"f=[{faults}]"
     )
 
 

@@ -18,14 +18,13 @@ import time
 from collections.abc import Callable
 from typing import Any
 
+from ..channels import AOA, SENSORS, format_value
 from ..pipeline import BaseSink
 
 MAV_SEVERITY_WARNING = 4
 MAV_SEVERITY_NOTICE = 5
 MAV_SEVERITY_INFO = 6
 STATUSTEXT_MAX = 50
-
-_LABEL = {"airspeed": "AIRSPEED", "aoa": "AOA", "sideslip": "SIDESLIP"}
 
 
 def alert_text(payload: dict[str, Any], *, prefix: str = "uavfdd", include_vehicle: bool = False) -> str:
@@ -41,11 +40,9 @@ def alert_text(payload: dict[str, Any], *, prefix: str = "uavfdd", include_vehic
             bias = float(payload.get("bias"))  # type: ignore[arg-type]
         except (TypeError, ValueError):
             bias = math.nan
-        if sensor == "airspeed":
-            value = f"{bias:+.1f}m/s"
-        else:
-            value = f"{math.degrees(bias):+.1f}deg"
-        text = f"{head}: {_LABEL.get(sensor, sensor.upper())} FAULT" + (f" {value}" if math.isfinite(bias) else "")
+        # a sensor name outside SENSORS is shown as an angle, like the vanes
+        value = format_value(sensor if sensor in SENSORS else AOA, bias, digits=1, sep="")
+        text = f"{head}: {sensor.upper()} FAULT" + (f" {value}" if math.isfinite(bias) else "")
     else:
         text = f"{head}: {sensor} ok"
     return text[:STATUSTEXT_MAX]
