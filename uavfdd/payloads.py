@@ -82,8 +82,11 @@ def json_safe(value: Any) -> Any:
     """Recursively convert ``value`` to plain JSON types; non-finite floats become ``None`` (sink
     payloads, MCAP raw records, the evaluation and reproduction documents).
 
-    Handles numpy scalars/arrays (anything with ``tolist``/``item``), bytes (decoded as Latin-1 text
-    with trailing NULs stripped, the way MAVLink char arrays arrive), tuples and sets.
+    Handles numpy scalars/arrays (anything with ``tolist``/``item``), ``array.array`` (DataFlash
+    array fields), tuples and sets, and bytes: decoded as Latin-1 text with trailing NULs stripped.
+    pymavlink hands MAVLink char arrays over as text already; bytes are what a char array is when
+    it is not decoded (DataFlash ``FILE`` records, older pymavlink), NUL-padded, and Latin-1 maps
+    each byte to one character, so the text in the MCAP encodes back to the same bytes.
     """
     if value is None or isinstance(value, (bool, str)):
         return value

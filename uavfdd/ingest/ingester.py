@@ -20,6 +20,7 @@ from typing import Any
 
 from .. import atmosphere as atm
 from ..channels import DEG_TO_RAD
+from ..payloads import json_safe
 from ..samples import (
     Airspeed,
     AngleOfAttack,
@@ -95,19 +96,6 @@ def quaternion_to_euler(w: float, x: float, y: float, z: float) -> tuple[float, 
     pitch = math.asin(max(-1.0, min(1.0, 2.0 * (w * y - z * x))))
     yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
     return roll, pitch, wrap_pi(yaw)
-
-
-def json_safe(value: Any) -> Any:
-    """Field values for the record: bytes → str, non-finite floats → None, arrays → lists."""
-    if isinstance(value, float):
-        return value if math.isfinite(value) else None
-    if isinstance(value, (bytes, bytearray)):
-        return bytes(value).decode("utf-8", errors="replace")
-    if isinstance(value, (list, tuple)) or type(value).__name__ == "array":
-        return [json_safe(v) for v in value]
-    if isinstance(value, (int, str, bool)) or value is None:
-        return value
-    return str(value)
 
 
 def message_time(msg: Any) -> float | None:
@@ -424,7 +412,7 @@ class Ingester:
             except Exception:
                 d = {}
             d.pop("mavpackettype", None)
-            fields = {k: json_safe(val) for k, val in d.items()}
+            fields = json_safe(d)
             out.append(
                 RawMessage(
                     t=float("nan") if t is None else t, sysid=sysid, name=name, fields=fields, host_time=host_time,
@@ -684,7 +672,7 @@ class Ingester:
             d = {}
         d.pop("mavpackettype", None)
         out.append(RawMessage(t=float("nan") if t is None else t, sysid=sysid, name=name,
-                              fields={k: json_safe(x) for k, x in d.items()}))
+                              fields=json_safe(d)))
         self.stats.count("raw")
 
     def _df_imu(self, rec: Any, name: str, key: str, sysid: int, t: float, v: _Vehicle, out: list) -> None:
