@@ -16,7 +16,8 @@ from mcap.reader import make_reader
 
 from uavfdd import atmosphere as atm
 from uavfdd.cli import main
-from uavfdd.review.run import ReviewSettings, csv_rows, expand_inputs, review_flight, review_many
+from uavfdd.review.report import csv_rows
+from uavfdd.review.run import ReviewSettings, expand_inputs, review_flight, review_many
 from uavfdd.scoring import faults_on_boot_clock, score
 from uavfdd.sim.faults import parse_fault
 from uavfdd.sim.vehicle import SimSettings, simulate

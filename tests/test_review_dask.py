@@ -7,7 +7,8 @@ from pathlib import Path
 
 import pytest
 
-from uavfdd.review.run import ReviewSettings, csv_rows, review_flight, review_many
+from uavfdd.review.report import csv_rows
+from uavfdd.review.run import ReviewSettings, review_flight, review_many
 from uavfdd.sim.faults import parse_fault
 from uavfdd.sim.vehicle import SimSettings, simulate
 

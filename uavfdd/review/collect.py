@@ -8,6 +8,7 @@ produced or read is also handed to an optional sink (the review's own MCAP).
 
 from __future__ import annotations
 
+import json
 import math
 import struct
 from collections.abc import Callable, Iterator
@@ -16,6 +17,11 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from mcap.exceptions import McapError
+from mcap.reader import make_reader
+from mcap.records import Channel, Message
+from mcap.stream_reader import StreamReader
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from ..channels import FAULT_KEYS, SENSORS, STATE_KEYS
 from ..ingest import FrameParser, Ingester, IngestSettings, open_source
@@ -250,16 +256,8 @@ def ingest_log(path: str, settings: IngestSettings, on_item: Callable[[Any], Non
     return ingester
 
 
-_MAVLINK_CLASSES: dict[str, Any] | None = None
-
-
-def _mavlink_classes() -> dict[str, Any]:
-    global _MAVLINK_CLASSES
-    if _MAVLINK_CLASSES is None:
-        from pymavlink.dialects.v20 import ardupilotmega as mavlink
-
-        _MAVLINK_CLASSES = {c.msgname: c for c in mavlink.mavlink_map.values()}
-    return _MAVLINK_CLASSES
+_MAVLINK_CLASSES: dict[str, Any] = {c.msgname: c for c in mavlink.mavlink_map.values()}
+"""pymavlink message class by MAVLink message name (``ardupilotmega``, a superset of ``common``)."""
 
 
 def rebuild_mavlink(name: str, fields: dict[str, Any]) -> Any | None:
@@ -267,9 +265,7 @@ def rebuild_mavlink(name: str, fields: dict[str, Any]) -> Any | None:
 
     The component id is not recorded; 1 (the autopilot) is assumed. Null (non-finite) values become NaN.
     """
-    from pymavlink.dialects.v20 import ardupilotmega as mavlink
-
-    cls = _mavlink_classes().get(name)
+    cls = _MAVLINK_CLASSES.get(name)
     if cls is None:
         return None
     try:
@@ -298,8 +294,6 @@ class McapContents:
 
 
 def _iter_indexed(fh: Any, progress: Progress | None) -> Iterator[tuple[str, int, bytes]]:
-    from mcap.reader import make_reader
-
     reader = make_reader(fh)
     t0 = t1 = None
     summary = reader.get_summary()
@@ -313,9 +307,6 @@ def _iter_indexed(fh: Any, progress: Progress | None) -> Iterator[tuple[str, int
 
 def _iter_sequential(fh: Any) -> Iterator[tuple[str, int, bytes]]:
     """Every complete message up to the first truncated or corrupt record, in file order."""
-    from mcap.records import Channel, Message
-    from mcap.stream_reader import StreamReader
-
     topics: dict[int, str] = {}
     records = StreamReader(fh, validate_crcs=True).records
     while True:
@@ -336,10 +327,6 @@ def read_mcap(path: str, progress: Progress | None = None) -> McapContents:
 
     An unfinished file (no summary, truncated tail) is read sequentially up to the first damaged record.
     """
-    import json
-
-    from mcap.exceptions import McapError
-
     out = McapContents([], [])
 
     def take(messages: Iterator[tuple[str, int, bytes]]) -> None:
@@ -406,7 +393,7 @@ def ingest_mcap_raw(contents: McapContents, settings: IngestSettings, on_item: C
         msg = rebuild_mavlink(name, fields)
         if msg is not None:
             items = ingester.feed(msg, _nan(fields.get("_host_time")))
-        elif name not in _mavlink_classes() and "TimeUS" in fields:
+        elif name not in _MAVLINK_CLASSES and "TimeUS" in fields:
             items = ingester.feed_dataflash(DataFlashRecord(name, fields))
         else:
             ingester.stats.count("mcap_unrebuildable")

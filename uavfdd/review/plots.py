@@ -18,6 +18,7 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Patch
 
 from ..channels import CHANNELS, RAD_TO_DEG, SENSORS
+from ..scoring import true_fault_vector
 from .collect import TELEMETRY_KEYS, Series
 
 SENSOR_COLOUR = dict(zip(SENSORS, ("#1f77b4", "#d62728", "#2ca02c"), strict=True))
@@ -203,8 +204,6 @@ def probability_figure(s: Series, truth: Sequence[dict[str, Any]], xlim: tuple[f
 
 def fault_figure(s: Series, truth: Sequence[dict[str, Any]], xlim: tuple[float, float], dpi: int = 100) -> bytes:
     """Fault estimates f̂ ± σ and f̂_w = p_af f̂ (eq. 27) per sensor, with the true bias when known."""
-    from ..scoring import true_fault_vector
-
     iv = alert_intervals(s.alerts, xlim[1])
     fig = Figure(figsize=(WIDTH_IN, 7.0), layout="constrained")
     axes = fig.subplots(3, 1, sharex=True)

@@ -13,14 +13,13 @@ import math
 import os
 from collections.abc import Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 from ..channels import CHANNELS, SENSORS, channel, format_value
+from ..scoring import faults_on_boot_clock, summary_counts
+from .collect import Series
 from .plots import FIGURES, alert_intervals
-
-if TYPE_CHECKING:
-    from .collect import Series
-    from .run import FlightReview, ReviewSettings, VehicleReview
+from .results import FlightReview, VehicleReview
 
 
 def fmt_value(sensor: str, value: Any, sigma: Any = None, signed: bool = True) -> str:
@@ -250,11 +249,10 @@ def flight_html(fr: FlightReview, images: dict[str, dict[str, bytes]]) -> str:
             + "\n".join(body) + "\n</body></html>\n")
 
 
-def write_flight_report(fr: FlightReview, series: Sequence[Series], truth: dict[str, Any] | None,
-                        settings: ReviewSettings) -> str:
-    """Render every figure, write the PNGs (unless disabled) and ``report.html``; return the HTML path."""
-    from ..scoring import faults_on_boot_clock
-
+def write_flight_report(fr: FlightReview, series: Sequence[Series], truth: dict[str, Any] | None, *,
+                        dpi: int, write_png: bool) -> str:
+    """Render every figure at ``dpi``, write the PNGs (if ``write_png``) and ``report.html`` into
+    ``fr.out_dir``; return the HTML path."""
     assert fr.out_dir is not None
     out = Path(fr.out_dir)
     faults = faults_on_boot_clock(truth) if truth is not None else []
@@ -265,9 +263,9 @@ def write_flight_report(fr: FlightReview, series: Sequence[Series], truth: dict[
         vfaults = faults if (truth is not None and truth.get("vehicle", s.vehicle) == s.vehicle) else []
         imgs = {}
         for key, _title, fn in FIGURES:
-            png = fn(s, vfaults, xlim, settings.dpi)
+            png = fn(s, vfaults, xlim, dpi)
             imgs[key] = png
-            if settings.write_png:
+            if write_png:
                 fname = f"{s.vehicle}-{key}.png" if many else f"{key}.png"
                 (out / fname).write_bytes(png)
                 v.figures[key] = fname
@@ -284,6 +282,36 @@ CSV_FIELDS = ("file", "name", "kind", "ok", "error", "vehicle", "method", "estim
               "false_alarms", "false_alarm_fraction", "mean_delay_s", "max_abs_airspeed_bias_error")
 
 
+def csv_rows(flights: Sequence[FlightReview]) -> list[dict[str, Any]]:
+    """One row per flight (per vehicle when a log holds several), the CSV's content."""
+    rows = []
+    for fr in flights:
+        base = {"file": fr.path, "name": fr.name, "kind": fr.kind, "ok": fr.ok, "error": fr.error or "",
+                "estimates_from": fr.estimates_from, "truth": bool(fr.truth_file)}
+        if not fr.vehicles:
+            rows.append(base)
+            continue
+        for v in fr.vehicles:
+            per = v.alerts_per_sensor()
+            row = dict(base)
+            row.update(vehicle=v.vehicle, method=v.method, t_start=v.t_start, t_end=v.t_end, duration_s=v.duration_s,
+                       estimates=v.n_estimates, fault_epoch_fraction=v.fault_epoch_fraction,
+                       alerts=sum(per.values()),
+                       **{f"alerts_{k}": c for k, c in per.items()},
+                       resets=v.counters.get("resets"), skipped_nonfinite=v.counters.get("skipped_nonfinite"))
+            if v.score is not None:
+                c = summary_counts(v.score)
+                delays = [d["delay_s"] for d in v.score["detected"] if d["detected"]]
+                errs = [abs(d["bias_error"]) for d in v.score["detected"] if d.get("bias_error") is not None
+                        and d["sensor"] == "airspeed"]
+                row.update(injected=len(v.score["detected"]), detected=c["detected"], missed=c["missed"],
+                           false_alarms=c["false_alarms"], false_alarm_fraction=v.score["false_alarm_fraction"],
+                           mean_delay_s=(sum(delays) / len(delays)) if delays else None,
+                           max_abs_airspeed_bias_error=max(errs) if errs else None)
+            rows.append(row)
+    return rows
+
+
 def _csv_value(v: Any) -> Any:
     if v is None:
         return ""
@@ -294,8 +322,6 @@ def _csv_value(v: Any) -> Any:
 
 def write_csv(flights: Sequence[FlightReview], path: str | Path) -> str:
     """``flights.csv``: one row per flight (per vehicle in a multi-vehicle log)."""
-    from .run import csv_rows
-
     with open(path, "w", newline="", encoding="utf-8") as fh:
         w = csv.DictWriter(fh, fieldnames=CSV_FIELDS, extrasaction="ignore")
         w.writeheader()
@@ -306,8 +332,6 @@ def write_csv(flights: Sequence[FlightReview], path: str | Path) -> str:
 
 def write_index(flights: Sequence[FlightReview], path: str | Path, root: str | Path) -> str:
     """``index.html``: a summary table linking each flight's report (relative links, no network)."""
-    from .run import csv_rows
-
     root = Path(root)
     rows = []
     by_name = {fr.name: fr for fr in flights}
@@ -337,5 +361,5 @@ def write_index(flights: Sequence[FlightReview], path: str | Path, root: str | P
     return str(path)
 
 
-__all__ = ["alert_intervals", "alert_rows", "flight_html", "summary_lines", "write_csv", "write_flight_report",
+__all__ = ["alert_intervals", "alert_rows", "csv_rows", "flight_html", "summary_lines", "write_csv", "write_flight_report",
            "write_index"]

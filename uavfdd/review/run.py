@@ -1,4 +1,5 @@
-"""Post-flight review: one flight → :class:`FlightReview` (and its files); many flights in parallel.
+"""Post-flight review: one flight → :class:`~uavfdd.review.results.FlightReview` (and its files); many
+flights in parallel.
 
 :func:`review_flight` is the unit of work. It is a plain module-level function of picklable
 arguments returning a picklable result, so it runs unchanged in a process pool
@@ -13,16 +14,16 @@ import math
 import os
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-from ..channels import SENSORS
 from ..estimator.alerts import AlertSettings
 from ..estimator.online import EstimatorSettings, VehicleEstimator
 from ..ingest import IngestSettings
 from ..samples import RawMessage, Reboot
-from ..scoring import faults_on_boot_clock, score, summary_counts
+from ..scoring import faults_on_boot_clock, score
+from ..sinks.mcap_sink import McapSettings, McapSink
 from .collect import (
     Collector,
     Progress,
@@ -33,6 +34,8 @@ from .collect import (
     ingest_mcap_raw,
     read_mcap,
 )
+from .report import alert_rows, summary_lines, write_csv, write_flight_report, write_index
+from .results import BatchReview, FlightReview, VehicleReview
 
 ESTIMATE_SOURCES = ("auto", "mcap", "rerun")
 
@@ -83,57 +86,6 @@ def with_profile_limits(settings: ReviewSettings) -> ReviewSettings:
     if ing.max_ground_speed == default.max_ground_speed:
         changes["max_ground_speed"] = PAPER_SPEED_LIMIT
     return replace(settings, ingest=replace(ing, **changes)) if changes else settings
-
-
-@dataclass
-class VehicleReview:
-    """The review of one vehicle in a flight: JSON-ready fields only."""
-
-    vehicle: str
-    sysid: int | None
-    method: str
-    t_start: float
-    t_end: float
-    duration_s: float
-    n_estimates: int
-    fault_epoch_fraction: float | None
-    alerts: list[dict[str, Any]]
-    alert_rows: list[dict[str, Any]]
-    summary: list[str]
-    score: dict[str, Any] | None
-    counters: dict[str, Any]
-    figures: dict[str, str]
-    """figure key → PNG file name (relative to the flight's directory)."""
-
-    def alerts_per_sensor(self) -> dict[str, int]:
-        out = dict.fromkeys(SENSORS, 0)
-        for a in self.alerts:
-            if a.get("state") == "raised" and a.get("sensor") in out:
-                out[a["sensor"]] += 1
-        return out
-
-
-@dataclass
-class FlightReview:
-    """Result of :func:`review_flight` (picklable, JSON-ready via :meth:`as_dict`)."""
-
-    path: str
-    name: str
-    kind: str
-    estimates_from: str
-    ok: bool
-    error: str | None = None
-    vehicles: list[VehicleReview] = field(default_factory=list)
-    truth_file: str | None = None
-    boot_offset_s: float | None = None
-    html: str | None = None
-    mcap: str | None = None
-    out_dir: str | None = None
-    ingest: dict[str, Any] = field(default_factory=dict)
-    elapsed_s: float = 0.0
-
-    def as_dict(self) -> dict[str, Any]:
-        return asdict(self)
 
 
 def truth_path(path: str | Path) -> Path:
@@ -195,8 +147,6 @@ class _Runner:
 
 
 def _vehicle_review(s: Series, truth: dict[str, Any] | None, settings: ReviewSettings) -> VehicleReview:
-    from .report import alert_rows, summary_lines
-
     t0, t1 = s.time_range()
     fault = s.col("fault")
     sc = None
@@ -236,9 +186,6 @@ def review_flight(path: str | os.PathLike[str], settings: ReviewSettings | None 
     ``settings.out_dir/<name>/``. Never raises for bad data: an unreadable flight gives
     ``ok=False`` and ``error``. ``progress(fraction, samples)`` is called while reading.
     """
-    from ..sinks.mcap_sink import McapSettings, McapSink
-    from .report import write_flight_report
-
     settings = settings or ReviewSettings()
     started = time.perf_counter()
     path = os.fspath(path)
@@ -262,8 +209,6 @@ def review_flight(path: str | os.PathLike[str], settings: ReviewSettings | None 
         collector = Collector(sink)
         ingest_settings = settings.ingest
         if settings.write_mcap and not ingest_settings.keep_raw:
-            from dataclasses import replace
-
             ingest_settings = replace(ingest_settings, keep_raw=True)
         if result.kind == "mcap":
             contents = read_mcap(path, progress)
@@ -296,7 +241,7 @@ def review_flight(path: str | os.PathLike[str], settings: ReviewSettings | None 
         if not series:
             raise ReviewInputError(f"{path}: no telemetry from any vehicle")
         result.vehicles = [_vehicle_review(s, truth, settings) for s in series]
-        result.html = write_flight_report(result, series, truth, settings)
+        result.html = write_flight_report(result, series, truth, dpi=settings.dpi, write_png=settings.write_png)
         result.ok = True
     except (ReviewInputError, OSError, ValueError) as exc:
         result.error = str(exc)
@@ -353,14 +298,6 @@ def unique_names(paths: Sequence[str]) -> list[str]:
     return out
 
 
-@dataclass
-class BatchReview:
-    flights: list[FlightReview]
-    index_html: str | None
-    csv: str | None
-    elapsed_s: float
-
-
 def _dask_client(address: str) -> Any:
     try:
         from dask.distributed import Client
@@ -390,8 +327,6 @@ def review_many(
     Results are returned in the order of ``paths``; ``on_done(review, n_done, n_total)`` is called as
     each finishes.
     """
-    from .report import write_csv, write_index
-
     started = time.perf_counter()
     names = unique_names(paths)
     n = len(paths)
@@ -447,33 +382,3 @@ def review_many(
     csv_path = write_csv(flights, out / "flights.csv")
     index = write_index(flights, out / "index.html", out)
     return BatchReview(flights, index, csv_path, time.perf_counter() - started)
-
-
-def csv_rows(flights: Sequence[FlightReview]) -> list[dict[str, Any]]:
-    """One row per flight (per vehicle when a log holds several), the CSV's content."""
-    rows = []
-    for fr in flights:
-        base = {"file": fr.path, "name": fr.name, "kind": fr.kind, "ok": fr.ok, "error": fr.error or "",
-                "estimates_from": fr.estimates_from, "truth": bool(fr.truth_file)}
-        if not fr.vehicles:
-            rows.append(base)
-            continue
-        for v in fr.vehicles:
-            per = v.alerts_per_sensor()
-            row = dict(base)
-            row.update(vehicle=v.vehicle, method=v.method, t_start=v.t_start, t_end=v.t_end, duration_s=v.duration_s,
-                       estimates=v.n_estimates, fault_epoch_fraction=v.fault_epoch_fraction,
-                       alerts=sum(per.values()),
-                       **{f"alerts_{k}": c for k, c in per.items()},
-                       resets=v.counters.get("resets"), skipped_nonfinite=v.counters.get("skipped_nonfinite"))
-            if v.score is not None:
-                c = summary_counts(v.score)
-                delays = [d["delay_s"] for d in v.score["detected"] if d["detected"]]
-                errs = [abs(d["bias_error"]) for d in v.score["detected"] if d.get("bias_error") is not None
-                        and d["sensor"] == "airspeed"]
-                row.update(injected=len(v.score["detected"]), detected=c["detected"], missed=c["missed"],
-                           false_alarms=c["false_alarms"], false_alarm_fraction=v.score["false_alarm_fraction"],
-                           mean_delay_s=(sum(delays) / len(delays)) if delays else None,
-                           max_abs_airspeed_bias_error=max(errs) if errs else None)
-            rows.append(row)
-    return rows

@@ -8,7 +8,9 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import IO
 
-from .run import FlightReview, ReviewSettings, expand_inputs, review_flight, review_many
+from ..sinks.console import ProgressBar
+from .results import FlightReview
+from .run import ReviewSettings, expand_inputs, review_flight, review_many
 
 
 def _print_flight(fr: FlightReview, out: IO[str]) -> None:
@@ -25,8 +27,6 @@ def run_review(inputs: Sequence[str], settings: ReviewSettings, *, jobs: int | N
                dask_address: str | None = None, stdout: IO[str] | None = None,
                stderr: IO[str] | None = None) -> int:
     """Review ``inputs`` (files and/or directories); 0 if every flight was reviewed, 1 otherwise."""
-    from ..sinks.console import ProgressBar
-
     out = stdout or sys.stdout
     err = stderr or sys.stderr
     paths = expand_inputs(inputs, settings.out_dir)
