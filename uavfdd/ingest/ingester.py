@@ -18,6 +18,8 @@ from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 from typing import Any
 
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
 from .. import atmosphere as atm
 from ..channels import DEG_TO_RAD
 from ..payloads import json_safe
@@ -40,11 +42,23 @@ from .settings import AUTO_PRIORITY, CHANNEL_NAMES, IngestSettings
 G0 = atm.G0
 MG = G0 * 1e-3  # milli-g → m/s²
 EPOCH_USEC = 1e15  # time_usec at or above this is Unix time, not boot time
-MAV_TYPE_GCS = 6
-MAV_AUTOPILOT_INVALID = 8
-MAV_MODE_FLAG_SAFETY_ARMED = 128
-# MAV_TYPEs that are never the vehicle itself (GCS, gimbal, ADSB, camera, companion, servo, …)
-NON_VEHICLE_TYPES = frozenset({6, 18, 26, 27, 30, 31, 36, 37, 38, 39, 40, 41, 42, 43})
+NON_VEHICLE_TYPES = frozenset({
+    mavlink.MAV_TYPE_GCS,  # 6
+    mavlink.MAV_TYPE_ONBOARD_CONTROLLER,  # 18
+    mavlink.MAV_TYPE_GIMBAL,  # 26
+    mavlink.MAV_TYPE_ADSB,  # 27
+    mavlink.MAV_TYPE_CAMERA,  # 30
+    mavlink.MAV_TYPE_CHARGING_STATION,  # 31
+    mavlink.MAV_TYPE_BATTERY,  # 36
+    mavlink.MAV_TYPE_PARACHUTE,  # 37
+    mavlink.MAV_TYPE_LOG,  # 38
+    mavlink.MAV_TYPE_OSD,  # 39
+    mavlink.MAV_TYPE_IMU,  # 40
+    mavlink.MAV_TYPE_GPS,  # 41
+    mavlink.MAV_TYPE_WINCH,  # 42
+    mavlink.MAV_TYPE_GENERIC_MULTIROTOR,  # 43
+})
+"""HEARTBEAT types taken for a component that is not the vehicle itself (counted as ``gcs_heartbeat``)."""
 COUNTER_KEYS = (
     "frames",
     "samples",
@@ -201,6 +215,22 @@ class IngestStats:
         return out
 
 
+@dataclass(slots=True)
+class _Record:
+    """One message (or DataFlash record) on its way to samples: what every handler needs."""
+
+    msg: Any
+    """The decoded pymavlink message or DataFlash record."""
+    key: str
+    """Source key: the message name, with ``[instance]`` for instances other than 0 (``AIRSPEED[1]``)."""
+    sysid: int
+    t: float | None
+    """Vehicle time (s since boot) of the record; None while the vehicle has sent none."""
+    vehicle: _Vehicle
+    out: list[Sample | RawMessage]
+    """Where the samples go."""
+
+
 def _key(name: str, instance: int | None) -> str:
     return name if not instance else f"{name}[{instance}]"
 
@@ -341,7 +371,7 @@ class Ingester:
         out: list[Sample | RawMessage] = []
         if name == "HEARTBEAT":
             mtype, ap = int(msg.type), int(msg.autopilot)
-            if mtype in NON_VEHICLE_TYPES or ap == MAV_AUTOPILOT_INVALID:
+            if mtype in NON_VEHICLE_TYPES or ap == mavlink.MAV_AUTOPILOT_INVALID:
                 st.count("gcs_heartbeat")
                 return self._raw(out, msg, name, sysid, compid, v.latest_t, host_time)
             if v.autopilot_compid is None:
@@ -379,7 +409,7 @@ class Ingester:
         self._raw(out, msg, name, sysid, compid, t, host_time)
         handler = self._mav_handlers.get(name)
         if handler is not None:
-            handler(msg, name, key, sysid, t, v, out)
+            handler(_Record(msg, key, sysid, t, v, out))
         return out
 
     def _accept_time(self, v: _Vehicle, key: str, name: str, sysid: int, t: float, out: list) -> bool:
@@ -442,18 +472,17 @@ class Ingester:
 
     def _emit(
         self,
+        r: _Record,
         channel: str,
-        key: str,
-        sample: Sample,
+        sample: Sample | None,
         values: tuple[float, ...],
         limit: float | tuple[float, ...],
-        v: _Vehicle,
-        out: list,
-        t: float | None,
         lower: float | None = None,
     ) -> None:
-        """Select, time-check and range-check one channel sample, then append it."""
+        """Select, time-check and range-check one channel sample of ``r`` (``None`` when ``r`` has no
+        time), then append it to ``r.out``."""
         st = self.stats
+        key, v, t = r.key, r.vehicle, r.t
         if t is None:
             self._reject("no_time", key)
             return
@@ -479,70 +508,75 @@ class Ingester:
             return
         v.chan_last[channel] = t
         st.count("samples")
-        out.append(sample)
+        r.out.append(sample)  # type: ignore[arg-type]
 
     def _reject(self, reason: str, key: str) -> None:
         self.stats.count(reason)
         self.stats.dropped[f"{reason}:{key.partition('[')[0]}"] += 1
 
     # ------------------------------------------------------------------ handlers (MAVLink)
-    def _heartbeat(self, msg: Any, name: str, key: str, sysid: int, t: float | None, v: _Vehicle, out: list) -> None:
+    def _heartbeat(self, r: _Record) -> None:
+        msg, v = r.msg, r.vehicle
         v.vehicle_type = int(msg.type)
         v.autopilot = int(msg.autopilot)
-        v.armed = bool(int(msg.base_mode) & MAV_MODE_FLAG_SAFETY_ARMED)
+        v.armed = bool(int(msg.base_mode) & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
         self.stats.count("samples")
-        out.append(Heartbeat(t=0.0 if t is None else t, sysid=sysid, vehicle_type=v.vehicle_type,
-                             autopilot=v.autopilot, armed=v.armed))
+        r.out.append(Heartbeat(t=0.0 if r.t is None else r.t, sysid=r.sysid, vehicle_type=v.vehicle_type,
+                               autopilot=v.autopilot, armed=v.armed))
 
-    def _statustext(self, msg: Any, name: str, key: str, sysid: int, t: float | None, v: _Vehicle, out: list) -> None:
+    def _statustext(self, r: _Record) -> None:
+        msg = r.msg
         text = msg.text if isinstance(msg.text, str) else json_safe(msg.text)
         self.stats.count("samples")
-        out.append(Text(t=0.0 if t is None else t, sysid=sysid, severity=int(msg.severity), text=text))
+        r.out.append(Text(t=0.0 if r.t is None else r.t, sysid=r.sysid, severity=int(msg.severity), text=text))
 
-    def _imu(self, key: str, sysid: int, t: float | None, v: _Vehicle, out: list, vals: tuple[float, ...]) -> None:
+    def _imu(self, r: _Record, vals: tuple[float, ...]) -> None:
         a, g = self._acc_lim, self.settings.max_gyro
-        sample = None if t is None else Imu(t, sysid, *vals, source=key)
-        self._emit("imu", key, sample, vals, (a, a, a, g, g, g), v, out, t)  # type: ignore[arg-type]
+        sample = None if r.t is None else Imu(r.t, r.sysid, *vals, source=r.key)
+        self._emit(r, "imu", sample, vals, (a, a, a, g, g, g))
 
-    def _scaled_imu(self, msg: Any, name: str, key: str, sysid: int, t: float | None, v: _Vehicle, out: list) -> None:
+    def _scaled_imu(self, r: _Record) -> None:
         # SCALED_IMU*, and RAW_IMU as ArduPilot fills it: mg and mrad/s, body FRD, level at rest zacc ≈ −1000
+        msg = r.msg
         vals = (msg.xacc * MG, msg.yacc * MG, msg.zacc * MG, msg.xgyro * 1e-3, msg.ygyro * 1e-3, msg.zgyro * 1e-3)
-        self._imu(key, sysid, t, v, out, vals)
+        self._imu(r, vals)
 
-    def _highres_imu(self, msg: Any, name: str, key: str, sysid: int, t: float | None, v: _Vehicle, out: list) -> None:
+    def _highres_imu(self, r: _Record) -> None:
+        msg = r.msg
         upd = int(getattr(msg, "fields_updated", 0) or 0)
         if upd and (upd & 0x3F) != 0x3F:
             self.stats.dropped["not_updated:HIGHRES_IMU"] += 1
             return
         vals = (float(msg.xacc), float(msg.yacc), float(msg.zacc), float(msg.xgyro), float(msg.ygyro), float(msg.zgyro))
-        self._imu(key, sysid, t, v, out, vals)
+        self._imu(r, vals)
 
-    def _att(self, key: str, sysid: int, t: float | None, v: _Vehicle, out: list, r: float, p: float, y: float) -> None:
-        y = wrap_pi(y) if math.isfinite(y) else y
-        sample = None if t is None else Attitude(t, sysid, r, p, y, source=key)
-        self._emit("attitude", key, sample, (r, p, y), (math.pi, math.pi / 2 + 1e-6, math.pi), v, out, t)  # type: ignore[arg-type]
+    def _att(self, r: _Record, roll: float, pitch: float, yaw: float) -> None:
+        yaw = wrap_pi(yaw) if math.isfinite(yaw) else yaw
+        sample = None if r.t is None else Attitude(r.t, r.sysid, roll, pitch, yaw, source=r.key)
+        self._emit(r, "attitude", sample, (roll, pitch, yaw), (math.pi, math.pi / 2 + 1e-6, math.pi))
 
-    def _attitude(self, msg: Any, name: str, key: str, sysid: int, t: float | None, v: _Vehicle, out: list) -> None:
-        self._att(key, sysid, t, v, out, float(msg.roll), float(msg.pitch), float(msg.yaw))
+    def _attitude(self, r: _Record) -> None:
+        msg = r.msg
+        self._att(r, float(msg.roll), float(msg.pitch), float(msg.yaw))
 
-    def _attitude_q(self, msg: Any, name: str, key: str, sysid: int, t: float | None, v: _Vehicle, out: list) -> None:
-        r, p, y = quaternion_to_euler(float(msg.q1), float(msg.q2), float(msg.q3), float(msg.q4))
-        self._att(key, sysid, t, v, out, r, p, y)
+    def _attitude_q(self, r: _Record) -> None:
+        msg = r.msg
+        self._att(r, *quaternion_to_euler(float(msg.q1), float(msg.q2), float(msg.q3), float(msg.q4)))
 
-    def _airspeed(self, key: str, sysid: int, t: float | None, v: _Vehicle, out: list, eas: float) -> None:
+    def _airspeed(self, r: _Record, eas: float) -> None:
         sample = None
-        if t is not None and math.isfinite(eas):
-            tas, conv = self._tas(v, t, eas)
-            sample = Airspeed(t, sysid, tas=tas, indicated=eas, conversion=conv, source=key)
+        if r.t is not None and math.isfinite(eas):
+            tas, conv = self._tas(r.vehicle, r.t, eas)
+            sample = Airspeed(r.t, r.sysid, tas=tas, indicated=eas, conversion=conv, source=r.key)
             values: tuple[float, ...] = (eas, tas)
         else:
             values = (eas,)
             conv = ""
-        n_before = len(out)
+        n_before = len(r.out)
         lim = self.settings.max_airspeed
-        self._emit("airspeed", key, sample, values, (lim,) * len(values), v, out, t, lower=-1.0)  # type: ignore[arg-type]
-        if len(out) > n_before:
-            v.conversion = conv
+        self._emit(r, "airspeed", sample, values, (lim,) * len(values), lower=-1.0)
+        if len(r.out) > n_before:
+            r.vehicle.conversion = conv
 
     def _tas(self, v: _Vehicle, t: float, eas: float) -> tuple[float, str]:
         age = self.settings.atmosphere_max_age_s
@@ -556,72 +590,76 @@ class Ingester:
             return float(atm.eas_to_tas(eas, p, temp)), "isa"
         return eas, "none"
 
-    def _set_pressure(self, v: _Vehicle, t: float | None, p: float, temp: float) -> None:
-        if t is not None and math.isfinite(p) and math.isfinite(temp) and 1000.0 <= p <= 120000.0:
-            v.pressure = (t, p, temp)
+    def _set_pressure(self, r: _Record, p: float, temp: float) -> None:
+        """Static pressure (Pa) and temperature (K) for EAS → TAS, if plausible."""
+        if r.t is not None and math.isfinite(p) and math.isfinite(temp) and 1000.0 <= p <= 120000.0:
+            r.vehicle.pressure = (r.t, p, temp)
 
-    def _set_altitude(self, v: _Vehicle, t: float | None, alt: float) -> None:
-        if t is not None and math.isfinite(alt) and -1000.0 <= alt <= 30000.0:
-            v.altitude = (t, alt)
+    def _set_altitude(self, r: _Record, alt: float) -> None:
+        """Altitude (m AMSL) for EAS → TAS through ISA when there is no static pressure, if plausible."""
+        if r.t is not None and math.isfinite(alt) and -1000.0 <= alt <= 30000.0:
+            r.vehicle.altitude = (r.t, alt)
 
-    def _airspeed_msg(self, msg: Any, name: str, key: str, sysid: int, t: float | None, v: _Vehicle, out: list) -> None:
-        flags = int(getattr(msg, "flags", 0) or 0)
-        v.airspeed_flags[key] = flags
-        self._airspeed(key, sysid, t, v, out, float(msg.airspeed))
+    def _airspeed_msg(self, r: _Record) -> None:
+        flags = int(getattr(r.msg, "flags", 0) or 0)
+        r.vehicle.airspeed_flags[r.key] = flags
+        self._airspeed(r, float(r.msg.airspeed))
 
-    def _scaled_pressure(self, msg: Any, name: str, key: str, sysid: int, t: float | None, v: _Vehicle, out: list) -> None:
-        self._set_pressure(v, t, float(msg.press_abs) * 100.0, float(msg.temperature) * 0.01 + 273.15)
+    def _scaled_pressure(self, r: _Record) -> None:
+        msg, v = r.msg, r.vehicle
+        self._set_pressure(r, float(msg.press_abs) * 100.0, float(msg.temperature) * 0.01 + 273.15)
         diff = float(msg.press_diff)
         if diff != 0.0 and math.isfinite(diff):
             v.sp_has_diff = True
         if v.sp_has_diff or self.settings.airspeed == "SCALED_PRESSURE":
             eas = float(atm.eas_from_dynamic_pressure(diff * 100.0, self.settings.pitot_ratio)) if math.isfinite(diff) else diff
-            self._airspeed(key, sysid, t, v, out, eas)
+            self._airspeed(r, eas)
 
-    def _vfr_hud(self, msg: Any, name: str, key: str, sysid: int, t: float | None, v: _Vehicle, out: list) -> None:
-        self._set_altitude(v, t, float(msg.alt))
-        self._airspeed(key, sysid, t, v, out, float(msg.airspeed))
+    def _vfr_hud(self, r: _Record) -> None:
+        self._set_altitude(r, float(r.msg.alt))
+        self._airspeed(r, float(r.msg.airspeed))
 
-    def _angles(self, key: str, sysid: int, t: float | None, v: _Vehicle, out: list,
-                alpha: float | None, beta: float | None) -> None:
+    def _angles(self, r: _Record, alpha: float | None, beta: float | None) -> None:
         lim = self._ang_lim
         if alpha is not None:
-            s = None if t is None else AngleOfAttack(t, sysid, alpha, source=key)
-            self._emit("aoa", key, s, (alpha,), lim, v, out, t)  # type: ignore[arg-type]
+            s = None if r.t is None else AngleOfAttack(r.t, r.sysid, alpha, source=r.key)
+            self._emit(r, "aoa", s, (alpha,), lim)
         if beta is not None:
-            s = None if t is None else Sideslip(t, sysid, beta, source=key)
-            self._emit("sideslip", key, s, (beta,), lim, v, out, t)  # type: ignore[arg-type]
+            s = None if r.t is None else Sideslip(r.t, r.sysid, beta, source=r.key)
+            self._emit(r, "sideslip", s, (beta,), lim)
 
-    def _aoa_ssa(self, msg: Any, name: str, key: str, sysid: int, t: float | None, v: _Vehicle, out: list) -> None:
-        self._angles(key, sysid, t, v, out, float(msg.AOA) * DEG_TO_RAD, float(msg.SSA) * DEG_TO_RAD)
+    def _aoa_ssa(self, r: _Record) -> None:
+        self._angles(r, float(r.msg.AOA) * DEG_TO_RAD, float(r.msg.SSA) * DEG_TO_RAD)
 
-    def _named_value(self, msg: Any, name: str, key: str, sysid: int, t: float | None, v: _Vehicle, out: list) -> None:
+    def _named_value(self, r: _Record) -> None:
+        msg = r.msg
         nm = msg.name if isinstance(msg.name, str) else json_safe(msg.name)
         scale = DEG_TO_RAD if self.settings.named_value_degrees else 1.0
         value = float(msg.value) * scale
         if nm == self.settings.aoa_name:
-            self._angles(key, sysid, t, v, out, value, None)
+            self._angles(r, value, None)
         elif nm == self.settings.sideslip_name:
-            self._angles(key, sysid, t, v, out, None, value)
+            self._angles(r, None, value)
 
-    def _gv(self, key: str, sysid: int, t: float | None, v: _Vehicle, out: list,
-            vn: float, ve: float, vd: float, alt: float, check: tuple[float, ...]) -> None:
-        s = None if t is None else GroundVelocity(t, sysid, vn, ve, vd, alt, source=key)
-        self._emit("ground_velocity", key, s, check, self.settings.max_ground_speed, v, out, t)  # type: ignore[arg-type]
+    def _gv(self, r: _Record, vn: float, ve: float, vd: float, alt: float, check: tuple[float, ...]) -> None:
+        s = None if r.t is None else GroundVelocity(r.t, r.sysid, vn, ve, vd, alt, source=r.key)
+        self._emit(r, "ground_velocity", s, check, self.settings.max_ground_speed)
 
-    def _global_position(self, msg: Any, name: str, key: str, sysid: int, t: float | None, v: _Vehicle, out: list) -> None:
+    def _global_position(self, r: _Record) -> None:
+        msg = r.msg
         alt = msg.alt * 1e-3
-        self._set_altitude(v, t, alt)
+        self._set_altitude(r, alt)
         vn, ve, vd = msg.vx * 0.01, msg.vy * 0.01, msg.vz * 0.01
-        self._gv(key, sysid, t, v, out, vn, ve, vd, alt, (vn, ve, vd))
+        self._gv(r, vn, ve, vd, alt, (vn, ve, vd))
 
-    def _gps_raw(self, msg: Any, name: str, key: str, sysid: int, t: float | None, v: _Vehicle, out: list) -> None:
+    def _gps_raw(self, r: _Record) -> None:
+        msg = r.msg
         if int(msg.fix_type) < 3 or msg.vel == 65535 or msg.cog == 65535:
             self.stats.dropped["no_fix:GPS_RAW_INT"] += 1
             return
         spd, cog = msg.vel * 0.01, msg.cog * 0.01 * DEG_TO_RAD
         vn, ve = spd * math.cos(cog), spd * math.sin(cog)
-        self._gv(key, sysid, t, v, out, vn, ve, math.nan, msg.alt * 1e-3, (vn, ve))
+        self._gv(r, vn, ve, math.nan, msg.alt * 1e-3, (vn, ve))
 
     # ------------------------------------------------------------------ DataFlash
     def feed_dataflash(self, rec: Any) -> list[Sample | RawMessage]:
@@ -643,7 +681,7 @@ class Ingester:
                 if self.settings.keep_raw and name not in ("FMT", "FMTU", "UNIT", "MULT"):
                     self._raw_df(out, rec, name, sysid, v.latest_t)
                 if name == "MSG":
-                    self._df_msg(rec, name, name, sysid, v.latest_t, v, out)
+                    self._df_msg(_Record(rec, name, sysid, v.latest_t, v, out))
                 return out
             t = float(tus) * 1e-6
             inst = getattr(rec, "I", None) if name in ("IMU", "ARSP", "BARO", "GPS") else None
@@ -658,7 +696,7 @@ class Ingester:
                 self._raw_df(out, rec, name, sysid, t)
             handler = self._df_handlers.get(name)
             if handler is not None:
-                handler(rec, name, key, sysid, t, v, out)
+                handler(_Record(rec, key, sysid, t, v, out))
         except Exception as exc:
             st.count("invalid")
             st.dropped[f"invalid:{name}"] += 1
@@ -671,41 +709,42 @@ class Ingester:
         except Exception:
             d = {}
         d.pop("mavpackettype", None)
-        out.append(RawMessage(t=float("nan") if t is None else t, sysid=sysid, name=name,
-                              fields=json_safe(d)))
+        out.append(RawMessage(t=float("nan") if t is None else t, sysid=sysid, name=name, fields=json_safe(d)))
         self.stats.count("raw")
 
-    def _df_imu(self, rec: Any, name: str, key: str, sysid: int, t: float, v: _Vehicle, out: list) -> None:
-        vals = tuple(float(getattr(rec, f)) for f in ("AccX", "AccY", "AccZ", "GyrX", "GyrY", "GyrZ"))
-        self._imu(key, sysid, t, v, out, vals)
+    def _df_imu(self, r: _Record) -> None:
+        self._imu(r, tuple(float(getattr(r.msg, f)) for f in ("AccX", "AccY", "AccZ", "GyrX", "GyrY", "GyrZ")))
 
-    def _df_att(self, rec: Any, name: str, key: str, sysid: int, t: float, v: _Vehicle, out: list) -> None:
-        self._att(key, sysid, t, v, out, float(rec.Roll) * DEG_TO_RAD, float(rec.Pitch) * DEG_TO_RAD, float(rec.Yaw) * DEG_TO_RAD)
+    def _df_att(self, r: _Record) -> None:
+        rec = r.msg
+        self._att(r, float(rec.Roll) * DEG_TO_RAD, float(rec.Pitch) * DEG_TO_RAD, float(rec.Yaw) * DEG_TO_RAD)
 
-    def _df_arsp(self, rec: Any, name: str, key: str, sysid: int, t: float, v: _Vehicle, out: list) -> None:
-        self._airspeed(key, sysid, t, v, out, float(rec.Airspeed))
+    def _df_arsp(self, r: _Record) -> None:
+        self._airspeed(r, float(r.msg.Airspeed))
 
-    def _df_aoa(self, rec: Any, name: str, key: str, sysid: int, t: float, v: _Vehicle, out: list) -> None:
-        self._angles(key, sysid, t, v, out, float(rec.AOA) * DEG_TO_RAD, float(rec.SSA) * DEG_TO_RAD)
+    def _df_aoa(self, r: _Record) -> None:
+        self._angles(r, float(r.msg.AOA) * DEG_TO_RAD, float(r.msg.SSA) * DEG_TO_RAD)
 
-    def _df_baro(self, rec: Any, name: str, key: str, sysid: int, t: float, v: _Vehicle, out: list) -> None:
-        if key == "BARO":
-            self._set_pressure(v, t, float(rec.Press), float(rec.Temp) + 273.15)
+    def _df_baro(self, r: _Record) -> None:
+        if r.key == "BARO":
+            self._set_pressure(r, float(r.msg.Press), float(r.msg.Temp) + 273.15)
 
-    def _df_gps(self, rec: Any, name: str, key: str, sysid: int, t: float, v: _Vehicle, out: list) -> None:
+    def _df_gps(self, r: _Record) -> None:
+        rec = r.msg
         if int(getattr(rec, "Status", 3)) < 3:
             self.stats.dropped["no_fix:GPS"] += 1
             return
         spd, crs = float(rec.Spd), float(rec.GCrs) * DEG_TO_RAD
         vn, ve, vd = spd * math.cos(crs), spd * math.sin(crs), float(rec.VZ)
         alt = float(rec.Alt)
-        if key == "GPS":
-            self._set_altitude(v, t, alt)
-        self._gv(key, sysid, t, v, out, vn, ve, vd, alt, (vn, ve, vd))
+        if r.key == "GPS":
+            self._set_altitude(r, alt)
+        self._gv(r, vn, ve, vd, alt, (vn, ve, vd))
 
-    def _df_msg(self, rec: Any, name: str, key: str, sysid: int, t: float | None, v: _Vehicle, out: list) -> None:
+    def _df_msg(self, r: _Record) -> None:
         self.stats.count("samples")
-        out.append(Text(t=0.0 if t is None else t, sysid=sysid, severity=6, text=str(getattr(rec, "Message", ""))))
+        r.out.append(Text(t=0.0 if r.t is None else r.t, sysid=r.sysid, severity=6,
+                          text=str(getattr(r.msg, "Message", ""))))
 
 
 __all__ = ["Ingester", "IngestStats", "quaternion_to_euler", "message_time", "wrap_pi", "CHANNEL_NAMES"]

@@ -42,19 +42,17 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from .frames import BadData, Event, Frame, FrameParser, LinkEvent
 from .settings import IngestSettings
 
-MAV_CMD_SET_MESSAGE_INTERVAL = 511
-MAV_TYPE_GCS = 6
-MAV_AUTOPILOT_INVALID = 8
-MAV_STATE_ACTIVE = 4
 STATUSTEXT_LEN = 50
+"""Bytes of text in one STATUSTEXT."""
 POLL_S = 0.1
+"""s: longest wait for bytes before the periodic duties (heartbeat, link-loss check) run."""
 # REQUEST_DATA_STREAM stream ids and the messages ArduPilot sends in them
 _STREAMS = {
-    1: ("RAW_IMU", "SCALED_IMU2", "SCALED_PRESSURE"),  # RAW_SENSORS
-    6: ("GLOBAL_POSITION_INT",),  # POSITION
-    10: ("ATTITUDE",),  # EXTRA1
-    11: ("VFR_HUD",),  # EXTRA2
-    12: ("AOA_SSA", "AIRSPEED"),  # EXTRA3
+    mavlink.MAV_DATA_STREAM_RAW_SENSORS: ("RAW_IMU", "SCALED_IMU2", "SCALED_PRESSURE"),
+    mavlink.MAV_DATA_STREAM_POSITION: ("GLOBAL_POSITION_INT",),
+    mavlink.MAV_DATA_STREAM_EXTRA1: ("ATTITUDE",),
+    mavlink.MAV_DATA_STREAM_EXTRA2: ("VFR_HUD",),
+    mavlink.MAV_DATA_STREAM_EXTRA3: ("AOA_SSA", "AIRSPEED"),
 }
 
 
@@ -552,7 +550,8 @@ class LiveSource(Source):
     def _send_gcs_heartbeat(self, now: float) -> None:
         if self.settings.send_heartbeat and now - self._last_gcs_hb >= 1.0:
             self._last_gcs_hb = now
-            self.send_message(self._mav.heartbeat_encode(MAV_TYPE_GCS, MAV_AUTOPILOT_INVALID, 0, 0, MAV_STATE_ACTIVE))
+            self.send_message(self._mav.heartbeat_encode(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0,
+                                                         mavlink.MAV_STATE_ACTIVE))
 
     def request_rates(self) -> None:
         """MAV_CMD_SET_MESSAGE_INTERVAL for every ``rates_hz`` entry (fallback decided on the ACKs)."""
@@ -565,7 +564,7 @@ class LiveSource(Source):
             if msgid is None:
                 continue
             self.send_message(self._mav.command_long_encode(
-                ts, tc, MAV_CMD_SET_MESSAGE_INTERVAL, 0, float(msgid), 1e6 / hz, 0, 0, 0, 0, 0))
+                ts, tc, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 0, float(msgid), 1e6 / hz, 0, 0, 0, 0, 0))
             sent.append(name)
         self._rate_sent = len(sent)
         self._rate_acks = {"accepted": 0, "rejected": 0}
@@ -586,7 +585,7 @@ class LiveSource(Source):
     def _is_vehicle_heartbeat(self, msg: Any) -> bool:
         if msg.get_type() != "HEARTBEAT":
             return False
-        if msg.type == MAV_TYPE_GCS or msg.autopilot == MAV_AUTOPILOT_INVALID:
+        if msg.type == mavlink.MAV_TYPE_GCS or msg.autopilot == mavlink.MAV_AUTOPILOT_INVALID:
             return False
         return self.settings.sysid is None or msg.get_srcSystem() == self.settings.sysid
 
@@ -597,8 +596,8 @@ class LiveSource(Source):
             self._force_v1 = bool(getattr(msg, "_msgbuf", b"\xfd")[0] == 0xFE)
             self.info["heartbeat"] = {"sysid": self.target[0], "compid": self.target[1],
                                       "mavlink": 1 if self._force_v1 else 2}
-        elif name == "COMMAND_ACK" and msg.command == MAV_CMD_SET_MESSAGE_INTERVAL and self._rate_deadline:
-            self._rate_acks["accepted" if msg.result == 0 else "rejected"] += 1
+        elif name == "COMMAND_ACK" and msg.command == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL and self._rate_deadline:
+            self._rate_acks["accepted" if msg.result == mavlink.MAV_RESULT_ACCEPTED else "rejected"] += 1
             self.info["rate_request"].update(self._rate_acks)
 
     def _pump(self, timeout: float) -> list[Event]:

@@ -44,13 +44,6 @@ EARTH_RADIUS = 6378137.0
 MG = 9.80665e-3
 """1 mG in m/s² (SCALED_IMU)."""
 
-# HEARTBEAT of an armed ArduPlane in AUTO
-MAV_TYPE_FIXED_WING = 1
-MAV_AUTOPILOT_ARDUPILOTMEGA = 3
-BASE_MODE_ARMED_AUTO = 1 | 4 | 8 | 16 | 128  # custom mode, auto, guided, stabilize, safety armed
-PLANE_MODE_AUTO = 10
-MAV_STATE_ACTIVE = 4
-
 MESSAGE_ORDER = (
     "HEARTBEAT",
     "SYSTEM_TIME",
@@ -228,10 +221,12 @@ class _Encoder:
 
     def encode(self, name: str, k: int) -> Any:
         f, tr, m, s = self.f, self.f.truth, self.mav, self.f.settings
-        if name == "HEARTBEAT":
-            return m.heartbeat_encode(
-                MAV_TYPE_FIXED_WING, MAV_AUTOPILOT_ARDUPILOTMEGA, BASE_MODE_ARMED_AUTO, PLANE_MODE_AUTO, MAV_STATE_ACTIVE
-            )
+        if name == "HEARTBEAT":  # an armed ArduPlane in AUTO
+            d = self.m
+            base_mode = (d.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | d.MAV_MODE_FLAG_AUTO_ENABLED | d.MAV_MODE_FLAG_GUIDED_ENABLED
+                         | d.MAV_MODE_FLAG_STABILIZE_ENABLED | d.MAV_MODE_FLAG_SAFETY_ARMED)
+            return m.heartbeat_encode(d.MAV_TYPE_FIXED_WING, d.MAV_AUTOPILOT_ARDUPILOTMEGA, base_mode, d.PLANE_MODE_AUTO,
+                                      d.MAV_STATE_ACTIVE)
         if name == "SYSTEM_TIME":
             return m.system_time_encode(int(round((s.unix_start + tr.t[k]) * 1e6)), self.boot_ms(k))
         if name == "SCALED_IMU":

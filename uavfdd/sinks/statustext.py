@@ -18,12 +18,11 @@ import time
 from collections.abc import Callable
 from typing import Any
 
+from pymavlink.dialects.v20.ardupilotmega import MAV_SEVERITY_NOTICE, MAV_SEVERITY_WARNING
+
 from ..channels import AOA, SENSORS, format_value
 from ..pipeline import BaseSink
 
-MAV_SEVERITY_WARNING = 4
-MAV_SEVERITY_NOTICE = 5
-MAV_SEVERITY_INFO = 6
 STATUSTEXT_MAX = 50
 
 
