@@ -1,4 +1,4 @@
-"""Shared test fixtures: free loopback ports and example SPEC §7 payloads.
+"""Shared test fixtures: free loopback ports and example alert, estimate and status payloads (:mod:`uavfdd.payloads`).
 
 Keep fixtures here generic; component-specific helpers belong in the test file that uses them.
 """

@@ -1,4 +1,4 @@
-"""Evaluation harness (issue 6): extra metrics on hand-built alert lists, and a tiny set end to end."""
+"""Evaluation harness: extra metrics on hand-built alert lists, and a tiny set end to end."""
 
 from __future__ import annotations
 
@@ -169,7 +169,7 @@ def test_row_targets_exact_limits():
 # ---- scenario set and settings ---------------------------------------------------------------
 
 
-def test_default_scenarios_cover_the_issue():
+def test_default_scenarios_cover_every_level_kind_and_variant():
     sc = default_scenarios(6)
     assert len({s.id for s in sc}) == len(sc) and len({s.seed for s in sc}) == len(sc)
     assert sc == default_scenarios(6) and sc != default_scenarios(7)

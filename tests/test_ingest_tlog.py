@@ -101,7 +101,7 @@ def test_tlog_round_trip_values_and_units(tmp_path):
     }
     assert st["airspeed_conversion"] == "pressure"
     assert st["counters"]["frames"] == 9
-    # VFR_HUD airspeed is not used while the raw AIRSPEED source exists (SPEC §8)
+    # VFR_HUD airspeed is not used while the raw AIRSPEED source exists (ArduPilot fills VFR_HUD with an estimate)
     assert st["counters"]["not_selected"] == 1
     assert st["airspeed_flags"] == {"AIRSPEED": 2}
 

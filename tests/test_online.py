@@ -44,7 +44,7 @@ def uav_samples(duration: float = 40.0, seed: int = 0, t0: float = 100.0, aoa: b
 
 
 def run(samples, **kw):
-    """Feed every sample; every payload emitted must fit its SPEC §7 schema and encode as JSON."""
+    """Feed every sample; every payload emitted must fit its schema (:mod:`uavfdd.payloads`) and encode as JSON."""
     est = VehicleEstimator(1, EstimatorSettings(**kw))
     outs = []
     for s in samples:

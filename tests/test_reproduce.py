@@ -1,4 +1,4 @@
-"""The paper's Section IV findings, reproduced (fixed seeds; SPEC §6)."""
+"""The paper's Section IV findings, reproduced (fixed seeds; the reference simulation)."""
 
 from __future__ import annotations
 
@@ -25,7 +25,7 @@ def test_without_adaptation_false_alarms_grow_with_intensity() -> None:
     assert frac[3] > 0.5 and frac[4] > frac[3]
 
 
-def test_reproduce_writes_results_json_in_the_issue_shape(tmp_path) -> None:
+def test_reproduce_writes_results_json_one_scored_run_each(tmp_path) -> None:
     doc = reproduce(ReproduceSettings(out=str(tmp_path), cases=(1,), scenarios=("simultaneous",),
                                       methods=("dmae-ca",), figures=True))
     on_disk = json.loads((tmp_path / "results.json").read_text())

@@ -1,4 +1,4 @@
-"""Post-flight review (issue 5): reports from .tlog / .bin / MCAP, truth scoring, self-contained HTML,
+"""Post-flight review: reports from .tlog / .bin / MCAP, truth scoring, self-contained HTML,
 the review MCAP read back with the mcap reader, batch review with one CSV row per flight."""
 
 from __future__ import annotations
@@ -294,7 +294,7 @@ def test_settings_paper_limits_config_and_bad_values(tmp_path, flights, capsys):
 
 
 def test_review_of_an_mcap_recorded_by_replay(flights, bias_review, tmp_path, capsys):
-    """The monitor's own MCAP (``uavfdd replay --fast --mcap``, SPEC §7 flags) reviews like the log."""
+    """The monitor's own MCAP (``uavfdd replay --fast --mcap``: payloads and raw telemetry) reviews like the log."""
     mcap_path = tmp_path / "bias.mcap"
     assert main(["replay", str(flights / "bias.tlog"), "--fast", "--no-zenoh", "--mcap", str(mcap_path)]) == 0
     capsys.readouterr()

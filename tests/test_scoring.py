@@ -1,4 +1,4 @@
-"""Scoring definitions (issue 2): detection window, delay, false alarms, false-alarm fraction, errors."""
+"""Scoring definitions: detection window, delay, false alarms, false-alarm fraction, errors."""
 
 from __future__ import annotations
 
@@ -110,7 +110,7 @@ def test_truth_file_times_move_to_boot_clock_and_bad_input_is_named():
     truth = {"boot_offset_s": 30.0, "faults": [dict(FAULTS[0])]}
     f = faults_on_boot_clock(truth)
     assert f[0]["t_on"] == 40.0 and f[0]["t_off"] == 50.0 and f[0]["bias"] == 5.0
-    # issue-2 'injected' entries carry 'bias' and no kind
+    # the 'injected' entries of a score result carry 'bias' and no kind
     assert normalise_faults([{"sensor": "aoa", "t_on": 1, "t_off": 2, "bias": 0.03}])[0]["bias"] == 0.03
     with pytest.raises(ValueError, match="sensor"):
         normalise_faults([{"sensor": "pitot", "t_on": 1, "t_off": 2}])

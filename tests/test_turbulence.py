@@ -1,4 +1,4 @@
-"""Dryden turbulence (SPEC §6): closed-form spectra, stationary variance, Welch spectrum, V̇_w."""
+"""Dryden turbulence (eqs. 35–37): closed-form spectra, stationary variance, Welch spectrum, V̇_w."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Evaluation harness (issue 6, "Evaluation first"): every method measured the same way (``uavfdd evaluate``).
+"""Evaluation harness: every method measured the same way (``uavfdd evaluate``; the README's *UAV-grade telemetry*).
 
 A fixed, seeded scenario set on the small-UAV profile (``uav``: MEMS noise, int16 IMU, EAS airspeed,
 50 Hz IMU/attitude, 10 Hz airspeed, 20 Hz AOA_SSA), light / moderate / severe turbulence, manoeuvres on:
@@ -12,7 +12,7 @@ A fixed, seeded scenario set on the small-UAV profile (``uav``: MEMS noise, int1
 
 Each flight goes the way a user's telemetry goes: the simulator's MAVLink bytes → :class:`BytesSource`
 → :class:`Ingester` (int16 quantisation, EAS → TAS, mixed rates) → :class:`VehicleEstimator` → alerts,
-scored with :func:`uavfdd.scoring.score` (issue-2 definitions). Extra metrics defined here:
+scored with :func:`uavfdd.scoring.score` (its definitions). Extra metrics defined here:
 
 - **isolation**: an alert raised inside a fault window ``[t_on, t_off]`` for a sensor that has no fault
   active at that time is a *wrong-sensor* alert; a fault is *isolated* when it is detected, the first
@@ -26,7 +26,7 @@ scored with :func:`uavfdd.scoring.score` (issue-2 definitions). Extra metrics de
 - **fault-free time**: flight time after the estimator warm-up outside every ``[t_on, t_off + grace]``;
   ``false_alarms_per_h`` = scoring's false alarms / that time.
 
-Targets (pass/fail, small-UAV profile, issue 6):
+Targets (pass/fail, small-UAV profile):
 
 - ``step_1s``: step faults (and the simultaneous steps) in light and moderate turbulence: every fault
   detected with ``delay ≤ 1 s`` and isolated;

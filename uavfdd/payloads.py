@@ -1,4 +1,4 @@
-"""JSON payloads shared by Zenoh and MCAP (SPEC §7), with their JSON schemas.
+"""JSON payloads shared by Zenoh and MCAP (the README's *Live monitor*), with their JSON schemas.
 
 Payloads are plain ``dict``s of JSON types: SI units (m/s, rad), times in seconds, ``t_boot`` on the
 vehicle clock. The same dict is published on ``uavfdd/<vehicle>/<kind>`` and written to
@@ -74,7 +74,7 @@ SCHEMAS = {"alert": ALERT_SCHEMA, "estimate": ESTIMATE_SCHEMA, "status": STATUS_
 
 
 def vehicle_name(sysid: int) -> str:
-    """Default vehicle name, SPEC §7: ``sys<MAVLink system id>``."""
+    """Default vehicle name, the ``<vehicle>`` of the Zenoh keys: ``sys<MAVLink system id>``."""
     return f"sys{int(sysid)}"
 
 

@@ -1,9 +1,9 @@
 """Reproduction of the paper's Section IV study (``uavfdd reproduce``).
 
 Table I turbulence cases 1–4 × {consecutive, simultaneous} bias faults × {dmae, dmae-ca}, on the
-reference simulation of SPEC §6 (≈256 m/s at 5000 m, 100 Hz, reference Q and R, every channel at
+paper's reference simulation (≈256 m/s at 5000 m, 100 Hz, reference Q and R, every channel at
 every step, one decision per step) with fixed seeds. Each run is scored with :mod:`uavfdd.scoring`
-(issue-2 definitions) and drawn like the paper's Figs. 5–8.
+and drawn like the paper's Figs. 5–8.
 """
 
 from __future__ import annotations

@@ -1,5 +1,5 @@
-"""Scoring a run against its injected faults (the definitions of issue 2, used by review, reproduce,
-evaluate and demo alike).
+"""Scoring a run against its injected faults: one set of definitions, used by review, reproduce,
+evaluate and demo alike.
 
 All times given to one call must be on the same clock (for a ``uavfdd simulate`` log convert the truth
 file's flight times with :func:`faults_on_boot_clock`). Fault magnitudes and estimates are SI (m/s, rad).
@@ -51,7 +51,7 @@ def _num(value: Any, what: str) -> float:
 def normalise_faults(faults: Iterable[Mapping[str, Any] | Any]) -> list[dict[str, Any]]:
     """Faults as dicts ``{sensor, kind, t_on, t_off, bias}``.
 
-    Accepts truth-file entries (``magnitude``), issue-2 ``injected`` entries (``bias``, kind implied),
+    Accepts truth-file entries (``magnitude``), the ``injected`` entries of :func:`score`'s result (``bias``, kind implied),
     or objects with those attributes (e.g. :class:`uavfdd.sim.faults.Fault`). ``bias`` is the
     magnitude for ``kind == "bias"`` and ``None`` otherwise. Raises ``ValueError`` on a bad entry.
     """
@@ -136,7 +136,8 @@ def score(
     estimates_f_weighted: np.ndarray | None = None,
     grace_s: float = GRACE_S,
 ) -> dict[str, Any]:
-    """Score alerts and raw decisions against injected faults (issue-2 ``results.json`` shape).
+    """Score alerts and raw decisions against injected faults (the shape of a run in ``uavfdd reproduce``'s
+    ``results.json``).
 
     ``alerts``: ``uavfdd.Alert`` payloads (``t_boot``, ``sensor``, ``state``, ``bias``, ``bias_sigma``).
     ``estimates_t`` / ``estimates_fault_flag``: each epoch's time and raw ``p_af > p_nf``.

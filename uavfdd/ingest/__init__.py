@@ -30,7 +30,7 @@ therefore watching ArduPilot's own estimate, not a sensor: it barely reacts to a
 no vane is involved. To monitor a real vane, send its reading as NAMED_VALUE_FLOAT (names set by
 ``aoa_name`` / ``sideslip_name``); auto-detection prefers NAMED_VALUE_FLOAT over AOA_SSA.
 Likewise ArduPilot's VFR_HUD.airspeed turns into a synthetic estimate once its health check
-disables the sensor, so AIRSPEED and SCALED_PRESSURE.press_diff are preferred (SPEC §8).
+disables the sensor, so AIRSPEED and SCALED_PRESSURE.press_diff are preferred.
 """
 
 from .frames import BadData, Frame, FrameParser, LinkEvent

@@ -15,7 +15,7 @@ AUTO_PRIORITY: dict[str, tuple[str, ...]] = {
     # most preferred first; DataFlash record names (IMU, ATT, ARSP, AOA, GPS) only occur in .bin logs
     "imu": ("HIGHRES_IMU", "RAW_IMU", "SCALED_IMU", "SCALED_IMU2", "SCALED_IMU3", "IMU"),
     "attitude": ("ATTITUDE", "ATTITUDE_QUATERNION", "ATT"),
-    # raw sensor before VFR_HUD: ArduPilot substitutes a synthetic airspeed there (SPEC §8)
+    # raw sensor before VFR_HUD: ArduPilot substitutes a synthetic airspeed there
     "airspeed": ("AIRSPEED", "SCALED_PRESSURE", "ARSP", "VFR_HUD"),
     # a vane sent as NAMED_VALUE_FLOAT before ArduPilot's AHRS-derived AOA_SSA
     "aoa": ("NAMED_VALUE_FLOAT", "AOA_SSA", "AOA"),

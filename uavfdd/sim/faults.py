@@ -1,4 +1,5 @@
-"""Air-data sensor faults (SPEC §2, §6): additive on the measurements, switched on ``[t_on, t_off)``.
+"""Air-data sensor faults: additive on the measurements (``y = x + F f + ν``, eq. 22 of Lu et al. 2021),
+switched on ``[t_on, t_off)``.
 
 Units: inside the library everything is SI — airspeed in m/s, angles in **rad**, times in seconds
 since the start of the flight. Kinds and the meaning of ``magnitude``:
@@ -208,7 +209,8 @@ def schedule_to_json(faults: Sequence[Fault]) -> dict[str, Any]:
 
 
 def paper_schedule(name: str) -> list[Fault]:
-    """The reference fault scenarios of SPEC §6: ``"consecutive"`` or ``"simultaneous"``."""
+    """The paper's fault scenarios (Section IV): ``"consecutive"`` (+5 m/s, +2°, +2°, one after the other)
+    or ``"simultaneous"`` (±(3 m/s, 2°, 2°) on all three at once, twice)."""
     if name == "consecutive":
         return [
             Fault("airspeed", "bias", 10.0, 20.0, 5.0),

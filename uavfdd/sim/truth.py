@@ -1,4 +1,5 @@
-"""Kinematically consistent truth flights and measurement noise (SPEC §1, §2, §6).
+"""Kinematically consistent truth flights and measurement noise (the model of Lu et al. 2021, eqs. 13–22,
+and the profiles of its Section IV reference simulation and of a small UAV).
 
 The flight is defined analytically, so every derivative is exact:
 
@@ -20,7 +21,7 @@ Inputs, exactly: body rates from the Euler rates (inverse of eqs. 16–18)
 specific force ``A = R_bn (a_g − g e_down) = v̇_nom + ω × v_nom − g_b`` with
 ``g_b = g [−sθ, sφ cθ, cφ cθ]``; the steady wind drops out. Then ``ẋ = f̄(x, u)`` without turbulence
 and ``ẋ = f̄(x, u) + E(x) d`` with ``d = −V̇_t − ω × V_t`` (eqs. 3, 21), ``V̇_t`` the exact rate of the
-smoothed Dryden model (:mod:`uavfdd.sim.turbulence`). ``g = 9.81`` as in the model (SPEC §1).
+smoothed Dryden model (:mod:`uavfdd.sim.turbulence`). ``g = 9.81`` as in the model (eqs. 13–21).
 """
 
 from __future__ import annotations
@@ -86,7 +87,7 @@ class Profile:
 _MG = 9.80665e-3  # 1 mG in m/s² (SCALED_IMU units)
 
 PROFILES: dict[str, Profile] = {
-    # Reference simulation, SPEC §6: 100 Hz, std = sqrt(diag Q) and sqrt(diag R).
+    # The paper's reference simulation (Section IV): 100 Hz, std = sqrt(diag Q) and sqrt(diag R).
     "paper": Profile(
         name="paper",
         airspeed=256.0,

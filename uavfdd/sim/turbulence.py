@@ -1,4 +1,4 @@
-"""Dryden turbulence, SPEC §6, eqs. (35)–(37) of Lu et al. (2021).
+"""Dryden turbulence, eqs. (35)–(37) of Lu et al. (2021).
 
 Conventions
 -----------
@@ -9,7 +9,7 @@ is ``σ² = ∫₀^∞ Φ(ω) dω``. With ``Ω = ω / V`` the spatial frequency 
     Φ_v(ω) = σ² (L/(πV)) (1 + 3(Lω/V)²) / (1 + (Lω/V)²)²                   (36)
     Φ_w(ω) = Φ_v(ω)                                                         (37)
 
-The shaping filters of SPEC §6 are driven by white noise of (two-sided) intensity ``π``; with that
+The shaping filters of these spectra are driven by white noise of (two-sided) intensity ``π``; with that
 intensity ``Φ(ω) = |H(jω)|²`` exactly, ``H`` the filter's transfer function. The discrete generator
 uses the exact discretisation of the continuous filter (``A_d = e^{AΔt}``, process covariance
 ``Q_d = P∞ − A_d P∞ A_dᵀ`` with ``P∞`` the stationary covariance from the Lyapunov equation) and starts
@@ -59,7 +59,7 @@ TURBULENCE_LEVELS: dict[str, tuple[float, float] | None] = {
 """Named small-UAV levels: name → ``(L [m], σ [m/s])`` or ``None`` (see module docstring)."""
 
 NOISE_INTENSITY = np.pi
-"""Two-sided intensity of the white noise driving the shaping filters (SPEC §6)."""
+"""Two-sided intensity of the white noise driving the shaping filters (then ``Φ(ω) = |H(jω)|²``)."""
 
 
 def resolve_turbulence(spec: str | int | tuple[float, float] | None) -> tuple[float, float] | None:
@@ -115,7 +115,7 @@ def psd_w(omega: np.ndarray | float, V: float, L: float, sigma: float) -> np.nda
 def dryden_filters(
     V: float, L: float, sigma: float
 ) -> tuple[tuple[np.ndarray, np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray]]:
-    """Continuous shaping filters of SPEC §6 as ``((A_u, B_u, C_u), (A_vw, B_vw, C_vw))``.
+    """Continuous shaping filters of eqs. (35)–(37) as ``((A_u, B_u, C_u), (A_vw, B_vw, C_vw))``.
 
     ``u̇_w = −(V/L) u_w + σ√(2V/(πL)) w′`` and, for ``v_w`` (and identically ``w_w``),
     ``[v̇; v̇*] = [[0, 1], [−V²/L², −2V/L]] [v; v*] + [σ√(3V/(πL)); (1−2√3) σ√(V³/(πL³))] w″``,

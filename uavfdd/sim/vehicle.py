@@ -1,4 +1,4 @@
-"""Simulated MAVLink vehicle (issue 3): flies a truth flight and emits ArduPilot-like telemetry.
+"""Simulated MAVLink vehicle: flies a truth flight and emits ArduPilot-like telemetry.
 
 Sensors are modelled as channels sampled on a common grid (the least common multiple of the message
 rates); each message type takes the samples at its own rate, so noise is independent from one message

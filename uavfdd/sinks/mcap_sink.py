@@ -1,4 +1,4 @@
-"""MCAP flight record (SPEC §7): estimates, alerts, status and raw MAVLink on the vehicle timeline.
+"""MCAP flight record (the README's *Live monitor*): estimates, alerts, status and raw MAVLink on the vehicle timeline.
 
 Channels (all ``message_encoding="json"``, ``schema_encoding="jsonschema"``, one schema per channel so
 Foxglove can decode every topic):

@@ -1,4 +1,4 @@
-"""Zenoh output (SPEC §7): alerts, estimates and status as JSON, a state queryable, a liveliness token.
+"""Zenoh output (the README's *Live monitor*): alerts, estimates and status as JSON, a state queryable, a liveliness token.
 
 Per vehicle ``<v>`` (``payload["vehicle"]``, e.g. ``sys1``):
 
