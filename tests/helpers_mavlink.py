@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 import socket
 import struct
 import threading
@@ -159,7 +158,6 @@ class FakeVehicle:
         self.received = Received()
         self._stop = threading.Event()
         self.paused = threading.Event()
-        self.sent_ticks = 0
         self.t_boot = 1.0
         self.conn: socket.socket | None = None
         self.accepts = 0
@@ -234,7 +232,6 @@ class FakeVehicle:
                 self._send(self.enc.heartbeat())
             for f in self.tick(self.enc, self.t_boot):
                 self._send(f)
-            self.sent_ticks += 1
             self.t_boot += self.period
             self._recv()
             time.sleep(self.period / 2)
@@ -253,7 +250,3 @@ def wait_for(cond: Callable[[], bool], timeout: float = 10.0) -> bool:
             return True
         time.sleep(0.01)
     return cond()
-
-
-def deg(x: float) -> float:
-    return math.radians(x)

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import re
 import struct
-from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import Any
 
@@ -196,10 +195,3 @@ class FrameParser:
         """End of input: report any buffered partial frame as ``truncated`` and junk."""
         return self.feed(b"", final=True)
 
-
-def iter_bytes(data: bytes | bytearray, prefix: int = 0, chunk: int = 65536) -> Iterator[Event]:
-    """Parse a complete byte string (stream or tlog) in chunks."""
-    p = FrameParser(prefix)
-    for k in range(0, len(data), chunk):
-        yield from p.feed(data[k : k + chunk])
-    yield from p.finish()

@@ -37,7 +37,7 @@ from ..samples import (
     Text,
 )
 from .frames import BadData, Event, Frame, LinkEvent
-from .settings import AUTO_PRIORITY, CHANNEL_NAMES, IngestSettings
+from .settings import AUTO_PRIORITY, IngestSettings
 
 G0 = atm.G0
 MG = G0 * 1e-3  # milli-g → m/s²
@@ -178,11 +178,6 @@ class IngestStats:
         """Chosen source per channel for ``sysid`` (default: the first vehicle with any)."""
         v = self._pick(sysid)
         return dict(v.sources) if v else {}
-
-    def airspeed_conversion(self, sysid: int | None = None) -> str:
-        """``"pressure"``, ``"isa"`` or ``"none"`` as last used for ``sysid``; ``""`` before any airspeed."""
-        v = self._pick(sysid)
-        return v.conversion if v else ""
 
     def _pick(self, sysid: int | None) -> _Vehicle | None:
         if sysid is not None:
@@ -747,4 +742,4 @@ class Ingester:
                           text=str(getattr(r.msg, "Message", ""))))
 
 
-__all__ = ["Ingester", "IngestStats", "quaternion_to_euler", "message_time", "wrap_pi", "CHANNEL_NAMES"]
+__all__ = ["Ingester", "IngestStats", "quaternion_to_euler", "message_time", "wrap_pi"]

@@ -106,10 +106,6 @@ class UdpTransport(_Transport):
         self.sock.setblocking(False)
         self.description = f"udp{'in' if listen else 'out'}:{host}:{port}"
 
-    @property
-    def local_port(self) -> int:
-        return self.sock.getsockname()[1]
-
     def read(self, timeout: float) -> bytes | None:
         try:
             r, _, _ = select.select([self.sock], [], [], timeout)
@@ -230,10 +226,6 @@ class TcpServerTransport(_Transport):
         self.client: socket.socket | None = None
         self.connected = False
         self.description = f"tcpin:{host}:{port}"
-
-    @property
-    def local_port(self) -> int:
-        return self.listener.getsockname()[1]
 
     def read(self, timeout: float) -> bytes | None:
         socks = [self.listener] + ([self.client] if self.client else [])
@@ -515,7 +507,6 @@ class LiveSource(Source):
         self._link_up = True
         self.target: tuple[int, int] | None = None
         self._rate_deadline: float | None = None
-        self._rate_sent = 0
         self._rate_acks = {"accepted": 0, "rejected": 0}
         self._text_id = 0
         self._iterating = False
@@ -566,7 +557,6 @@ class LiveSource(Source):
             self.send_message(self._mav.command_long_encode(
                 ts, tc, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 0, float(msgid), 1e6 / hz, 0, 0, 0, 0, 0))
             sent.append(name)
-        self._rate_sent = len(sent)
         self._rate_acks = {"accepted": 0, "rejected": 0}
         self._rate_deadline = time.monotonic() + self.settings.rate_ack_timeout_s
         self.info["rate_request"] = {"method": "SET_MESSAGE_INTERVAL", "messages": sent, **self._rate_acks}

@@ -70,7 +70,6 @@ class VehicleData:
     est: list[tuple[float, ...]] = field(default_factory=list)
     alerts: list[dict[str, Any]] = field(default_factory=list)
     last_status: dict[str, Any] | None = None
-    n_status: int = 0
     method: str = ""
 
     def add_sample(self, s: Any) -> None:
@@ -103,7 +102,6 @@ class VehicleData:
 
     def add_status(self, p: dict[str, Any]) -> None:
         self.last_status = dict(p)
-        self.n_status += 1
 
     def series(self) -> Series:
         tel = {}
