@@ -1,4 +1,4 @@
-"""JSON payloads shared by Zenoh and MCAP (SPEC §7), with their JSON schemas.
+"""JSON payloads shared by Zenoh and MCAP (the README's *Live monitor*), with their JSON schemas.
 
 Payloads are plain ``dict``s of JSON types: SI units (m/s, rad), times in seconds, ``t_boot`` on the
 vehicle clock. The same dict is published on ``uavfdd/<vehicle>/<kind>`` and written to
@@ -74,7 +74,7 @@ SCHEMAS = {"alert": ALERT_SCHEMA, "estimate": ESTIMATE_SCHEMA, "status": STATUS_
 
 
 def vehicle_name(sysid: int) -> str:
-    """Default vehicle name, SPEC §7: ``sys<MAVLink system id>``."""
+    """Default vehicle name, the ``<vehicle>`` of the Zenoh keys: ``sys<MAVLink system id>``."""
     return f"sys{int(sysid)}"
 
 
@@ -82,8 +82,11 @@ def json_safe(value: Any) -> Any:
     """Recursively convert ``value`` to plain JSON types; non-finite floats become ``None`` (sink
     payloads, MCAP raw records, the evaluation and reproduction documents).
 
-    Handles numpy scalars/arrays (anything with ``tolist``/``item``), bytes (decoded as Latin-1 text
-    with trailing NULs stripped, the way MAVLink char arrays arrive), tuples and sets.
+    Handles numpy scalars/arrays (anything with ``tolist``/``item``), ``array.array`` (DataFlash
+    array fields), tuples and sets, and bytes: decoded as Latin-1 text with trailing NULs stripped.
+    pymavlink hands MAVLink char arrays over as text already; bytes are what a char array is when
+    it is not decoded (DataFlash ``FILE`` records, older pymavlink), NUL-padded, and Latin-1 maps
+    each byte to one character, so the text in the MCAP encodes back to the same bytes.
     """
     if value is None or isinstance(value, (bool, str)):
         return value

@@ -13,41 +13,32 @@ import math
 import os
 from collections.abc import Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
+from ..channels import CHANNELS, SENSORS, channel, format_value
+from ..scoring import faults_on_boot_clock, summary_counts
+from .collect import Series
 from .plots import FIGURES, alert_intervals
-
-if TYPE_CHECKING:
-    from .collect import Series
-    from .run import FlightReview, ReviewSettings, VehicleReview
-
-DEG = 180.0 / math.pi
-UNIT = {"airspeed": "m/s", "aoa": "°", "sideslip": "°"}
-
-
-def in_units(sensor: str, value: float) -> float:
-    """SI (m/s, rad) → display units (m/s, degrees)."""
-    return value if sensor == "airspeed" else value * DEG
+from .results import FlightReview, VehicleReview
 
 
 def fmt_value(sensor: str, value: Any, sigma: Any = None, signed: bool = True) -> str:
-    """``+4.80 ± 0.30 m/s`` / ``+2.10 ± 0.20°`` from SI values (``–`` if unknown)."""
+    """``+4.80 ± 0.30 m/s`` / ``+2.10 ± 0.20°`` from SI values (``–`` if unknown, or for a sensor name
+    outside :data:`~uavfdd.channels.SENSORS`)."""
     try:
-        v = in_units(sensor, float(value))
+        v = float(value)
     except (TypeError, ValueError):
         return "–"
-    if not math.isfinite(v):
+    if sensor not in SENSORS or not math.isfinite(v):
         return "–"
-    unit = UNIT.get(sensor, "")
-    sep = "" if unit == "°" else " "
-    text = f"{v:+.2f}" if signed else f"{v:.2f}"
     try:
-        s = in_units(sensor, float(sigma))
-        if math.isfinite(s):
-            text += f" ± {s:.2f}"
+        s = float(sigma)
     except (TypeError, ValueError):
-        pass
-    return f"{text}{sep}{unit}"
+        s = math.nan
+    if math.isfinite(s):
+        return (f"{format_value(sensor, v, signed=signed, unit=False)} ± "
+                f"{format_value(sensor, s, signed=False, symbol=True)}")
+    return format_value(sensor, v, signed=signed, symbol=True)
 
 
 def alert_rows(alerts: Sequence[dict[str, Any]], t_end: float) -> list[dict[str, Any]]:
@@ -88,7 +79,7 @@ def _sentence_for(row: dict[str, Any], t_end: float) -> str:
     word = "high" if b >= 0 else "low"
     mag = fmt_value(s, abs(b), row.get("bias_sigma"), signed=False) if math.isfinite(b) else "by an unknown amount"
     end = f"to {row['cleared']:.1f} s" if row["cleared"] is not None else f"until the end of the log ({t_end:.1f} s)"
-    label = {"airspeed": "airspeed", "aoa": "angle of attack", "sideslip": "sideslip"}.get(s, s)
+    label = channel(s).label if s in SENSORS else s
     if row.get("kind") == "stuck":
         text = f"{label} was stuck (reading frozen) from {row['raised']:.1f} s {end}"
     else:
@@ -208,8 +199,7 @@ def _vehicle_html(v: VehicleReview, images: dict[str, bytes]) -> str:
         faf = v.score.get("false_alarm_fraction")
         rm = v.score.get("rmse_f_weighted") or {}
         rm_text = ", ".join(
-            f"{k} {fmt_value(s, rm[k], signed=False)}" for k, s in (("V", "airspeed"), ("alpha", "aoa"), ("beta", "sideslip"))
-            if rm.get(k) is not None)
+            f"{ch.key} {fmt_value(ch.sensor, rm[ch.key], signed=False)}" for ch in CHANNELS if rm.get(ch.key) is not None)
         parts.append(f"<p>False alarms (raised outside every fault window + grace): <b>{v.score['false_alarms']}</b>. "
                      f"Raw p_af &gt; p_nf in {_num(100 * faf if faf is not None else None, '.1f')} % of "
                      f"{v.score['fault_free_epochs']} fault-free epochs. RMSE of f̂_w against the true fault: "
@@ -259,11 +249,10 @@ def flight_html(fr: FlightReview, images: dict[str, dict[str, bytes]]) -> str:
             + "\n".join(body) + "\n</body></html>\n")
 
 
-def write_flight_report(fr: FlightReview, series: Sequence[Series], truth: dict[str, Any] | None,
-                        settings: ReviewSettings) -> str:
-    """Render every figure, write the PNGs (unless disabled) and ``report.html``; return the HTML path."""
-    from ..scoring import faults_on_boot_clock
-
+def write_flight_report(fr: FlightReview, series: Sequence[Series], truth: dict[str, Any] | None, *,
+                        dpi: int, write_png: bool) -> str:
+    """Render every figure at ``dpi``, write the PNGs (if ``write_png``) and ``report.html`` into
+    ``fr.out_dir``; return the HTML path."""
     assert fr.out_dir is not None
     out = Path(fr.out_dir)
     faults = faults_on_boot_clock(truth) if truth is not None else []
@@ -274,9 +263,9 @@ def write_flight_report(fr: FlightReview, series: Sequence[Series], truth: dict[
         vfaults = faults if (truth is not None and truth.get("vehicle", s.vehicle) == s.vehicle) else []
         imgs = {}
         for key, _title, fn in FIGURES:
-            png = fn(s, vfaults, xlim, settings.dpi)
+            png = fn(s, vfaults, xlim, dpi)
             imgs[key] = png
-            if settings.write_png:
+            if write_png:
                 fname = f"{s.vehicle}-{key}.png" if many else f"{key}.png"
                 (out / fname).write_bytes(png)
                 v.figures[key] = fname
@@ -293,6 +282,36 @@ CSV_FIELDS = ("file", "name", "kind", "ok", "error", "vehicle", "method", "estim
               "false_alarms", "false_alarm_fraction", "mean_delay_s", "max_abs_airspeed_bias_error")
 
 
+def csv_rows(flights: Sequence[FlightReview]) -> list[dict[str, Any]]:
+    """One row per flight (per vehicle when a log holds several), the CSV's content."""
+    rows = []
+    for fr in flights:
+        base = {"file": fr.path, "name": fr.name, "kind": fr.kind, "ok": fr.ok, "error": fr.error or "",
+                "estimates_from": fr.estimates_from, "truth": bool(fr.truth_file)}
+        if not fr.vehicles:
+            rows.append(base)
+            continue
+        for v in fr.vehicles:
+            per = v.alerts_per_sensor()
+            row = dict(base)
+            row.update(vehicle=v.vehicle, method=v.method, t_start=v.t_start, t_end=v.t_end, duration_s=v.duration_s,
+                       estimates=v.n_estimates, fault_epoch_fraction=v.fault_epoch_fraction,
+                       alerts=sum(per.values()),
+                       **{f"alerts_{k}": c for k, c in per.items()},
+                       resets=v.counters.get("resets"), skipped_nonfinite=v.counters.get("skipped_nonfinite"))
+            if v.score is not None:
+                c = summary_counts(v.score)
+                delays = [d["delay_s"] for d in v.score["detected"] if d["detected"]]
+                errs = [abs(d["bias_error"]) for d in v.score["detected"] if d.get("bias_error") is not None
+                        and d["sensor"] == "airspeed"]
+                row.update(injected=len(v.score["detected"]), detected=c["detected"], missed=c["missed"],
+                           false_alarms=c["false_alarms"], false_alarm_fraction=v.score["false_alarm_fraction"],
+                           mean_delay_s=(sum(delays) / len(delays)) if delays else None,
+                           max_abs_airspeed_bias_error=max(errs) if errs else None)
+            rows.append(row)
+    return rows
+
+
 def _csv_value(v: Any) -> Any:
     if v is None:
         return ""
@@ -303,8 +322,6 @@ def _csv_value(v: Any) -> Any:
 
 def write_csv(flights: Sequence[FlightReview], path: str | Path) -> str:
     """``flights.csv``: one row per flight (per vehicle in a multi-vehicle log)."""
-    from .run import csv_rows
-
     with open(path, "w", newline="", encoding="utf-8") as fh:
         w = csv.DictWriter(fh, fieldnames=CSV_FIELDS, extrasaction="ignore")
         w.writeheader()
@@ -315,8 +332,6 @@ def write_csv(flights: Sequence[FlightReview], path: str | Path) -> str:
 
 def write_index(flights: Sequence[FlightReview], path: str | Path, root: str | Path) -> str:
     """``index.html``: a summary table linking each flight's report (relative links, no network)."""
-    from .run import csv_rows
-
     root = Path(root)
     rows = []
     by_name = {fr.name: fr for fr in flights}
@@ -346,5 +361,5 @@ def write_index(flights: Sequence[FlightReview], path: str | Path, root: str | P
     return str(path)
 
 
-__all__ = ["alert_intervals", "alert_rows", "flight_html", "summary_lines", "write_csv", "write_flight_report",
+__all__ = ["alert_intervals", "alert_rows", "csv_rows", "flight_html", "summary_lines", "write_csv", "write_flight_report",
            "write_index"]

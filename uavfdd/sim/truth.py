@@ -1,4 +1,5 @@
-"""Kinematically consistent truth flights and measurement noise (SPEC §1, §2, §6).
+"""Kinematically consistent truth flights and measurement noise (the model of Lu et al. 2021, eqs. 13–22,
+and the profiles of its Section IV reference simulation and of a small UAV).
 
 The flight is defined analytically, so every derivative is exact:
 
@@ -20,7 +21,7 @@ Inputs, exactly: body rates from the Euler rates (inverse of eqs. 16–18)
 specific force ``A = R_bn (a_g − g e_down) = v̇_nom + ω × v_nom − g_b`` with
 ``g_b = g [−sθ, sφ cθ, cφ cθ]``; the steady wind drops out. Then ``ẋ = f̄(x, u)`` without turbulence
 and ``ẋ = f̄(x, u) + E(x) d`` with ``d = −V̇_t − ω × V_t`` (eqs. 3, 21), ``V̇_t`` the exact rate of the
-smoothed Dryden model (:mod:`uavfdd.sim.turbulence`). ``g = 9.81`` as in the model (SPEC §1).
+smoothed Dryden model (:mod:`uavfdd.sim.turbulence`). ``g = 9.81`` as in the model (eqs. 13–21).
 """
 
 from __future__ import annotations
@@ -32,10 +33,9 @@ from types import MappingProxyType
 import numpy as np
 
 from .. import atmosphere
+from ..channels import DEG_TO_RAD
 from ..estimator.model import G0, air_data_from_body_velocity, turbulence_term, wrap_angle
 from .turbulence import resolve_turbulence, simulate_dryden_with_rate
-
-DEG = np.pi / 180.0
 
 
 @dataclass(frozen=True)
@@ -87,7 +87,7 @@ class Profile:
 _MG = 9.80665e-3  # 1 mG in m/s² (SCALED_IMU units)
 
 PROFILES: dict[str, Profile] = {
-    # Reference simulation, SPEC §6: 100 Hz, std = sqrt(diag Q) and sqrt(diag R).
+    # The paper's reference simulation (Section IV): 100 Hz, std = sqrt(diag Q) and sqrt(diag R).
     "paper": Profile(
         name="paper",
         airspeed=256.0,
@@ -121,7 +121,7 @@ PROFILES: dict[str, Profile] = {
         altitude=100.0,
         base_rate_hz=50.0,
         input_noise_std=(0.08, 0.08, 0.08, 0.005, 0.005, 0.005),
-        meas_noise_std=(0.35, 0.25 * DEG, 0.25 * DEG, 0.2 * DEG, 0.2 * DEG, 1.0 * DEG),
+        meas_noise_std=(0.35, 0.25 * DEG_TO_RAD, 0.25 * DEG_TO_RAD, 0.2 * DEG_TO_RAD, 0.2 * DEG_TO_RAD, 1.0 * DEG_TO_RAD),
         imu_quant=(_MG, 1e-3),
         airspeed_eas=True,
         rates=MappingProxyType({
@@ -229,13 +229,13 @@ class _Pulses:
 def _schedule(m: ManoeuvreSettings, V0: float, duration: float, enabled: bool) -> tuple[_Pulses, ...]:
     turn, pitch, speed = [], [], []
     if enabled:
-        r1 = G0 * np.tan(m.bank_deg * DEG) / V0
+        r1 = G0 * np.tan(m.bank_deg * DEG_TO_RAD) / V0
         P = m.period_s
         k = 0
         while k * P < duration + P:
             o = k * P
             turn += [(r1, o + 0.13 * P, o + 0.33 * P), (-r1, o + 0.78 * P, o + 0.95 * P)]
-            pitch += [(m.pitch_deg * DEG, o + 0.40 * P, o + 0.53 * P), (-m.pitch_deg * DEG, o + 0.57 * P, o + 0.70 * P)]
+            pitch += [(m.pitch_deg * DEG_TO_RAD, o + 0.40 * P, o + 0.53 * P), (-m.pitch_deg * DEG_TO_RAD, o + 0.57 * P, o + 0.70 * P)]
             speed += [(m.speed_delta, o + 0.75 * P, o + 0.92 * P)]
             k += 1
     w = m.transition_s
@@ -287,7 +287,7 @@ def generate_truth(
     # airspeed and angle of attack (constant lift: α ∝ 1/V²)
     V = V0 + speed.f(t)
     Vd = speed.d1(t)
-    a_trim = m.alpha_trim_deg * DEG
+    a_trim = m.alpha_trim_deg * DEG_TO_RAD
     alpha = a_trim * (V0 / V) ** 2
     alpha_d = -2.0 * alpha * Vd / V
     beta = np.zeros(n)
@@ -295,7 +295,7 @@ def generate_truth(
     # heading and coordinated bank
     psi_d = turn.f(t)
     psi_dd = turn.d1(t)
-    psi = m.heading0_deg * DEG + turn.integral(t)
+    psi = m.heading0_deg * DEG_TO_RAD + turn.integral(t)
     k = psi_d * V / G0
     phi = np.arctan(k)
     phi_d = (psi_dd * V + psi_d * Vd) / G0 / (1.0 + k**2)
