@@ -1,10 +1,10 @@
-"""A recording sink for the pipeline tests (a plain :class:`~uavfdd.pipeline.Sink`, no mock)."""
+"""A recording sink for the pipeline tests (a plain :class:`~uavfdd.sinks.base.Sink`, no mock)."""
 
 from __future__ import annotations
 
 from typing import Any
 
-from uavfdd.pipeline import BaseSink
+from uavfdd.sinks.base import BaseSink
 
 
 class Recorder(BaseSink):

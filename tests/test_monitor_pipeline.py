@@ -23,9 +23,9 @@ from mcap.reader import make_reader
 from uavfdd.config import ConfigError
 from uavfdd.ingest import TlogSource
 from uavfdd.monitor import DropOldestQueue, Monitor, MonitorSettings, load_settings, run_pipeline
-from uavfdd.pipeline import BaseSink
 from uavfdd.sim.faults import parse_fault
 from uavfdd.sim.vehicle import SimSettings, iter_messages
+from uavfdd.sinks.base import BaseSink
 
 ROOT = Path(__file__).resolve().parents[1]
 SAMPLE = ROOT / "logs" / "sample.tlog"

@@ -36,7 +36,7 @@ from pathlib import Path
 from typing import Any
 
 from .. import scoring
-from ..pipeline import BaseSink
+from ..sinks.base import BaseSink
 from .pipeline import MonitorSettings, Summary, mcap_enabled, run_pipeline
 
 DEFAULT_FAULTS = ("airspeed:bias:20:35:6", "aoa:bias:50:65:4")

@@ -53,8 +53,8 @@ from ..ingest import (
     open_source,
 )
 from ..ingest.process import ProcessFeed, source_events
-from ..pipeline import Sink
 from ..samples import Imu, RawMessage
+from ..sinks.base import Sink
 
 # ZenohSettings / McapSettings are plain dataclasses; their sinks are imported only when built.
 from ..sinks.mcap_sink import McapSettings

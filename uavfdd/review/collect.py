@@ -20,8 +20,8 @@ import numpy as np
 from ..ingest import FrameParser, Ingester, IngestSettings, open_source
 from ..ingest.links import DataFlashSource, TlogSource
 from ..payloads import FAULT_KEYS, STATE_KEYS, vehicle_name
-from ..pipeline import BaseSink, Sink
 from ..samples import Airspeed, AngleOfAttack, Attitude, Imu, RawMessage, Sideslip
+from ..sinks.base import BaseSink, Sink
 
 Progress = Callable[[float, int], None]
 """``progress(fraction_done, samples_so_far)``."""

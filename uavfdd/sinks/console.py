@@ -16,7 +16,7 @@ import time
 from collections.abc import Callable
 from typing import IO, Any
 
-from ..pipeline import BaseSink
+from .base import BaseSink
 
 _UNITS = {"airspeed": ("m/s", 1.0), "aoa": ("deg", 180.0 / math.pi), "sideslip": ("deg", 180.0 / math.pi)}
 

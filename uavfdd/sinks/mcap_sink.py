@@ -50,9 +50,9 @@ from mcap.writer import CompressionType, Writer
 
 from .. import __version__, payloads
 from ..payloads import json_safe
-from ..pipeline import BaseSink
 from ..samples import RawMessage
 from ._common import CloseGuard, encode
+from .base import BaseSink
 
 LIBRARY = f"uavfdd {__version__}"
 

@@ -18,7 +18,7 @@ import time
 from collections.abc import Callable
 from typing import Any
 
-from ..pipeline import BaseSink
+from .base import BaseSink
 
 MAV_SEVERITY_WARNING = 4
 MAV_SEVERITY_NOTICE = 5

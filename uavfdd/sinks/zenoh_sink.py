@@ -28,8 +28,8 @@ from typing import Any, Literal
 
 import zenoh
 
-from ..pipeline import BaseSink
 from ._common import CloseGuard, encode
+from .base import BaseSink
 
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
 MODES = ("peer", "client", "router")

@@ -1,15 +1,15 @@
-"""Source → one estimator worker → sinks.
+"""The sink protocol: what the monitor's worker hands every estimate, alert, status and raw record to.
 
 Sinks share one small protocol (like python-can's ``Listener``): each receives estimates, alerts,
-status and the raw telemetry record as plain payloads, and ``flush``/``close`` at the end.
-The worker (added with the monitor) is a context manager whose stop flushes and closes every sink.
+status and the raw telemetry record as plain payloads, and ``flush``/``close`` at the end
+(:meth:`uavfdd.monitor.monitor.Monitor.stop` flushes and closes every sink).
 """
 
 from __future__ import annotations
 
 from typing import Any, Protocol, runtime_checkable
 
-from .samples import RawMessage
+from ..samples import RawMessage
 
 
 @runtime_checkable
