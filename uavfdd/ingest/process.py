@@ -10,8 +10,9 @@ also bounds memory: when the worker falls behind, the child blocks on a full pip
 batches, and at the end, it also sends its :class:`~uavfdd.ingest.IngestStats`, so status payloads
 and the summary count exactly what a threaded run counts.
 
-The worker reads a :class:`ProcessFeed` as it reads the :class:`~uavfdd.monitor.pipeline.DropOldestQueue`
-(``get_batch``, ``finished``, the depth counters), so the estimator side is the same code.
+The worker reads a :class:`ProcessFeed` as it reads the :class:`~uavfdd.monitor.feed.DropOldestQueue`:
+both are a :class:`~uavfdd.monitor.feed.Feed` (``get_batch``, ``finished``, the depth counters), so the
+estimator side is the same code.
 """
 
 from __future__ import annotations
@@ -134,7 +135,7 @@ def _child(path: str, settings: IngestSettings, conn: Connection, batch: int, st
 
 
 class ProcessFeed:
-    """Ingest a log in a child process; the worker reads it like a queue.
+    """Ingest a log in a child process; the worker reads it like a queue (a :class:`~uavfdd.monitor.feed.Feed`).
 
     ``on_stats(stats)`` receives the child's :class:`~uavfdd.ingest.IngestStats` as they arrive
     (called on the reading thread). ``errors`` collects what went wrong on the child's side.

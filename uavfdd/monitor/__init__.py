@@ -3,8 +3,8 @@
 See :mod:`uavfdd.monitor.pipeline` for the design and :mod:`uavfdd.monitor.demo` for the demo.
 """
 
+from .feed import DropOldestQueue
 from .pipeline import (
-    DropOldestQueue,
     Monitor,
     MonitorOptions,
     MonitorSettings,

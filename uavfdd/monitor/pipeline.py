@@ -59,6 +59,7 @@ from ..sinks.base import Sink
 # ZenohSettings / McapSettings are plain dataclasses; their sinks are imported only when built.
 from ..sinks.mcap_sink import McapSettings
 from ..sinks.zenoh_sink import ZenohSettings
+from .feed import DropOldestQueue, Feed
 
 SECTIONS = ("ingest", "estimator", "alerts", "zenoh", "mcap", "monitor")
 
@@ -180,85 +181,7 @@ def mcap_enabled(settings: McapSettings) -> bool:
     return bool(settings.path) and settings.path.strip().lower() != "none"
 
 
-# ---------------------------------------------------------------------------------------- queue
-class DropOldestQueue:
-    """Bounded FIFO between the ingest thread and the worker.
-
-    ``put`` on a full queue drops the oldest item (``drop=True``, counted in :attr:`dropped`) or
-    waits for room (``drop=False``; returns False if the queue is aborted meanwhile). The consumer
-    takes items in batches with :meth:`get_batch`. ``close()`` says no more items will come.
-    """
-
-    def __init__(self, maxsize: int, drop: bool = True) -> None:
-        if maxsize < 1:
-            raise ValueError("queue size must be >= 1")
-        self.maxsize = maxsize
-        self.drop = drop
-        self._items: collections.deque[Any] = collections.deque()
-        self._cond = threading.Condition(threading.Lock())
-        self._closed = False
-        self._aborted = False
-        self.put_count = 0
-        self.dropped = 0
-        self.dropped_raw = 0
-        self.max_depth = 0
-
-    @property
-    def depth(self) -> int:
-        return len(self._items)
-
-    def put(self, item: Any) -> bool:
-        with self._cond:
-            if self._aborted:
-                return False
-            if len(self._items) >= self.maxsize:
-                if self.drop:
-                    old = self._items.popleft()
-                    self.dropped += 1
-                    if isinstance(old, RawMessage):
-                        self.dropped_raw += 1
-                else:
-                    while len(self._items) >= self.maxsize and not self._aborted:
-                        self._cond.wait(0.1)
-                    if self._aborted:
-                        return False
-            self._items.append(item)
-            self.put_count += 1
-            n = len(self._items)
-            if n > self.max_depth:
-                self.max_depth = n
-            self._cond.notify_all()
-        return True
-
-    def get_batch(self, max_items: int, timeout: float) -> list[Any]:
-        """Up to ``max_items`` items; waits up to ``timeout`` for the first one ([] on timeout or end)."""
-        with self._cond:
-            if not self._items and not self._closed:
-                self._cond.wait(timeout)
-            items = self._items
-            n = min(len(items), max_items)
-            out = [items.popleft() for _ in range(n)]
-            if n:
-                self._cond.notify_all()
-            return out
-
-    def close(self) -> None:
-        with self._cond:
-            self._closed = True
-            self._cond.notify_all()
-
-    def abort(self) -> None:
-        """Unblock a waiting producer for good (used when stopping)."""
-        with self._cond:
-            self._aborted = True
-            self._closed = True
-            self._cond.notify_all()
-
-    @property
-    def finished(self) -> bool:
-        return self._closed and not self._items
-
-
+# ---------------------------------------------------------------------------------------- threaded sink
 class ThreadedSink:
     """Run a slow sink (MCAP: JSON encoding, zstd chunks) on its own thread, off the latency path.
 
@@ -422,7 +345,7 @@ class Monitor:
         self.stop_event = stop_event or threading.Event()
         self.finished = threading.Event()  # ingest ended and the queue is drained
         self.ingester = Ingester(ing)
-        self.queue: DropOldestQueue | ProcessFeed | None = None
+        self.queue: Feed | None = None
         self._feed: ProcessFeed | None = None
         self.sinks: list[_SinkEntry] = []
         self.estimators: dict[int, VehicleEstimator] = {}
@@ -635,7 +558,7 @@ class Monitor:
     def _ingest_loop(self) -> None:
         q = self.queue
         src = self.source
-        assert q is not None and src is not None
+        assert isinstance(q, DropOldestQueue) and src is not None  # the ingest thread fills a queue
         self.ingester.attach(src)
         pace = not getattr(src, "live", False) and not self._opts.fast
         speed = self._opts.speed
