@@ -148,7 +148,7 @@ def test_threaded_sink_flushes_when_the_link_goes_quiet(tmp_path, payload_factor
     (no periodic flush can fire here: a one-hour interval); without the idle flush it is not."""
     import time
 
-    from uavfdd.monitor.pipeline import ThreadedSink
+    from uavfdd.monitor.threaded_sink import ThreadedSink
 
     counts = {}
     for name, idle in (("idle", 0.2), ("off", 3600.0)):

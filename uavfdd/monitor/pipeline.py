@@ -60,6 +60,7 @@ from ..sinks.base import Sink
 from ..sinks.mcap_sink import McapSettings
 from ..sinks.zenoh_sink import ZenohSettings
 from .feed import DropOldestQueue, Feed
+from .threaded_sink import ThreadedSink
 
 SECTIONS = ("ingest", "estimator", "alerts", "zenoh", "mcap", "monitor")
 
@@ -179,82 +180,6 @@ def default_mcap_path(directory: str | os.PathLike[str] = "logs", prefix: str = 
 def mcap_enabled(settings: McapSettings) -> bool:
     """An empty path or ``none`` means no recording."""
     return bool(settings.path) and settings.path.strip().lower() != "none"
-
-
-# ---------------------------------------------------------------------------------------- threaded sink
-class ThreadedSink:
-    """Run a slow sink (MCAP: JSON encoding, zstd chunks) on its own thread, off the latency path.
-
-    Calls are queued in a :class:`DropOldestQueue` (``maxsize`` calls; when full the oldest is
-    dropped and counted in ``stats["dropped"]``) and replayed in order on the sink's thread.
-    ``flush`` is queued like any call; ``close`` drains the queue, then closes the inner sink.
-    When no call has come for ``idle_flush_s`` after some did, the inner sink is flushed once, so an
-    MCAP holds what a link sent before it went quiet without waiting for the next message.
-    """
-
-    def __init__(self, sink: Sink, maxsize: int = 65536, name: str = "sink", idle_flush_s: float = 0.5) -> None:
-        self.sink = sink
-        self.idle_flush_s = idle_flush_s
-        self._q = DropOldestQueue(maxsize, drop=True)
-        self._closed = False
-        self._thread = threading.Thread(target=self._run, name=f"uavfdd-{name}", daemon=True)
-        self.errors = 0
-        self.idle_flushes = 0
-        self._thread.start()
-
-    @property
-    def stats(self) -> dict[str, Any]:
-        inner = getattr(self.sink, "stats", None)
-        return {**(inner if isinstance(inner, dict) else {}), "dropped": self._q.dropped,
-                "queue_max_depth": self._q.max_depth, "errors": self.errors, "idle_flushes": self.idle_flushes}
-
-    def on_estimate(self, payload: dict[str, Any]) -> None:
-        self._q.put((0, payload))
-
-    def on_alert(self, payload: dict[str, Any]) -> None:
-        self._q.put((1, payload))
-
-    def on_status(self, payload: dict[str, Any]) -> None:
-        self._q.put((2, payload))
-
-    def on_raw(self, message: RawMessage) -> None:
-        self._q.put((3, message))
-
-    def flush(self) -> None:
-        self._q.put((4, None))
-
-    def close(self) -> None:
-        if self._closed:
-            return
-        self._closed = True
-        self._q.close()
-        self._thread.join()
-        self.sink.close()
-
-    def _run(self) -> None:
-        s = self.sink
-        ops = (s.on_estimate, s.on_alert, s.on_status, s.on_raw, lambda _: s.flush())
-        q = self._q
-        dirty = False  # calls since the last flush
-        while True:
-            batch = q.get_batch(1024, self.idle_flush_s)
-            for op, arg in batch:
-                try:
-                    ops[op](arg)
-                except Exception:  # noqa: BLE001 - counted; the sink keeps going
-                    self.errors += 1
-            if batch:
-                dirty = batch[-1][0] != 4
-            elif q.finished:
-                return
-            elif dirty:
-                # the link went quiet: what came last reaches the file now, not at the next message
-                dirty = False
-                self.idle_flushes += 1
-                try:
-                    s.flush()
-                except Exception:  # noqa: BLE001
-                    self.errors += 1
 
 
 # ---------------------------------------------------------------------------------------- summary
