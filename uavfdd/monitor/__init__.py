@@ -8,15 +8,14 @@ from .pipeline import (
     Monitor,
     MonitorOptions,
     MonitorSettings,
-    Summary,
     default_mcap_path,
     load_settings,
     mcap_enabled,
-    print_summary,
     run_monitor,
     run_pipeline,
     run_replay,
 )
+from .summary import Summary, print_summary
 
 __all__ = [
     "DropOldestQueue",

@@ -32,7 +32,6 @@ import dataclasses
 import math
 import os
 import signal
-import sys
 import threading
 import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
@@ -60,6 +59,7 @@ from ..sinks.base import Sink
 from ..sinks.mcap_sink import McapSettings
 from ..sinks.zenoh_sink import ZenohSettings
 from .feed import DropOldestQueue, Feed
+from .summary import Summary
 from .threaded_sink import ThreadedSink
 
 SECTIONS = ("ingest", "estimator", "alerts", "zenoh", "mcap", "monitor")
@@ -180,53 +180,6 @@ def default_mcap_path(directory: str | os.PathLike[str] = "logs", prefix: str = 
 def mcap_enabled(settings: McapSettings) -> bool:
     """An empty path or ``none`` means no recording."""
     return bool(settings.path) and settings.path.strip().lower() != "none"
-
-
-# ---------------------------------------------------------------------------------------- summary
-@dataclass
-class Summary:
-    """What a pipeline run did (returned by :func:`run_monitor`, :func:`run_replay`)."""
-
-    source: str
-    reason: str = ""
-    wall_time_s: float = 0.0
-    samples: int = 0
-    imu_samples: int = 0
-    raw_messages: int = 0
-    estimates: int = 0
-    statuses: int = 0
-    alerts: list[dict[str, Any]] = field(default_factory=list)
-    dropped: int = 0
-    queue_max_depth: int = 0
-    vehicles: dict[str, dict[str, Any]] = field(default_factory=dict)
-    ingest: dict[str, Any] = field(default_factory=dict)
-    link: dict[str, Any] = field(default_factory=dict)
-    sink_errors: dict[str, int] = field(default_factory=dict)
-    sink_stats: dict[str, Any] = field(default_factory=dict)
-    estimator_errors: int = 0
-    mcap_path: str | None = None
-    errors: list[str] = field(default_factory=list)
-
-    def as_dict(self) -> dict[str, Any]:
-        return dataclasses.asdict(self)
-
-    def format(self) -> str:
-        """A few human lines for the end of a run."""
-        rate = self.imu_samples / self.wall_time_s if self.wall_time_s > 0 else math.nan
-        lines = [
-            f"{self.source}: {self.reason or 'done'} after {self.wall_time_s:.1f} s — "
-            f"{self.samples} samples ({self.imu_samples} IMU, {rate:,.0f} IMU/s), {self.estimates} estimates, "
-            f"{len(self.alerts)} alert events, dropped {self.dropped}",
-        ]
-        for a in self.alerts:
-            lines.append(f"  {a.get('t_boot', math.nan):9.2f} s {a.get('vehicle')} {a.get('state'):7s} {a.get('message')}")
-        if self.mcap_path:
-            lines.append(f"MCAP: {self.mcap_path}")
-        for name, n in self.sink_errors.items():
-            if n:
-                lines.append(f"sink {name}: {n} errors")
-        lines.extend(f"error: {e}" for e in self.errors)
-        return "\n".join(lines)
 
 
 # ---------------------------------------------------------------------------------------- monitor
@@ -802,6 +755,3 @@ def run_replay(path: str | os.PathLike[str], settings: MonitorSettings, **kw: An
     kw.setdefault("progress", settings.monitor.fast)
     return run_pipeline(str(p), settings, **kw)
 
-
-def print_summary(summary: Summary, stream: IO[str] | None = None) -> None:
-    print(summary.format(), file=stream or sys.stdout)
