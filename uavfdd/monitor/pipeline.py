@@ -61,6 +61,7 @@ from ..sinks.zenoh_sink import ZenohSettings
 from .feed import DropOldestQueue, Feed
 from .summary import Summary
 from .threaded_sink import ThreadedSink
+from .warm_up import warm_up_estimator
 
 SECTIONS = ("ingest", "estimator", "alerts", "zenoh", "mcap", "monitor")
 
@@ -644,28 +645,6 @@ class Monitor:
 
 def _is_log(connection: str) -> bool:
     return connection.lower().endswith((".tlog", ".mavlink", ".bin")) and Path(connection).is_file()
-
-
-def warm_up_estimator(settings: EstimatorSettings, alerts: AlertSettings | None = None, seconds: float = 1.5) -> int:
-    """Run a throw-away estimator on a synthetic level flight (50 Hz) so its compiled kernels are loaded.
-
-    Returns the number of decisions taken (> 0 once the filters ran).
-    """
-    from ..samples import Airspeed, AngleOfAttack, Attitude, Heartbeat
-
-    est = VehicleEstimator(255, dataclasses.replace(settings, warmup_s=0.0), alerts)
-    est.feed(Heartbeat(0.0, 255, 1, 3, True))
-    v = max(20.0, settings.airspeed_floor * 2.0)
-    n = int(seconds * 50)
-    for k in range(1, n + 1):
-        t = k / 50.0
-        est.feed(Imu(t, 255, 0.0, 0.0, -9.81, 0.0, 0.0, 0.0))
-        est.feed(Attitude(t, 255, 0.0, 0.0, 0.0))
-        if k % 5 == 0:
-            est.feed(Airspeed(t, 255, v))
-            est.feed(AngleOfAttack(t, 255, 0.0))
-    est.flush()
-    return est.n_decisions
 
 
 # ---------------------------------------------------------------------------------------- runners
