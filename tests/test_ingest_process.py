@@ -21,7 +21,9 @@ from mcap.reader import make_reader
 from uavfdd import samples as S
 from uavfdd.ingest import IngestError, IngestSettings
 from uavfdd.ingest.process import ProcessFeed
-from uavfdd.monitor import Monitor, load_settings, run_replay
+from uavfdd.monitor.monitor import Monitor
+from uavfdd.monitor.runner import run_replay
+from uavfdd.settings import load_settings
 
 ROOT = Path(__file__).resolve().parents[1]
 SAMPLE = ROOT / "logs" / "sample.tlog"

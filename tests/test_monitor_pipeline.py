@@ -22,7 +22,10 @@ from mcap.reader import make_reader
 
 from uavfdd.config import ConfigError
 from uavfdd.ingest import TlogSource
-from uavfdd.monitor import DropOldestQueue, Monitor, MonitorSettings, load_settings, run_pipeline
+from uavfdd.monitor.feed import DropOldestQueue
+from uavfdd.monitor.monitor import Monitor
+from uavfdd.monitor.runner import run_pipeline
+from uavfdd.settings import MonitorSettings, load_settings
 from uavfdd.sim.faults import parse_fault
 from uavfdd.sim.vehicle import SimSettings, iter_messages
 from uavfdd.sinks.base import BaseSink

@@ -52,7 +52,8 @@ def time_parse(path: Path) -> tuple[float, int]:
 
 
 def time_replay(path: Path, mcap: str, raw: bool = True, process: bool = True) -> tuple[float, Any]:
-    from uavfdd.monitor import load_settings, run_replay
+    from uavfdd.monitor.runner import run_replay
+    from uavfdd.settings import load_settings
 
     s = load_settings(None, {"zenoh": {"enabled": False}, "mcap": {"path": mcap, "raw_telemetry": raw},
                              "monitor": {"console": False, "fast": True, "progress": False,

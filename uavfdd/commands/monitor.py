@@ -7,7 +7,10 @@ Also holds the options shared with ``uavfdd replay`` and ``uavfdd demo`` (:func:
 from __future__ import annotations
 
 import argparse
+import os
 import sys
+from datetime import datetime, timezone
+from pathlib import Path
 from typing import Any
 
 from ..estimator.params import METHODS
@@ -77,10 +80,10 @@ def overrides_from_args(args: argparse.Namespace, *, default_mcap: bool = True) 
 
 
 def settings_from_args(args: argparse.Namespace, *, default_mcap: bool = True, extra: dict | None = None) -> Any:
-    """Resolve :class:`~uavfdd.monitor.MonitorSettings` once (CLI > env > file > defaults)."""
+    """Resolve :class:`~uavfdd.settings.MonitorSettings` once (CLI > env > file > defaults)."""
     import dataclasses
 
-    from ..monitor import default_mcap_path, load_settings
+    from ..settings import load_settings
 
     ov = overrides_from_args(args)
     for section, values in (extra or {}).items():
@@ -89,6 +92,12 @@ def settings_from_args(args: argparse.Namespace, *, default_mcap: bool = True, e
     if default_mcap and not settings.mcap.path:
         settings = dataclasses.replace(settings, mcap=dataclasses.replace(settings.mcap, path=default_mcap_path()))
     return settings
+
+
+def default_mcap_path(directory: str | os.PathLike[str] = "logs", prefix: str = "uavfdd") -> str:
+    """``logs/uavfdd-<UTC timestamp>.mcap`` (the directory is created when the file is opened)."""
+    stamp = datetime.now(timezone.utc).strftime("%Y%m%dT%H%M%SZ")
+    return str(Path(directory) / f"{prefix}-{stamp}.mcap")
 
 
 def report_error(cmd: str, exc: BaseException) -> int:
@@ -113,7 +122,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..monitor import run_monitor
+    from ..monitor.runner import run_monitor
 
     return run_pipeline_command("monitor", run_monitor, args.connection, args)
 
@@ -122,7 +131,7 @@ def run_pipeline_command(name: str, runner: Any, target: str, args: argparse.Nam
     """Settings from the flags, ``runner(target, settings)``, the summary; clear errors, exit codes."""
     from ..config import ConfigError
     from ..ingest import IngestError
-    from ..monitor import print_summary
+    from ..monitor.summary import print_summary
     from ..sinks.zenoh_sink import ZenohSinkError
 
     try:

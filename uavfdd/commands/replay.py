@@ -27,6 +27,6 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..monitor import run_replay
+    from ..monitor.runner import run_replay
 
     return run_pipeline_command("replay", run_replay, args.log, args)

@@ -1,33 +1,11 @@
 """Live monitor: the pipeline behind ``uavfdd monitor``, ``uavfdd replay`` and ``uavfdd demo``.
 
-See :mod:`uavfdd.monitor.pipeline` for the design and :mod:`uavfdd.monitor.demo` for the demo.
+- :mod:`~uavfdd.monitor.monitor`: :class:`~uavfdd.monitor.monitor.Monitor`, the pipeline (its design);
+- :mod:`~uavfdd.monitor.runner`: run it until the source ends or a signal stops it;
+- :mod:`~uavfdd.monitor.options`: the ``[monitor]`` settings (the rest: :mod:`uavfdd.settings`);
+- :mod:`~uavfdd.monitor.feed`: what the worker reads its items from, and the bounded queue;
+- :mod:`~uavfdd.monitor.threaded_sink`: a slow sink on its own thread;
+- :mod:`~uavfdd.monitor.summary`: what a run did;
+- :mod:`~uavfdd.monitor.warm_up`: loading the estimator's compiled kernels ahead of time;
+- :mod:`~uavfdd.monitor.demo`: ``uavfdd demo``.
 """
-
-from .feed import DropOldestQueue
-from .pipeline import (
-    Monitor,
-    MonitorOptions,
-    MonitorSettings,
-    default_mcap_path,
-    load_settings,
-    mcap_enabled,
-    run_monitor,
-    run_pipeline,
-    run_replay,
-)
-from .summary import Summary, print_summary
-
-__all__ = [
-    "DropOldestQueue",
-    "Monitor",
-    "MonitorOptions",
-    "MonitorSettings",
-    "Summary",
-    "default_mcap_path",
-    "load_settings",
-    "mcap_enabled",
-    "print_summary",
-    "run_monitor",
-    "run_pipeline",
-    "run_replay",
-]

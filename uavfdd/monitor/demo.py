@@ -36,8 +36,11 @@ from pathlib import Path
 from typing import Any
 
 from .. import scoring
+from ..settings import MonitorSettings
 from ..sinks.base import BaseSink
-from .pipeline import MonitorSettings, Summary, mcap_enabled, run_pipeline
+from .monitor import mcap_enabled
+from .runner import run_pipeline
+from .summary import Summary
 
 DEFAULT_FAULTS = ("airspeed:bias:20:35:6", "aoa:bias:50:65:4")
 BOOT_OFFSET_S = 30.0

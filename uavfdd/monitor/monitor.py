@@ -21,7 +21,8 @@ then sees (``max_imu_gap_s``).
 
 Stopping: :meth:`Monitor.stop` (also ``__exit__``) stops ingest, lets the worker drain the queue,
 flushes every estimator, then flushes and closes **every** sink, even if one raises. It is
-idempotent. Signal handlers only set an event; :func:`run_pipeline` does the stop on the main thread.
+idempotent. Signal handlers only set an event; :func:`~uavfdd.monitor.runner.run_pipeline` does the
+stop on the main thread.
 """
 
 from __future__ import annotations
@@ -30,152 +31,29 @@ import collections
 import contextlib
 import dataclasses
 import math
-import os
-import signal
 import threading
 import time
-from collections.abc import Callable, Iterator, Mapping, Sequence
-from dataclasses import dataclass, field
-from datetime import datetime, timezone
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import IO, Any
 
-from ..config import load, read_file
-from ..estimator.alerts import AlertSettings
-from ..estimator.online import EstimatorSettings, VehicleEstimator
+from ..estimator.online import VehicleEstimator
 from ..ingest import (
     Ingester,
     IngestError,
-    IngestSettings,
     LinkEvent,
     Source,
     open_source,
 )
 from ..ingest.process import ProcessFeed, source_events
 from ..samples import Imu, RawMessage
+from ..settings import MonitorSettings, validate
 from ..sinks.base import Sink
-
-# ZenohSettings / McapSettings are plain dataclasses; their sinks are imported only when built.
 from ..sinks.mcap_sink import McapSettings
-from ..sinks.zenoh_sink import ZenohSettings
 from .feed import DropOldestQueue, Feed
 from .summary import Summary
 from .threaded_sink import ThreadedSink
 from .warm_up import warm_up_estimator
-
-SECTIONS = ("ingest", "estimator", "alerts", "zenoh", "mcap", "monitor")
-
-
-# ---------------------------------------------------------------------------------------- settings
-@dataclass(frozen=True)
-class MonitorOptions:
-    """``[monitor]`` table: the pipeline itself.
-
-    ``drop_when_full``: ``None`` drops the oldest item on live links and waits (lossless) for logs.
-    ``speed``: replay pace, vehicle seconds per wall second; ``fast`` ignores it (as fast as possible).
-    ``link_gap_s``: host seconds without telemetry from a vehicle before status says "link lost".
-    """
-
-    queue_size: int = 4096
-    drop_when_full: bool | None = None
-    link_gap_s: float = 3.0
-    statustext: bool = False
-    console: bool = True
-    quiet: bool = False
-    progress: bool = True
-    speed: float = 1.0
-    fast: bool = False
-    batch: int = 256
-    join_timeout_s: float = 10.0
-    mcap_thread: bool = True
-    """On live links, write MCAP on its own thread so recording never delays an estimate."""
-    warm_up: bool = True
-    """On live links (and fast replays in a child process), run the estimator once on synthetic samples
-    before the first real one, so loading its compiled kernels (a few hundred ms) does not delay the
-    first real estimates (and overlaps the ingest process's start-up)."""
-    ingest_process: bool = True
-    """``fast`` replays of a log file decode it in a child process (:class:`~uavfdd.ingest.process.ProcessFeed`),
-    so decoding and estimation overlap on two cores; False keeps the ingest thread."""
-
-    def __post_init__(self) -> None:
-        if not 1 <= self.queue_size <= 10_000_000:
-            raise ValueError(f"[monitor].queue_size must be in 1..10000000, got {self.queue_size}")
-        if not (math.isfinite(self.speed) and self.speed > 0):
-            raise ValueError(f"[monitor].speed must be > 0, got {self.speed}")
-        if not self.link_gap_s > 0:
-            raise ValueError(f"[monitor].link_gap_s must be > 0, got {self.link_gap_s}")
-        if self.batch < 1:
-            raise ValueError(f"[monitor].batch must be >= 1, got {self.batch}")
-
-
-@dataclass(frozen=True)
-class MonitorSettings:
-    """Everything the pipeline needs, one frozen dataclass per component."""
-
-    ingest: IngestSettings = field(default_factory=IngestSettings)
-    estimator: EstimatorSettings = field(default_factory=EstimatorSettings)
-    alerts: AlertSettings = field(default_factory=AlertSettings)
-    zenoh: ZenohSettings = field(default_factory=ZenohSettings)
-    mcap: McapSettings = field(default_factory=McapSettings)
-    monitor: MonitorOptions = field(default_factory=MonitorOptions)
-
-
-_CLASSES: dict[str, type] = {
-    "ingest": IngestSettings,
-    "estimator": EstimatorSettings,
-    "alerts": AlertSettings,
-    "zenoh": ZenohSettings,
-    "mcap": McapSettings,
-    "monitor": MonitorOptions,
-}
-
-
-def load_settings(
-    config_file: str | os.PathLike[str] | None = None,
-    overrides: Mapping[str, Mapping[str, Any]] | None = None,
-    environ: Mapping[str, str] | None = None,
-) -> MonitorSettings:
-    """Resolve all settings once: CLI ``overrides[section]`` > env ``UAVFDD_<SECTION>_<FIELD>`` > file > defaults.
-
-    The TOML file may hold ``[ingest]``, ``[estimator]``, ``[alerts]``, ``[zenoh]``, ``[mcap]`` and
-    ``[monitor]`` tables; other top-level tables are an error (typos must not pass silently).
-    Raises :class:`~uavfdd.config.ConfigError` (a ``ValueError``) naming the bad setting.
-    """
-    from ..config import ConfigError
-
-    data = read_file(config_file)
-    unknown = [k for k, v in data.items() if isinstance(v, dict) and k not in SECTIONS]
-    if unknown:
-        raise ConfigError(f"{config_file}: unknown table(s) {sorted(unknown)}; known: {list(SECTIONS)}")
-    overrides = overrides or {}
-    parts: dict[str, Any] = {}
-    for section, cls in _CLASSES.items():
-        try:
-            parts[section] = load(cls, section, data, overrides.get(section), environ)
-        except ConfigError:
-            raise
-        except (ValueError, TypeError) as exc:
-            raise ConfigError(str(exc)) from exc
-    settings = MonitorSettings(**parts)
-    validate(settings)
-    return settings
-
-
-def validate(settings: MonitorSettings) -> None:
-    """Check what the dataclasses cannot check alone (estimator method / profile), before anything opens."""
-    from ..config import ConfigError
-
-    try:
-        settings.estimator.noise()
-        settings.estimator.dmae_params((0, 1, 2))
-    except ValueError as exc:
-        raise ConfigError(f"[estimator]: {exc}") from exc
-
-
-def default_mcap_path(directory: str | os.PathLike[str] = "logs", prefix: str = "uavfdd") -> str:
-    """``logs/uavfdd-<UTC timestamp>.mcap`` (the directory is created when the file is opened)."""
-    stamp = datetime.now(timezone.utc).strftime("%Y%m%dT%H%M%SZ")
-    return str(Path(directory) / f"{prefix}-{stamp}.mcap")
 
 
 def mcap_enabled(settings: McapSettings) -> bool:
@@ -183,7 +61,6 @@ def mcap_enabled(settings: McapSettings) -> bool:
     return bool(settings.path) and settings.path.strip().lower() != "none"
 
 
-# ---------------------------------------------------------------------------------------- monitor
 class _SinkEntry:
     __slots__ = ("name", "sink")
 
@@ -645,92 +522,3 @@ class Monitor:
 
 def _is_log(connection: str) -> bool:
     return connection.lower().endswith((".tlog", ".mavlink", ".bin")) and Path(connection).is_file()
-
-
-# ---------------------------------------------------------------------------------------- runners
-@contextlib.contextmanager
-def _signals_set(event: threading.Event) -> Iterator[None]:
-    """SIGINT/SIGTERM only set ``event`` while inside (main thread only; elsewhere a no-op)."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    previous = {}
-
-    def handler(signum: int, frame: Any) -> None:
-        event.set()
-
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        try:
-            previous[sig] = signal.signal(sig, handler)
-        except (ValueError, OSError):
-            pass
-    try:
-        yield
-    finally:
-        for sig, h in previous.items():
-            with contextlib.suppress(ValueError, OSError):
-                signal.signal(sig, h)
-
-
-def run_pipeline(
-    source: str | Source,
-    settings: MonitorSettings,
-    *,
-    stop_event: threading.Event | None = None,
-    extra_sinks: Sequence[Sink] = (),
-    progress: bool = False,
-    handle_signals: bool = True,
-    on_start: Callable[[Monitor], None] | None = None,
-) -> Summary:
-    """Run the pipeline until the source ends or ``stop_event`` is set (SIGINT/SIGTERM set it).
-
-    Raises :class:`~uavfdd.ingest.IngestError` if the source cannot be opened (unless stopped while
-    waiting for a heartbeat, which is a clean stop), and the sinks' errors if they cannot be opened.
-    """
-    stop = stop_event or threading.Event()
-    cm = _signals_set(stop) if handle_signals else contextlib.nullcontext()
-    with cm:
-        mon = Monitor(source, settings, extra_sinks=extra_sinks, stop_event=stop)
-        try:
-            mon.start()
-        except IngestError:
-            if stop.is_set():
-                s = mon.summary()
-                s.reason = "stopped before a vehicle was seen"
-                return s
-            raise
-        bar = None
-        try:
-            if on_start is not None:
-                on_start(mon)
-            if progress and settings.monitor.progress and not settings.monitor.quiet:
-                from ..sinks.console import ProgressBar
-
-                bar = ProgressBar(1.0, label="replay")
-            while not stop.is_set():
-                if mon.finished.wait(0.2):
-                    break
-                if bar is not None and math.isfinite(mon.progress):
-                    bar.update(mon.progress, mon.summary_data.samples)
-            if bar is not None:
-                bar.update(1.0 if mon.finished.is_set() else mon.progress, mon.summary_data.samples)
-        finally:
-            if bar is not None:
-                bar.close()
-            summary = mon.stop()
-    return summary
-
-
-def run_monitor(connection: str, settings: MonitorSettings, **kw: Any) -> Summary:
-    """``uavfdd monitor CONNECTION``: monitor a live link (or any source) until SIGINT/SIGTERM."""
-    return run_pipeline(connection, settings, **kw)
-
-
-def run_replay(path: str | os.PathLike[str], settings: MonitorSettings, **kw: Any) -> Summary:
-    """``uavfdd replay LOG``: the same pipeline over a ``.tlog`` / ``.bin``, paced or ``fast``."""
-    p = Path(path)
-    if not p.is_file():
-        raise IngestError(f"no such log file: {p}")
-    kw.setdefault("progress", settings.monitor.fast)
-    return run_pipeline(str(p), settings, **kw)
-
