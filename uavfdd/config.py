@@ -27,7 +27,7 @@ class ConfigError(ValueError):
     """A setting could not be parsed; the message names the section, field and value."""
 
 
-def read_file(path: str | Path | None) -> dict[str, Any]:
+def read_file(path: str | os.PathLike[str] | None) -> dict[str, Any]:
     """Parse a TOML settings file (``{}`` for ``None``)."""
     if path is None:
         return {}

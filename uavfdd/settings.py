@@ -15,7 +15,7 @@ import os
 import typing
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Any, TypeVar
+from typing import TYPE_CHECKING, Any, TypeVar
 
 from .config import ConfigError, load, read_file
 from .estimator.alerts import AlertSettings
@@ -27,7 +27,10 @@ from .monitor.options import MonitorOptions
 from .sinks.mcap_sink import McapSettings
 from .sinks.zenoh_sink import ZenohSettings
 
-A = TypeVar("A")
+if TYPE_CHECKING:
+    from _typeshed import DataclassInstance
+
+A = TypeVar("A", bound="DataclassInstance")
 
 
 @dataclass(frozen=True)
@@ -73,8 +76,8 @@ def load_aggregate(
     overrides = overrides or {}
     try:
         own = load(cls, table, data, overrides.get(table), environ) if table is not None else None
-        parts = {name: load(tp, name, data, overrides.get(name), environ) for name, tp in components.items()}
-        return cls(**parts) if own is None else dataclasses.replace(own, **parts)  # type: ignore[type-var]
+        parts: dict[str, Any] = {name: load(tp, name, data, overrides.get(name), environ) for name, tp in components.items()}
+        return cls(**parts) if own is None else dataclasses.replace(own, **parts)
     except ConfigError:
         raise
     except (ValueError, TypeError) as exc:

@@ -39,32 +39,24 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..config import ConfigError, load, read_file
-    from ..estimator.alerts import AlertSettings
-    from ..estimator.online import EstimatorSettings
-    from ..ingest import IngestSettings
+    from ..config import ConfigError
     from ..review.collect import ReviewInputError
     from ..review.run import ReviewSettings, with_profile_limits
     from ..review.session import run_review
+    from ..settings import load_aggregate
 
     if args.jobs is not None and args.jobs < 1:
         print("uavfdd review: --jobs must be at least 1", file=sys.stderr)
         return 2
     try:
-        data = read_file(args.config)
         review_overrides = {"out_dir": args.out, "estimates": args.estimates}
         if args.no_mcap:
             review_overrides["write_mcap"] = False
         if args.no_truth:
             review_overrides["use_truth"] = False
-        settings = load(ReviewSettings, "review", data, review_overrides)
-        settings = ReviewSettings(
-            **{k: getattr(settings, k) for k in ("out_dir", "estimates", "write_mcap", "write_png", "use_truth",
-                                                 "grace_s", "dpi")},
-            estimator=load(EstimatorSettings, "estimator", data, {"method": args.method, "profile": args.profile}),
-            alerts=load(AlertSettings, "alerts", data),
-            ingest=load(IngestSettings, "ingest", data),
-        )
+        overrides = {"review": review_overrides, "estimator": {"method": args.method, "profile": args.profile}}
+        # [review] for its own fields, [estimator] [alerts] [ingest] for its components; other tables ignored
+        settings = load_aggregate(ReviewSettings, args.config, overrides, table="review", strict=False)
         settings = with_profile_limits(settings)
     except (ConfigError, ValueError) as exc:
         print(f"uavfdd review: {exc}", file=sys.stderr)

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import enum
 import threading
+from collections.abc import Callable
 from typing import Any
 
 from ..samples import RawMessage
@@ -76,7 +77,7 @@ class ThreadedSink:
 
     def _run(self) -> None:
         s = self.sink
-        calls = {
+        calls: dict[Call, Callable[[Any], None]] = {
             Call.ESTIMATE: s.on_estimate,
             Call.ALERT: s.on_alert,
             Call.STATUS: s.on_status,
