@@ -81,7 +81,7 @@ def test_process_ingest_gives_the_same_results_as_the_thread(tmp_path: Path, dam
         path.write_bytes(bytes(data[: len(data) - 7]))  # and end mid-frame
     s_thread, r_thread, _ = replay(path, process=False)
     s_proc, r_proc, mon = replay(path, process=True)
-    assert mon._feed is not None and mon._feed._proc.returncode == 0  # it really ran in a child, which ended
+    assert mon.intake.process is not None and mon.intake.process._proc.returncode == 0  # it really ran in a child, which ended
     assert s_proc.reason == s_thread.reason == "end of log"
     assert s_proc.errors == s_thread.errors == []
     for key in ("samples", "imu_samples", "estimates", "statuses", "raw_messages", "estimator_errors", "dropped"):
@@ -106,7 +106,7 @@ def test_stop_mid_replay_ends_the_child_and_leaves_a_valid_mcap(tmp_path: Path) 
     mon.stop()  # at once: the child is told to stop whatever it was doing
     summary = mon.summary()
     assert summary.reason == "stopped"
-    assert mon._feed is not None and mon._feed._proc.returncode is not None  # no orphan left behind
+    assert mon.intake.process is not None and mon.intake.process._proc.returncode is not None  # no orphan left behind
     with out.open("rb") as fh:
         reader = make_reader(fh)
         summ = reader.get_summary()
@@ -119,7 +119,7 @@ def test_killed_child_is_reported_and_the_replay_still_ends(tmp_path: Path) -> N
     rec = Recorder()
     mon = Monitor(str(SAMPLE), settings(True), sinks=[rec])
     mon.start()
-    feed = mon._feed
+    feed = mon.intake.process
     assert feed is not None
     # the sample yields ~1 MB of pickled samples, far more than a pipe holds: the child is still running
     os.kill(feed._proc.pid, signal.SIGKILL)
@@ -156,7 +156,7 @@ def test_no_child_interpreter_falls_back_to_the_ingest_thread(monkeypatch: pytes
     in full on the ingest thread and says why."""
     monkeypatch.setattr("sys.executable", "/nonexistent/python3")
     s_fallback, r_fallback, mon = replay(SAMPLE, process=True)
-    assert mon._feed is None
+    assert mon.intake.process is None
     assert any("cannot start the ingest process" in e and "thread instead" in e for e in s_fallback.errors)
     assert s_fallback.reason == "end of log" and s_fallback.imu_samples == 6001
     assert len(r_fallback.alerts) >= 2

@@ -147,7 +147,7 @@ def test_overload_drops_oldest_counted_memory_bounded() -> None:
     summary = mon.summary()
     assert summary.dropped > 0
     assert summary.queue_max_depth <= 8  # memory never grows past the bound
-    assert summary.samples + summary.raw_messages + summary.dropped == mon.queue.put_count
+    assert summary.samples + summary.raw_messages + summary.dropped == mon.intake.queue.put_count
     assert rec.statuses and rec.statuses[-1]["counters"]["dropped"] > 0
     assert rec.closed == 1
 

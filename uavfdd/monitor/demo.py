@@ -38,8 +38,8 @@ from typing import Any
 from .. import scoring
 from ..settings import MonitorSettings
 from ..sinks.base import BaseSink
-from .monitor import mcap_enabled
 from .runner import run_pipeline
+from .sinkset import mcap_enabled
 from .summary import Summary
 
 DEFAULT_FAULTS = ("airspeed:bias:20:35:6", "aoa:bias:50:65:4")

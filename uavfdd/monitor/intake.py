@@ -1,0 +1,233 @@
+"""The ingest side of the pipeline: where the worker's items come from.
+
+Either an **ingest thread** reads the source (a live MAVLink link or a log), turns records into typed
+samples with :class:`~uavfdd.ingest.Ingester`, and puts samples and raw records (for MCAP) on a
+bounded :class:`~uavfdd.monitor.feed.DropOldestQueue`: on a live link a full queue drops its
+*oldest* item (counted as ``dropped``; memory never grows), for a log the thread waits instead, so
+a replay is lossless, and a replay that is not ``fast`` is paced on the vehicle clock. Or, for a
+``fast`` replay of a log file, a child process decodes it (:class:`~uavfdd.ingest.process.ProcessFeed`).
+The worker reads either as a :class:`~uavfdd.monitor.feed.Feed`.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import threading
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from ..ingest import Ingester, IngestError, IngestSettings, LinkEvent, Source, open_source
+from ..ingest.process import ProcessFeed, source_events
+from ..samples import RawMessage
+from .feed import DropOldestQueue, Feed
+from .link import LinkWatch
+from .options import MonitorOptions
+
+LOG_SUFFIXES = (".tlog", ".mavlink", ".bin")
+
+
+def connection_name(source: str | Source) -> str:
+    """What a source is called: its connection string."""
+    return source if isinstance(source, str) else getattr(source, "connection", "<source>")
+
+
+def is_log(connection: str) -> bool:
+    """True if ``connection`` names a log file (rather than a link)."""
+    return connection.lower().endswith(LOG_SUFFIXES) and Path(connection).is_file()
+
+
+class Pace:
+    """Holds a replay's samples back until their vehicle time is due in wall time, at ``speed``
+    vehicle seconds per wall second. Vehicle time going back (a reboot) or jumping ahead by more than
+    :data:`MAX_JUMP_S` starts the reckoning again from that sample."""
+
+    MAX_JUMP_S = 5.0
+
+    def __init__(self, speed: float, stop: threading.Event) -> None:
+        self.speed = speed
+        self._stop = stop
+        self._anchor: tuple[float, float] | None = None  # (vehicle time s, host monotonic time s)
+        self._t_prev = -math.inf
+
+    def wait(self, t: float) -> bool:
+        """Wait until vehicle time ``t`` (s) is due; False if stopped meanwhile."""
+        if not math.isfinite(t):
+            return True
+        if self._anchor is None or t < self._t_prev - 1e-6 or t - self._t_prev > self.MAX_JUMP_S:
+            self._anchor = (t, time.monotonic())
+        self._t_prev = t
+        delay = self._anchor[1] + (t - self._anchor[0]) / self.speed - time.monotonic()
+        return not (delay > 0 and self._stop.wait(delay))
+
+
+class Intake:
+    """Opens the source, or starts the child process that reads a log, and feeds the worker.
+
+    ``source``: a connection string for :func:`~uavfdd.ingest.open_source`, or an open
+    :class:`~uavfdd.ingest.Source`. ``link`` gets the transport's link events; ``errors`` (the run's
+    error texts) what went wrong while reading; ``on_end(reason)`` why reading ended by itself
+    (``end of log`` or ``ingest failed``; not called when stopped).
+
+    In order: :meth:`launch`, :meth:`open`, :meth:`start`; :meth:`stop`, then :meth:`join` once the
+    worker has drained :attr:`feed`. :meth:`abandon` undoes :meth:`launch` and :meth:`open`.
+    """
+
+    def __init__(self, source: str | Source, settings: IngestSettings, opts: MonitorOptions,
+                 stop: threading.Event, link: LinkWatch, errors: list[str], on_end: Callable[[str], None]) -> None:
+        self.settings = settings
+        self._opts = opts
+        self._stop = stop
+        self._link = link
+        self._errors = errors
+        self._on_end = on_end
+        self._target = source if isinstance(source, str) else None
+        self.source: Source | None = source if isinstance(source, Source) else None
+        self.ingester = Ingester(settings)
+        self.process: ProcessFeed | None = None
+        """The child process decoding a log, if this replay has one."""
+        self.queue: DropOldestQueue | None = None
+        """The ingest thread's queue, if there is an ingest thread."""
+        self._progress = math.nan
+        self._thread: threading.Thread | None = None
+
+    @property
+    def feed(self) -> Feed | None:
+        """What the worker reads (None before :meth:`open`)."""
+        return self.process if self.process is not None else self.queue
+
+    @property
+    def live(self) -> bool:
+        return bool(getattr(self.source, "live", False))
+
+    @property
+    def progress(self) -> float:
+        """Fraction of a log read so far (NaN for a live link)."""
+        return self.process.progress if self.process is not None else self._progress
+
+    @property
+    def waits_to_open(self) -> bool:
+        """True if :meth:`open` will wait: for a live link, or for the child process to start."""
+        return self.source is None and (self.process is not None or not self._is_log)
+
+    @property
+    def _is_log(self) -> bool:
+        return self._target is not None and is_log(self._target)
+
+    def launch(self) -> None:
+        """Start the child process for a ``fast`` replay of a log file (unless ``ingest_process`` is off);
+        returns at once. If no child can be started, the ingest thread reads the log instead."""
+        if self._target is None or not (self._opts.fast and self._opts.ingest_process and self._is_log):
+            return
+        process = ProcessFeed(self._target, self.settings, on_stats=self._set_ingest_stats)
+        try:
+            process.launch()
+            self.process = process
+        except IngestError as exc:  # no child process here (e.g. no pass_fds): ingest on the thread
+            self._errors.append(f"{exc}; ingesting on a thread instead")
+
+    def open(self) -> None:
+        """Wait for the child process to open the log, or open the source (live: waits for a heartbeat),
+        and make the queue. Raises :class:`~uavfdd.ingest.IngestError` if the log or link cannot be opened."""
+        if self.process is not None:
+            self.process.wait_opened()  # an unreadable log raises IngestError here, before any sink exists
+            return
+        if self.source is None:
+            assert self._target is not None
+            self.source = open_source(self._target, self.settings, stop=self._stop)
+        drop = self._opts.drop_when_full if self._opts.drop_when_full is not None else self.live
+        self.queue = DropOldestQueue(self._opts.queue_size, drop=drop)
+
+    def start(self) -> None:
+        """Start the ingest thread (a child process is running already)."""
+        if self.process is None:
+            self._thread = threading.Thread(target=self._run, name="uavfdd-ingest", daemon=True)
+            self._thread.start()
+
+    def abandon(self) -> None:
+        """Undo :meth:`launch` and :meth:`open` (the start failed): close the source, end the child process."""
+        if self.source is not None:
+            self.source.close()
+        self._end_process()
+
+    def stop(self, timeout: float) -> None:
+        """Stop reading: close the source, wait up to ``timeout`` s for the ingest thread, and tell
+        :attr:`feed` that no more items will come."""
+        if self.source is not None:
+            with contextlib.suppress(Exception):
+                self.source.close()
+        thread = self._thread
+        if thread is not None:
+            thread.join(timeout)
+            if thread.is_alive():
+                self._errors.append("ingest thread did not stop in time")
+        if self.process is not None:
+            self.process.close()  # a no-op once the log has been read to the end
+        elif self.queue is not None:
+            if thread is not None and thread.is_alive():
+                self.queue.abort()
+            else:
+                self.queue.close()
+
+    def join(self, timeout: float) -> None:
+        """Wait up to ``timeout`` s for the child process to exit (after :meth:`stop`)."""
+        if self.process is not None:
+            self.process.join(timeout)
+
+    def drained(self) -> None:
+        """The worker has read :attr:`feed` to its end: take what the child process reported."""
+        process = self.process
+        if process is not None:
+            self._errors.extend(process.errors)
+            if not self._stop.is_set():
+                self._on_end("end of log" if process.ended_normally else "ingest failed")
+
+    def stats(self, sysid: int | None = None) -> dict[str, Any]:
+        """The ingest statistics (of vehicle ``sysid``, or all), as a dict ({} if unreadable right now)."""
+        for _ in range(3):  # the ingest thread may be updating a dict right now
+            try:
+                return self.ingester.stats.as_dict(sysid)
+            except RuntimeError:
+                continue
+        return {}
+
+    def _end_process(self) -> None:
+        """Stop the child process (if any) and wait for it to exit."""
+        if self.process is not None:
+            self.process.close()
+            self.process.join(self._opts.join_timeout_s)
+
+    def _set_ingest_stats(self, stats: Any) -> None:
+        self.ingester.stats = stats
+
+    def _set_progress(self, p: float) -> None:
+        self._progress = p
+
+    def _run(self) -> None:
+        """The ingest thread: source events → samples and raw records → the queue, paced for a replay
+        that is not ``fast``."""
+        q, src = self.queue, self.source
+        assert q is not None and src is not None
+        self.ingester.attach(src)
+        pace = Pace(self._opts.speed, self._stop) if not self.live and not self._opts.fast else None
+        stop = self._stop
+        process = self.ingester.process
+        try:
+            for ev in source_events(src, stop, self._set_progress):
+                if stop.is_set():
+                    break
+                if isinstance(ev, LinkEvent):
+                    self._link.note(ev)
+                for item in process(ev):
+                    if pace is not None and not isinstance(item, RawMessage) and not pace.wait(item.t):
+                        break
+                    if not q.put(item):
+                        return
+        except Exception as exc:  # noqa: BLE001 - report, then end cleanly
+            self._errors.append(f"ingest: {type(exc).__name__}: {exc}")
+        finally:
+            if not stop.is_set():
+                self._on_end("end of log")
+            q.close()
