@@ -1,5 +1,6 @@
 """``uavfdd evaluate [--out DIR] [--method NAME ...] [--quick] [--jobs N] [--seed N]``: every method on one
-fixed, seeded scenario set (issue 6); writes ``DIR/evaluation.json`` and ``DIR/evaluation.md``."""
+fixed, seeded scenario set (README, "UAV-grade telemetry: what the method can and cannot see"); writes
+``DIR/evaluation.json`` and ``DIR/evaluation.md``."""
 
 from __future__ import annotations
 

@@ -19,7 +19,8 @@ MCAP_HELP = "MCAP file to write (default logs/uavfdd-<UTC time>.mcap; 'none' rec
 
 
 def add_pipeline_arguments(p: argparse.ArgumentParser, *, live: bool) -> None:
-    """Options every pipeline command takes (SPEC §7 names plus the monitor's own)."""
+    """Options every pipeline command takes (README, "Commands": the flags common to monitor, replay and
+    demo); ``live`` adds the ones only a live link has."""
     p.add_argument("--config", metavar="FILE", help="TOML settings: [ingest] [estimator] [alerts] [zenoh] [mcap] [monitor]")
     p.add_argument("--mcap", metavar="PATH", help=MCAP_HELP)
     z = p.add_argument_group("zenoh")

@@ -11,9 +11,9 @@ Default scenario (uav profile, light turbulence, 80 s at 4×, so about 20 s of w
 
 - airspeed bias +6 m/s for 20–35 s — detected by the default method within a fraction of a second;
 - AoA bias +4° for 50–65 s — near the limit of what air data and IMU can separate from gusts on
-  MEMS-grade telemetry (SPEC §8): the default ``dmae-uav`` catches it at onset, estimates it
-  within half a degree and clears it when it ends; ``--method dmae-ca`` misses it. The summary
-  says which.
+  MEMS-grade telemetry (README, "UAV-grade telemetry: what the method can and cannot see"): the
+  default ``dmae-uav`` catches it at onset, estimates it within half a degree and clears it when it
+  ends; ``--method dmae-ca`` misses it. The summary says which.
 
 Faults that start after the end of the flight are left out (with a note), so a short
 ``--duration`` does not report them as missed.
