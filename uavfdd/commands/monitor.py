@@ -11,9 +11,12 @@ import os
 import sys
 from datetime import datetime, timezone
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from ..estimator.params import METHODS
+
+if TYPE_CHECKING:
+    from ..settings import MonitorSettings
 
 MCAP_HELP = "MCAP file to write (default logs/uavfdd-<UTC time>.mcap; 'none' records nothing)"
 
@@ -53,7 +56,7 @@ def _flag(value: bool, when: Any) -> Any:
     return when if value else None
 
 
-def overrides_from_args(args: argparse.Namespace, *, default_mcap: bool = True) -> dict[str, dict[str, Any]]:
+def overrides_from_args(args: argparse.Namespace) -> dict[str, dict[str, Any]]:
     """CLI values per settings section (``None`` = not given)."""
     g = lambda name: getattr(args, name, None)  # noqa: E731
     mcap = g("mcap")
@@ -80,17 +83,15 @@ def overrides_from_args(args: argparse.Namespace, *, default_mcap: bool = True) 
     }
 
 
-def settings_from_args(args: argparse.Namespace, *, default_mcap: bool = True, extra: dict | None = None) -> Any:
-    """Resolve :class:`~uavfdd.settings.MonitorSettings` once (CLI > env > file > defaults)."""
+def settings_from_args(args: argparse.Namespace) -> MonitorSettings:
+    """Resolve :class:`~uavfdd.settings.MonitorSettings` once (CLI > env > file > defaults); with no MCAP
+    path given anywhere, record to :func:`default_mcap_path`."""
     import dataclasses
 
     from ..settings import load_settings
 
-    ov = overrides_from_args(args)
-    for section, values in (extra or {}).items():
-        ov.setdefault(section, {}).update({k: v for k, v in values.items() if v is not None})
-    settings = load_settings(getattr(args, "config", None), ov)
-    if default_mcap and not settings.mcap.path:
+    settings = load_settings(getattr(args, "config", None), overrides_from_args(args))
+    if not settings.mcap.path:
         settings = dataclasses.replace(settings, mcap=dataclasses.replace(settings.mcap, path=default_mcap_path()))
     return settings
 
