@@ -76,7 +76,9 @@ def load_aggregate(
     overrides = overrides or {}
     try:
         own = load(cls, table, data, overrides.get(table), environ) if table is not None else None
-        parts: dict[str, Any] = {name: load(tp, name, data, overrides.get(name), environ) for name, tp in components.items()}
+        parts: dict[str, Any] = {
+            name: load(tp, name, data, overrides.get(name), environ) for name, tp in components.items()
+        }
         return cls(**parts) if own is None else dataclasses.replace(own, **parts)
     except ConfigError:
         raise

@@ -54,7 +54,8 @@ def run(args: argparse.Namespace) -> int:
             review_overrides["write_mcap"] = False
         if args.no_truth:
             review_overrides["use_truth"] = False
-        overrides = {"review": review_overrides, "estimator": {"method": args.method, "profile": args.profile}}
+        estimator_overrides = {"method": args.method, "profile": args.profile}
+        overrides = {"review": review_overrides, "estimator": estimator_overrides}
         # [review] for its own fields, [estimator] [alerts] [ingest] for its components; other tables ignored
         settings = load_aggregate(ReviewSettings, args.config, overrides, table="review", strict=False)
         settings = with_profile_limits(settings)

@@ -1,4 +1,4 @@
-"""What the worker reads its items from: the :class:`Feed` protocol, and the bounded queue that implements it.
+"""What the worker reads its items from: the :class:`Feed` protocol, and the bounded queue.
 
 Two things implement :class:`Feed`: :class:`DropOldestQueue`, which the ingest thread fills, and
 :class:`~uavfdd.ingest.process.ProcessFeed`, which reads a child process's batches (``replay --fast``).
@@ -47,7 +47,8 @@ class Feed(Protocol):
         """No item is left and none will come."""
 
     def get_batch(self, max_items: int, timeout: float) -> list[Any]:
-        """The next items (at most ``max_items``); waits up to ``timeout`` s for one ([] on timeout or at the end)."""
+        """The next items (at most ``max_items``); waits up to ``timeout`` s for one ([] on timeout or
+        at the end)."""
 
     def close(self) -> None:
         """No more items will be put (or, for a child process, wanted)."""

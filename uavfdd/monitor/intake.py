@@ -75,15 +75,15 @@ class Intake:
     worker has drained :attr:`feed`. :meth:`abandon` undoes :meth:`launch` and :meth:`open`.
     """
 
-    def __init__(self, source: str | Source, settings: IngestSettings, opts: MonitorOptions,
-                 stop: threading.Event, link: LinkWatch, errors: list[str], on_end: Callable[[str], None]) -> None:
+    def __init__(self, source: str | Source, settings: IngestSettings, opts: MonitorOptions, stop: threading.Event,
+                 link: LinkWatch, errors: list[str], on_end: Callable[[str], None]) -> None:
         self.settings = settings
         self._opts = opts
         self._stop = stop
         self._link = link
         self._errors = errors
         self._on_end = on_end
-        self._target = source if isinstance(source, str) else None
+        self._target = None if isinstance(source, Source) else str(source)  # what open_source opens
         self.source: Source | None = source if isinstance(source, Source) else None
         self.ingester = Ingester(settings)
         self.process: ProcessFeed | None = None
@@ -147,10 +147,13 @@ class Intake:
             self._thread.start()
 
     def abandon(self) -> None:
-        """Undo :meth:`launch` and :meth:`open` (the start failed): close the source, end the child process."""
+        """Undo :meth:`launch` and :meth:`open` (the start failed): close the source, end the child
+        process."""
         if self.source is not None:
             self.source.close()
-        self._end_process()
+        if self.process is not None:
+            self.process.close()
+            self.process.join(self._opts.join_timeout_s)
 
     def stop(self, timeout: float) -> None:
         """Stop reading: close the source, wait up to ``timeout`` s for the ingest thread, and tell
@@ -192,12 +195,6 @@ class Intake:
             except RuntimeError:
                 continue
         return {}
-
-    def _end_process(self) -> None:
-        """Stop the child process (if any) and wait for it to exit."""
-        if self.process is not None:
-            self.process.close()
-            self.process.join(self._opts.join_timeout_s)
 
     def _set_ingest_stats(self, stats: Any) -> None:
         self.ingester.stats = stats

@@ -63,7 +63,9 @@ class SinkSet:
             if n:
                 e.name = f"{e.name}{n + 1}"
         self.error_counts = {e.name: 0 for e in self.entries}
-        self._dispatch = {kind: [(e.name, getattr(e.sink, f"on_{kind}")) for e in self.entries] for kind in KINDS}
+        self._dispatch = {
+            kind: [(e.name, getattr(e.sink, f"on_{kind}")) for e in self.entries] for kind in KINDS
+        }
 
     def wants(self, kind: str) -> bool:
         """True if some sink receives ``kind`` (the worker skips raw records nobody takes)."""

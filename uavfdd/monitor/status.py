@@ -37,8 +37,10 @@ class StatusDecorator:
         self._ingest_stats = ingest_stats
         self._rate_ref: dict[int, tuple[float, int]] = {}  # system id → (vehicle time s, IMU samples)
 
-    def decorate(self, est: VehicleEstimator, payload: dict[str, Any], message: str | None = None) -> dict[str, Any]:
-        """``payload`` (a status of ``est``) with the pipeline's tables merged in, and ``message`` if given."""
+    def decorate(self, est: VehicleEstimator, payload: dict[str, Any],
+                 message: str | None = None) -> dict[str, Any]:
+        """``payload`` (a status of ``est``) with the pipeline's tables merged in, and ``message`` if
+        given."""
         q = self._feed
         rate = self._imu_rate(est, float(payload.get("t_boot") or 0.0))
         counters = dict(payload.get("counters") or {})

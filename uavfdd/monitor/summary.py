@@ -1,4 +1,4 @@
-"""What a pipeline run did: :class:`Summary`, returned by the runners, and the lines printed at the end of a run."""
+"""What a pipeline run did: :class:`Summary`, returned by the runners, and the lines printed at its end."""
 
 from __future__ import annotations
 
@@ -15,7 +15,8 @@ class Summary:
     :func:`~uavfdd.monitor.runner.run_replay`): counts, the alerts raised and cleared, each vehicle's last
     status, the ingest, link and sink statistics, and the errors that did not stop it.
 
-    ``wall_time_s``: host seconds from start to stop. ``reason``: why it ended (``end of log``, ``stopped`` …).
+    ``wall_time_s``: host seconds from start to stop. ``reason``: why it ended (``end of log``,
+    ``stopped`` …).
     The worker updates the counts while the run goes on.
     """
 
