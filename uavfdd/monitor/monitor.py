@@ -71,6 +71,8 @@ class Monitor:
         self.intake = Intake(source, _ingest_settings(self.settings), self.settings.monitor, self.stop_event,
                              self.link, self.summary_data.errors, self._ended)
         self.sinks = SinkSet(self.summary_data.errors)
+        self.fleet = Fleet(self.settings.estimator, self.settings.alerts)
+        """The vehicles' estimators, by system id."""
         given = None if sinks is None else tuple(sinks)
         self._sink_choice = SinkChoice(given, tuple(extra_sinks), console_stream)
         self._worker: Worker | None = None
@@ -111,8 +113,7 @@ class Monitor:
         feed = intake.feed
         assert feed is not None
         status = StatusDecorator(feed, self.summary_data, self.sinks, self.link, intake.stats)
-        fleet = Fleet(s.estimator, s.alerts)
-        self._worker = Worker(feed, fleet, self.sinks, self.link, status, self.summary_data,
+        self._worker = Worker(feed, self.fleet, self.sinks, self.link, status, self.summary_data,
                               batch=s.monitor.batch, live=intake.live)
         self._started = True
         self._t0 = time.monotonic()

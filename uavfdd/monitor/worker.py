@@ -32,8 +32,8 @@ class Worker:
 
     def __init__(self, feed: Feed, fleet: Fleet, sinks: SinkSet, link: LinkWatch, status: StatusDecorator,
                  summary: Summary, *, batch: int, live: bool) -> None:
-        self.fleet = fleet
         self._feed = feed
+        self.fleet = fleet
         self._sinks = sinks
         self._link = link
         self._status = status
