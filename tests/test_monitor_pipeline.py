@@ -22,10 +22,13 @@ from mcap.reader import make_reader
 
 from uavfdd.config import ConfigError
 from uavfdd.ingest import TlogSource
-from uavfdd.monitor import DropOldestQueue, Monitor, MonitorSettings, load_settings, run_pipeline
-from uavfdd.pipeline import BaseSink
+from uavfdd.monitor.feed import DropOldestQueue
+from uavfdd.monitor.monitor import Monitor
+from uavfdd.monitor.runner import run_pipeline
+from uavfdd.settings import MonitorSettings, load_settings
 from uavfdd.sim.faults import parse_fault
 from uavfdd.sim.vehicle import SimSettings, iter_messages
+from uavfdd.sinks.base import BaseSink
 
 ROOT = Path(__file__).resolve().parents[1]
 SAMPLE = ROOT / "logs" / "sample.tlog"
@@ -144,7 +147,7 @@ def test_overload_drops_oldest_counted_memory_bounded() -> None:
     summary = mon.summary()
     assert summary.dropped > 0
     assert summary.queue_max_depth <= 8  # memory never grows past the bound
-    assert summary.samples + summary.raw_messages + summary.dropped == mon.queue.put_count
+    assert summary.samples + summary.raw_messages + summary.dropped == mon.intake.queue.put_count
     assert rec.statuses and rec.statuses[-1]["counters"]["dropped"] > 0
     assert rec.closed == 1
 

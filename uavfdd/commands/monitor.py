@@ -7,16 +7,23 @@ Also holds the options shared with ``uavfdd replay`` and ``uavfdd demo`` (:func:
 from __future__ import annotations
 
 import argparse
+import os
 import sys
-from typing import Any
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 from ..estimator.methods import METHODS
+
+if TYPE_CHECKING:
+    from ..settings import MonitorSettings
 
 MCAP_HELP = "MCAP file to write (default logs/uavfdd-<UTC time>.mcap; 'none' records nothing)"
 
 
 def add_pipeline_arguments(p: argparse.ArgumentParser, *, live: bool) -> None:
-    """Options every pipeline command takes (SPEC §7 names plus the monitor's own)."""
+    """Options every pipeline command takes (README, "Commands": the flags common to monitor, replay and
+    demo); ``live`` adds the ones only a live link has."""
     p.add_argument("--config", metavar="FILE", help="TOML settings: [ingest] [estimator] [alerts] [zenoh] [mcap] [monitor]")
     p.add_argument("--mcap", metavar="PATH", help=MCAP_HELP)
     z = p.add_argument_group("zenoh")
@@ -49,7 +56,7 @@ def _flag(value: bool, when: Any) -> Any:
     return when if value else None
 
 
-def overrides_from_args(args: argparse.Namespace, *, default_mcap: bool = True) -> dict[str, dict[str, Any]]:
+def overrides_from_args(args: argparse.Namespace) -> dict[str, dict[str, Any]]:
     """CLI values per settings section (``None`` = not given)."""
     g = lambda name: getattr(args, name, None)  # noqa: E731
     mcap = g("mcap")
@@ -76,19 +83,23 @@ def overrides_from_args(args: argparse.Namespace, *, default_mcap: bool = True) 
     }
 
 
-def settings_from_args(args: argparse.Namespace, *, default_mcap: bool = True, extra: dict | None = None) -> Any:
-    """Resolve :class:`~uavfdd.monitor.MonitorSettings` once (CLI > env > file > defaults)."""
+def settings_from_args(args: argparse.Namespace) -> MonitorSettings:
+    """Resolve :class:`~uavfdd.settings.MonitorSettings` once (CLI > env > file > defaults); with no MCAP
+    path given anywhere, record to :func:`default_mcap_path`."""
     import dataclasses
 
-    from ..monitor import default_mcap_path, load_settings
+    from ..settings import load_settings
 
-    ov = overrides_from_args(args)
-    for section, values in (extra or {}).items():
-        ov.setdefault(section, {}).update({k: v for k, v in values.items() if v is not None})
-    settings = load_settings(getattr(args, "config", None), ov)
-    if default_mcap and not settings.mcap.path:
+    settings = load_settings(getattr(args, "config", None), overrides_from_args(args))
+    if not settings.mcap.path:
         settings = dataclasses.replace(settings, mcap=dataclasses.replace(settings.mcap, path=default_mcap_path()))
     return settings
+
+
+def default_mcap_path(directory: str | os.PathLike[str] = "logs", prefix: str = "uavfdd") -> str:
+    """``logs/uavfdd-<UTC timestamp>.mcap`` (the directory is created when the file is opened)."""
+    stamp = datetime.now(timezone.utc).strftime("%Y%m%dT%H%M%SZ")
+    return str(Path(directory) / f"{prefix}-{stamp}.mcap")
 
 
 def report_error(cmd: str, exc: BaseException) -> int:
@@ -113,7 +124,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..monitor import run_monitor
+    from ..monitor.runner import run_monitor
 
     return run_pipeline_command("monitor", run_monitor, args.connection, args)
 
@@ -122,7 +133,7 @@ def run_pipeline_command(name: str, runner: Any, target: str, args: argparse.Nam
     """Settings from the flags, ``runner(target, settings)``, the summary; clear errors, exit codes."""
     from ..config import ConfigError
     from ..ingest import IngestError
-    from ..monitor import print_summary
+    from ..monitor.summary import print_summary
     from ..sinks.zenoh_sink import ZenohSinkError
 
     try:

@@ -13,7 +13,8 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from .alerts import AlertSettings
-from .online import EstimatorSettings, Output, VehicleEstimator
+from .online import Output, VehicleEstimator
+from .settings import EstimatorSettings
 
 MAX_ERROR_TEXTS = 3
 """Error texts kept per fleet (every error is counted)."""

@@ -27,8 +27,8 @@ from ..channels import FAULT_KEYS, SENSORS, STATE_KEYS
 from ..ingest import FrameParser, Ingester, IngestSettings, open_source
 from ..ingest.links import DataFlashSource, TlogSource
 from ..payloads import vehicle_name
-from ..pipeline import BaseSink, Sink
 from ..samples import Airspeed, AngleOfAttack, Attitude, Imu, RawMessage, Sideslip
+from ..sinks.base import BaseSink, Sink
 
 Progress = Callable[[float, int], None]
 """``progress(fraction_done, samples_so_far)``."""

@@ -17,7 +17,7 @@ from collections.abc import Callable
 from typing import IO, Any
 
 from ..channels import CHANNELS, SENSORS, Channel, channel
-from ..pipeline import BaseSink
+from .base import BaseSink
 
 
 def _num(v: Any) -> float:

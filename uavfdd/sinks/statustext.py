@@ -21,7 +21,7 @@ from typing import Any
 from pymavlink.dialects.v20.ardupilotmega import MAV_SEVERITY_NOTICE, MAV_SEVERITY_WARNING
 
 from ..channels import AOA, SENSORS, format_value
-from ..pipeline import BaseSink
+from .base import BaseSink
 
 STATUSTEXT_MAX = 50
 

@@ -1,0 +1,188 @@
+"""The live monitor pipeline: source → ingest → bounded feed → estimator worker → sinks.
+
+``uavfdd monitor``, ``uavfdd replay`` and ``uavfdd demo`` all run this one pipeline. :class:`Monitor`
+wires its parts, starts and stops them; each part is one idea in its own module:
+
+- the **intake** (:class:`~uavfdd.monitor.intake.Intake`) reads the source on the ingest thread into
+  a bounded queue (on a live link a full queue drops its *oldest* item, counted as ``dropped``; for a
+  log it waits, so a replay is lossless), or has a child process decode a log for ``replay --fast``;
+- one **worker** thread (:class:`~uavfdd.monitor.worker.Worker`) takes items in batches, routes
+  samples through the :class:`~uavfdd.estimator.fleet.Fleet` (one estimator per MAVLink system id),
+  and hands every estimate, alert, status and raw record to every sink; status payloads get the
+  pipeline's counters merged in (:class:`~uavfdd.monitor.status.StatusDecorator`);
+- the **sinks** (:class:`~uavfdd.monitor.sinkset.SinkSet`): a sink that raises is counted
+  (``sink_errors``) and never stops the worker;
+- the **link watch** (:class:`~uavfdd.monitor.link.LinkWatch`): the transport's ``lost`` /
+  ``regained`` events (TCP reconnects, UDP keeps listening), and each vehicle's telemetry in host
+  time: after ``link_gap_s`` without data a status says ``link lost`` (the pending decision is
+  taken first), and ``link regained`` when data returns. The estimator restarts cleanly on the
+  vehicle-time gap it then sees (``max_imu_gap_s``).
+
+Stopping: :meth:`Monitor.stop` (also ``__exit__``) stops ingest, lets the worker drain the feed,
+flushes every estimator, then flushes and closes **every** sink, even if one raises. It is
+idempotent. Signal handlers only set an event; :func:`~uavfdd.monitor.runner.run_pipeline` does the
+stop on the main thread.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import threading
+import time
+from collections.abc import Sequence
+from typing import IO
+
+from ..estimator.fleet import Fleet
+from ..ingest import IngestSettings, Source
+from ..settings import MonitorSettings, validate
+from ..sinks.base import Sink
+from .intake import Intake, connection_name
+from .link import LinkWatch
+from .sinkset import SinkChoice, SinkSet, mcap_enabled
+from .status import StatusDecorator
+from .summary import Summary
+from .warm_up import warm_up_estimator
+from .worker import Worker
+
+
+class Monitor:
+    """The pipeline as a context manager (see the module docstring).
+
+    ``source``: a connection string for :func:`~uavfdd.ingest.open_source`, or an open
+    :class:`~uavfdd.ingest.Source`. ``sinks``: use these instead of building them from ``settings``;
+    ``extra_sinks`` are added to the built ones. ``stop_event`` may be shared with a signal handler.
+    """
+
+    def __init__(
+        self,
+        source: str | Source,
+        settings: MonitorSettings | None = None,
+        *,
+        sinks: Sequence[Sink] | None = None,
+        extra_sinks: Sequence[Sink] = (),
+        stop_event: threading.Event | None = None,
+        console_stream: IO[str] | None = None,
+    ) -> None:
+        self.settings = settings or MonitorSettings()
+        self.stop_event = stop_event or threading.Event()
+        self.finished = threading.Event()  # ingest ended and the feed is drained
+        self.summary_data = Summary(source=str(connection_name(source)))
+        self.link = LinkWatch(self.settings.monitor.link_gap_s)
+        self.intake = Intake(source, _ingest_settings(self.settings), self.settings.monitor, self.stop_event,
+                             self.link, self.summary_data.errors, self._ended)
+        self.sinks = SinkSet(self.summary_data.errors)
+        self.fleet = Fleet(self.settings.estimator, self.settings.alerts)
+        """The vehicles' estimators, by system id."""
+        given = None if sinks is None else tuple(sinks)
+        self._sink_choice = SinkChoice(given, tuple(extra_sinks), console_stream)
+        self._worker: Worker | None = None
+        self._worker_thread: threading.Thread | None = None
+        self._started = False
+        self._stopped = False
+        self._stop_lock = threading.Lock()
+        self._t0 = time.monotonic()
+        self._t_end: float | None = None
+
+    # -- lifecycle -------------------------------------------------------------------------------
+    def __enter__(self) -> Monitor:
+        self.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+    def start(self) -> None:
+        """Open the source (live: waits for a heartbeat) and the sinks, then start the worker and ingest."""
+        if self._started:
+            return
+        s = self.settings
+        validate(s)
+        intake = self.intake
+        intake.launch()
+        try:
+            if s.monitor.warm_up and intake.waits_to_open:
+                # live: before the link opens, so loading the kernels does not delay the first estimates;
+                # fast replay: while the ingest process starts, so the two overlap
+                warm_up_estimator(s.estimator, s.alerts)
+            intake.open()
+            self.summary_data.mcap_path = self._sink_choice.open(s, intake.source, self.sinks)
+        except BaseException:
+            self.sinks.close()
+            intake.abandon()
+            raise
+        feed = intake.feed
+        assert feed is not None
+        status = StatusDecorator(feed, self.summary_data, self.sinks, self.link, intake.stats)
+        self._worker = Worker(feed, self.fleet, self.sinks, self.link, status, self.summary_data,
+                              batch=s.monitor.batch, live=intake.live)
+        self._started = True
+        self._t0 = time.monotonic()
+        self._worker_thread = threading.Thread(target=self._work, name="uavfdd-worker", daemon=True)
+        self._worker_thread.start()
+        intake.start()
+
+    @property
+    def progress(self) -> float:
+        """Fraction of a log read so far (NaN for a live link)."""
+        return self.intake.progress
+
+    def request_stop(self) -> None:
+        """Signal-safe: only sets the stop event (the thread that waits calls :meth:`stop`)."""
+        self.stop_event.set()
+
+    def stop(self) -> Summary:
+        """Stop ingest, drain the feed, flush estimators, flush and close every sink. Idempotent."""
+        with self._stop_lock:
+            if self._stopped:
+                return self.summary()
+            self._stopped = True
+        self._ended("stopped")
+        self.stop_event.set()
+        timeout = self.settings.monitor.join_timeout_s
+        self.intake.stop(timeout)
+        if self._worker_thread is not None:
+            self._worker_thread.join(timeout)
+            if self._worker_thread.is_alive():
+                self.summary_data.errors.append("worker did not drain the queue in time")
+        self.intake.join(timeout)
+        self.summary_data.sink_stats.update(self.sinks.close())
+        self._t_end = time.monotonic()
+        return self.summary()
+
+    def _ended(self, reason: str) -> None:
+        """Why the run ended; the first reason given stands."""
+        self.summary_data.reason = self.summary_data.reason or reason
+
+    def _work(self) -> None:
+        """The worker thread: route items until the feed ends, then take every vehicle's last outputs."""
+        worker = self._worker
+        assert worker is not None
+        try:
+            worker.run()
+        finally:
+            self.intake.drained()
+            worker.flush()
+            self.finished.set()
+
+    # -- results ---------------------------------------------------------------------------------
+    def summary(self) -> Summary:
+        """What the run did so far (all of it once stopped)."""
+        sd = self.summary_data
+        end = self._t_end if self._t_end is not None else time.monotonic()
+        sd.wall_time_s = end - self._t0
+        feed = self.intake.feed
+        if feed is not None:
+            sd.dropped = feed.dropped
+            sd.queue_max_depth = feed.max_depth
+        sd.sink_errors = self.sinks.error_counts
+        sd.ingest = self.intake.stats()
+        sd.link = self.link.payload()
+        return sd
+
+
+def _ingest_settings(settings: MonitorSettings) -> IngestSettings:
+    """The ingest settings, keeping raw records when the MCAP records raw telemetry."""
+    ing = settings.ingest
+    if mcap_enabled(settings.mcap) and settings.mcap.raw_telemetry and not ing.keep_raw:
+        ing = dataclasses.replace(ing, keep_raw=True)
+    return ing
