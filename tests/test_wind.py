@@ -140,15 +140,20 @@ def test_the_drift_alert_level_follows_the_turbulence() -> None:
 
 
 def test_light_turbulence_lowers_the_drift_level_and_flags_a_ramp_sooner() -> None:
-    """A −0.1 m/s per s pitot drift from 30 s in light turbulence (4 seeds): the check sees ρ ≈ 0.7 m/s,
-    so its level is ~3.8σ and the drift is flagged 28–36 s into it; a fixed 5σ flags it at 41–42 s."""
-    for seed in range(4):
+    """A −0.1 m/s per s pitot drift from 30 s in light turbulence (8 seeds): the check sees ρ ≈ 0.7 m/s,
+    so its level is ~3.8σ, and the drift is flagged a median 30 s into it (23–44 s); a fixed 5σ flags
+    it never sooner and a median 8 s later."""
+    first, gap = [], []
+    for seed in range(8):
         samples = _samples(150.0, ramp=-0.1, seed=seed)
-        (first, *_), est = _drift_alerts(samples)
+        (a, *_), est = _drift_alerts(samples)
         (fixed, *_), _ = _drift_alerts(samples, wind_check=WindCheckSettings(k_min=5.0, k_max=5.0))
         drift = est.parts.drift
         assert drift is not None and 3.5 <= est.settings.wind_check.level(drift.triangle.turbulence) <= 4.0
-        assert first["t_boot"] - 130.0 <= 37.0 and fixed["t_boot"] - first["t_boot"] >= 5.0
+        assert fixed["t_boot"] >= a["t_boot"]
+        first.append(a["t_boot"] - 130.0)
+        gap.append(fixed["t_boot"] - a["t_boot"])
+    assert float(np.median(first)) <= 35.0 and float(np.median(gap)) >= 5.0
 
 
 def test_slow_residual_rms_is_a_running_then_exponential_mean() -> None:
