@@ -33,6 +33,9 @@ def add_pipeline_arguments(p: argparse.ArgumentParser, *, live: bool) -> None:
     z.add_argument("--zenoh-connect", action="append", metavar="ENDPOINT", help="connect endpoint (repeatable)")
     z.add_argument("--zenoh-config", metavar="FILE", help="Zenoh JSON5 configuration file")
     z.add_argument("--zenoh-mode", choices=("peer", "client", "router"))
+    z.add_argument("--zenoh-signing-key", metavar="FILE",
+                   help="sign every payload published with this Ed25519 key (from 'uavfdd keys new NAME')")
+    add_signing_arguments(p)
     e = p.add_argument_group("estimator")
     e.add_argument("--method", choices=METHODS,
                    help="dmae-uav (default: DMAE-CA with an airspeed prior in m/s and stuck-sensor detection), "
@@ -52,6 +55,21 @@ def add_pipeline_arguments(p: argparse.ArgumentParser, *, live: bool) -> None:
                        help="seconds without telemetry before status says 'link lost' (default 3)")
 
 
+def add_signing_arguments(p: argparse.ArgumentParser, *, allow_unsigned: bool = True) -> None:
+    """MAVLink 2 signing options (README, "Security"), shared with ``uavfdd simulate``."""
+    s = p.add_argument_group("MAVLink signing")
+    k = s.add_mutually_exclusive_group()
+    k.add_argument("--signing-key", metavar="FILE",
+                   help="MAVLink 2 signing key: a file (mode 600) holding 64 hex digits or a passphrase, hashed "
+                        "as MAVProxy's 'signing setup' does; incoming frames must be signed with it, outgoing are")
+    k.add_argument("--signing-passphrase", metavar="TEXT",
+                   help="the passphrase itself (visible to other users in the process list: prefer --signing-key "
+                        "or UAVFDD_INGEST_SIGNING_PASSPHRASE)")
+    if allow_unsigned:
+        s.add_argument("--allow-unsigned", action="store_true",
+                       help="with a signing key, also use unsigned frames (counted); badly signed ones never")
+
+
 def _flag(value: bool, when: Any) -> Any:
     return when if value else None
 
@@ -61,7 +79,9 @@ def overrides_from_args(args: argparse.Namespace) -> dict[str, dict[str, Any]]:
     g = lambda name: getattr(args, name, None)  # noqa: E731
     mcap = g("mcap")
     return {
-        "ingest": {"request_rates": _flag(bool(g("no_request_rates")), False), "sysid": g("sysid")},
+        "ingest": {"request_rates": _flag(bool(g("no_request_rates")), False), "sysid": g("sysid"),
+                   "signing_key": g("signing_key"), "signing_passphrase": g("signing_passphrase"),
+                   "allow_unsigned": _flag(bool(g("allow_unsigned")), True)},
         "estimator": {"method": g("method"), "profile": g("profile")},
         "zenoh": {
             "enabled": _flag(bool(g("no_zenoh")), False),
@@ -69,6 +89,7 @@ def overrides_from_args(args: argparse.Namespace) -> dict[str, dict[str, Any]]:
             "connect": g("zenoh_connect"),
             "config_file": g("zenoh_config"),
             "mode": g("zenoh_mode"),
+            "signing_key": g("zenoh_signing_key"),
         },
         "mcap": {"path": mcap},
         "monitor": {

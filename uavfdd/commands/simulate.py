@@ -6,6 +6,7 @@ import argparse
 import sys
 
 from ..sim.faults import FaultSpecError, load_schedule, paper_schedule, parse_fault
+from .monitor import add_signing_arguments
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
@@ -41,6 +42,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     p.add_argument("--boot-offset", type=float, default=30.0, help="vehicle boot time at the start of the flight, s")
     p.add_argument("--sysid", type=int, default=1)
     p.add_argument("--tcp-wait", type=float, default=60.0, help="seconds to wait for the first TCP client")
+    add_signing_arguments(p, allow_unsigned=False)
     p.set_defaults(run=run)
     return p
 
@@ -81,6 +83,8 @@ def run(args: argparse.Namespace) -> int:
             boot_offset_s=args.boot_offset,
             sysid=args.sysid,
             tcp_wait_s=args.tcp_wait,
+            signing_key=args.signing_key or "",
+            signing_passphrase=args.signing_passphrase or "",
         )
         result = simulate(settings)
     except (ValueError, OSError, TimeoutError) as exc:
@@ -90,4 +94,9 @@ def run(args: argparse.Namespace) -> int:
     print(f"simulated {result.duration:g} s: {result.messages} messages -> {', '.join(where)}")
     if result.commands:
         print("received: " + ", ".join(f"{k}×{v}" for k, v in sorted(result.commands.items())))
+    sig = result.signing
+    if sig.get("state", "off") != "off":
+        print(f"MAVLink signing {sig['state']}: {sig['sent_signed']} frames signed; incoming {sig['signed']} signed, "
+              f"{sig['rejected']} rejected (unsigned {sig['unsigned']}, bad signature {sig['bad_signature']}, "
+              f"replayed {sig['replayed']})")
     return 130 if result.interrupted else 0

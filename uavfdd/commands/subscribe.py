@@ -23,6 +23,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
         "--estimate-every", type=int, metavar="K", help="show every K-th estimate per vehicle (default 10, 1 with --json)"
     )
     p.add_argument("--json", action="store_true", help="print raw JSON payloads, one per line")
+    p.add_argument("--trust", action="append", metavar="PUBLIC_KEY",
+                   help="show only payloads signed by this key (a .pub file from 'uavfdd keys new', or its base64; "
+                        "repeatable); rejected ones are named on stderr and counted")
     p.add_argument("--count", type=int, metavar="N", help="exit after N messages (exit 1 if --timeout comes first)")
     p.add_argument("--timeout", type=float, metavar="S", help="exit after S seconds")
     p.add_argument("--zenoh-connect", action="append", metavar="ENDPOINT", help="e.g. tcp/127.0.0.1:7447 (repeatable)")
@@ -36,7 +39,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
 
 def run(args: argparse.Namespace) -> int:
     from ..config import ConfigError, load, read_file
-    from ..sinks.subscriber import SubscribeOptions, run_subscriber, subscription_keys
+    from ..sinks.subscriber import SubscribeOptions, make_verifier, run_subscriber, subscription_keys
     from ..sinks.zenoh_sink import ZenohSettings, ZenohSinkError
 
     try:
@@ -57,11 +60,16 @@ def run(args: argparse.Namespace) -> int:
             count=args.count,
             timeout_s=args.timeout,
             estimate_every=args.estimate_every,
+            trust=tuple(args.trust or ()),
         )
-        printed = run_subscriber(settings, options)
+        verifier = make_verifier(options)
+        printed = run_subscriber(settings, options, verifier=verifier)
     except (ConfigError, ValueError, ZenohSinkError) as exc:
         print(f"uavfdd subscribe: {exc}", file=sys.stderr)
         return 2
+    if verifier is not None:
+        by_key = ", ".join(f"{k} ×{n}" for k, n in sorted(verifier.by_key.items()))
+        print(f"uavfdd subscribe: {verifier.summary()}" + (f"; signed by {by_key}" if by_key else ""), file=sys.stderr)
     if args.count is not None and printed < args.count:
         return 1
     return 0

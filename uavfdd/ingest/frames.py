@@ -3,7 +3,8 @@
 pymavlink's own stream parser, on a failed frame, drops the whole length the (possibly corrupted)
 header announced, so one flipped length byte can swallow the next good frame. This parser resyncs
 one byte at a time after any failure, so every intact frame in a damaged stream is still decoded.
-It decodes MAVLink 1 and 2 (signed frames included; signatures are not checked) with the
+It decodes MAVLink 1 and 2 (signed frames included: their signatures are checked after framing, by
+:mod:`uavfdd.ingest.signing`, when a key is given) with the
 ``ardupilotmega`` dialect (a superset of ``common``), and reads tlogs (each frame preceded by an
 8-byte big-endian µs host timestamp) with the same resync.
 """

@@ -41,6 +41,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from .frames import BadData, Event, Frame, FrameParser, LinkEvent
 from .settings import IngestSettings
+from .signing import LinkSigning, signing_for
 
 STATUSTEXT_LEN = 50
 """Bytes of text in one STATUSTEXT."""
@@ -393,30 +394,38 @@ class Source:
 class BytesSource(Source):
     """A byte string (raw MAVLink stream, or tlog with ``prefix=8``) parsed in-process."""
 
-    def __init__(self, data: bytes | bytearray, prefix: int = 0, chunk: int = 4096, connection: str = "<bytes>") -> None:
+    def __init__(self, data: bytes | bytearray, prefix: int = 0, chunk: int = 4096, connection: str = "<bytes>",
+                 signing: LinkSigning | None = None) -> None:
         self.connection = connection
         super().__init__()
         self.data, self.prefix, self.chunk = data, prefix, chunk
+        self.signing = signing or LinkSigning(None)
+        """Checks the recorded frames' MAVLink 2 signatures (a log replayed: order and signature)."""
 
     def events(self) -> Iterator[Event]:
         p = FrameParser(self.prefix)
+        screen = self.signing.screen
         for k in range(0, len(self.data), self.chunk):
             if self._stop.is_set():
                 return
-            yield from p.feed(self.data[k : k + self.chunk])
-        yield from p.finish()
+            for ev in p.feed(self.data[k : k + self.chunk]):
+                yield screen(ev)
+            self.info["signing"] = self.signing.as_dict()
+        for ev in p.finish():
+            yield screen(ev)
+        self.info["signing"] = self.signing.as_dict()
 
 
 class TlogSource(BytesSource):
     """A ``.tlog`` file: 8-byte big-endian µs timestamp before each frame (kept as ``host_time``)."""
 
-    def __init__(self, path: str | Path) -> None:
+    def __init__(self, path: str | Path, signing: LinkSigning | None = None) -> None:
         p = Path(path)
         try:
             data = p.read_bytes()
         except OSError as exc:
             raise IngestError(f"cannot read tlog {p}: {exc}") from exc
-        super().__init__(data, prefix=8, chunk=65536, connection=str(p))
+        super().__init__(data, prefix=8, chunk=65536, connection=str(p), signing=signing)
 
 
 @contextlib.contextmanager
@@ -490,7 +499,7 @@ class LiveSource(Source):
     live = True
 
     def __init__(self, connection: str, transport: _Transport, settings: IngestSettings,
-                 stop: threading.Event | None = None) -> None:
+                 stop: threading.Event | None = None, signing: LinkSigning | None = None) -> None:
         self.connection = connection
         super().__init__()
         if stop is not None:
@@ -500,6 +509,9 @@ class LiveSource(Source):
         self.parser = FrameParser()
         self._lock = threading.Lock()
         self._mav = mavlink.MAVLink(_Sender(transport), srcSystem=settings.own_sysid, srcComponent=settings.own_compid)
+        self.signing = signing or LinkSigning(None)
+        """MAVLink 2 signing: checks incoming frames, signs outgoing ones (see :mod:`.signing`)."""
+        self.signing.setup_sender(self._mav)
         self._force_v1 = False
         self._pending: collections.deque[Event] = collections.deque()
         self._last_gcs_hb = 0.0
@@ -511,7 +523,8 @@ class LiveSource(Source):
         self._text_id = 0
         self._iterating = False
         self._closed = False
-        self.info.update({"transport": transport.description, "rate_request": {}, "heartbeat": None})
+        self.info.update({"transport": transport.description, "rate_request": {}, "heartbeat": None,
+                          "signing": self.signing.as_dict()})
 
     # -------------------------------------------------------------- sending
     def send_message(self, msg: Any) -> bool:
@@ -520,6 +533,7 @@ class LiveSource(Source):
             if self._closed:
                 return False
             try:
+                self.signing.stamp(self._mav)
                 self._mav.send(msg, force_mavlink1=self._force_v1)
             except Exception:
                 return False
@@ -605,7 +619,7 @@ class LiveSource(Source):
             return out
         if data:
             arrival = time.time()
-            for ev in self.parser.feed(data):
+            for ev in map(self.signing.screen, self.parser.feed(data)):
                 if isinstance(ev, Frame):
                     ev = Frame(ev.msg, arrival)
                     self._last_rx = time.monotonic()
@@ -616,6 +630,7 @@ class LiveSource(Source):
                         if self.settings.request_rates and self.target is not None:
                             self.request_rates()
                 out.append(ev)
+            self.info["signing"] = self.signing.as_dict()
         now = time.monotonic()
         if self._link_up and now - self._last_rx > self.settings.heartbeat_timeout_s:
             self._link_up = False
@@ -658,6 +673,9 @@ class LiveSource(Source):
         else:
             hint = "is the vehicle listening at that address and replying?"
         frames = "bytes arrived but no autopilot heartbeat" if self.parser._buf or self._pending else "nothing received"
+        if self.signing.counts.rejected:
+            return (f"no heartbeat{who} on {c} within {timeout:g} s that MAVLink signing lets through "
+                    f"({self.signing.describe()}) — is the signing key the vehicle's, and does the vehicle sign?")
         return f"no heartbeat{who} on {c} within {timeout:g} s ({frames}) — {hint}"
 
     def events(self) -> Iterator[Event]:
@@ -694,6 +712,13 @@ def _serial_spec(conn: str, default_baud: int) -> tuple[str, int] | None:
     return spec, default_baud
 
 
+def _signing(settings: IngestSettings, *, live: bool) -> LinkSigning:
+    try:
+        return signing_for(settings, live=live)
+    except ValueError as exc:  # the key file: missing, unreadable, or readable by others
+        raise IngestError(str(exc)) from exc
+
+
 def open_source(connection: str, settings: IngestSettings | None = None,
                 stop: threading.Event | None = None) -> Source:
     """Open any supported connection string (see module docstring).
@@ -705,7 +730,7 @@ def open_source(connection: str, settings: IngestSettings | None = None,
     conn = connection.strip()
     low = conn.lower()
     if low.endswith((".tlog", ".mavlink")) and ":" not in conn.split("/")[-1]:
-        return TlogSource(conn)
+        return TlogSource(conn, _signing(s, live=False))
     if low.endswith(".bin"):
         if not Path(conn).is_file():
             raise IngestError(f"no such DataFlash log: {conn}")
@@ -733,7 +758,12 @@ def open_source(connection: str, settings: IngestSettings | None = None,
             f"unrecognised connection {conn!r}: expected udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT, "
             "tcpin:HOST:PORT, /dev/ttyXXX[:BAUD], a .tlog or a .bin file"
         )
-    src = LiveSource(conn, transport, s, stop)
+    try:
+        signing = _signing(s, live=True)
+    except IngestError:
+        transport.close()
+        raise
+    src = LiveSource(conn, transport, s, stop, signing)
     try:
         src.wait_heartbeat(s.heartbeat_timeout_s)
     except BaseException:

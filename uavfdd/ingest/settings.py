@@ -88,6 +88,13 @@ class IngestSettings:
     keep_raw: bool = False
     sysid: int | None = None
     """Only this MAVLink system id (None: every vehicle on the link)."""
+    signing_key: str = ""
+    """MAVLink 2 signing key file (64 hex digits or a passphrase, see :mod:`uavfdd.ingest.signing`);
+    with a key, incoming frames must be signed with it and outgoing frames are signed."""
+    signing_passphrase: str = ""
+    """The signing passphrase itself (hashed as MAVProxy does), instead of ``signing_key``."""
+    allow_unsigned: bool = False
+    """With a signing key: also use unsigned frames (counted); badly signed ones never."""
     own_sysid: int = 254
     own_compid: int = 191
     baud: int = 57600
@@ -123,6 +130,8 @@ class IngestSettings:
         if self.sysid is not None and not 1 <= self.sysid <= 255:
             raise ValueError(f"[ingest].sysid must be 1..255, got {self.sysid!r}")
         parse_rates(self.rates_hz)
+        if self.signing_key and self.signing_passphrase:
+            raise ValueError("[ingest]: give signing_key or signing_passphrase, not both")
 
     def rates(self) -> dict[str, float]:
         return parse_rates(self.rates_hz)

@@ -112,7 +112,9 @@ class Monitor:
             raise
         feed = intake.feed
         assert feed is not None
-        status = StatusDecorator(feed, self.summary_data, self.sinks, self.link, intake.stats)
+        signer = next((e.sink.signer for e in self.sinks.entries if getattr(e.sink, "signer", None) is not None), None)
+        status = StatusDecorator(feed, self.summary_data, self.sinks, self.link, intake.stats,
+                                 None if signer is None else signer.provenance())
         self._worker = Worker(feed, self.fleet, self.sinks, self.link, status, self.summary_data,
                               batch=s.monitor.batch, live=intake.live)
         self._started = True

@@ -2,8 +2,10 @@
 
 Merged in: ``counters.queue_depth``, ``counters.dropped``, ``counters.rate_hz`` (IMU samples per
 second of vehicle time), a ``pipeline`` table (queue and drop counters, samples and raw records
-taken, sink errors), the ``link`` table, and the ``ingest`` statistics with the ``sources`` chosen
-per channel.
+taken, sink errors), the ``link`` table, the ``ingest`` statistics with the ``sources`` chosen
+per channel, and ``provenance``: who signs the payloads (``payloads``: algorithm, key id and public key,
+or None when unsigned) and the MAVLink signing state of the link (``link``, see
+:meth:`uavfdd.ingest.signing.LinkSigning.as_dict`), so an MCAP records both with every status.
 """
 
 from __future__ import annotations
@@ -29,7 +31,9 @@ class StatusDecorator:
     """
 
     def __init__(self, feed: Feed, summary: Summary, sinks: SinkSet, link: LinkWatch,
-                 ingest_stats: Callable[[int | None], dict[str, Any]]) -> None:
+                 ingest_stats: Callable[[int | None], dict[str, Any]],
+                 payload_signature: dict[str, str] | None = None) -> None:
+        self._payload_signature = payload_signature
         self._feed = feed
         self._summary = summary
         self._sinks = sinks
@@ -66,6 +70,8 @@ class StatusDecorator:
         stats = self._ingest_stats(est.sysid)
         out["ingest"] = stats
         out["sources"] = stats.get("sources", {})
+        link_signing = (stats.get("link") or {}).get("signing") or {"state": "off"}
+        out["provenance"] = {"payloads": self._payload_signature, "link": link_signing}
         return out
 
     def _imu_rate(self, est: VehicleEstimator, t: float) -> float:

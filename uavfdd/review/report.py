@@ -89,6 +89,28 @@ def _sentence_for(row: dict[str, Any], t_end: float) -> str:
     return text + "."
 
 
+def provenance_line(p: dict[str, Any]) -> str:
+    """One sentence: which key signed the payloads, and whether (and how well) the MAVLink link was signed."""
+    pay = p.get("payloads")
+    if pay:
+        who = f"alerts, estimates and status signed by {pay.get('algorithm', '?')} key {pay.get('key_id', '?')}"
+    elif p.get("recorded"):
+        who = "payloads not signed"
+    else:
+        who = "payload signatures not recorded (estimated by this review)"
+    link = p.get("link")
+    if not link:
+        how = "MAVLink signing unknown"
+    elif link.get("state", "off") == "off":
+        n = link.get("unchecked", 0)
+        how = f"MAVLink link not verified ({n} signed frames, no key)" if n else "MAVLink link not signed"
+    else:
+        how = (f"MAVLink signing {link['state']}: {link.get('signed', 0)} frames verified, "
+               f"{link.get('rejected', 0)} rejected (unsigned {link.get('unsigned', 0)}, "
+               f"bad signature {link.get('bad_signature', 0)}, replayed {link.get('replayed', 0)})")
+    return f"Provenance: {who}; {how}."
+
+
 def summary_lines(v: VehicleReview) -> list[str]:
     """Plain-language summary: what the estimator said, then (with truth) how that compares."""
     lines = []
@@ -113,6 +135,7 @@ def summary_lines(v: VehicleReview) -> list[str]:
             problems.append(f"{c[key]} {what}")
     if problems:
         lines.append("Data quality: " + ", ".join(problems) + ".")
+    lines.append(provenance_line(v.provenance))
     sc = v.score
     if sc is not None:
         for d in sc["detected"]:

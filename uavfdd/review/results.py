@@ -32,6 +32,9 @@ class VehicleReview:
     counters: dict[str, Any]
     figures: dict[str, str]
     """figure key → PNG file name (relative to the flight's directory)."""
+    provenance: dict[str, Any] = field(default_factory=dict)
+    """Who signed the payloads (``payloads``) and whether the MAVLink link was signed (``link``), as the
+    monitor recorded them in its status (README, "Security"), else as this review's ingest saw the log."""
 
     def alerts_per_sensor(self) -> dict[str, int]:
         """Raised alerts per sensor name (every name in :data:`~uavfdd.channels.SENSORS`, zeros included)."""

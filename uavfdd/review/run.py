@@ -147,7 +147,18 @@ class _Runner:
                 self.c.output(kind, payload)
 
 
-def _vehicle_review(s: Series, truth: dict[str, Any] | None, settings: ReviewSettings) -> VehicleReview:
+def provenance_of(s: Series, ingest: dict[str, Any]) -> dict[str, Any]:
+    """The provenance a monitor recorded in its status, else what this review's ingest saw: no payload
+    signature, and the log's own MAVLink signing (``recorded`` False)."""
+    recorded = (s.last_status or {}).get("provenance")
+    if isinstance(recorded, dict):
+        return {**recorded, "recorded": True}
+    link = (ingest.get("link") or {}).get("signing")
+    return {"payloads": None, "link": link, "recorded": False}
+
+
+def _vehicle_review(s: Series, truth: dict[str, Any] | None, settings: ReviewSettings,
+                    ingest: dict[str, Any] | None = None) -> VehicleReview:
     t0, t1 = s.time_range()
     fault = s.col("fault")
     sc = None
@@ -174,6 +185,7 @@ def _vehicle_review(s: Series, truth: dict[str, Any] | None, settings: ReviewSet
         score=sc,
         counters=counters,
         figures={},
+        provenance=provenance_of(s, ingest or {}),
     )
     vr.summary = summary_lines(vr)
     return vr
@@ -241,7 +253,7 @@ def review_flight(path: str | os.PathLike[str], settings: ReviewSettings | None 
         series = collector.series()
         if not series:
             raise ReviewInputError(f"{path}: no telemetry from any vehicle")
-        result.vehicles = [_vehicle_review(s, truth, settings) for s in series]
+        result.vehicles = [_vehicle_review(s, truth, settings, result.ingest) for s in series]
         result.html = write_flight_report(result, series, truth, dpi=settings.dpi, write_png=settings.write_png)
         result.ok = True
     except (ReviewInputError, OSError, ValueError) as exc:

@@ -96,6 +96,10 @@ class SimSettings:
     home_alt: float = 0.0
     tcp_wait_s: float = 60.0
     rates: tuple[tuple[str, float], ...] = ()
+    signing_key: str = ""
+    """MAVLink 2 signing key file (64 hex digits or a passphrase, as for the monitor): every frame is
+    signed, and incoming commands must be signed with the same key (as ArduPilot does with a key)."""
+    signing_passphrase: str = ""
 
     def __post_init__(self) -> None:
         get_profile(self.profile)
@@ -131,6 +135,8 @@ class SimResult:
     commands: dict[str, int] = field(default_factory=dict)
     wall_time_s: float = 0.0
     interrupted: bool = False
+    signing: dict[str, Any] = field(default_factory=dict)
+    """The link's MAVLink signing statistics (:meth:`uavfdd.ingest.signing.LinkSigning.as_dict`)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -212,6 +218,8 @@ class _Encoder:
         lat0 = s.home_lat * DEG_TO_RAD
         self.dlat = 1.0 / EARTH_RADIUS
         self.dlon = 1.0 / (EARTH_RADIUS * math.cos(lat0))
+        self.signing: Any = None
+        """A :class:`~uavfdd.ingest.signing.LinkSigning` that signs every packed frame, if set."""
 
     def boot_ms(self, k: int) -> int:
         return int(round((self.f.settings.boot_offset_s + self.f.truth.t[k]) * 1000.0))
@@ -290,6 +298,8 @@ class _Encoder:
         return 0.5 * atmosphere.RHO0 * eas * abs(eas)
 
     def pack(self, msg: Any) -> bytes:
+        if self.signing is not None:
+            self.signing.stamp(self.mav)
         return msg.pack(self.mav)
 
 
@@ -340,7 +350,9 @@ def truth_document(settings: SimSettings) -> dict[str, Any]:
 class _Link:
     """A MAVLink byte link: ``send`` frames, ``poll`` returns decoded incoming messages and their replier."""
 
-    def __init__(self, url: str, wait_s: float) -> None:
+    def __init__(self, url: str, wait_s: float, accept: Callable[[Any], str | None] = lambda m: None) -> None:
+        self.accept = accept
+        """Incoming messages for which this returns a reason are dropped (MAVLink signing)."""
         kind, _, rest = url.partition(":")
         host, _, port_s = rest.rpartition(":")
         if kind not in ("udpout", "udp", "tcpin", "tcp") or not host or not port_s.isdigit():
@@ -455,7 +467,7 @@ class _Link:
             msgs = self._parser(key).parse_buffer(data) or []
         except Exception:  # noqa: BLE001 - a malformed frame must never stop the vehicle
             return []
-        return [m for m in msgs if m.get_type() != "BAD_DATA"]
+        return [m for m in msgs if m.get_type() != "BAD_DATA" and self.accept(m) is None]
 
     def close(self) -> None:
         for c in list(self.clients):
@@ -541,6 +553,10 @@ def simulate(settings: SimSettings) -> SimResult:
     """
     flight = build_flight(settings)
     enc = _Encoder(flight)
+    signing = sim_signing(settings)
+    if signing.key is not None:
+        signing.setup_sender(enc.mav)
+        enc.signing = signing
     handler = _CommandHandler(enc, flight.rates)
     tlog_path = truth_path = None
     fh = None
@@ -550,7 +566,7 @@ def simulate(settings: SimSettings) -> SimResult:
         truth_path = truth_file_path(tlog_path)
         truth_path.write_text(json.dumps(truth_document(settings), indent=2) + "\n")
         fh = tlog_path.open("wb")
-    link = _Link(settings.connection, settings.tcp_wait_s) if settings.connection else None
+    link = _Link(settings.connection, settings.tcp_wait_s, signing.accept) if settings.connection else None
     counts: dict[str, int] = {}
     sent = 0
     n_msgs = 0
@@ -621,4 +637,17 @@ def simulate(settings: SimSettings) -> SimResult:
         commands=dict(handler.counts),
         wall_time_s=time.monotonic() - wall0,
         interrupted=interrupted,
+        signing=signing.as_dict(),
     )
+
+
+def sim_signing(settings: SimSettings) -> Any:
+    """The vehicle's MAVLink signing (:class:`~uavfdd.ingest.signing.LinkSigning`): off without a key."""
+    from ..ingest.signing import LinkSigning, load_signing_key, passphrase_key
+
+    key = None
+    if settings.signing_key:
+        key = load_signing_key(settings.signing_key)
+    elif settings.signing_passphrase:
+        key = passphrase_key(settings.signing_passphrase)
+    return LinkSigning(key, allow_unsigned=False, live=True)

@@ -4,6 +4,11 @@ Keys: ``uavfdd/*/alert`` by default; estimates (``uavfdd/*/estimate``) and statu
 (``uavfdd/*/status``) on request. Readable lines use :mod:`uavfdd.sinks.console` formatting (angles
 in degrees); ``json_lines`` prints each payload exactly as received, one per line, for scripts.
 Stops after ``count`` printed messages, after ``timeout_s`` seconds, on Ctrl-C or on SIGTERM.
+
+With trusted public keys (``trust``, ``uavfdd subscribe --trust KEY``) every sample's signature is
+checked (:class:`~uavfdd.trust.Verifier`): only verified samples are shown; each rejected one is named
+on ``err`` (why, which key expression, which key id) — the first :data:`REJECTS_SHOWN`, after that
+only counted — and the verifier's counts are there for the caller to report.
 """
 
 from __future__ import annotations
@@ -19,12 +24,15 @@ from typing import IO, Any
 
 import zenoh
 
+from ..trust import Verifier, load_public_key
 from .console import format_alert, format_estimate, format_status
 from .zenoh_sink import KEY_PREFIX, ZenohSettings, open_session
 
 ALERT_KEY = f"{KEY_PREFIX}/*/alert"
 ESTIMATE_KEY = f"{KEY_PREFIX}/*/estimate"
 STATUS_KEY = f"{KEY_PREFIX}/*/status"
+REJECTS_SHOWN = 50
+"""Rejected samples named one by one before the rest are only counted."""
 
 
 @dataclass(frozen=True)
@@ -40,6 +48,8 @@ class SubscribeOptions:
     count: int | None = None
     timeout_s: float | None = None
     estimate_every: int | None = None
+    trust: tuple[str, ...] = ()
+    """Public keys (``.pub`` files or base64) whose signatures are accepted; empty: nothing verified."""
 
     def __post_init__(self) -> None:
         if not self.keys:
@@ -80,27 +90,42 @@ def format_message(key: str, data: bytes) -> str:
     return f"{key}: {json.dumps(payload, separators=(',', ':'))}"
 
 
+def make_verifier(options: SubscribeOptions) -> Verifier | None:
+    """The verifier of ``options.trust`` (None when nothing is to be verified)."""
+    return Verifier([load_public_key(k) for k in options.trust]) if options.trust else None
+
+
 def run_subscriber(
     zenoh_settings: ZenohSettings,
     options: SubscribeOptions,
     out: IO[str] | None = None,
+    *,
+    verifier: Verifier | None = None,
+    err: IO[str] | None = None,
 ) -> int:
-    """Subscribe and print until a stop condition; returns the number of messages printed."""
+    """Subscribe and print until a stop condition; returns the number of messages printed.
+
+    ``verifier`` (default: :func:`make_verifier` of ``options``) checks every sample; rejected ones are
+    named on ``err`` (standard error) and not printed."""
     out = sys.stdout if out is None else out
+    err = sys.stderr if err is None else err
+    if verifier is None:
+        verifier = make_verifier(options)
     every = options.estimate_every or (1 if options.json_lines else 10)
-    inbox: queue.SimpleQueue[tuple[str, bytes]] = queue.SimpleQueue()
+    inbox: queue.SimpleQueue[tuple[str, bytes, bytes | None]] = queue.SimpleQueue()
     stop = threading.Event()
     session = open_session(zenoh_settings, "subscriber")
     old_term = None
     if threading.current_thread() is threading.main_thread():
         old_term = signal.signal(signal.SIGTERM, lambda *_: stop.set())
     subs = []
-    printed = 0
+    printed = rejected = 0
     seen_estimates: dict[str, int] = {}
     try:
         for key in options.keys:
             subs.append(
-                session.declare_subscriber(key, lambda s: inbox.put((str(s.key_expr), s.payload.to_bytes())))
+                session.declare_subscriber(key, lambda s: inbox.put(
+                    (str(s.key_expr), s.payload.to_bytes(), None if s.attachment is None else s.attachment.to_bytes())))
             )
         deadline = None if options.timeout_s is None else time.monotonic() + options.timeout_s
         while not stop.is_set():
@@ -108,9 +133,18 @@ def run_subscriber(
             if wait <= 0:
                 break
             try:
-                key, data = inbox.get(timeout=wait)
+                key, data, attachment = inbox.get(timeout=wait)
             except queue.Empty:
                 continue
+            if verifier is not None:
+                verdict = verifier.check(key, data, attachment)
+                if not verdict.ok:
+                    rejected += 1
+                    if rejected <= REJECTS_SHOWN:
+                        kid = f" key {verdict.kid}" if verdict.kid else ""
+                        more = " (further rejections only counted)" if rejected == REJECTS_SHOWN else ""
+                        _write(err, f"rejected {key}: {verdict.reason.replace('_', ' ')}{kid} — {verdict.detail}{more}")
+                    continue
             if key.endswith("/estimate"):
                 n = seen_estimates.get(key, 0)
                 seen_estimates[key] = n + 1
@@ -140,3 +174,11 @@ def run_subscriber(
                 pass
         session.close()
     return printed
+
+
+def _write(stream: IO[str], line: str) -> None:
+    try:
+        stream.write(line + "\n")
+        stream.flush()
+    except (BrokenPipeError, ValueError):
+        pass

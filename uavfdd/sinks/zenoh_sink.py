@@ -17,6 +17,10 @@ Networking defaults stay on this machine: multicast scouting is off, and when ne
 defaults on one machine find each other. To reach other machines, listen on a routable address
 (``--zenoh-listen tcp/0.0.0.0:7447``), connect to a router (``--zenoh-connect tcp/host:7447``), or
 give a Zenoh JSON5 config file (``--zenoh-config``); explicit endpoints are applied on top of the file.
+
+With ``signing_key`` (an Ed25519 key from ``uavfdd keys new``) every alert, estimate, status and state
+reply carries a signature attachment (:mod:`uavfdd.trust.signed`), which ``uavfdd subscribe --trust``
+checks; the payload bytes are unchanged.
 """
 
 from __future__ import annotations
@@ -28,6 +32,7 @@ from typing import Any, Literal
 
 import zenoh
 
+from ..trust import KeyFileError, Signer, load_secret_key
 from ._common import CloseGuard, encode
 from .base import BaseSink
 
@@ -58,6 +63,8 @@ class ZenohSettings:
     publish_estimates: bool = True
     estimate_decimation: int = 1
     publish_status: bool = True
+    signing_key: str | None = None
+    """Ed25519 secret key file that signs every payload (README, "Security"); None: unsigned."""
 
     def __post_init__(self) -> None:
         if self.mode is not None and self.mode not in MODES:
@@ -114,6 +121,17 @@ def open_session(settings: ZenohSettings, role: Role = "monitor") -> zenoh.Sessi
         raise ZenohSinkError(f"cannot open zenoh session ({where}): {exc}{hint if role == 'monitor' else ''}") from exc
 
 
+def payload_signer(settings: ZenohSettings) -> Signer | None:
+    """The :class:`~uavfdd.trust.Signer` of ``settings.signing_key`` (None without one); a missing,
+    malformed or world-readable key file raises :class:`ZenohSinkError`."""
+    if not settings.signing_key:
+        return None
+    try:
+        return Signer(load_secret_key(settings.signing_key))
+    except KeyFileError as exc:
+        raise ZenohSinkError(f"zenoh signing key: {exc}") from exc
+
+
 @dataclass
 class _Vehicle:
     name: str
@@ -136,6 +154,8 @@ class ZenohSink(BaseSink):
 
     def __init__(self, settings: ZenohSettings, *, session: zenoh.Session | None = None) -> None:
         self.settings = settings
+        self.signer = payload_signer(settings)  # a bad key file fails here, before a session is opened
+        """Signs every payload (None: unsigned)."""
         self._own_session = session is None
         self.session = open_session(settings, "monitor") if session is None else session
         self._vehicles: dict[str, _Vehicle] = {}
@@ -226,7 +246,11 @@ class ZenohSink(BaseSink):
             self.stats["publish_errors"] += 1
             return
         try:
-            pub.put(encode(payload))
+            data = encode(payload)
+            if self.signer is None:
+                pub.put(data)
+            else:
+                pub.put(data, attachment=self.signer.attachment(str(pub.key_expr), data))
             self.stats["published"] += 1
         except (zenoh.ZError, ValueError, TypeError):
             self.stats["publish_errors"] += 1
@@ -260,7 +284,9 @@ class ZenohSink(BaseSink):
         """Queryable callback (runs on a Zenoh thread)."""
         self.stats["queries"] += 1
         try:
-            query.reply(key, encode(self.state(vehicle)), encoding=zenoh.Encoding.APPLICATION_JSON)
+            data = encode(self.state(vehicle))
+            attachment = None if self.signer is None else self.signer.attachment(key, data)
+            query.reply(key, data, encoding=zenoh.Encoding.APPLICATION_JSON, attachment=attachment)
         except (zenoh.ZError, ValueError, TypeError):
             pass
         finally:
