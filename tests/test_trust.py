@@ -238,3 +238,33 @@ def test_acl_refuses_puts_from_anyone_but_the_monitor(certs: Path, free_tcp_port
         assert forged == [] and intruder_state == []
     else:
         assert len(forged) == 2 and len(intruder_state) == 1
+
+
+# ------------------------------------------------------------------------------------------ provenance
+def test_mcap_and_review_record_the_signing_key_and_the_link_signing(tmp_path: Path, zenoh_endpoint: str) -> None:
+    import dataclasses
+
+    from uavfdd.monitor.runner import run_pipeline
+    from uavfdd.review.run import ReviewSettings, review_flight
+    from uavfdd.settings import load_settings
+    from uavfdd.sim.vehicle import SimSettings, simulate
+
+    link_key = tmp_path / "link.key"
+    link_key.write_text(bytes(range(32)).hex())
+    os.chmod(link_key, 0o600)
+    simulate(SimSettings(turbulence="light", duration=30.0, seed=4, out=str(tmp_path / "s.tlog"),
+                         signing_key=str(link_key)))
+    secret, _, public = new_key_pair(tmp_path, "monitor")
+    s = load_settings(None, {"zenoh": {"listen": [zenoh_endpoint], "signing_key": str(secret)},
+                             "mcap": {"path": str(tmp_path / "s.mcap"), "raw_telemetry": False},
+                             "monitor": {"console": False, "fast": True}}, {})
+    s = dataclasses.replace(s, ingest=dataclasses.replace(s.ingest, signing_key=str(link_key)))
+    run_pipeline(str(tmp_path / "s.tlog"), s, handle_signals=False)
+    fr = review_flight(tmp_path / "s.mcap", ReviewSettings(out_dir=str(tmp_path / "review"), write_png=False,
+                                                           write_mcap=False))
+    assert fr.ok and fr.vehicles
+    p = fr.vehicles[0].provenance
+    assert p["payloads"]["key_id"] == public.kid_hex and p["payloads"]["public_key"] == public.line()
+    assert p["link"]["state"] == "required" and p["link"]["signed"] > 1000 and p["link"]["rejected"] == 0
+    line = fr.vehicles[0].summary[-1] if fr.vehicles[0].score is None else " ".join(fr.vehicles[0].summary)
+    assert f"signed by ed25519 key {public.kid_hex}" in line and "MAVLink signing required" in line

@@ -6,6 +6,7 @@ in between, everything on 127.0.0.1::
     python tools/bench_latency.py                       # 100 Hz for 60 s, then 400 Hz IMU for 10 min
     python tools/bench_latency.py --seconds 30 --minutes 1
     python tools/bench_latency.py --only 400 --minutes 10 --json
+    python tools/bench_latency.py --signing --only 100 --seconds 60   # signing off, then on; per-message cost
 
 Traffic: the simulated vehicle's paper profile (HIGHRES_IMU, ATTITUDE and air data at 100 Hz); for the
 400 Hz case HIGHRES_IMU runs at 400 Hz and the rest stays at 100 Hz. Frames are sent paced at real
@@ -19,6 +20,11 @@ latencies are reported per estimate (in ms):
   estimate's arrival — the monitor's own processing + Zenoh;
 - ``epoch``: from the epoch's last datagram (its air data) — adds the wait for the next sample
   (one IMU period, 10 ms at 100 Hz, 2.5 ms at 400 Hz), which no implementation can avoid.
+
+Signing (``--signing``): each case runs twice, without and with signing end to end — the sender signs
+every MAVLink frame and the monitor requires it (``--signing-key``), the monitor signs every payload
+(``--zenoh-signing-key``) and this subscriber verifies each estimate as ``subscribe --trust`` does —
+and the cost per message of each signing operation alone is measured (µs, p50 / p99 over many calls).
 
 Drops: the monitor's queue ``dropped`` and the ingest's sequence-gap ``lost_frames`` (from the last
 status, via the state queryable), plus estimates expected (epochs sent) vs received.
@@ -59,7 +65,8 @@ def zenoh_session(endpoint: str) -> zenoh.Session:
     return open_session(ZenohSettings(connect=(endpoint,)), role="subscriber")
 
 
-def run_case(imu_hz: float, seconds: float, mcap: bool, extra_args: list[str]) -> dict[str, Any]:
+def run_case(imu_hz: float, seconds: float, mcap: bool, extra_args: list[str],
+             signing: Signing | None = None) -> dict[str, Any]:
     udp = free_port(socket.SOCK_DGRAM)
     endpoint = f"tcp/127.0.0.1:{free_port(socket.SOCK_STREAM)}"
     tmp = tempfile.mkdtemp(prefix="uavfdd-bench-")
@@ -68,13 +75,16 @@ def run_case(imu_hz: float, seconds: float, mcap: bool, extra_args: list[str]) -
     with open(config, "w") as fh:  # the paper's jet flies at ~256 m/s: above the ingest's default plausibility limits
         fh.write("[ingest]\nmax_airspeed = 400.0\nmax_ground_speed = 400.0\n")
     cmd = [sys.executable, "-m", "uavfdd", "monitor", f"udpin:127.0.0.1:{udp}", "--zenoh-listen", endpoint,
-           "--mcap", mcap_path, "--config", config, "--no-request-rates", "--profile", "paper", "--no-console", "--quiet", *extra_args]
+           "--mcap", mcap_path, "--config", config, "--no-request-rates", "--profile", "paper", "--no-console", "--quiet", *extra_args,
+           *(signing.monitor_args if signing else [])]
     monitor = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     arrivals: dict[int, float] = {}
     n_received = [0]
 
     def on_estimate(sample: zenoh.Sample) -> None:
         now = time.perf_counter()
+        if signing is not None and not signing.verify(sample):
+            return
         try:
             t = json.loads(sample.payload.to_bytes())["t_boot"]
         except (ValueError, KeyError):
@@ -96,7 +106,7 @@ def run_case(imu_hz: float, seconds: float, mcap: bool, extra_args: list[str]) -
         deadline = time.monotonic() + 30
         session = None
         while session is None and time.monotonic() < deadline:
-            tx.sendto(bytes(hb.get_msgbuf()), ("127.0.0.1", udp))
+            tx.sendto(signing.frame(hb) if signing else bytes(hb.get_msgbuf()), ("127.0.0.1", udp))
             try:
                 with socket.create_connection(("127.0.0.1", int(endpoint.rsplit(":", 1)[1])), timeout=0.2):
                     pass
@@ -120,7 +130,7 @@ def run_case(imu_hz: float, seconds: float, mcap: bool, extra_args: list[str]) -
             delay = target - time.perf_counter()
             if delay > 0:
                 time.sleep(delay)
-            data = bytes(msg.get_msgbuf())
+            data = signing.frame(msg) if signing else bytes(msg.get_msgbuf())
             now = time.perf_counter()
             tx.sendto(data, ("127.0.0.1", udp))
             n_sent += 1
@@ -183,6 +193,91 @@ def run_case(imu_hz: float, seconds: float, mcap: bool, extra_args: list[str]) -
     }
 
 
+class Signing:
+    """Signing end to end for one case: a MAVLink signing key the sender signs every frame with and the
+    monitor requires, an Ed25519 key the monitor signs payloads with, and the verifier of this subscriber."""
+
+    def __init__(self, tmp: str) -> None:
+        from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+        from uavfdd.ingest.signing import LinkSigning
+        from uavfdd.trust import Verifier, load_public_key, new_key_pair
+
+        key = os.urandom(32)
+        link_key = os.path.join(tmp, "link.key")
+        fd = os.open(link_key, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+        os.write(fd, key.hex().encode())
+        os.close(fd)
+        secret, public, _ = new_key_pair(tmp, "monitor")
+        self.monitor_args = ["--signing-key", link_key, "--zenoh-signing-key", str(secret)]
+        self.verifier = Verifier([load_public_key(str(public))])
+        self._link = LinkSigning(key)
+        self._mav = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+        self._link.setup_sender(self._mav)
+
+    def frame(self, msg: Any) -> bytes:
+        """``msg`` packed again, signed (same system/component ids as the simulator's)."""
+        self._mav.srcSystem, self._mav.srcComponent = msg.get_srcSystem(), msg.get_srcComponent()
+        self._link.stamp(self._mav)
+        return msg.pack(self._mav)
+
+    def verify(self, sample: zenoh.Sample) -> bool:
+        att = sample.attachment
+        return self.verifier.check(str(sample.key_expr), sample.payload.to_bytes(),
+                                   None if att is None else att.to_bytes()).ok
+
+
+def signing_cost(n: int = 20000) -> dict[str, dict[str, float]]:
+    """µs per message of each signing operation alone, p50 / p99 over ``n`` calls: Ed25519-sign and verify an
+    estimate payload (as the monitor and ``subscribe --trust`` do), pack a MAVLink frame unsigned and signed,
+    check a signed frame (pymavlink's check plus the stream bookkeeping)."""
+    from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+    from uavfdd.ingest.signing import LinkSigning
+    from uavfdd.trust import Signer, Verifier, load_public_key, load_secret_key, new_key_pair
+
+    tmp = tempfile.mkdtemp(prefix="uavfdd-sigcost-")
+    secret, public, _ = new_key_pair(tmp, "k")
+    signer, verifier = Signer(load_secret_key(secret)), Verifier([load_public_key(str(public))])
+    payload = json.dumps({"vehicle": "sys1", "t_boot": 12.5, "active": True, "p_nf": 0.999, "p_af": 0.001,
+                          "fault": False, "x": dict.fromkeys("V alpha beta phi theta psi".split(), 0.1),
+                          "f": {"V": 0.0, "alpha": 0.0, "beta": 0.0}, "qd0": [0.0, 0.0, 0.0],
+                          "method": "dmae-uav"}).encode()
+
+    def timed(fn) -> dict[str, float]:
+        ns = np.empty(n)
+        for i in range(n):
+            t = time.perf_counter_ns()
+            fn(i)
+            ns[i] = time.perf_counter_ns() - t
+        return {"p50": float(np.percentile(ns, 50)) / 1e3, "p99": float(np.percentile(ns, 99)) / 1e3}
+
+    key_expr = "uavfdd/sys1/estimate"
+    atts = [signer.attachment(key_expr, payload) for _ in range(n)]
+    out = {"payload_sign": timed(lambda i: signer.attachment(key_expr, payload)),
+           "payload_verify": timed(lambda i: verifier.check(key_expr, payload, atts[i]))}
+    plain = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+    signed_mav = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+    link = LinkSigning(os.urandom(32))
+    link.setup_sender(signed_mav)
+    msg = plain.highres_imu_encode(1, *[0.1] * 13, 0x1E3F, 0)
+    out["frame_pack_unsigned"] = timed(lambda i: msg.pack(plain))
+
+    def pack_signed(i: int) -> None:
+        link.stamp(signed_mav)
+        msg.pack(signed_mav)
+
+    out["frame_pack_signed"] = timed(pack_signed)
+    dec = mavlink.MAVLink(None)
+    frames = []
+    for _ in range(n):
+        link.stamp(signed_mav)
+        frames.append(dec.decode(bytearray(msg.pack(signed_mav))))
+    check = LinkSigning(link.key)
+    out["frame_verify"] = timed(lambda i: check.accept(frames[i]))
+    return out
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=60.0, help="100 Hz case duration (default 60 s)")
@@ -191,23 +286,32 @@ def main() -> int:
     ap.add_argument("--no-mcap", action="store_true", help="monitor without MCAP recording")
     ap.add_argument("--json", action="store_true")
     ap.add_argument("--dump", metavar="FILE", help="write every (t_boot, trigger latency ms) pair as JSON")
+    ap.add_argument("--signing", action="store_true",
+                    help="each case without and with MAVLink and payload signing, and the per-message signing cost")
     args = ap.parse_args()
     cases = []
     if args.only in (None, "100"):
         cases.append((100.0, args.seconds))
     if args.only in (None, "400"):
         cases.append((400.0, args.minutes * 60.0))
-    results = [run_case(hz, s, not args.no_mcap, []) for hz, s in cases]
+    results = []
+    for hz, s in cases:
+        results.append(dict(run_case(hz, s, not args.no_mcap, []), signing=False))
+        if args.signing:
+            results.append(dict(run_case(hz, s, not args.no_mcap, [], Signing(tempfile.mkdtemp(prefix="uavfdd-sig-"))),
+                                signing=True))
+    cost = signing_cost() if args.signing else None
     if args.dump:
         Path(args.dump).write_text(json.dumps([{"imu_hz": r["imu_hz"], "series": r["series"]} for r in results]))
     for r in results:
         del r["series"]
     if args.json:
-        print(json.dumps(results, indent=2))
+        print(json.dumps({"cases": results, "signing_cost_us": cost} if cost else results, indent=2))
     else:
         for r in results:
             tr, ep = r["latency_trigger_ms"], r["latency_epoch_ms"]
-            print(f"IMU {r['imu_hz']:.0f} Hz, {r['seconds']:.0f} s, MCAP {'on' if r['mcap'] else 'off'}: "
+            print(f"IMU {r['imu_hz']:.0f} Hz, {r['seconds']:.0f} s, MCAP {'on' if r['mcap'] else 'off'}, "
+                  f"signing {'on' if r['signing'] else 'off'}: "
                   f"{r['datagrams_sent']} datagrams, {r['estimates_received']} estimates "
                   f"(~{r['epochs_expected_approx']} epochs)")
             if tr:
@@ -216,6 +320,10 @@ def main() -> int:
                 print(f"  epoch air data   → estimate: p50 {ep['p50']:.2f} ms, p99 {ep['p99']:.2f} ms, max {ep['max']:.2f} ms")
             print(f"  queue dropped {r['queue_dropped']}, max depth {r['queue_max_depth']}, "
                   f"ingest lost frames {r['ingest_lost_frames']}")
+        if cost:
+            print("signing cost per message (µs, p50 / p99):")
+            for name, c in cost.items():
+                print(f"  {name:<20} {c['p50']:8.1f} / {c['p99']:8.1f}")
     return 0
 
 

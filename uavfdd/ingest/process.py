@@ -47,13 +47,16 @@ def source_events(src: Source, stop: threading.Event | None, on_progress: Callab
     if isinstance(src, BytesSource):
         data, chunk = src.data, src.chunk
         parser = FrameParser(src.prefix)
+        screen = src.signing.screen  # MAVLink signing, as BytesSource.events() applies it
         n = max(len(data), 1)
         for k in range(0, len(data), chunk):
             if stop is not None and stop.is_set():
                 return
             on_progress(k / n)
-            yield from parser.feed(data[k : k + chunk])
-        yield from parser.finish()
+            yield from map(screen, parser.feed(data[k : k + chunk]))
+            src.info["signing"] = src.signing.as_dict()
+        yield from map(screen, parser.finish())
+        src.info["signing"] = src.signing.as_dict()
         on_progress(1.0)
         return
     reader = getattr(src, "_reader", None) if isinstance(src, DataFlashSource) else None

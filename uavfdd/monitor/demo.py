@@ -156,6 +156,11 @@ def sim_command(settings: DemoSettings, port: int, tlog: str) -> list[str]:
     ]
     for f in in_flight_faults(settings):
         cmd += ["--fault", f]
+    ingest = settings.monitor.ingest  # a signed demo: the vehicle signs with the monitor's key
+    if ingest.signing_key:
+        cmd += ["--signing-key", ingest.signing_key]
+    elif ingest.signing_passphrase:
+        cmd += ["--signing-passphrase", ingest.signing_passphrase]
     return cmd
 
 
