@@ -6,6 +6,7 @@ Keep fixtures here generic; component-specific helpers belong in the test file t
 from __future__ import annotations
 
 import socket
+import time
 from collections.abc import Callable
 from typing import Any
 
@@ -34,6 +35,16 @@ def free_udp_port() -> int:
 def zenoh_endpoint(free_tcp_port: int) -> str:
     """A Zenoh TCP endpoint on loopback with a fresh port, e.g. ``tcp/127.0.0.1:40123``."""
     return f"tcp/127.0.0.1:{free_tcp_port}"
+
+
+def wait_for(cond: Callable[[], Any], timeout: float = 15.0) -> bool:
+    """Poll ``cond`` until true (a generous deadline, not a timing assertion)."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if cond():
+            return True
+        time.sleep(0.02)
+    return False
 
 
 def make_estimate(t_boot: float = 12.5, vehicle: str = "sys1", **over: Any) -> dict[str, Any]:

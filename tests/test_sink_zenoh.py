@@ -12,6 +12,7 @@ import time
 
 import pytest
 import zenoh
+from conftest import wait_for
 
 from uavfdd import payloads
 from uavfdd.sinks.subscriber import SubscribeOptions, format_message, subscription_keys
@@ -22,16 +23,6 @@ from uavfdd.sinks.zenoh_sink import (
     make_zenoh_config,
     open_session,
 )
-
-
-def wait_for(cond, timeout=15.0):
-    """Poll ``cond`` until true (generous deadline; not a timing assertion)."""
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if cond():
-            return True
-        time.sleep(0.02)
-    return False
 
 
 @pytest.fixture

@@ -20,7 +20,7 @@ from typing import Any
 
 import pytest
 import zenoh
-from conftest import make_alert, make_status
+from conftest import make_alert, make_status, wait_for
 
 from uavfdd.cli import main
 from uavfdd.sinks._common import encode
@@ -30,16 +30,6 @@ from uavfdd.trust import KeyFileError, Signer, Verifier, load_public_key, load_s
 from uavfdd.trust.certs import make_certificates
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples" / "zenoh"
-
-
-def wait_for(cond, timeout: float = 15.0) -> bool:
-    """Poll ``cond`` until true (a generous deadline, not a timing assertion)."""
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if cond():
-            return True
-        time.sleep(0.02)
-    return False
 
 
 def _close(*sessions: Any) -> None:
