@@ -228,7 +228,7 @@ def test_link_gap_reports_lost_and_regained(free_udp_port: int) -> None:
     th.start()
     try:
         # heartbeats until the monitor has bound its port and seen the vehicle
-        deadline = time.monotonic() + 10
+        deadline = time.monotonic() + 300  # the kernels load (or compile, on a cold cache) before the link opens
         while not rec.statuses and time.monotonic() < deadline:
             tx.sendto(hb, ("127.0.0.1", free_udp_port))
             _send(tx, free_udp_port, frames[:50], 20.0)
@@ -281,14 +281,14 @@ def test_statustext_alerts_go_back_on_the_link(free_udp_port: int) -> None:
     th = threading.Thread(target=monitor)
     th.start()
     try:
-        deadline = time.monotonic() + 10
+        deadline = time.monotonic() + 300  # the kernels load (or compile, on a cold cache) before the link opens
         while not rec.statuses and time.monotonic() < deadline:
             tx.sendto(hb, ("127.0.0.1", free_udp_port))
             _send(tx, free_udp_port, frames[:50], 40.0)
         for k in range(50, len(frames), 200):
             _send(tx, free_udp_port, frames[k : k + 200], 40.0)
             drain()
-        deadline = time.monotonic() + 5
+        deadline = time.monotonic() + 60  # a safety net, not a timing assertion
         while len(texts) < 2 and time.monotonic() < deadline:
             time.sleep(0.05)
             drain()
