@@ -1,7 +1,8 @@
 """One estimator per vehicle: the driver that the live monitor, review and the evaluation share.
 
 Samples carry the MAVLink system id of the vehicle that sent them; :class:`Fleet` routes each to
-that vehicle's :class:`~uavfdd.estimator.online.VehicleEstimator` (made on the first sample) and
+that vehicle's estimator (made on the first sample, of the kind its method builds: the DMAE's
+:class:`~uavfdd.estimator.online.VehicleEstimator` or an autopilot baseline) and
 hands back what it produced. A sample that makes an estimator raise is counted per vehicle, the
 first few errors kept as text, and never stops the others: bad data must not end a monitor.
 """
@@ -13,8 +14,16 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from .alerts import AlertSettings
-from .online import Output, VehicleEstimator
+from .methods import PerVehicle, get_method
+from .online import Output
 from .settings import EstimatorSettings
+
+
+def build_estimator(sysid: int, settings: EstimatorSettings, alerts: AlertSettings | None = None) -> PerVehicle:
+    """Vehicle ``sysid``'s estimator, of the kind its method builds (:attr:`~.methods.Method.estimator`:
+    the DMAE coordinator, or an autopilot baseline with the same interface)."""
+    return get_method(settings.method).estimator(sysid, settings, alerts)
+
 
 MAX_ERROR_TEXTS = 3
 """Error texts kept per fleet (every error is counted)."""
@@ -28,7 +37,7 @@ class FleetErrors:
     per_vehicle: dict[str, int] = field(default_factory=dict)
     texts: list[str] = field(default_factory=list)
 
-    def add(self, est: VehicleEstimator, exc: BaseException, where: str = "") -> None:
+    def add(self, est: PerVehicle, exc: BaseException, where: str = "") -> None:
         self.count += 1
         self.per_vehicle[est.vehicle] = self.per_vehicle.get(est.vehicle, 0) + 1
         if len(self.texts) < MAX_ERROR_TEXTS:
@@ -41,23 +50,23 @@ class Fleet:
     def __init__(self, settings: EstimatorSettings | None = None, alerts: AlertSettings | None = None) -> None:
         self.settings = settings or EstimatorSettings()
         self.alert_settings = alerts or AlertSettings()
-        self.estimators: dict[int, VehicleEstimator] = {}
+        self.estimators: dict[int, PerVehicle] = {}
         self.errors = FleetErrors()
 
     def __len__(self) -> int:
         return len(self.estimators)
 
-    def __iter__(self) -> Iterator[VehicleEstimator]:
+    def __iter__(self) -> Iterator[PerVehicle]:
         return iter(list(self.estimators.values()))
 
-    def get(self, sysid: int) -> VehicleEstimator:
+    def get(self, sysid: int) -> PerVehicle:
         """The estimator of vehicle ``sysid`` (made on first use)."""
         est = self.estimators.get(sysid)
         if est is None:
-            est = self.estimators[sysid] = VehicleEstimator(sysid, self.settings, self.alert_settings)
+            est = self.estimators[sysid] = build_estimator(sysid, self.settings, self.alert_settings)
         return est
 
-    def feed(self, sample: Any) -> tuple[VehicleEstimator, list[Output]]:
+    def feed(self, sample: Any) -> tuple[PerVehicle, list[Output]]:
         """Route one sample to its vehicle; returns that estimator and what it produced (``[]`` if it raised)."""
         est = self.estimators.get(sample.sysid) or self.get(sample.sysid)
         try:
@@ -66,7 +75,7 @@ class Fleet:
             self.errors.add(est, exc)
             return est, []
 
-    def flush_one(self, est: VehicleEstimator) -> list[Output]:
+    def flush_one(self, est: PerVehicle) -> list[Output]:
         """End of one vehicle's data (its link went quiet): take its pending decision, report status."""
         try:
             return est.flush()
@@ -74,7 +83,7 @@ class Fleet:
             self.errors.add(est, exc, " (flush)")
             return []
 
-    def flush(self) -> Iterator[tuple[VehicleEstimator, list[Output]]]:
+    def flush(self) -> Iterator[tuple[PerVehicle, list[Output]]]:
         """End of data: every vehicle's last outputs."""
         for est in self:
             yield est, self.flush_one(est)

@@ -17,29 +17,88 @@ part                   what it does (module)
 ``stuck``              a frozen reading is not fused and is alerted as stuck (:mod:`.stuck`)
 ``wind_check``         the GNSS wind triangle checks the airspeed for slow drifts (:mod:`.drift`)
 =====================  ==============================================================================
+
+A method also says which per-vehicle estimator it builds (:attr:`Method.estimator`): the DMAE
+methods build :class:`~uavfdd.estimator.online.VehicleEstimator`; the autopilot baselines ``px4``
+and ``ardupilot`` build their own (:mod:`uavfdd.estimator.baselines`), with the same
+``feed``/``flush``/``status`` interface (:class:`PerVehicle`) and the same payloads.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any, Protocol
 
 from .params import P0F_CHANNEL, P0F_REF, DmaeParams
+
+if TYPE_CHECKING:
+    from .alerts import AlertSettings
+    from .counters import Counters
+    from .settings import EstimatorSettings
 
 PARTS = ("vane_epochs", "airspeed_hypothesis", "main_vanes_only", "heal", "late_join", "stuck", "wind_check")
 """Every part a method can have."""
 
 
+class PerVehicle(Protocol):
+    """One vehicle's estimator, whatever the method: samples in, ``(kind, payload)`` outputs out."""
+
+    sysid: int
+    vehicle: str
+    counters: Counters
+
+    def feed(self, sample: Any) -> list[tuple[str, dict[str, Any]]]: ...
+
+    def flush(self) -> list[tuple[str, dict[str, Any]]]: ...
+
+    def status(self, **extra: Any) -> dict[str, Any]: ...
+
+
+EstimatorFactory = Callable[[int, "EstimatorSettings", "AlertSettings | None"], PerVehicle]
+"""``(sysid, settings, alert settings) -> PerVehicle``."""
+
+
+def dmae_estimator(sysid: int, settings: EstimatorSettings, alerts: AlertSettings | None) -> PerVehicle:
+    """The DMAE coordinator of the methods built around it."""
+    from .online import VehicleEstimator
+
+    return VehicleEstimator(sysid, settings, alerts)
+
+
+def px4_estimator(sysid: int, settings: EstimatorSettings, alerts: AlertSettings | None) -> PerVehicle:
+    """PX4's airspeed validator as a baseline (:mod:`uavfdd.estimator.baselines.px4`)."""
+    from .baselines.px4 import px4_estimator as make
+
+    return make(sysid, settings, alerts)
+
+
+def ardupilot_estimator(sysid: int, settings: EstimatorSettings, alerts: AlertSettings | None) -> PerVehicle:
+    """ArduPilot's airspeed health check as a baseline (:mod:`uavfdd.estimator.baselines.ardupilot`)."""
+    from .baselines.ardupilot import ardupilot_estimator as make
+
+    return make(sysid, settings, alerts)
+
+
 @dataclass(frozen=True)
 class Method:
-    """One estimation method: its DMAE set-up and the parts beside the decision."""
+    """One estimation method: its DMAE set-up and the parts beside the decision, or, for a method
+    that is no DMAE, the estimator it builds instead."""
 
     name: str
     summary: str
-    adaptive: bool
+    adaptive: bool = True
     """Covariance adaptation, eqs. (33)–(34)."""
-    fault_prior: tuple[float, float, float]
+    fault_prior: tuple[float, float, float] = P0F_REF
     """``P₀_f`` (V, α, β: m²/s², rad², rad²) of the fault filter's reinitialisation (Fig. 2)."""
     parts: tuple[str, ...] = ()
+    estimator: EstimatorFactory = dmae_estimator
+    """What one vehicle's estimator is (:class:`PerVehicle`)."""
+
+    @property
+    def is_dmae(self) -> bool:
+        """Built around the DMAE (the paper's methods and ``dmae-uav``), not an autopilot baseline."""
+        return self.estimator is dmae_estimator
 
     def dmae_params(self, **kw: object) -> DmaeParams:
         """This method's DMAE parameters (the paper's reference values unless ``kw`` says otherwise)."""
@@ -58,6 +117,10 @@ METHODS: dict[str, Method] = {
         Method("dmae", "the paper's baseline DMAE without adaptation (Section III-A)", False, P0F_REF),
         Method("dmae-uav", "DMAE-CA for UAV telemetry: the airspeed prior in its own unit, and every part",
                True, P0F_CHANNEL, PARTS),
+        Method("px4", "baseline: PX4 airspeed_selector's checks (innovation integral, data stuck) and wind "
+               "estimator, at their defaults", estimator=px4_estimator),
+        Method("ardupilot", "baseline: ArduPilot AP_Airspeed health probability on an EKF3-like wind "
+               "filter's test ratio, at its defaults", estimator=ardupilot_estimator),
     )
 }
 """The methods by name (the evaluation runs them in this order)."""

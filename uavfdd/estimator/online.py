@@ -43,6 +43,7 @@ from .counters import Counters
 from .drift import DriftCheck
 from .epochs import EpochClock
 from .findings import Finding, isolate
+from .gating import GROUNDED, airborne
 from .heal import HealMemory
 from .late_join import LateJoin
 from .main import MainModel
@@ -51,8 +52,6 @@ from .stuck import StuckDetector
 
 Output = tuple[str, dict[str, Any]]
 """A payload the estimator produced: ``("estimate" | "alert" | "status", payload)``."""
-
-GROUNDED = "on the ground (airspeed below floor or disarmed): estimator idle"
 
 
 @dataclass
@@ -184,9 +183,7 @@ class VehicleEstimator:
     # ---- gating and (re)starts ----------------------------------------------------------------
     def _airborne(self) -> bool:
         v = self.latest.get(0)
-        if v is None or not v[1] > self.settings.airspeed_floor:
-            return False
-        return not (self.settings.require_armed and self.armed is False)
+        return airborne(None if v is None else v[1], self.armed, self.settings)
 
     def _gate(self, out: list[Output], t: float) -> None:
         if self.parts is not None and not self._airborne():

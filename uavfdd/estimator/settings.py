@@ -13,6 +13,7 @@ import math
 from dataclasses import dataclass, field, fields, replace
 
 from ..channels import DEG_TO_RAD
+from .baselines.settings import ArduPilotSettings, Px4Settings
 from .methods import DEFAULT_METHOD, PARTS, get_method
 from .params import Q_REF, R_REF, DmaeParams
 
@@ -150,7 +151,8 @@ class EstimatorSettings:
     """``[estimator]``: the method, its noise, and how telemetry is turned into decisions."""
 
     method: str = DEFAULT_METHOD
-    """``dmae-uav``, ``dmae-ca`` or ``dmae`` (:data:`uavfdd.estimator.methods.METHODS`)."""
+    """``dmae-uav``, ``dmae-ca``, ``dmae``, or the autopilot baselines ``px4`` and ``ardupilot``
+    (:data:`uavfdd.estimator.methods.METHODS`)."""
     without: tuple[str, ...] = ()
     """Parts of the method to leave out (e.g. ``("heal",)``; :data:`~uavfdd.estimator.methods.PARTS`)."""
     profile: str = "uav"
@@ -185,6 +187,10 @@ class EstimatorSettings:
     wind_check: WindCheckSettings = field(default_factory=WindCheckSettings)
     heal: HealSettings = field(default_factory=HealSettings)
     late_join: LateJoinSettings = field(default_factory=LateJoinSettings)
+    px4: Px4Settings = field(default_factory=Px4Settings)
+    """The ``px4`` baseline's parameters (PX4's defaults)."""
+    ardupilot: ArduPilotSettings = field(default_factory=ArduPilotSettings)
+    """The ``ardupilot`` baseline's parameters (ArduPilot's defaults)."""
 
     def __post_init__(self) -> None:
         m = get_method(self.method)

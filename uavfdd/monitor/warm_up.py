@@ -10,7 +10,7 @@ from __future__ import annotations
 import dataclasses
 
 from ..estimator.alerts import AlertSettings
-from ..estimator.online import VehicleEstimator
+from ..estimator.fleet import build_estimator
 from ..estimator.settings import EstimatorSettings
 from ..samples import Airspeed, AngleOfAttack, Attitude, Heartbeat, Imu
 
@@ -21,7 +21,7 @@ def warm_up_estimator(settings: EstimatorSettings, alerts: AlertSettings | None 
 
     Returns the number of decisions taken (> 0 once the filters ran).
     """
-    est = VehicleEstimator(255, dataclasses.replace(settings, warmup_s=0.0), alerts)
+    est = build_estimator(255, dataclasses.replace(settings, warmup_s=0.0), alerts)
     est.feed(Heartbeat(0.0, 255, 1, 3, True))
     v = max(20.0, settings.airspeed_floor * 2.0)
     n = int(seconds * 50)

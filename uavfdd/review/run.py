@@ -19,7 +19,8 @@ from pathlib import Path
 from typing import Any
 
 from ..estimator.alerts import AlertSettings
-from ..estimator.online import VehicleEstimator
+from ..estimator.fleet import build_estimator
+from ..estimator.methods import PerVehicle
 from ..estimator.settings import EstimatorSettings
 from ..ingest import IngestSettings
 from ..samples import RawMessage, Reboot
@@ -118,13 +119,13 @@ def _load_truth(path: str | Path) -> tuple[dict[str, Any] | None, str | None]:
 
 
 class _Runner:
-    """Feeds samples to one :class:`VehicleEstimator` per sysid and collects everything."""
+    """Feeds samples to one estimator per sysid (its method's kind) and collects everything."""
 
     def __init__(self, settings: ReviewSettings, collector: Collector, rerun: bool) -> None:
         self.s = settings
         self.c = collector
         self.rerun = rerun
-        self.est: dict[int, VehicleEstimator] = {}
+        self.est: dict[int, PerVehicle] = {}
 
     def __call__(self, item: Any) -> None:
         if isinstance(item, RawMessage):
@@ -137,7 +138,7 @@ class _Runner:
         e = self.est.get(item.sysid)
         if e is None:
             # every estimate is kept: the review wants the full time series
-            e = self.est[item.sysid] = VehicleEstimator(item.sysid, self.s.estimator, self.s.alerts)
+            e = self.est[item.sysid] = build_estimator(item.sysid, self.s.estimator, self.s.alerts)
         for kind, payload in e.feed(item):
             self.c.output(kind, payload)
 
