@@ -627,6 +627,13 @@ def format_summary_md(summary: Sequence[Mapping[str, Any]]) -> str:
     return "\n".join(lines)
 
 
+def format_classes_md(doc: Mapping[str, Any]) -> str:
+    """The per-fault-class comparison of every method (:func:`uavfdd.benchmark.class_table`)."""
+    from .benchmark import format_class_md
+
+    return format_class_md(doc.get("classes") or [], doc["settings"]["methods"])
+
+
 def format_markdown(doc: Mapping[str, Any]) -> str:
     s = doc["settings"]
     parts = [
@@ -641,6 +648,14 @@ def format_markdown(doc: Mapping[str, Any]) -> str:
         "## Summary",
         "",
         format_summary_md(doc["summary"]),
+        "",
+        "## Per fault class",
+        "",
+        "Every method side by side (the autopilot baselines `px4` and `ardupilot` included), both variants "
+        "pooled: detected/faults · median delay · smallest fault detected (its size when the alert came); "
+        "false alarms over every flight's fault-free time.",
+        "",
+        format_classes_md(doc),
         "",
         "## Every method × scenario",
         "",
@@ -728,6 +743,8 @@ def evaluate(settings: EvaluateSettings, progress: Progress | None = None) -> di
     wall = time.perf_counter() - t0
     rows = [r for sc in scenarios for r in results[sc.id]]  # scenario order, methods side by side
     summary = summarise(rows, methods, settings.reference)
+    from .benchmark import class_table
+
     doc = {
         "settings": {
             "profile": "uav", "estimator_profile": settings.profile, "methods": list(methods), "seed": settings.seed,
@@ -739,6 +756,7 @@ def evaluate(settings: EvaluateSettings, progress: Progress | None = None) -> di
         },
         "rows": rows,
         "summary": summary,
+        "classes": class_table(rows, methods),
     }
     doc = json_safe(doc)
     (out / "evaluation.json").write_text(json.dumps(doc, indent=1, allow_nan=False) + "\n")
@@ -756,6 +774,7 @@ __all__ = [
     "delay_vs_threshold",
     "evaluate",
     "fault_free_seconds",
+    "format_classes_md",
     "format_markdown",
     "format_rows_md",
     "format_summary_md",

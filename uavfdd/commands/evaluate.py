@@ -37,7 +37,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..evaluate import EvaluateError, EvaluateSettings, evaluate, format_summary_md
+    from ..evaluate import EvaluateError, EvaluateSettings, evaluate, format_classes_md, format_summary_md
 
     if args.jobs < 0:
         print("uavfdd evaluate: --jobs must be >= 0", file=sys.stderr)
@@ -60,6 +60,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"uavfdd evaluate: {exc}", file=sys.stderr)
         return 2
     print(format_summary_md(doc["summary"]))
+    print("\nPer fault class:\n" + format_classes_md(doc))
     s = doc["settings"]
     print(f"\n{s['flights']} flights, {s['flight_hours']:.2f} flight hours per method, {s['wall_s']:.0f} s wall "
           f"on {s['jobs']} process(es); wrote {args.out}/evaluation.json and {args.out}/evaluation.md")
