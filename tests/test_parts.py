@@ -246,7 +246,7 @@ def test_airspeed_hypothesis_finds_a_step_and_releases_it_when_it_ends() -> None
 
 # ---- methods and settings ---------------------------------------------------------------------------
 def test_methods_are_named_sets_of_parts_with_one_default() -> None:
-    assert list(METHODS) == ["dmae-ca", "dmae", "dmae-uav"]
+    assert list(METHODS) == ["dmae-ca", "dmae", "dmae-uav", "px4", "ardupilot"]
     assert set(get_method("dmae-uav").parts) == set(PARTS) and get_method("dmae-ca").parts == ()
     assert EstimatorSettings().method == "dmae-uav" and EstimatorSettings().parts == frozenset(PARTS)
     assert not EstimatorSettings(without=("heal",)).has("heal")

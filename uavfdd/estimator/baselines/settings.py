@@ -9,20 +9,9 @@ where each baseline approximates its autopilot.
 
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
-
-def _check(obj: object, table: str, positive: tuple[str, ...] = ()) -> None:
-    """Every number finite, those in ``positive`` > 0; the message names ``[table].field``."""
-    for f in fields(obj):  # type: ignore[arg-type]
-        v = getattr(obj, f.name)
-        if isinstance(v, bool) or not isinstance(v, (int, float)):
-            continue
-        if not math.isfinite(v):
-            raise ValueError(f"[{table}].{f.name} must be finite, got {v!r}")
-        if f.name in positive and not v > 0:
-            raise ValueError(f"[{table}].{f.name} must be > 0, got {v!r}")
+from ..validation import check_finite, check_nonnegative, check_positive
 
 
 @dataclass(frozen=True)
@@ -80,15 +69,15 @@ class Px4Settings:
     """deg: sideslip uncertainty of the wind initialisation (``INITIAL_BETA_ERROR_DEG``)."""
 
     def __post_init__(self) -> None:
-        _check(self, "estimator.px4", ("rate_hz", "innov_integ_threshold", "dt_min_s", "dt_max_s", "stuck_timeout_s",
-                                       "missing_timeout_s", "stall_speed", "gnss_timeout_s", "tas_noise", "beta_noise",
-                                       "tas_gate", "beta_gate", "fuse_interval_s", "velocity_sigma"))
+        t = "estimator.px4"
+        check_finite(self, t)
+        check_positive(self, t, "rate_hz", "innov_integ_threshold", "dt_min_s", "dt_max_s", "stuck_timeout_s",
+                       "missing_timeout_s", "stall_speed", "gnss_timeout_s", "tas_noise", "beta_noise", "tas_gate",
+                       "beta_gate", "fuse_interval_s", "velocity_sigma")
+        check_nonnegative(self, t, "innov_threshold", "t_stop_s", "stuck_epsilon", "reset_blackout_s", "wind_nsd",
+                          "init_heading_error_deg", "init_beta_error_deg")
         if self.dt_max_s < self.dt_min_s:
-            raise ValueError("[estimator.px4]: need dt_max_s >= dt_min_s")
-        for name in ("innov_threshold", "t_stop_s", "stuck_epsilon", "reset_blackout_s", "wind_nsd",
-                     "init_heading_error_deg", "init_beta_error_deg"):
-            if getattr(self, name) < 0:
-                raise ValueError(f"[estimator.px4].{name} must be >= 0, got {getattr(self, name)}")
+            raise ValueError(f"[{t}]: need dt_max_s >= dt_min_s")
 
 
 @dataclass(frozen=True)
@@ -142,16 +131,14 @@ class ArduPilotSettings:
     """m/s, *stand-in* for the navigation filter's velocity uncertainty in the airspeed innovation variance."""
 
     def __post_init__(self) -> None:
-        _check(self, "estimator.ardupilot", ("rate_hz", "check_interval_s", "wind_gate", "disabled_gate_scale",
-                                             "fail_coeff", "pass_coeff", "health_data_age_s", "gnss_timeout_s",
-                                             "eas_noise", "tas_gate", "ekf_dt_s", "beta_var", "beta_clip",
-                                             "wind_var_min", "wind_var_max"))
+        t = "estimator.ardupilot"
+        check_finite(self, t)
+        check_positive(self, t, "rate_hz", "check_interval_s", "wind_gate", "disabled_gate_scale", "health_data_age_s",
+                       "gnss_timeout_s", "eas_noise", "tas_gate", "ekf_dt_s", "beta_var", "beta_clip", "wind_var_min")
+        check_nonnegative(self, t, "wind_max", "wind_p_nse", "wind_pscale", "velocity_sigma")
         if not (0 < self.fail_coeff < 1 and 0 < self.pass_coeff < 1):
-            raise ValueError("[estimator.ardupilot]: fail_coeff and pass_coeff must be in (0, 1)")
+            raise ValueError(f"[{t}]: fail_coeff and pass_coeff must be in (0, 1)")
         if not 0 <= self.disable_below < self.enable_above <= 1:
-            raise ValueError("[estimator.ardupilot]: need 0 <= disable_below < enable_above <= 1")
-        for name in ("wind_max", "wind_p_nse", "wind_pscale", "velocity_sigma"):
-            if getattr(self, name) < 0:
-                raise ValueError(f"[estimator.ardupilot].{name} must be >= 0, got {getattr(self, name)}")
+            raise ValueError(f"[{t}]: need 0 <= disable_below < enable_above <= 1")
         if self.wind_var_max < self.wind_var_min:
-            raise ValueError("[estimator.ardupilot]: need wind_var_max >= wind_var_min")
+            raise ValueError(f"[{t}]: need wind_var_max >= wind_var_min")
