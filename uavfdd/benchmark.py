@@ -287,7 +287,7 @@ def format_class_md(table: Sequence[Mapping[str, Any]], methods: Sequence[str]) 
         e = by.get((m, ALL_FLIGHTS))
         cells.append("–" if e is None else f"{e['false_alarms']} in {e['fault_free_h']:.2f} h "
                      f"({_num(e['false_alarms_per_h'], '.1f')}/h)")
-    lines.append("| false alarms, fault-free airborne time | " + " | ".join(cells) + " |")
+    lines.append("| false alarms in fault-free time | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 
