@@ -85,6 +85,19 @@ class GroundVelocity:
 
 
 @dataclass(frozen=True, slots=True)
+class Position:
+    """WGS-84 position: latitude and longitude in degrees (the one non-SI unit here: geodetic
+    coordinates are given in degrees everywhere, Foxglove's ``LocationFix`` included), altitude in m AMSL."""
+
+    t: float
+    sysid: int
+    lat: float
+    lon: float
+    alt: float = float("nan")
+    source: str = ""
+
+
+@dataclass(frozen=True, slots=True)
 class Heartbeat:
     t: float
     sysid: int
@@ -131,7 +144,7 @@ class RawMessage:
     """MAVLink source component (0 where there is none: DataFlash records)."""
 
 
-Sample = Imu | Attitude | Airspeed | AngleOfAttack | Sideslip | GroundVelocity | Heartbeat | Text | Reboot
+Sample = Imu | Attitude | Airspeed | AngleOfAttack | Sideslip | GroundVelocity | Position | Heartbeat | Text | Reboot
 
 
 def _reduce(self: object) -> tuple[type, tuple[object, ...]]:
@@ -140,6 +153,7 @@ def _reduce(self: object) -> tuple[type, tuple[object, ...]]:
     return type(self), tuple([getattr(self, n) for n in self.__slots__])  # type: ignore[attr-defined]
 
 
-for _cls in (Imu, Attitude, Airspeed, AngleOfAttack, Sideslip, GroundVelocity, Heartbeat, Text, Reboot, RawMessage):
+for _cls in (Imu, Attitude, Airspeed, AngleOfAttack, Sideslip, GroundVelocity, Position, Heartbeat, Text, Reboot,
+             RawMessage):
     _cls.__reduce__ = _reduce  # type: ignore[method-assign,assignment]
 del _cls

@@ -19,7 +19,7 @@ like SCALED_IMU), SCALED_IMU/2/3 or DataFlash IMU; attitude from ATTITUDE, ATTIT
 DataFlash ATT; airspeed (EAS, converted to TAS with static pressure and temperature, else ISA at the
 reported altitude) from AIRSPEED, SCALED_PRESSURE.press_diff, DataFlash ARSP, or VFR_HUD last;
 angle of attack / sideslip from NAMED_VALUE_FLOAT (configurable names), AOA_SSA or DataFlash AOA;
-ground velocity from GLOBAL_POSITION_INT, GPS_RAW_INT or DataFlash GPS.
+ground velocity and the WGS-84 position from GLOBAL_POSITION_INT, GPS_RAW_INT or DataFlash GPS.
 
 What AOA_SSA is, and what it is not
 -----------------------------------

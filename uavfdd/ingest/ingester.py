@@ -30,6 +30,7 @@ from ..samples import (
     GroundVelocity,
     Heartbeat,
     Imu,
+    Position,
     RawMessage,
     Reboot,
     Sample,
@@ -640,12 +641,21 @@ class Ingester:
         s = None if r.t is None else GroundVelocity(r.t, r.sysid, vn, ve, vd, alt, source=r.key)
         self._emit(r, "ground_velocity", s, check, self.settings.max_ground_speed)
 
+    def _pos(self, r: _Record, lat: float, lon: float, alt: float) -> None:
+        """A WGS-84 fix (degrees, m AMSL); exactly (0, 0) is what autopilots send before they have one."""
+        if lat == 0.0 and lon == 0.0:
+            self.stats.dropped[f"no_fix:{r.key.partition('[')[0]}"] += 1
+            return
+        s = None if r.t is None else Position(r.t, r.sysid, lat, lon, alt, source=r.key)
+        self._emit(r, "position", s, (lat, lon), (90.0, 180.0))
+
     def _global_position(self, r: _Record) -> None:
         msg = r.msg
         alt = msg.alt * 1e-3
         self._set_altitude(r, alt)
         vn, ve, vd = msg.vx * 0.01, msg.vy * 0.01, msg.vz * 0.01
         self._gv(r, vn, ve, vd, alt, (vn, ve, vd))
+        self._pos(r, msg.lat * 1e-7, msg.lon * 1e-7, alt)
 
     def _gps_raw(self, r: _Record) -> None:
         msg = r.msg
@@ -655,6 +665,7 @@ class Ingester:
         spd, cog = msg.vel * 0.01, msg.cog * 0.01 * DEG_TO_RAD
         vn, ve = spd * math.cos(cog), spd * math.sin(cog)
         self._gv(r, vn, ve, math.nan, msg.alt * 1e-3, (vn, ve))
+        self._pos(r, msg.lat * 1e-7, msg.lon * 1e-7, msg.alt * 1e-3)
 
     # ------------------------------------------------------------------ DataFlash
     def feed_dataflash(self, rec: Any) -> list[Sample | RawMessage]:
@@ -735,6 +746,7 @@ class Ingester:
         if r.key == "GPS":
             self._set_altitude(r, alt)
         self._gv(r, vn, ve, vd, alt, (vn, ve, vd))
+        self._pos(r, float(rec.Lat), float(rec.Lng), alt)
 
     def _df_msg(self, r: _Record) -> None:
         self.stats.count("samples")

@@ -8,7 +8,7 @@ from dataclasses import dataclass
 from ..atmosphere import RHO0
 from ..channels import SENSORS
 
-CHANNEL_NAMES = ("imu", "attitude", *SENSORS, "ground_velocity")
+CHANNEL_NAMES = ("imu", "attitude", *SENSORS, "ground_velocity", "position")
 """The ingest's channels: one source is chosen for each (the air-data ones are :data:`~uavfdd.channels.SENSORS`)."""
 
 AUTO_PRIORITY: dict[str, tuple[str, ...]] = {
@@ -21,6 +21,7 @@ AUTO_PRIORITY: dict[str, tuple[str, ...]] = {
     "aoa": ("NAMED_VALUE_FLOAT", "AOA_SSA", "AOA"),
     "sideslip": ("NAMED_VALUE_FLOAT", "AOA_SSA", "AOA"),
     "ground_velocity": ("GLOBAL_POSITION_INT", "GPS_RAW_INT", "GPS"),
+    "position": ("GLOBAL_POSITION_INT", "GPS_RAW_INT", "GPS"),
 }
 
 DEFAULT_RATES = (
@@ -67,6 +68,7 @@ class IngestSettings:
     aoa: str = "auto"
     sideslip: str = "auto"
     ground_velocity: str = "auto"
+    position: str = "auto"
     aoa_name: str = "AOA"
     """NAMED_VALUE_FLOAT name carrying the angle of attack."""
     sideslip_name: str = "SSA"
