@@ -60,9 +60,10 @@ def test_samples_survive_pickling_exactly() -> None:
         S.Attitude(1.5, 1, 0.1, 0.05, -3.1, source="ATTITUDE"),
         S.Airspeed(1.6, 1, tas=23.4, indicated=22.0, conversion="isa", source="VFR_HUD"),
         S.AngleOfAttack(1.6, 1, 0.07), S.Sideslip(1.6, 1, -0.01),
-        S.GroundVelocity(1.7, 1, 20.0, 3.0, -0.5),
+        S.GroundVelocity(1.7, 1, 20.0, 3.0, -0.5), S.Position(1.7, 1, -35.1, 149.2, 101.5, source="GPS"),
         S.Heartbeat(2.0, 1, 1, 3, True), S.Text(2.0, 1, 4, "Airspeed 1 fault"), S.Reboot(0.5, 1, 100.0),
         S.RawMessage(2.0, 1, "ATTITUDE", {"roll": 0.1, "q": [1, 2]}, host_time=1.7e9),
+        S.RawMessage(2.0, 1, "ATTITUDE", host_time=1.7e9, compid=1, data=b'{"roll":0.1}'),
     ]
     back = pickle.loads(pickle.dumps(items, protocol=pickle.HIGHEST_PROTOCOL))
     assert [type(x) for x in back] == [type(x) for x in items]

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 
 import pytest
@@ -92,7 +93,8 @@ def test_tlog_round_trip_values_and_units(tmp_path):
         "GLOBAL_POSITION_INT", "STATUSTEXT", "VFR_HUD",
     ]
     assert raws[1].host_time == pytest.approx(1.7e9 + 0.01, abs=2e-6)
-    assert raws[1].fields["time_boot_ms"] == 10_000 and "mavpackettype" not in raws[1].fields
+    assert raws[1].values()["time_boot_ms"] == 10_000 and "mavpackettype" not in raws[1].values()
+    assert json.loads(raws[1].data)["_sysid"] == 7  # the record as the MCAP stores it, encoded at ingest
 
     st = ing.stats.as_dict(sysid=7)
     assert st["sources"] == {

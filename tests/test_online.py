@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 
 import numpy as np
@@ -56,7 +57,7 @@ def run(samples, **kw):
     outs.extend(est.flush())
     for kind, payload in outs:
         payloads.validate(kind, payload)
-        payloads.dumps(payload)
+        json.dumps(payload, allow_nan=False)  # plain JSON, no NaN
     return est, outs
 
 

@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers_foxglove import decode_sdk
 from helpers_mavlink import DataFlashWriter
 from mcap.reader import make_reader
 
@@ -144,14 +145,17 @@ def test_review_mcap_reads_back_and_reviews_the_same(bias_review, tmp_path):
         reader = make_reader(fh)
         topics: dict[str, int] = {}
         alerts = []
+        log_lines = []
         for _s, ch, msg in reader.iter_messages():
             topics[ch.topic] = topics.get(ch.topic, 0) + 1
             if ch.topic == "/uavfdd/alert":
                 alerts.append(json.loads(msg.data))
+            elif ch.topic == "/uavfdd/log":
+                log_lines.append(decode_sdk("foxglove.Log", msg.data).message)
     v = bias_review.vehicles[0]
     assert topics["/uavfdd/estimate"] == v.n_estimates
     assert alerts == v.alerts
-    assert topics.get("/uavfdd/log") == len(v.alerts)
+    assert [m for m in log_lines if m in {a["message"] for a in alerts}] == [a["message"] for a in alerts]
     assert {"/mavlink/ATTITUDE", "/mavlink/SCALED_IMU", "/mavlink/AIRSPEED", "/uavfdd/status"} <= set(topics)
     # review the MCAP: from its recorded estimates, and by running the estimator over its raw telemetry
     mcap_in = tmp_path / "bias.mcap"

@@ -53,18 +53,21 @@ def test_channels_schemas_times_and_payloads(tmp_path, payload_factory):
     sink.on_estimate(est)  # after close: ignored, no exception
 
     summary, msgs = read_all(path)
-    assert summary is not None and summary.statistics.message_count == 8
+    # status + its link record + its log line, 2 estimates + 2 plot records, 2 alerts + 2 log lines, 1 raw
+    assert summary is not None and summary.statistics.message_count == 12
     topics = {c.topic: (s.name, s.encoding, c.message_encoding) for s, c, _ in msgs}
     assert topics == {
         "/uavfdd/status": ("uavfdd.Status", "jsonschema", "json"),
+        "/uavfdd/link": ("uavfdd.Link", "jsonschema", "json"),
         "/uavfdd/estimate": ("uavfdd.Estimate", "jsonschema", "json"),
+        "/uavfdd/plot": ("uavfdd.Plot", "jsonschema", "json"),
         "/uavfdd/alert": ("uavfdd.Alert", "jsonschema", "json"),
-        "/uavfdd/log": ("foxglove.Log", "jsonschema", "json"),
+        "/uavfdd/log": ("foxglove.Log", "protobuf", "protobuf"),  # the SDK's own schema
         "/mavlink/VFR_HUD": ("mavlink.VFR_HUD", "jsonschema", "json"),
     }
     # schema bodies are the contract schemas
     for s, c, _ in msgs:
-        if c.topic.startswith("/uavfdd/") and c.topic != "/uavfdd/log":
+        if c.topic.rsplit("/", 1)[1] in payloads.SCHEMAS:
             assert json.loads(s.data) == payloads.SCHEMAS[c.topic.rsplit("/", 1)[1]]
     # every chunk zstd-compressed
     assert summary.chunk_indexes and all(ci.compression == "zstd" for ci in summary.chunk_indexes)
@@ -82,14 +85,29 @@ def test_channels_schemas_times_and_payloads(tmp_path, payload_factory):
     assert decoded_nan["p_af"] is None and decoded_nan["p_nf"] == 0.9
     assert [json.loads(m.data) for m in by_topic["/uavfdd/alert"]] == [alert, cleared]
     assert json.loads(by_topic["/uavfdd/status"][0].data) == status
-    logs = [json.loads(m.data) for m in by_topic["/uavfdd/log"]]
-    assert [lg["level"] for lg in logs] == [3, 2]
-    assert logs[0]["timestamp"] == {"sec": 12, "nsec": 340_000_000}
-    assert logs[0]["message"] == alert["message"] and logs[0]["name"] == "uavfdd/sys1"
+    logs = [decode_log(m) for m in by_topic["/uavfdd/log"]]
+    # the status line first (t 10 s), then the alert raised (ERROR: a biased sensor) and cleared (INFO)
+    assert [lg.level for lg in logs] == [2, 4, 2]
+    assert (logs[1].timestamp.seconds, logs[1].timestamp.nanos) == (12, 340_000_000)
+    assert logs[1].message == alert["message"] and logs[1].name == "uavfdd/sys1"
     hud = json.loads(by_topic["/mavlink/VFR_HUD"][0].data)
     assert hud["airspeed"] == 54.5 and hud["groundspeed"] is None and hud["_sysid"] == 1 and hud["_compid"] == 1
     assert hud["_host_time"] == 1700000000.25
     assert by_topic["/mavlink/VFR_HUD"][0].log_time == 11_000_000_000
+
+
+def decode_log(message):
+    """A ``foxglove.Log`` message (protobuf, the SDK's schema) decoded from its MCAP record."""
+    from foxglove.messages import Log
+    from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
+
+    schema = Log.get_schema()
+    fds = descriptor_pb2.FileDescriptorSet.FromString(schema.data)
+    pool = descriptor_pool.DescriptorPool()
+    for fd in fds.file:
+        pool.Add(fd)
+    cls = message_factory.GetMessageClass(pool.FindMessageTypeByName(schema.name))
+    return cls.FromString(message.data)
 
 
 def test_bad_times_counted_and_reboot_kept(tmp_path, payload_factory):
@@ -103,7 +121,7 @@ def test_bad_times_counted_and_reboot_kept(tmp_path, payload_factory):
     assert sink.stats["time_regressions"] == 1 and sink.stats["bad_time"] == 2
     sink.close()
     _, msgs = read_all(path, log_time_order=False)
-    assert [m.log_time / 1e9 for _, _, m in msgs] == [100.0, 101.0, 2.0, 3.0]
+    assert [m.log_time / 1e9 for _, c, m in msgs if c.topic == "/uavfdd/estimate"] == [100.0, 101.0, 2.0, 3.0]
 
 
 def test_settings_validation():
@@ -120,27 +138,28 @@ def test_periodic_flush_makes_chunks_readable_before_close(tmp_path, payload_fac
     sink = McapSink(McapSettings(path=str(path), flush_interval_s=5.0), clock=lambda: float(next(ticks)))
     for i in range(20):
         sink.on_estimate(payload_factory["estimate"](t_boot=i * 0.1))
-    with open(path, "rb") as fh:  # unfinished file: read it as a stream
-        n = 0
-        try:
-            for rec in StreamReader(fh).records:
-                n += type(rec).__name__ == "Message"
-        except Exception:
-            pass
+    n = _stream_messages(path)  # unfinished file: read it as a stream
     assert n >= 15  # everything up to the last periodic flush
     sink.close()
 
 
-def _stream_messages(path) -> int:
-    """Messages readable from an unfinished MCAP, read as a stream up to where it ends."""
+def _stream_messages(path, topic="/uavfdd/estimate") -> int:
+    """Messages on ``topic`` readable from an unfinished MCAP, read as a stream up to where it ends."""
     n = 0
+    ids = set()
     with open(path, "rb") as fh:
         try:
             for rec in StreamReader(fh).records:
-                n += type(rec).__name__ == "Message"
+                if type(rec).__name__ == "Channel" and rec.topic == topic:
+                    ids.add(rec.id)
+                n += type(rec).__name__ == "Message" and rec.channel_id in ids
         except Exception:
             pass
     return n
+
+
+def _on(msgs, topic="/uavfdd/estimate"):
+    return [(s, c, m) for s, c, m in msgs if c.topic == topic]
 
 
 def test_threaded_sink_flushes_when_the_link_goes_quiet(tmp_path, payload_factory):
@@ -162,7 +181,7 @@ def test_threaded_sink_flushes_when_the_link_goes_quiet(tmp_path, payload_factor
         time.sleep(0.3)
         counts[name] = (_stream_messages(path), sink.idle_flushes)
         sink.close()
-        assert read_all(path)[0].statistics.message_count == 20  # close still finishes the file
+        assert len(_on(read_all(path)[1])) == 20  # close still finishes the file
     assert counts["idle"] == (20, 1)  # one flush per quiet spell, not one every timeout
     assert counts["off"] == (0, 0)
 
@@ -185,6 +204,7 @@ def test_close_from_signal_handler_while_writing(tmp_path, payload_factory):
     assert sink.closed
     summary, msgs = read_all(path)
     assert summary is not None and summary.statistics.message_count == len(msgs)
+    msgs = _on(msgs)
     assert 0 < len(msgs) <= written
     assert all(m.data == payloads.dumps(est) for _, _, m in msgs)
 
@@ -221,14 +241,15 @@ def test_sigkill_then_recover_gives_prefix(tmp_path):
     with open(path, "rb") as fh:  # the killed file has no footer: a seeking reader cannot use it
         assert fh.read(8)[1:4] == b"MCA"
     n = recover(path, out)
-    assert n >= 3000
     summary, msgs = read_all(out, log_time_order=False)
     assert summary is not None and summary.statistics.message_count == n
+    assert {c.topic for _, c, _ in msgs} == {"/uavfdd/estimate", "/uavfdd/plot"}
+    msgs = _on(msgs)
+    assert n >= 2 * 3000 and len(msgs) >= 3000
     idx = [json.loads(m.data)["i"] for _, _, m in msgs]
-    assert idx == list(range(n))  # a prefix of what was written, in order
+    assert idx == list(range(len(msgs)))  # a prefix of what was written, in order
     assert all(m.log_time == round(i * 0.01 * 1e9) for i, (_, _, m) in zip(idx, msgs, strict=True))
-    assert {c.topic for _, c, _ in msgs} == {"/uavfdd/estimate"}
-    assert math.isclose(msgs[-1][2].log_time / 1e9, (n - 1) * 0.01, abs_tol=1e-9)
+    assert math.isclose(msgs[-1][2].log_time / 1e9, (len(msgs) - 1) * 0.01, abs_tol=1e-9)
 
 
 def test_recover_rejects_non_mcap(tmp_path):

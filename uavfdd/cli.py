@@ -22,6 +22,7 @@ COMMANDS = (
     "reproduce",
     "evaluate",
     "bench",
+    "layout",
 )
 
 

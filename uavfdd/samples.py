@@ -133,6 +133,10 @@ class RawMessage:
     """A decoded MAVLink message kept for the record (MCAP ``/mavlink/<NAME>``).
 
     ``t`` is the vehicle time assigned to it, ``host_time`` the tlog ``_timestamp`` or arrival time.
+    The record is either ``fields`` (a dict) or, as the ingester makes it, ``data``: the JSON bytes
+    the MCAP stores (the fields plus ``_sysid``, ``_compid``, ``_host_time``), encoded once where
+    the message is decoded, so a fast replay's child process pays for it and the sinks write the
+    bytes as they are. :meth:`values` gives the fields either way.
     """
 
     t: float
@@ -142,6 +146,18 @@ class RawMessage:
     host_time: float = float("nan")
     compid: int = 0
     """MAVLink source component (0 where there is none: DataFlash records)."""
+    data: bytes = b""
+
+    def values(self) -> dict:
+        """The message's fields (decoded from :attr:`data` when the record was made as bytes)."""
+        if self.fields or not self.data:
+            return dict(self.fields)
+        import json
+
+        d = json.loads(self.data)
+        for k in ("_sysid", "_compid", "_host_time"):
+            d.pop(k, None)
+        return d
 
 
 Sample = Imu | Attitude | Airspeed | AngleOfAttack | Sideslip | GroundVelocity | Position | Heartbeat | Text | Reboot

@@ -24,6 +24,7 @@ from .ingest import IngestSettings
 from .monitor.options import MonitorOptions
 
 # ZenohSettings / McapSettings are plain dataclasses; their sinks are imported only when built.
+from .sinks.foxglove_live import FoxgloveSettings
 from .sinks.mcap_sink import McapSettings
 from .sinks.zenoh_sink import ZenohSettings
 
@@ -42,6 +43,7 @@ class MonitorSettings:
     alerts: AlertSettings = field(default_factory=AlertSettings)
     zenoh: ZenohSettings = field(default_factory=ZenohSettings)
     mcap: McapSettings = field(default_factory=McapSettings)
+    foxglove: FoxgloveSettings = field(default_factory=FoxgloveSettings)
     monitor: MonitorOptions = field(default_factory=MonitorOptions)
 
 
@@ -100,7 +102,7 @@ def load_settings(
     """Resolve the monitor's settings once: CLI ``overrides[section]`` > env > file > defaults.
 
     The TOML file may hold the :data:`SECTIONS` tables (``[ingest]``, ``[estimator]``, ``[alerts]``,
-    ``[zenoh]``, ``[mcap]``, ``[monitor]``); other top-level tables are an error.
+    ``[zenoh]``, ``[mcap]``, ``[foxglove]``, ``[monitor]``); other top-level tables are an error.
     Raises :class:`~uavfdd.config.ConfigError` (a ``ValueError``) naming the bad setting.
     """
     settings = load_aggregate(MonitorSettings, config_file, overrides, environ)

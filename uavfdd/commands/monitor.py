@@ -24,8 +24,11 @@ MCAP_HELP = "MCAP file to write (default logs/uavfdd-<UTC time>.mcap; 'none' rec
 def add_pipeline_arguments(p: argparse.ArgumentParser, *, live: bool) -> None:
     """Options every pipeline command takes (README, "Commands": the flags common to monitor, replay and
     demo); ``live`` adds the ones only a live link has."""
-    p.add_argument("--config", metavar="FILE", help="TOML settings: [ingest] [estimator] [alerts] [zenoh] [mcap] [monitor]")
+    p.add_argument("--config", metavar="FILE",
+                   help="TOML settings: [ingest] [estimator] [alerts] [zenoh] [mcap] [foxglove] [monitor]")
     p.add_argument("--mcap", metavar="PATH", help=MCAP_HELP)
+    p.add_argument("--foxglove", metavar="[HOST:]PORT",
+                   help="live Foxglove view: a Foxglove WebSocket server on HOST:PORT (HOST 127.0.0.1 unless given)")
     z = p.add_argument_group("zenoh")
     z.add_argument("--no-zenoh", action="store_true", help="do not publish on Zenoh")
     z.add_argument("--zenoh-listen", action="append", metavar="ENDPOINT",
@@ -71,6 +74,7 @@ def overrides_from_args(args: argparse.Namespace) -> dict[str, dict[str, Any]]:
             "mode": g("zenoh_mode"),
         },
         "mcap": {"path": mcap},
+        "foxglove": {"listen": g("foxglove")},
         "monitor": {
             "queue_size": g("queue"),
             "statustext": _flag(bool(g("statustext")), True),

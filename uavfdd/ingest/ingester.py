@@ -22,7 +22,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from .. import atmosphere as atm
 from ..channels import DEG_TO_RAD
-from ..payloads import json_safe
+from ..payloads import encode_record, json_safe
 from ..samples import (
     Airspeed,
     AngleOfAttack,
@@ -225,6 +225,18 @@ class _Record:
     vehicle: _Vehicle
     out: list[Sample | RawMessage]
     """Where the samples go."""
+
+
+def _raw_record(d: dict[str, Any], t: float | None, sysid: int, name: str, compid: int,
+                host_time: float) -> RawMessage:
+    """A record for the MCAP: ``d`` (a message's ``to_dict()``) encoded as the JSON bytes it is stored
+    as, here where it is decoded (:attr:`~uavfdd.samples.RawMessage.data`)."""
+    d.pop("mavpackettype", None)
+    d["_sysid"] = sysid
+    d["_compid"] = compid
+    d["_host_time"] = host_time
+    return RawMessage(t=math.nan if t is None else t, sysid=sysid, name=name, host_time=host_time, compid=compid,
+                      data=encode_record(d))
 
 
 def _key(name: str, instance: int | None) -> str:
@@ -437,14 +449,7 @@ class Ingester:
                 d = msg.to_dict()
             except Exception:
                 d = {}
-            d.pop("mavpackettype", None)
-            fields = json_safe(d)
-            out.append(
-                RawMessage(
-                    t=float("nan") if t is None else t, sysid=sysid, name=name, fields=fields, host_time=host_time,
-                    compid=compid,
-                )
-            )
+            out.append(_raw_record(d, t, sysid, name, compid, host_time))
             self.stats.count("raw")
         return out
 
@@ -714,8 +719,7 @@ class Ingester:
             d = rec.to_dict()
         except Exception:
             d = {}
-        d.pop("mavpackettype", None)
-        out.append(RawMessage(t=float("nan") if t is None else t, sysid=sysid, name=name, fields=json_safe(d)))
+        out.append(_raw_record(d, t, sysid, name, 0, math.nan))
         self.stats.count("raw")
 
     def _df_imu(self, r: _Record) -> None:

@@ -7,6 +7,7 @@ closes **every** sink, even if one raises.
 
 from __future__ import annotations
 
+import sys
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -18,7 +19,7 @@ from ..sinks.base import Sink
 from ..sinks.mcap_sink import McapSettings
 from .threaded_sink import ThreadedSink
 
-KINDS = ("estimate", "alert", "status", "raw")
+KINDS = ("estimate", "alert", "status", "raw", "sample")
 """What a sink receives: ``kind`` is handed to its ``on_<kind>``."""
 
 
@@ -63,8 +64,9 @@ class SinkSet:
             if n:
                 e.name = f"{e.name}{n + 1}"
         self.error_counts = {e.name: 0 for e in self.entries}
-        self._dispatch = {
-            kind: [(e.name, getattr(e.sink, f"on_{kind}")) for e in self.entries] for kind in KINDS
+        self._dispatch = {  # a sink written before a kind existed (no ``on_sample``) does not get it
+            kind: [(e.name, fn) for e in self.entries if (fn := getattr(e.sink, f"on_{kind}", None)) is not None]
+            for kind in KINDS
         }
 
     def wants(self, kind: str) -> bool:
@@ -125,11 +127,13 @@ class SinkChoice:
 
 def open_sinks(settings: MonitorSettings, source: Source | None, console_stream: IO[str] | None,
                into: SinkSet) -> None:
-    """Open the sinks ``settings`` ask for, in this order: console, MCAP, Zenoh, STATUSTEXT.
+    """Open the sinks ``settings`` ask for, in this order: console, MCAP, Zenoh, the live Foxglove view,
+    STATUSTEXT.
 
     Each is added to ``into`` as soon as it is open, so that closing ``into`` closes what was opened
-    if a later one fails. On a live link MCAP is written on its own thread (``mcap_thread``) and
-    STATUSTEXT (``statustext``) goes back on the link.
+    if a later one fails. On a live link MCAP and the Foxglove view are written on their own threads
+    (``mcap_thread``: their JSON encoding never delays an estimate) and STATUSTEXT (``statustext``)
+    goes back on the link. The Foxglove view's address is printed (unless ``quiet``).
     """
     s = settings
     live = bool(getattr(source, "live", False))
@@ -149,6 +153,14 @@ def open_sinks(settings: MonitorSettings, source: Source | None, console_stream:
         from ..sinks.zenoh_sink import ZenohSink
 
         into.add("zenoh", ZenohSink(s.zenoh))
+    if s.foxglove.listen:
+        from ..sinks.foxglove_live import FoxgloveLiveSink
+
+        live_view = FoxgloveLiveSink(s.foxglove)
+        if not s.monitor.quiet:
+            print(f"uavfdd: Foxglove live view on {live_view.url} (Foxglove: Open connection → Foxglove WebSocket)",
+                  file=console_stream or sys.stderr, flush=True)
+        into.add("foxglove", ThreadedSink(live_view, name="foxglove") if live and s.monitor.mcap_thread else live_view)
     if s.monitor.statustext and live:
         from ..sinks.statustext import StatustextSink
 

@@ -23,6 +23,7 @@ class Call(enum.Enum):
     ALERT = enum.auto()
     STATUS = enum.auto()
     RAW = enum.auto()
+    SAMPLE = enum.auto()
     FLUSH = enum.auto()
 
 
@@ -64,6 +65,9 @@ class ThreadedSink:
     def on_raw(self, message: RawMessage) -> None:
         self._q.put((Call.RAW, message))
 
+    def on_sample(self, sample: Any) -> None:
+        self._q.put((Call.SAMPLE, sample))
+
     def flush(self) -> None:
         self._q.put((Call.FLUSH, None))
 
@@ -82,6 +86,7 @@ class ThreadedSink:
             Call.ALERT: s.on_alert,
             Call.STATUS: s.on_status,
             Call.RAW: s.on_raw,
+            Call.SAMPLE: s.on_sample,
             Call.FLUSH: lambda _: s.flush(),
         }
         q = self._q

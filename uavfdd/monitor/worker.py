@@ -1,6 +1,7 @@
 """The worker: the one thread that takes the feed's items in batches and routes them.
 
-Raw records go to the sinks. Samples go through the :class:`~uavfdd.estimator.fleet.Fleet` (one
+Raw records go to the sinks, and so do the samples the Foxglove topics show (position and air-data
+readings, :data:`~uavfdd.sinks.topics.SAMPLE_TYPES`). Samples go through the :class:`~uavfdd.estimator.fleet.Fleet` (one
 estimator per MAVLink system id); every estimate, alert and status it produces goes to every sink,
 statuses with the pipeline's tables merged in (:class:`~uavfdd.monitor.status.StatusDecorator`).
 The link's news and, on a live link, each vehicle's telemetry gaps become statuses too
@@ -14,6 +15,7 @@ import time
 from ..estimator.fleet import Fleet
 from ..estimator.online import Output, VehicleEstimator
 from ..samples import Imu, RawMessage
+from ..sinks.topics import SAMPLE_TYPES
 from .feed import Feed
 from .link import LinkWatch
 from .sinkset import SinkSet
@@ -48,6 +50,7 @@ class Worker:
         feed, errors = fleet.feed, fleet.errors
         emit = self._sinks.emit
         raw_wanted = self._sinks.wants("raw")
+        shown = frozenset(SAMPLE_TYPES) if self._sinks.wants("sample") else frozenset()
         batch_n, live = self._batch, self._live
         while True:
             batch = q.get_batch(batch_n, POLL_S)
@@ -61,8 +64,11 @@ class Worker:
                 if live:
                     self._seen(item.sysid, now)
                 sd.samples += 1
-                if type(item) is Imu:
+                kind = type(item)
+                if kind is Imu:
                     sd.imu_samples += 1
+                elif kind in shown:
+                    emit("sample", item)
                 est, outs = feed(item)
                 if outs:
                     self._outputs(est, outs)

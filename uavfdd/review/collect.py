@@ -170,6 +170,7 @@ class Collector:
 
     def sample(self, s: Any) -> None:
         self._v(vehicle_name(s.sysid), s.sysid).add_sample(s)
+        self.sink.on_sample(s)
 
     def raw(self, m: RawMessage) -> None:
         self.sink.on_raw(m)

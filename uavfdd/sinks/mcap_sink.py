@@ -1,24 +1,20 @@
-"""MCAP flight record (the README's *Live monitor*): estimates, alerts, status and raw MAVLink on the vehicle timeline.
+"""MCAP flight record (the README's *Live monitor* and *Foxglove*): estimates, alerts, status, the
+Foxglove topics and raw MAVLink on the vehicle timeline.
 
-Channels (all ``message_encoding="json"``, ``schema_encoding="jsonschema"``, one schema per channel so
-Foxglove can decode every topic):
+The topics are those of :class:`~uavfdd.sinks.topics.Topics` (one ``foxglove.Context`` per file); the
+file is written by the MCAP writer of Foxglove's SDK (``foxglove-sdk``, Rust), ~8x faster per message
+than the pure-Python ``mcap`` writer, which is what lets a replay record the raw telemetry at parse
+speed (README, "Speed").
 
-- ``/uavfdd/alert`` (``uavfdd.Alert``), ``/uavfdd/estimate`` (``uavfdd.Estimate``),
-  ``/uavfdd/status`` (``uavfdd.Status``): the same JSON bytes as on Zenoh;
-- ``/uavfdd/log`` (``foxglove.Log``): every alert again as a log line (raised → WARNING, cleared → INFO);
-- ``/mavlink/<NAME>``: each raw MAVLink message's fields (``RawMessage.fields``) plus ``_sysid``,
-  ``_compid`` and ``_host_time``; one channel and one generated schema (``mavlink.<NAME>``) per message name.
-
-Times: ``log_time`` and ``publish_time`` are the vehicle clock ``t_boot`` in nanoseconds, so the file
-plays back on the flight's own timeline. If ``t_boot`` goes backwards (the vehicle rebooted) the
-messages are still written (MCAP allows non-monotonic log times); the number of such regressions is
-counted in :attr:`McapSink.stats` and recorded in the closing metadata record. Messages whose time is
-not finite are counted and skipped; negative times are clamped to zero. NaN values are written as
-``null``.
+Times: ``log_time`` (and the SDK's ``publish_time``) are the vehicle clock ``t_boot`` in nanoseconds;
+see :mod:`~uavfdd.sinks.topics` for bad and regressing times, counted in :attr:`McapSink.stats` and
+recorded in the closing metadata record.
 
 Durability: chunks are zstd-compressed and at most ``chunk_size`` bytes; in addition the current chunk
 is closed and written to the OS every ``flush_interval_s`` seconds (host time), so after a crash at
-most that much data is lost. :meth:`McapSink.close` writes the summary and footer; it is idempotent
+most that much data is lost. The writer writes through this sink's own file object
+(:class:`_File`), which records the first write error: from then on the sink writes nothing more
+and counts ``write_errors``. :meth:`McapSink.close` writes the summary and footer; it is idempotent
 and safe to call from a signal handler (a close that interrupts a write is deferred until the write
 returns).
 
@@ -34,63 +30,33 @@ prefix, in order, of what was written.
 
 from __future__ import annotations
 
-import json
-import math
+import io
 import os
 import struct
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import IO, Any
+from typing import Any
 
+import foxglove
+from foxglove.mcap import MCAPCompression, MCAPWriteOptions
 from mcap.exceptions import McapError
 from mcap.records import Channel, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 
-from .. import __version__, payloads
-from ..payloads import json_safe
+from .. import __version__
 from ..samples import RawMessage
-from ._common import CloseGuard, encode
+from ._common import CloseGuard
 from .base import BaseSink
+from .topics import Topics, mavlink_schema, time_ns
+
+__all__ = ["McapSettings", "McapSink", "mavlink_schema", "recover", "time_ns"]
 
 LIBRARY = f"uavfdd {__version__}"
 
-FOXGLOVE_LOG_SCHEMA: dict[str, Any] = {
-    "title": "foxglove.Log",
-    "description": "A log message",
-    "type": "object",
-    "properties": {
-        "timestamp": {
-            "type": "object",
-            "title": "time",
-            "properties": {
-                "sec": {"type": "integer", "minimum": 0},
-                "nsec": {"type": "integer", "minimum": 0, "maximum": 999999999},
-            },
-        },
-        "level": {
-            "title": "foxglove.LogLevel",
-            "description": "0 unknown, 1 debug, 2 info, 3 warning, 4 error, 5 fatal",
-            "oneOf": [
-                {"title": "UNKNOWN", "const": 0},
-                {"title": "DEBUG", "const": 1},
-                {"title": "INFO", "const": 2},
-                {"title": "WARNING", "const": 3},
-                {"title": "ERROR", "const": 4},
-                {"title": "FATAL", "const": 5},
-            ],
-        },
-        "message": {"type": "string"},
-        "name": {"type": "string"},
-        "file": {"type": "string"},
-        "line": {"type": "integer", "minimum": 0},
-    },
-}
-LOG_INFO = 2
-LOG_WARNING = 3
-
 _COMPRESSION = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}
+_SDK_COMPRESSION = {"zstd": MCAPCompression.Zstd, "lz4": MCAPCompression.Lz4, "none": None}
 
 
 @dataclass(frozen=True)
@@ -113,61 +79,55 @@ class McapSettings:
             raise ValueError(f"mcap.flush_interval_s must be > 0, got {self.flush_interval_s}")
 
 
-def time_ns(t_boot: Any) -> int | None:
-    """Vehicle time in seconds → MCAP nanoseconds (``None`` if not a finite number; negatives → 0)."""
-    try:
-        t = float(t_boot)
-    except (TypeError, ValueError):
-        return None
-    if not math.isfinite(t):
-        return None
-    return max(0, round(t * 1e9))
+class _File(io.RawIOBase):
+    """The file the SDK's writer writes through: a plain binary file that keeps the first write error
+    (``error``) instead of letting the writer swallow it, and the offset of the last flush that
+    succeeded (``flushed``: the file is complete up to there)."""
 
+    def __init__(self, path: str) -> None:
+        super().__init__()
+        self.fh = open(path, "wb")  # noqa: SIM115 - closed in close()
+        self.error: OSError | None = None
+        self.flushed = 0
 
-def _json_type(value: Any) -> dict[str, Any]:
-    if isinstance(value, bool):
-        return {"type": "boolean"}
-    if isinstance(value, int):
-        return {"type": "integer"}
-    if isinstance(value, float) or value is None:
-        return {"type": ["number", "null"]}
-    if isinstance(value, str):
-        return {"type": "string"}
-    if isinstance(value, list):
-        items = {"type": ["number", "null"]} if all(isinstance(v, (int, float)) or v is None for v in value) else {}
-        return {"type": "array", "items": items}
-    if isinstance(value, dict):
-        return {"type": "object"}
-    return {}
+    def write(self, b: Any) -> int:
+        try:
+            return self.fh.write(b)
+        except OSError as exc:
+            self.error = self.error or exc
+            raise
 
+    def seek(self, offset: int, whence: int = 0) -> int:
+        return self.fh.seek(offset, whence)
 
-def mavlink_schema(name: str, fields: dict[str, Any]) -> dict[str, Any]:
-    """JSON schema for ``/mavlink/<name>`` generated from one (JSON-safe) field dict.
+    def tell(self) -> int:
+        return self.fh.tell()
 
-    Extra properties are allowed, so a later message with more fields (MAVLink 2 extensions) still
-    validates.
-    """
-    props = {k: _json_type(v) for k, v in fields.items()}
-    props.setdefault("_sysid", {"type": "integer"})
-    props.setdefault("_compid", {"type": "integer", "description": "MAVLink source component (0: none)"})
-    props.setdefault("_host_time", {"type": ["number", "null"], "description": "host time, s"})
-    return {"title": f"mavlink.{name}", "type": "object", "properties": props, "additionalProperties": True}
+    def flush(self) -> None:
+        try:
+            self.fh.flush()
+        except OSError as exc:
+            self.error = self.error or exc
+            raise
+        if self.error is None:
+            self.flushed = self.fh.tell()
 
+    def fileno(self) -> int:
+        return self.fh.fileno()
 
-def alert_log(payload: dict[str, Any], log_time_ns: int) -> dict[str, Any]:
-    """``foxglove.Log`` record for an alert (raised → WARNING, cleared → INFO)."""
-    level = LOG_WARNING if payload.get("state") == "raised" else LOG_INFO
-    message = payload.get("message") or (
-        f"{payload.get('sensor', '?')} {payload.get('state', '?')} bias={payload.get('bias')}"
-    )
-    return {
-        "timestamp": {"sec": log_time_ns // 1_000_000_000, "nsec": log_time_ns % 1_000_000_000},
-        "level": level,
-        "message": str(message),
-        "name": f"uavfdd/{payload.get('vehicle', '?')}",
-        "file": "",
-        "line": 0,
-    }
+    def writable(self) -> bool:
+        return True
+
+    def seekable(self) -> bool:
+        return True
+
+    def close(self) -> None:
+        try:
+            super().close()  # flushes first
+        except OSError:
+            pass  # kept in ``error``
+        finally:
+            self.fh.close()
 
 
 class McapSink(BaseSink):
@@ -182,42 +142,39 @@ class McapSink(BaseSink):
         self.settings = settings
         self.path = settings.path
         self._clock = clock
-        self._fh: IO[bytes] = open(settings.path, "wb")  # noqa: SIM115 - closed in close()
-        self._writer = Writer(
-            self._fh, chunk_size=settings.chunk_size, compression=_COMPRESSION[settings.compression]
-        )
-        self._writer.start(profile="", library=LIBRARY)
-        self._channels: dict[str, int] = {}
-        self._last_t: int | None = None
+        self._fh = _File(settings.path)
+        self._context = foxglove.Context()
+        options = MCAPWriteOptions(compression=_SDK_COMPRESSION[settings.compression], profile="",
+                                   chunk_size=settings.chunk_size, compression_threads=0)
+        self._writer = foxglove.open_mcap(self._fh, context=self._context, writer_options=options)
+        self.topics = Topics(self._context)
         self._last_flush = clock()
-        self.stats: dict[str, int] = {
-            "messages": 0,
-            "bad_time": 0,
-            "time_regressions": 0,
-            "encode_errors": 0,
-            "write_errors": 0,
-        }
+        self._write_errors = 0
         self._guard = CloseGuard(self._close_now)
-        for kind, schema in payloads.SCHEMAS.items():
-            self._channel(f"/uavfdd/{kind}", schema)
-        self._channel("/uavfdd/log", FOXGLOVE_LOG_SCHEMA)
-        self._writer.add_metadata(
-            "uavfdd", {"version": __version__, "time_base": "vehicle boot clock (t_boot), ns"}
-        )
+        self._writer.write_metadata(
+            "uavfdd", {"version": __version__, "library": LIBRARY, "time_base": "vehicle boot clock (t_boot), ns"})
+
+    @property
+    def stats(self) -> dict[str, int]:
+        """Messages written, ``bad_time``, ``time_regressions``, ``encode_errors``, ``write_errors``."""
+        return {**self.topics.stats, "write_errors": self._write_errors}
 
     # -- Sink protocol ---------------------------------------------------------------------------
     def on_estimate(self, payload: dict[str, Any]) -> None:
-        self._guard.run(self._write_payload, "estimate", payload)
+        self._guard.run(self._write, self.topics.estimate, payload)
 
     def on_status(self, payload: dict[str, Any]) -> None:
-        self._guard.run(self._write_payload, "status", payload)
+        self._guard.run(self._write, self.topics.status, payload)
 
     def on_alert(self, payload: dict[str, Any]) -> None:
-        self._guard.run(self._write_alert, payload)
+        self._guard.run(self._write, self.topics.alert, payload)
+
+    def on_sample(self, sample: Any) -> None:
+        self._guard.run(self._write, self.topics.sample, sample)
 
     def on_raw(self, message: RawMessage) -> None:
         if self.settings.raw_telemetry:
-            self._guard.run(self._write_raw, message)
+            self._guard.run(self._write, self.topics.raw, message)
 
     def flush(self) -> None:
         self._guard.run(self._flush_now)
@@ -230,88 +187,37 @@ class McapSink(BaseSink):
         return self._guard.closed
 
     # -- internals -------------------------------------------------------------------------------
-    def _channel(self, topic: str, schema: dict[str, Any]) -> int:
-        cid = self._channels.get(topic)
-        if cid is None:
-            sid = self._writer.register_schema(
-                name=schema.get("title", topic), encoding="jsonschema", data=json.dumps(schema).encode()
-            )
-            cid = self._writer.register_channel(topic=topic, message_encoding="json", schema_id=sid)
-            self._channels[topic] = cid
-        return cid
-
-    def _add(self, channel_id: int, t_ns: int, data: bytes) -> None:
-        if self._last_t is not None and t_ns < self._last_t:
-            self.stats["time_regressions"] += 1
-        self._last_t = t_ns
-        try:
-            self._writer.add_message(channel_id=channel_id, log_time=t_ns, publish_time=t_ns, data=data)
-        except (OSError, ValueError):
-            self.stats["write_errors"] += 1
+    def _write(self, log: Callable[[Any], None], item: Any) -> None:
+        if self._fh.error is not None:  # the writer is broken from its first failed write on
+            self._write_errors += 1
             return
-        self.stats["messages"] += 1
-        now = self._clock()
-        if now - self._last_flush >= self.settings.flush_interval_s:
+        log(item)
+        if self._fh.error is not None:
+            self._write_errors += 1
+        elif self._clock() - self._last_flush >= self.settings.flush_interval_s:
             self._flush_now()
-
-    def _write_payload(self, kind: str, payload: dict[str, Any]) -> None:
-        t_ns = time_ns(payload.get("t_boot"))
-        if t_ns is None:
-            self.stats["bad_time"] += 1
-            return
-        try:
-            data = encode(payload)
-        except (ValueError, TypeError):
-            self.stats["encode_errors"] += 1
-            return
-        self._add(self._channels[f"/uavfdd/{kind}"], t_ns, data)
-
-    def _write_alert(self, payload: dict[str, Any]) -> None:
-        self._write_payload("alert", payload)
-        t_ns = time_ns(payload.get("t_boot"))
-        if t_ns is not None:
-            self._add(self._channels["/uavfdd/log"], t_ns, encode(alert_log(payload, t_ns)))
-
-    def _write_raw(self, message: RawMessage) -> None:
-        t_ns = time_ns(message.t)
-        if t_ns is None:
-            self.stats["bad_time"] += 1
-            return
-        try:
-            fields = json_safe(dict(message.fields))
-            fields["_sysid"] = int(message.sysid)
-            fields["_compid"] = int(message.compid)
-            fields["_host_time"] = json_safe(message.host_time)
-            data = encode(fields)
-        except (ValueError, TypeError):
-            self.stats["encode_errors"] += 1
-            return
-        name = str(message.name) or "UNKNOWN"
-        topic = f"/mavlink/{name}"
-        cid = self._channels.get(topic)
-        if cid is None:
-            cid = self._channel(topic, mavlink_schema(name, fields))
-        self._add(cid, t_ns, data)
 
     def _flush_now(self) -> None:
         try:
             self._writer.flush()
             if self.settings.fsync:
                 os.fsync(self._fh.fileno())
-        except (OSError, ValueError):
-            self.stats["write_errors"] += 1
+        except (OSError, RuntimeError):
+            self._write_errors += 1
         self._last_flush = self._clock()
 
     def _close_now(self) -> None:
         try:
-            self._writer.add_metadata("uavfdd.stats", {k: str(v) for k, v in self.stats.items()})
-            self._writer.finish()
+            if self._fh.error is None:
+                self._writer.write_metadata("uavfdd.stats", {k: str(v) for k, v in self.stats.items()})
+            self._writer.close()
             self._fh.flush()
             if self.settings.fsync:
                 os.fsync(self._fh.fileno())
-        except (OSError, ValueError):
-            self.stats["write_errors"] += 1
+        except (OSError, RuntimeError):
+            self._write_errors += 1
         finally:
+            self.topics.close()
             self._fh.close()
 
 
