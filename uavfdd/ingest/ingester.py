@@ -307,6 +307,8 @@ class Ingester:
         if isinstance(ev, Frame):
             if ev.kind == "dataflash":
                 return self.feed_dataflash(ev.msg)
+            if ev.kind == "ulog":
+                return self.feed_ulog(ev.msg)
             return self.feed(ev.msg, ev.host_time)
         if isinstance(ev, BadData):
             self.stats.count(ev.kind)
@@ -517,13 +519,16 @@ class Ingester:
 
     # ------------------------------------------------------------------ handlers (MAVLink)
     def _heartbeat(self, r: _Record) -> None:
-        msg, v = r.msg, r.vehicle
-        v.vehicle_type = int(msg.type)
-        v.autopilot = int(msg.autopilot)
-        v.armed = bool(int(msg.base_mode) & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+        msg = r.msg
+        self._armed(r, int(msg.type), int(msg.autopilot), bool(int(msg.base_mode) & mavlink.MAV_MODE_FLAG_SAFETY_ARMED))
+
+    def _armed(self, r: _Record, vehicle_type: int, autopilot: int, armed: bool) -> None:
+        """The vehicle's type (MAV_TYPE), autopilot (MAV_AUTOPILOT) and armed state, as a heartbeat."""
+        v = r.vehicle
+        v.vehicle_type, v.autopilot, v.armed = vehicle_type, autopilot, armed
         self.stats.count("samples")
-        r.out.append(Heartbeat(t=0.0 if r.t is None else r.t, sysid=r.sysid, vehicle_type=v.vehicle_type,
-                               autopilot=v.autopilot, armed=v.armed))
+        r.out.append(Heartbeat(t=0.0 if r.t is None else r.t, sysid=r.sysid, vehicle_type=vehicle_type,
+                               autopilot=autopilot, armed=armed, source=r.key))
 
     def _statustext(self, r: _Record) -> None:
         msg = r.msg
@@ -712,6 +717,31 @@ class Ingester:
             st.count("invalid")
             st.dropped[f"invalid:{name}"] += 1
             st.link["last_error"] = f"{name}: {type(exc).__name__}: {exc}"
+        return out
+
+    # ------------------------------------------------------------------ PX4 ULog
+    def feed_ulog(self, row: Any) -> list[Sample | RawMessage]:
+        """One :class:`~uavfdd.ingest.ulog.ULogRow` (its topic's handler in :mod:`uavfdd.ingest.ulog`)."""
+        from .ulog import HANDLERS
+
+        st = self.stats
+        st.count("frames")
+        st.per_message[row.name] += 1
+        sysid = self.settings.sysid or self.settings.dataflash_sysid
+        v = self._vehicle(sysid)
+        out: list[Sample | RawMessage] = []
+        key = _key(row.name, row.instance)
+        try:
+            t = row.timestamp * 1e-6
+            if t <= 0 or not self._accept_time(v, key, row.name, sysid, t, out):
+                return out
+            handler = HANDLERS.get(row.name)
+            if handler is not None:
+                handler(self, _Record(row, key, sysid, t, v, out))
+        except Exception as exc:
+            st.count("invalid")
+            st.dropped[f"invalid:{row.name}"] += 1
+            st.link["last_error"] = f"{row.name}: {type(exc).__name__}: {exc}"
         return out
 
     def _raw_df(self, out: list, rec: Any, name: str, sysid: int, t: float | None) -> None:

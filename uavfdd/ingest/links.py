@@ -710,6 +710,12 @@ def open_source(connection: str, settings: IngestSettings | None = None,
         if not Path(conn).is_file():
             raise IngestError(f"no such DataFlash log: {conn}")
         return DataFlashSource(conn)
+    if low.endswith(".ulg"):
+        if not Path(conn).is_file():
+            raise IngestError(f"no such ULog: {conn}")
+        from .ulog import ULogSource
+
+        return ULogSource(conn)
     stop = stop or threading.Event()
     serial = _serial_spec(conn, s.baud)
     transport: _Transport
@@ -727,11 +733,11 @@ def open_source(connection: str, settings: IngestSettings | None = None,
     elif conn.count(":") == 1 and conn.rpartition(":")[2].isdigit():
         transport = UdpTransport(*_split_host_port(conn, conn), listen=True)
     elif Path(conn).is_file():
-        raise IngestError(f"{conn}: unknown log type (expected .tlog or .bin)")
+        raise IngestError(f"{conn}: unknown log type (expected .tlog, .bin or .ulg)")
     else:
         raise IngestError(
             f"unrecognised connection {conn!r}: expected udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT, "
-            "tcpin:HOST:PORT, /dev/ttyXXX[:BAUD], a .tlog or a .bin file"
+            "tcpin:HOST:PORT, /dev/ttyXXX[:BAUD], a .tlog, .bin or .ulg file"
         )
     src = LiveSource(conn, transport, s, stop)
     try:

@@ -56,7 +56,9 @@ def source_events(src: Source, stop: threading.Event | None, on_progress: Callab
         yield from parser.finish()
         on_progress(1.0)
         return
-    reader = getattr(src, "_reader", None) if isinstance(src, DataFlashSource) else None
+    # DFReader and the ULog source both say how far they are: ``offset`` of ``data_len``
+    reader = getattr(src, "_reader", None) if isinstance(src, DataFlashSource) else (
+        src if hasattr(src, "data_len") else None)
     total = float(getattr(reader, "data_len", 0) or 0)
     for i, ev in enumerate(src.events()):
         if total > 0 and i % 1024 == 0:

@@ -13,15 +13,16 @@ CHANNEL_NAMES = ("imu", "attitude", *SENSORS, "ground_velocity", "position")
 
 AUTO_PRIORITY: dict[str, tuple[str, ...]] = {
     # most preferred first; DataFlash record names (IMU, ATT, ARSP, AOA, GPS) only occur in .bin logs
-    "imu": ("HIGHRES_IMU", "RAW_IMU", "SCALED_IMU", "SCALED_IMU2", "SCALED_IMU3", "IMU"),
-    "attitude": ("ATTITUDE", "ATTITUDE_QUATERNION", "ATT"),
+    # PX4 ULog topics (sensor_combined, …) only occur in .ulg logs
+    "imu": ("HIGHRES_IMU", "RAW_IMU", "SCALED_IMU", "SCALED_IMU2", "SCALED_IMU3", "IMU", "sensor_combined"),
+    "attitude": ("ATTITUDE", "ATTITUDE_QUATERNION", "ATT", "vehicle_attitude"),
     # raw sensor before VFR_HUD: ArduPilot substitutes a synthetic airspeed there
-    "airspeed": ("AIRSPEED", "SCALED_PRESSURE", "ARSP", "VFR_HUD"),
+    "airspeed": ("AIRSPEED", "SCALED_PRESSURE", "ARSP", "VFR_HUD", "airspeed", "differential_pressure"),
     # a vane sent as NAMED_VALUE_FLOAT before ArduPilot's AHRS-derived AOA_SSA
     "aoa": ("NAMED_VALUE_FLOAT", "AOA_SSA", "AOA"),
     "sideslip": ("NAMED_VALUE_FLOAT", "AOA_SSA", "AOA"),
-    "ground_velocity": ("GLOBAL_POSITION_INT", "GPS_RAW_INT", "GPS"),
-    "position": ("GLOBAL_POSITION_INT", "GPS_RAW_INT", "GPS"),
+    "ground_velocity": ("GLOBAL_POSITION_INT", "GPS_RAW_INT", "GPS", "sensor_gps", "vehicle_gps_position"),
+    "position": ("GLOBAL_POSITION_INT", "GPS_RAW_INT", "GPS", "sensor_gps", "vehicle_gps_position"),
 }
 
 DEFAULT_RATES = (
@@ -35,7 +36,7 @@ DEFAULT_RATES = (
     "GLOBAL_POSITION_INT:10",
 )
 
-_SOURCE_RE = re.compile(r"^([A-Z0-9_]+)(?:\[(\d+)\])?$")
+_SOURCE_RE = re.compile(r"^([A-Za-z0-9_]+)(?:\[(\d+)\])?$")
 
 
 def parse_rates(items: tuple[str, ...]) -> dict[str, float]:

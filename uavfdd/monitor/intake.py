@@ -26,7 +26,7 @@ from .feed import DropOldestQueue, Feed
 from .link import LinkWatch
 from .options import MonitorOptions
 
-LOG_SUFFIXES = (".tlog", ".mavlink", ".bin")
+LOG_SUFFIXES = (".tlog", ".mavlink", ".bin", ".ulg")
 
 
 def connection_name(source: str | Source) -> str:

@@ -48,9 +48,11 @@ def flight_kind(path: str | Path) -> str:
         return "tlog"
     if low.endswith(".bin"):
         return "bin"
+    if low.endswith(".ulg"):
+        return "ulg"
     if low.endswith(".mcap"):
         return "mcap"
-    raise ReviewInputError(f"{path}: unknown flight file type (expected .tlog, .bin or .mcap)")
+    raise ReviewInputError(f"{path}: unknown flight file type (expected .tlog, .bin, .ulg or .mcap)")
 
 
 def _nan(v: Any) -> float:
@@ -229,8 +231,8 @@ def _open_log(path: str, settings: IngestSettings) -> Any:
 def _fraction(source: Any) -> float:
     if isinstance(source, _ProgressTlog):
         return source.fraction
-    if isinstance(source, DataFlashSource):
-        r = getattr(source, "_reader", None)
+    r = getattr(source, "_reader", None) if isinstance(source, DataFlashSource) else source
+    if hasattr(r, "data_len"):  # DFReader, or the ULog source itself
         try:
             return float(r.offset) / max(float(r.data_len), 1.0)
         except (AttributeError, TypeError, ValueError):
@@ -240,7 +242,7 @@ def _fraction(source: Any) -> float:
 
 def ingest_log(path: str, settings: IngestSettings, on_item: Callable[[Any], None],
                progress: Progress | None = None) -> Ingester:
-    """Feed every sample / raw record of a ``.tlog`` or ``.bin`` to ``on_item``; returns the ingester."""
+    """Feed every sample / raw record of a ``.tlog``, ``.bin`` or ``.ulg`` to ``on_item``; returns the ingester."""
     ingester = Ingester(settings)
     src = _open_log(path, settings)
     n = 0

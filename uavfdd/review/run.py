@@ -93,7 +93,7 @@ def truth_path(path: str | Path) -> Path:
     """``NAME.truth.json`` beside ``NAME.tlog`` (also for ``NAME.bin`` / ``NAME.mcap``)."""
     p = Path(path)
     stem = p.name
-    for suffix in (".review.mcap", ".tlog", ".mavlink", ".bin", ".mcap"):
+    for suffix in (".review.mcap", ".tlog", ".mavlink", ".bin", ".ulg", ".mcap"):
         if stem.lower().endswith(suffix):
             stem = stem[: -len(suffix)]
             break
@@ -256,7 +256,7 @@ def review_flight(path: str | os.PathLike[str], settings: ReviewSettings | None 
 
 
 # --------------------------------------------------------------------------------------- batch
-LOG_SUFFIXES = (".tlog", ".bin", ".mcap")
+LOG_SUFFIXES = (".tlog", ".bin", ".ulg", ".mcap")
 
 
 def expand_inputs(inputs: Sequence[str | os.PathLike[str]], out_dir: str | None = None) -> list[str]:
@@ -283,7 +283,7 @@ def expand_inputs(inputs: Sequence[str | os.PathLike[str]], out_dir: str | None 
         else:
             raise ReviewInputError(f"{p}: no such file or directory")
     if not out:
-        raise ReviewInputError("no flight logs (.tlog, .bin, .mcap) found in " + ", ".join(map(str, inputs)))
+        raise ReviewInputError("no flight logs (.tlog, .bin, .ulg, .mcap) found in " + ", ".join(map(str, inputs)))
     return list(dict.fromkeys(out))
 
 
