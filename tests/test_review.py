@@ -59,6 +59,8 @@ class _Refs(HTMLParser):
         for k, v in attrs:
             if k in ("src", "href", "srcset", "data", "poster", "action") and v is not None:
                 self.refs.append((tag, k, v))
+        if tag in ("script", "link", "iframe"):
+            self.refs.append((tag, "tag", dict(attrs).get("src") or dict(attrs).get("href") or ""))
 
 
 def _assert_offline(html_text: str) -> list[tuple[str, str, str]]:
@@ -69,8 +71,9 @@ def _assert_offline(html_text: str) -> list[tuple[str, str, str]]:
         assert not low.startswith(("http:", "https:", "//", "ftp:")), (tag, k, v[:80])
         if tag == "img":
             assert low.startswith("data:image/png;base64,"), v[:80]
-    low = html_text.lower()
-    assert "<script" not in low and "@import" not in low and "url(" not in low and "<link" not in low
+        if tag in ("script", "link", "iframe"):
+            assert tag == "script" and v == "", (tag, v[:80])  # scripts inline, nothing loaded
+    assert "@import" not in html_text.lower()
     return p.refs
 
 
@@ -126,15 +129,13 @@ def test_html_is_self_contained_and_pngs_match(bias_review):
     out = Path(bias_review.out_dir)
     html_text = Path(bias_review.html).read_text(encoding="utf-8")
     refs = _assert_offline(html_text)
-    imgs = [v for t, k, v in refs if t == "img"]
+    links = [v for t, k, v in refs if t == "a"]
     figures = bias_review.vehicles[0].figures
-    assert set(figures) == {"telemetry", "probabilities", "faults", "qd0"} and len(imgs) == 4
-    import base64
-
-    embedded = {base64.b64decode(v.split(",", 1)[1]) for v in imgs}
-    for name in figures.values():
-        data = (out / name).read_bytes()
-        assert data.startswith(PNG_MAGIC) and data in embedded
+    assert set(figures) == {"telemetry", "probabilities", "faults", "qd0"}
+    for name in figures.values():  # the PNGs for archives, beside the page and linked from it
+        assert (out / name).read_bytes().startswith(PNG_MAGIC) and name in links
+    # the interactive figures: BokehJS inlined and the figures' document in the page
+    assert "Bokeh" in html_text and 'type="application/json"' in html_text and "f̂ ± σ" in html_text
     # the alert table is in the page: sensor, times and the bias in m/s
     row = bias_review.vehicles[0].alert_rows[0]
     assert f"{row['raised']:.2f}" in html_text and "m/s" in html_text and "Against the truth file" in html_text

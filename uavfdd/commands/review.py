@@ -13,7 +13,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
         "review",
         help="post-flight review: HTML report, figures and MCAP per flight; index and CSV for many",
         description=(
-            "Review flights from .tlog, DataFlash .bin or monitor .mcap files (directories are searched "
+            "Review flights from .tlog, DataFlash .bin, PX4 .ulg or monitor .mcap files (directories are searched "
             "recursively). Each flight gets OUT/NAME/report.html (self-contained, opens offline), its figures "
             "as PNG and NAME.review.mcap. With several flights they run in parallel and OUT/index.html and "
             "OUT/flights.csv summarise them. A NAME.truth.json beside a log (from 'uavfdd simulate') adds "
@@ -33,6 +33,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     src.add_argument("--rerun", dest="estimates", action="store_const", const="rerun",
                      help="MCAP input: run the estimator again over its raw telemetry")
     p.add_argument("--no-mcap", action="store_true", help="do not write the review MCAP")
+    p.add_argument("--no-png", action="store_true", help="do not write the figures as PNG (the page has them)")
     p.add_argument("--no-truth", action="store_true", help="ignore NAME.truth.json files")
     p.set_defaults(run=run, estimates=None)
     return p
@@ -52,6 +53,8 @@ def run(args: argparse.Namespace) -> int:
         review_overrides = {"out_dir": args.out, "estimates": args.estimates}
         if args.no_mcap:
             review_overrides["write_mcap"] = False
+        if args.no_png:
+            review_overrides["write_png"] = False
         if args.no_truth:
             review_overrides["use_truth"] = False
         estimator_overrides = {"method": args.method, "profile": args.profile}

@@ -1,12 +1,14 @@
 """Review reports: plain-language summary, alert table, self-contained HTML, index page and CSV.
 
-The HTML has no external resource at all (inline CSS, figures as ``data:image/png;base64``), so it
-opens offline and can be mailed as one file.
+The flight's page has no external resource at all: inline CSS, the interactive figures
+(:mod:`~uavfdd.review.interactive`, Bokeh, its JavaScript inlined) and the data in the page, so it
+opens offline and can be mailed as one file. The same figures are written as PNG beside it for
+archives (linked from the page). The index page sorts and filters its table with a few lines of
+inline JavaScript.
 """
 
 from __future__ import annotations
 
-import base64
 import csv
 import html
 import math
@@ -17,6 +19,7 @@ from typing import Any
 
 from ..channels import CHANNELS, SENSORS, channel, format_value
 from ..scoring import faults_on_boot_clock, summary_counts
+from . import interactive
 from .collect import Series
 from .plots import FIGURES, alert_intervals
 from .results import FlightReview, VehicleReview
@@ -145,6 +148,9 @@ td.num{text-align:right;font-variant-numeric:tabular-nums}
 .meta{color:#555;font-size:0.9em}.summary{background:#f7f9fc;border-left:4px solid #1f77b4;padding:8px 14px}
 .summary p{margin:0.3em 0}.bad{color:#b00}.ok{color:#070}
 img{max-width:100%;height:auto;display:block;margin:0.4em 0 1.2em 0}
+.figures{margin:0.6em 0 1.2em 0}
+th.sort{cursor:pointer;user-select:none}th.sort:after{content:" \\2195";color:#aaa}
+.filters{margin:0.6em 0}.filters input,.filters select{margin-right:1em;padding:2px 4px}
 """
 
 
@@ -172,7 +178,7 @@ def _table(header: Sequence[str], rows: Sequence[Sequence[Any]], num_cols: Seque
     return "\n".join(out)
 
 
-def _vehicle_html(v: VehicleReview, images: dict[str, bytes]) -> str:
+def _vehicle_html(v: VehicleReview, figures_div: str) -> str:
     parts = [f"<h2>{_e(v.vehicle)}</h2>"]
     parts.append('<div class="summary">' + "".join(f"<p>{_e(s)}</p>" for s in v.summary) + "</div>")
     parts.append("<h3>Alerts</h3>")
@@ -204,12 +210,14 @@ def _vehicle_html(v: VehicleReview, images: dict[str, bytes]) -> str:
                      f"Raw p_af &gt; p_nf in {_num(100 * faf if faf is not None else None, '.1f')} % of "
                      f"{v.score['fault_free_epochs']} fault-free epochs. RMSE of f̂_w against the true fault: "
                      f"{_e(rm_text or '–')}.</p>")
-    for key, title, _fn in FIGURES:
-        png = images.get(key)
-        if png is None:
-            continue
-        b64 = base64.b64encode(png).decode("ascii")
-        parts.append(f"<h3>{_e(title)}</h3><img alt=\"{_e(title)}\" src=\"data:image/png;base64,{b64}\">")
+    if figures_div:
+        parts.append("<h3>Figures</h3><p class=\"meta\">One time axis for every plot: drag to pan, scroll to "
+                     "zoom, box-zoom, reset; hover for values; click a legend entry to hide its trace.</p>")
+        parts.append(f"<div class=\"figures\">{figures_div}</div>")
+    pngs = [(title, v.figures[key]) for key, title, _fn in FIGURES if key in v.figures]
+    if pngs:
+        parts.append("<p class=\"meta\">The same figures as PNG (for archives): " + ", ".join(
+            f"<a href=\"{_e(name)}\">{_e(title)}</a>" for title, name in pngs) + ".</p>")
     c = v.counters
     if c:
         keys = [k for k in ("epochs", "imu", "measurements", "resets", "reboots", "imu_gaps", "skipped_nonfinite",
@@ -218,8 +226,9 @@ def _vehicle_html(v: VehicleReview, images: dict[str, bytes]) -> str:
     return "\n".join(parts)
 
 
-def flight_html(fr: FlightReview, images: dict[str, dict[str, bytes]]) -> str:
-    """The whole report page for one flight (``images[vehicle][figure_key]`` PNG bytes)."""
+def flight_html(fr: FlightReview, figures: dict[str, str], script: str = "") -> str:
+    """The whole report page for one flight: ``figures[vehicle]`` the ``<div>`` of its interactive
+    figures, ``script`` the Bokeh ``<script>`` blocks that fill them (BokehJS itself is inlined)."""
     meta = [f"file {_e(fr.path)}", f"estimates: {'recorded in the MCAP' if fr.estimates_from == 'mcap' else 'estimator run over the log'}"]
     methods = sorted({v.method for v in fr.vehicles if v.method})
     if methods:
@@ -241,37 +250,36 @@ def flight_html(fr: FlightReview, images: dict[str, dict[str, bytes]]) -> str:
     if (fr.ingest or {}).get("truth_warning"):
         body.append(f"<p class=\"bad\">{_e(fr.ingest['truth_warning'])}</p>")
     for v in fr.vehicles:
-        body.append(_vehicle_html(v, images.get(v.vehicle, {})))
+        body.append(_vehicle_html(v, figures.get(v.vehicle, "")))
     body.append("<p class=\"meta\">Times are the vehicle's clock (seconds since boot). Angles in degrees. "
                 "Grey hatched: injected faults from the truth file; coloured bands: alerts (raised → cleared).</p>")
+    head = interactive.resources().render_js() + script if figures else ""
     return ("<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
-            f"<title>uavfdd review: {_e(fr.name)}</title><style>{CSS}</style></head><body>\n"
+            f"<title>uavfdd review: {_e(fr.name)}</title><style>{CSS}</style>{head}</head><body>\n"
             + "\n".join(body) + "\n</body></html>\n")
 
 
 def write_flight_report(fr: FlightReview, series: Sequence[Series], truth: dict[str, Any] | None, *,
                         dpi: int, write_png: bool) -> str:
-    """Render every figure at ``dpi``, write the PNGs (if ``write_png``) and ``report.html`` into
-    ``fr.out_dir``; return the HTML path."""
+    """Build the interactive figures, render the PNGs at ``dpi`` (if ``write_png``) and write them and
+    ``report.html`` into ``fr.out_dir``; return the HTML path."""
     assert fr.out_dir is not None
     out = Path(fr.out_dir)
     faults = faults_on_boot_clock(truth) if truth is not None else []
-    images: dict[str, dict[str, bytes]] = {}
+    layouts = {}
     many = len(series) > 1
     for s, v in zip(series, fr.vehicles, strict=True):
         xlim = s.time_range()
         vfaults = faults if (truth is not None and truth.get("vehicle", s.vehicle) == s.vehicle) else []
-        imgs = {}
-        for key, _title, fn in FIGURES:
-            png = fn(s, vfaults, xlim, dpi)
-            imgs[key] = png
-            if write_png:
+        layouts[s.vehicle] = interactive.vehicle_layout(s, vfaults)
+        if write_png:
+            for key, _title, fn in FIGURES:
                 fname = f"{s.vehicle}-{key}.png" if many else f"{key}.png"
-                (out / fname).write_bytes(png)
+                (out / fname).write_bytes(fn(s, vfaults, xlim, dpi))
                 v.figures[key] = fname
-        images[s.vehicle] = imgs
+    script, divs = interactive.embed(layouts)
     path = out / "report.html"
-    path.write_text(flight_html(fr, images), encoding="utf-8")
+    path.write_text(flight_html(fr, divs, script), encoding="utf-8")
     return str(path)
 
 
@@ -330,12 +338,71 @@ def write_csv(flights: Sequence[FlightReview], path: str | Path) -> str:
     return str(path)
 
 
+INDEX_JS = """
+(function () {
+  const table = document.getElementById("flights"), body = table.tBodies[0];
+  const rows = Array.from(body.rows);
+  const f = {flight: document.getElementById("f-flight"), vehicle: document.getElementById("f-vehicle"),
+             alerts: document.getElementById("f-alerts"), fa: document.getElementById("f-fa")};
+  function shown(r) {
+    const d = r.dataset, a = Number(d.alerts || 0);
+    if (f.flight.value && !d.flight.toLowerCase().includes(f.flight.value.toLowerCase())) return false;
+    if (f.vehicle.value && d.vehicle !== f.vehicle.value) return false;
+    if (f.alerts.value === "with" && !(a > 0)) return false;
+    if (f.alerts.value === "none" && a > 0) return false;
+    if (f.fa.value === "with" && !(Number(d.fa) > 0)) return false;
+    if (f.fa.value === "none" && d.fa !== "0") return false;
+    if (f.fa.value === "no-truth" && d.fa !== "") return false;
+    return true;
+  }
+  function filter() {
+    let n = 0;
+    for (const r of rows) { const s = shown(r); r.style.display = s ? "" : "none"; n += s; }
+    document.getElementById("n-shown").textContent = n;
+  }
+  for (const el of Object.values(f)) { el.addEventListener("input", filter); el.addEventListener("change", filter); }
+  table.tHead.querySelectorAll("th.sort").forEach((th, col) => {
+    th.addEventListener("click", () => {
+      const key = th.dataset.key, dir = th.dataset.dir === "asc" ? "desc" : "asc";
+      table.tHead.querySelectorAll("th.sort").forEach(h => delete h.dataset.dir);
+      th.dataset.dir = dir;
+      const num = th.dataset.type === "num", sign = dir === "asc" ? 1 : -1;
+      const val = r => { const v = r.dataset[key] ?? ""; return num ? (v === "" ? -Infinity : Number(v)) : v.toLowerCase(); };
+      rows.sort((a, b) => { const x = val(a), y = val(b); return sign * (x < y ? -1 : x > y ? 1 : 0); });
+      for (const r of rows) body.appendChild(r);
+    });
+  });
+  filter();
+})();
+"""
+"""Sorting (click a column's head) and filtering (flight name, vehicle, alerts, false alarms) of
+the index page's table, on the rows' ``data-*`` values."""
+
+INDEX_COLUMNS = (  # (head, data key, numeric)
+    ("flight", "flight", False), ("status", "status", False), ("vehicle", "vehicle", False),
+    ("method", "method", False), ("duration (s)", "duration", True), ("alerts", "alerts", True),
+    ("airspeed", "airspeed", True), ("AoA", "aoa", True), ("sideslip", "sideslip", True),
+    ("vs truth", "detected", True), ("false alarms", "fa", True),
+)
+
+
+def _data_value(v: Any) -> str:
+    if v is None or v == "":
+        return ""
+    if isinstance(v, float):
+        return f"{v:.6g}" if math.isfinite(v) else ""
+    return str(v)
+
+
 def write_index(flights: Sequence[FlightReview], path: str | Path, root: str | Path) -> str:
-    """``index.html``: a summary table linking each flight's report (relative links, no network)."""
+    """``index.html``: a table of the flights (one row per vehicle) linking each flight's report
+    (relative links, no network), sortable by any column and filtered by flight name, vehicle,
+    alerts and false-alarm status (:data:`INDEX_JS`)."""
     root = Path(root)
     rows = []
     by_name = {fr.name: fr for fr in flights}
-    for r in csv_rows(flights):
+    all_rows = csv_rows(flights)
+    for r in all_rows:
         fr = by_name[r["name"]]
         if fr.html:
             rel = os.path.relpath(fr.html, root).replace(os.sep, "/")
@@ -343,20 +410,43 @@ def write_index(flights: Sequence[FlightReview], path: str | Path, root: str | P
         else:
             link = _e(fr.name)
         status = '<span class="ok">ok</span>' if fr.ok else f'<span class="bad">{_e(fr.error)}</span>'
-        truth = (f"{r.get('detected', 0)}/{r.get('injected', 0)} detected, {r.get('false_alarms', 0)} false"
+        truth = (f"{r.get('detected', 0)}/{r.get('injected', 0)} detected"
                  if r.get("injected") is not None else "–")
-        rows.append([link, status, _e(r.get("vehicle", "–")), _e(r.get("method", "–")), _num(r.get("duration_s"), ".1f"),
-                     _e(r.get("alerts", "–")), _e(r.get("alerts_airspeed", "–")), _e(r.get("alerts_aoa", "–")),
-                     _e(r.get("alerts_sideslip", "–")), truth])
-    n_alerts = sum(int(r.get("alerts") or 0) for r in csv_rows(flights))
+        fa = r.get("false_alarms") if r.get("injected") is not None else None
+        data = {"flight": fr.name, "status": "ok" if fr.ok else "failed", "vehicle": r.get("vehicle") or "",
+                "method": r.get("method") or "", "duration": r.get("duration_s"), "alerts": r.get("alerts"),
+                "airspeed": r.get("alerts_airspeed"), "aoa": r.get("alerts_aoa"), "sideslip": r.get("alerts_sideslip"),
+                "detected": r.get("detected"), "fa": fa}
+        attrs = " ".join(f"data-{k}=\"{_e(_data_value(v))}\"" for k, v in data.items())
+        cells = [link, status, _e(r.get("vehicle", "–")), _e(r.get("method", "–")), _num(r.get("duration_s"), ".1f"),
+                 _e(r.get("alerts", "–")), _e(r.get("alerts_airspeed", "–")), _e(r.get("alerts_aoa", "–")),
+                 _e(r.get("alerts_sideslip", "–")), truth, _e(fa) if fa is not None else "–"]
+        num_class = ' class="num"'
+        rows.append(f"<tr {attrs}>" + "".join(
+            f"<td{num_class if INDEX_COLUMNS[i][2] else ''}>{c}</td>" for i, c in enumerate(cells)) + "</tr>")
+    head = "".join(f"<th class=\"sort\" data-key=\"{k}\" data-type=\"{'num' if num else 'text'}\">{_e(h)}</th>"
+                   for h, k, num in INDEX_COLUMNS)
+    vehicles = sorted({str(r.get("vehicle")) for r in all_rows if r.get("vehicle")})
+    options = "".join(f"<option value=\"{_e(v)}\">{_e(v)}</option>" for v in vehicles)
+    filters = (
+        "<div class=\"filters\">"
+        "<label>flight <input id=\"f-flight\" type=\"search\" placeholder=\"name contains\"></label>"
+        f"<label>vehicle <select id=\"f-vehicle\"><option value=\"\">all</option>{options}</select></label>"
+        "<label>alerts <select id=\"f-alerts\"><option value=\"\">all</option><option value=\"with\">with alerts"
+        "</option><option value=\"none\">without</option></select></label>"
+        "<label>false alarms <select id=\"f-fa\"><option value=\"\">all</option><option value=\"with\">with false "
+        "alarms</option><option value=\"none\">none (scored)</option><option value=\"no-truth\">no truth file"
+        "</option></select></label>"
+        "<span class=\"meta\"><span id=\"n-shown\"></span> shown</span></div>")
+    n_alerts = sum(int(r.get("alerts") or 0) for r in all_rows)
     n_ok = sum(1 for f in flights if f.ok)
-    table = _table(["flight", "status", "vehicle", "method", "duration (s)", "alerts", "airspeed", "AoA", "sideslip",
-                    "vs truth"], rows, (4, 5, 6, 7, 8))
+    table = (f"<table id=\"flights\"><thead><tr>{head}</tr></thead><tbody>\n" + "\n".join(rows)
+             + "\n</tbody></table>")
     page = ("<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>uavfdd review index</title>"
             f"<style>{CSS}</style></head><body>\n<h1>Flight reviews</h1>"
             f"<p class=\"meta\">{len(flights)} flight(s), {n_ok} reviewed, {n_alerts} alert(s) in all. "
-            "Per-flight numbers are also in <a href=\"flights.csv\">flights.csv</a>.</p>\n"
-            f"{table}\n</body></html>\n")
+            "Click a column's head to sort. Per-flight numbers are also in <a href=\"flights.csv\">flights.csv</a>.</p>\n"
+            f"{filters}\n{table}\n<script>{INDEX_JS}</script>\n</body></html>\n")
     Path(path).write_text(page, encoding="utf-8")
     return str(path)
 
