@@ -50,6 +50,7 @@ class SinkSet:
         self._errors = errors
         self._reported: set[tuple[str, str]] = set()
         self._dispatch: dict[str, list[tuple[str, Callable[[Any], None]]]] = {}
+        self._raw_dispatch: list[tuple[str, Callable[[Any], None], bool]] = []
 
     def add(self, name: str, sink: Sink) -> None:
         self.entries.append(SinkEntry(name, sink))
@@ -68,10 +69,26 @@ class SinkSet:
             kind: [(e.name, fn) for e in self.entries if (fn := getattr(e.sink, f"on_{kind}", None)) is not None]
             for kind in KINDS
         }
+        self._raw_dispatch = [(e.name, *((e.sink.on_raw_batch, True) if hasattr(e.sink, "on_raw_batch")
+                                         else (e.sink.on_raw, False)))
+                              for e in self.entries if hasattr(e.sink, "on_raw")]
 
     def wants(self, kind: str) -> bool:
         """True if some sink receives ``kind`` (the worker skips raw records nobody takes)."""
         return bool(self._dispatch.get(kind))
+
+    def emit_raw(self, messages: list[Any]) -> None:
+        """Hand a run of raw records to every sink: as one list to a sink that has ``on_raw_batch``,
+        one by one to the others."""
+        for name, fn, batch in self._raw_dispatch:
+            try:
+                if batch:
+                    fn(messages)
+                else:
+                    for m in messages:
+                        fn(m)
+            except Exception as exc:  # noqa: BLE001 - a sink must never stop the worker
+                self._failed(name, "raw", exc)
 
     def emit(self, kind: str, payload: Any) -> None:
         """Hand ``payload`` to every sink's ``on_<kind>``."""

@@ -48,18 +48,17 @@ class Worker:
         """Take and route items until the feed is finished."""
         q, fleet, link, sd = self._feed, self.fleet, self._link, self._summary
         feed, errors = fleet.feed, fleet.errors
-        emit = self._sinks.emit
+        emit, emit_raw = self._sinks.emit, self._sinks.emit_raw
         raw_wanted = self._sinks.wants("raw")
         shown = frozenset(SAMPLE_TYPES) if self._sinks.wants("sample") else frozenset()
         batch_n, live = self._batch, self._live
         while True:
             batch = q.get_batch(batch_n, POLL_S)
             now = time.monotonic()
+            raws: list[RawMessage] = []  # handed to the sinks once per batch
             for item in batch:
-                if isinstance(item, RawMessage):
-                    sd.raw_messages += 1
-                    if raw_wanted:
-                        emit("raw", item)
+                if type(item) is RawMessage:
+                    raws.append(item)
                     continue
                 if live:
                     self._seen(item.sysid, now)
@@ -74,6 +73,10 @@ class Worker:
                     self._outputs(est, outs)
                 elif errors.count != sd.estimator_errors:
                     self._take_errors()
+            if raws:
+                sd.raw_messages += len(raws)
+                if raw_wanted:
+                    emit_raw(raws)
             if link.has_news:
                 self._link_news()
             if live:

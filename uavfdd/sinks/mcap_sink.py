@@ -176,6 +176,17 @@ class McapSink(BaseSink):
         if self.settings.raw_telemetry:
             self._guard.run(self._write, self.topics.raw, message)
 
+    def on_raw_batch(self, messages: list[RawMessage]) -> None:
+        """Many raw records at once (what the worker hands over in a fast replay): one guarded
+        call, one error and flush check."""
+        if self.settings.raw_telemetry:
+            self._guard.run(self._write, self._raw_all, messages)
+
+    def _raw_all(self, messages: list[RawMessage]) -> None:
+        raw = self.topics.raw
+        for m in messages:
+            raw(m)
+
     def flush(self) -> None:
         self._guard.run(self._flush_now)
 

@@ -227,6 +227,7 @@ class Topics:
         self._log = LogChannel("/uavfdd/log", context=context)
         self._position = LocationFixChannel("/uavfdd/position", context=context)
         self._raw: dict[str, foxglove.Channel] = {}
+        self._raw_log: dict[str, Any] = {}  # message name → its channel's (SDK) log method
         self._last_t: int | None = None
         self._status_seen: dict[str, tuple[Any, Any]] = {}  # vehicle → (state, message) last logged
         self.stats: dict[str, int] = {"messages": 0, "bad_time": 0, "time_regressions": 0, "encode_errors": 0}
@@ -318,27 +319,40 @@ class Topics:
 
     def raw(self, message: RawMessage) -> None:
         """A raw record: its bytes as they are (:attr:`~uavfdd.samples.RawMessage.data`), or its
-        fields encoded here."""
-        t_ns = self._time(message.t)
-        if t_ns is None:
-            return
-        data = message.data
-        if not data:
-            fields = dict(message.fields)
-            fields.pop("mavpackettype", None)
-            fields["_sysid"] = int(message.sysid)
-            fields["_compid"] = int(message.compid)
-            fields["_host_time"] = message.host_time
-            try:
-                data = payloads.encode_record(fields)
-            except (ValueError, TypeError):
-                self.stats["encode_errors"] += 1
+        fields encoded here. This runs for every telemetry message of a replay, so the common case
+        (a time in range, bytes given, a known name) takes the shortest path."""
+        t = message.t
+        if 0.0 <= t < 1e9:  # NaN fails both comparisons
+            t_ns = round(t * 1e9)
+            if self._last_t is not None and t_ns < self._last_t:
+                self.stats["time_regressions"] += 1
+            self._last_t = t_ns
+        else:
+            t_ns = self._time(t)
+            if t_ns is None:
                 return
-        name = str(message.name) or "UNKNOWN"
-        channel = self._raw.get(name)
-        if channel is None:
+        data = message.data or self._raw_fields(message)
+        if data is None:
+            return
+        log = self._raw_log.get(message.name)
+        if log is None:
+            name = str(message.name) or "UNKNOWN"
             channel = self._raw[name] = self._json_channel(f"/mavlink/{name}", mavlink_schema(name, json.loads(data)))
-        self._put(channel, data, t_ns)
+            log = self._raw_log[message.name] = channel.base.log
+        log(data, t_ns)
+        self.stats["messages"] += 1
+
+    def _raw_fields(self, message: RawMessage) -> bytes | None:
+        fields = dict(message.fields)
+        fields.pop("mavpackettype", None)
+        fields["_sysid"] = int(message.sysid)
+        fields["_compid"] = int(message.compid)
+        fields["_host_time"] = message.host_time
+        try:
+            return payloads.encode_record(fields)
+        except (ValueError, TypeError):
+            self.stats["encode_errors"] += 1
+            return None
 
     def close(self) -> None:
         """Close every channel (after the context's sinks are finished)."""
