@@ -135,7 +135,7 @@ def test_html_is_self_contained_and_pngs_match(bias_review):
     for name in figures.values():  # the PNGs for archives, beside the page and linked from it
         assert (out / name).read_bytes().startswith(PNG_MAGIC) and name in links
     # the interactive figures: BokehJS inlined and the figures' document in the page
-    assert "Bokeh" in html_text and 'type="application/json"' in html_text and "f̂ ± σ" in html_text
+    assert "Bokeh" in html_text and "data-root-id" in html_text and "fault estimate" in html_text
     # the alert table is in the page: sensor, times and the bias in m/s
     row = bias_review.vehicles[0].alert_rows[0]
     assert f"{row['raised']:.2f}" in html_text and "m/s" in html_text and "Against the truth file" in html_text

@@ -135,10 +135,13 @@ def test_report_loads_offline_draws_and_a_zoom_moves_every_linked_axis(page: Pag
     assert start1 > start0 + 1.0 and end1 < end0 - 1.0, (start0, end0, start1, end1)
     # inside the zoomed window every series is at full resolution
     src = page.sources()
+    checked = 0
     for full, view in zip(src["full"], src["view"], strict=True):
         inside = [t for t in full if start1 <= t <= end1]
-        if 0 < len(inside) <= 4000:
-            assert all(t in set(view) for t in inside)
+        if 0 < len(inside) <= 4000:  # every sample in the window, and one either side at most
+            assert set(inside) <= set(view) and len(view) <= len(inside) + 2
+            checked += 1
+    assert checked >= 8
     assert page.errors == []
 
 
@@ -177,6 +180,7 @@ def test_a_one_hour_50_hz_flight_is_decimated_keeping_its_extremes(page: Page, t
     src = page.sources()
     window = [x for x in src["full"][k] if 2500 <= x <= 2510]
     assert len(window) == 501 and set(window) <= set(src["view"][k])  # 10 s at 50 Hz, both ends
+    assert len(src["view"][k]) <= len(window) + 2  # and nothing else
     assert page.errors == []
 
 

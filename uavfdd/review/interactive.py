@@ -58,7 +58,8 @@ for (const [full, view, kind] of pairs) {
   for (const c of cols) out[c] = [];
   const m = i1 - i0;
   if (m <= max_points) {
-    for (const c of cols) out[c] = Array.from(d[c].subarray ? d[c].subarray(i0, i1) : d[c].slice(i0, i1));
+    // copied by hand: Bokeh's typed arrays do not take subarray()'s arguments as a plain typed array does
+    for (const c of cols) { const src = d[c], a = new Array(m); for (let i = 0; i < m; i++) a[i] = src[i0 + i]; out[c] = a; }
   } else {
     const buckets = Math.floor(max_points / 2), step = m / buckets;
     for (let b = 0; b < buckets; b++) {
