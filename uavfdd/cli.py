@@ -24,6 +24,7 @@ COMMANDS = (
     "benchmark",
     "bench",
     "keys",
+    "layout",
 )
 
 

@@ -22,7 +22,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from .. import atmosphere as atm
 from ..channels import DEG_TO_RAD
-from ..payloads import json_safe
+from ..payloads import encode_record, json_safe
 from ..samples import (
     Airspeed,
     AngleOfAttack,
@@ -30,6 +30,7 @@ from ..samples import (
     GroundVelocity,
     Heartbeat,
     Imu,
+    Position,
     RawMessage,
     Reboot,
     Sample,
@@ -226,6 +227,18 @@ class _Record:
     """Where the samples go."""
 
 
+def _raw_record(d: dict[str, Any], t: float | None, sysid: int, name: str, compid: int,
+                host_time: float) -> RawMessage:
+    """A record for the MCAP: ``d`` (a message's ``to_dict()``) encoded as the JSON bytes it is stored
+    as, here where it is decoded (:attr:`~uavfdd.samples.RawMessage.data`)."""
+    d.pop("mavpackettype", None)
+    d["_sysid"] = sysid
+    d["_compid"] = compid
+    d["_host_time"] = host_time
+    return RawMessage(t=math.nan if t is None else t, sysid=sysid, name=name, host_time=host_time, compid=compid,
+                      data=encode_record(d))
+
+
 def _key(name: str, instance: int | None) -> str:
     return name if not instance else f"{name}[{instance}]"
 
@@ -294,6 +307,8 @@ class Ingester:
         if isinstance(ev, Frame):
             if ev.kind == "dataflash":
                 return self.feed_dataflash(ev.msg)
+            if ev.kind == "ulog":
+                return self.feed_ulog(ev.msg)
             return self.feed(ev.msg, ev.host_time)
         if isinstance(ev, BadData):
             self.stats.count(ev.kind)
@@ -436,14 +451,7 @@ class Ingester:
                 d = msg.to_dict()
             except Exception:
                 d = {}
-            d.pop("mavpackettype", None)
-            fields = json_safe(d)
-            out.append(
-                RawMessage(
-                    t=float("nan") if t is None else t, sysid=sysid, name=name, fields=fields, host_time=host_time,
-                    compid=compid,
-                )
-            )
+            out.append(_raw_record(d, t, sysid, name, compid, host_time))
             self.stats.count("raw")
         return out
 
@@ -511,13 +519,16 @@ class Ingester:
 
     # ------------------------------------------------------------------ handlers (MAVLink)
     def _heartbeat(self, r: _Record) -> None:
-        msg, v = r.msg, r.vehicle
-        v.vehicle_type = int(msg.type)
-        v.autopilot = int(msg.autopilot)
-        v.armed = bool(int(msg.base_mode) & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+        msg = r.msg
+        self._armed(r, int(msg.type), int(msg.autopilot), bool(int(msg.base_mode) & mavlink.MAV_MODE_FLAG_SAFETY_ARMED))
+
+    def _armed(self, r: _Record, vehicle_type: int, autopilot: int, armed: bool) -> None:
+        """The vehicle's type (MAV_TYPE), autopilot (MAV_AUTOPILOT) and armed state, as a heartbeat."""
+        v = r.vehicle
+        v.vehicle_type, v.autopilot, v.armed = vehicle_type, autopilot, armed
         self.stats.count("samples")
-        r.out.append(Heartbeat(t=0.0 if r.t is None else r.t, sysid=r.sysid, vehicle_type=v.vehicle_type,
-                               autopilot=v.autopilot, armed=v.armed))
+        r.out.append(Heartbeat(t=0.0 if r.t is None else r.t, sysid=r.sysid, vehicle_type=vehicle_type,
+                               autopilot=autopilot, armed=armed, source=r.key))
 
     def _statustext(self, r: _Record) -> None:
         msg = r.msg
@@ -640,12 +651,21 @@ class Ingester:
         s = None if r.t is None else GroundVelocity(r.t, r.sysid, vn, ve, vd, alt, source=r.key)
         self._emit(r, "ground_velocity", s, check, self.settings.max_ground_speed)
 
+    def _pos(self, r: _Record, lat: float, lon: float, alt: float) -> None:
+        """A WGS-84 fix (degrees, m AMSL); exactly (0, 0) is what autopilots send before they have one."""
+        if lat == 0.0 and lon == 0.0:
+            self.stats.dropped[f"no_fix:{r.key.partition('[')[0]}"] += 1
+            return
+        s = None if r.t is None else Position(r.t, r.sysid, lat, lon, alt, source=r.key)
+        self._emit(r, "position", s, (lat, lon), (90.0, 180.0))
+
     def _global_position(self, r: _Record) -> None:
         msg = r.msg
         alt = msg.alt * 1e-3
         self._set_altitude(r, alt)
         vn, ve, vd = msg.vx * 0.01, msg.vy * 0.01, msg.vz * 0.01
         self._gv(r, vn, ve, vd, alt, (vn, ve, vd))
+        self._pos(r, msg.lat * 1e-7, msg.lon * 1e-7, alt)
 
     def _gps_raw(self, r: _Record) -> None:
         msg = r.msg
@@ -655,6 +675,7 @@ class Ingester:
         spd, cog = msg.vel * 0.01, msg.cog * 0.01 * DEG_TO_RAD
         vn, ve = spd * math.cos(cog), spd * math.sin(cog)
         self._gv(r, vn, ve, math.nan, msg.alt * 1e-3, (vn, ve))
+        self._pos(r, msg.lat * 1e-7, msg.lon * 1e-7, msg.alt * 1e-3)
 
     # ------------------------------------------------------------------ DataFlash
     def feed_dataflash(self, rec: Any) -> list[Sample | RawMessage]:
@@ -698,13 +719,37 @@ class Ingester:
             st.link["last_error"] = f"{name}: {type(exc).__name__}: {exc}"
         return out
 
+    # ------------------------------------------------------------------ PX4 ULog
+    def feed_ulog(self, row: Any) -> list[Sample | RawMessage]:
+        """One :class:`~uavfdd.ingest.ulog.ULogRow` (its topic's handler in :mod:`uavfdd.ingest.ulog`)."""
+        from .ulog import HANDLERS
+
+        st = self.stats
+        st.count("frames")
+        st.per_message[row.name] += 1
+        sysid = self.settings.sysid or self.settings.dataflash_sysid
+        v = self._vehicle(sysid)
+        out: list[Sample | RawMessage] = []
+        key = _key(row.name, row.instance)
+        try:
+            t = row.timestamp * 1e-6
+            if t <= 0 or not self._accept_time(v, key, row.name, sysid, t, out):
+                return out
+            handler = HANDLERS.get(row.name)
+            if handler is not None:
+                handler(self, _Record(row, key, sysid, t, v, out))
+        except Exception as exc:
+            st.count("invalid")
+            st.dropped[f"invalid:{row.name}"] += 1
+            st.link["last_error"] = f"{row.name}: {type(exc).__name__}: {exc}"
+        return out
+
     def _raw_df(self, out: list, rec: Any, name: str, sysid: int, t: float | None) -> None:
         try:
             d = rec.to_dict()
         except Exception:
             d = {}
-        d.pop("mavpackettype", None)
-        out.append(RawMessage(t=float("nan") if t is None else t, sysid=sysid, name=name, fields=json_safe(d)))
+        out.append(_raw_record(d, t, sysid, name, 0, math.nan))
         self.stats.count("raw")
 
     def _df_imu(self, r: _Record) -> None:
@@ -735,6 +780,7 @@ class Ingester:
         if r.key == "GPS":
             self._set_altitude(r, alt)
         self._gv(r, vn, ve, vd, alt, (vn, ve, vd))
+        self._pos(r, float(rec.Lat), float(rec.Lng), alt)
 
     def _df_msg(self, r: _Record) -> None:
         self.stats.count("samples")
