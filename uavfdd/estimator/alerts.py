@@ -22,6 +22,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 from ..channels import DEG_TO_RAD, SENSORS, format_value
 from .findings import Finding
@@ -65,10 +66,18 @@ def describe(sensor: str, state: str, bias: float, sigma: float) -> str:
     return f"{sensor} fault cleared (mean bias {size})"
 
 
-def _message(sensor: str, state: str, kind: str, bias: float, sigma: float) -> str:
+def _message(sensor: str, state: str, kind: str, bias: float, sigma: float,
+             evidence: Mapping[str, float] | None = None) -> str:
     if kind == "stuck":
         if state == "raised":
-            return f"{sensor} stuck: reading frozen, {format_value(sensor, bias)} off the estimate"
+            ev = evidence or {}
+            why = ""
+            if "predicted_change" in ev:
+                why = (f" (over {ev['window_s']:.1f} s the model predicted {format_value(sensor, ev['predicted_change'])}"
+                       f" and the reading changed {format_value(sensor, ev['observed_change'])}; it moved"
+                       f" {format_value(sensor, ev['observed_rms'], signed=False, digits=3)} RMS per reading against"
+                       f" {format_value(sensor, ev['expected_rms'], signed=False, digits=3)} expected)")
+            return f"{sensor} stuck: reading frozen, {format_value(sensor, bias)} off the estimate{why}"
         return f"{sensor} stuck cleared: reading moving again (mean offset {format_value(sensor, bias)})"
     if kind == "drift":
         if state == "raised":
@@ -135,7 +144,8 @@ class AlertTracker:
                         tr.active = True
                         tr.since = math.nan
                         tr.kind = fd.kind
-                        out.append(self._event(i, "raised", t, tr, p_fault[i], bias=fd.bias, sigma=sigma))
+                        out.append(self._event(i, "raised", t, tr, p_fault[i], bias=fd.bias, sigma=sigma,
+                                               evidence=fd.evidence))
                 else:
                     self._tracks[i] = _Track()
             else:
@@ -154,7 +164,7 @@ class AlertTracker:
         return out
 
     def _event(self, i: int, state: str, t: float, tr: _Track, p_fault: float, bias: float | None = None,
-               sigma: float | None = None, note: str = "") -> dict:
+               sigma: float | None = None, note: str = "", evidence: Mapping[str, Any] | None = None) -> dict:
         sensor = SENSORS[i]
         kind = tr.kind
         if bias is None:
@@ -162,7 +172,7 @@ class AlertTracker:
             sigma = math.sqrt(tr.sum_s2 / tr.n) if tr.n else math.nan
         bias = bias if math.isfinite(bias) else 0.0
         sigma = sigma if (sigma is not None and math.isfinite(sigma)) else 0.0
-        return {
+        event = {
             "vehicle": self.vehicle,
             "t_boot": float(t),
             "sensor": sensor,
@@ -171,6 +181,9 @@ class AlertTracker:
             "bias_sigma": float(sigma),
             "p_fault": float(p_fault) if math.isfinite(p_fault) else 0.0,
             "method": self.method,
-            "message": _message(sensor, state, kind, bias, sigma) + note,
+            "message": _message(sensor, state, kind, bias, sigma, evidence) + note,
             "kind": kind,
         }
+        if evidence:
+            event["evidence"] = dict(evidence)
+        return event

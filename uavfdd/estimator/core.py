@@ -156,7 +156,20 @@ class Dmae:
                     np.ascontiguousarray(U, dtype=float), np.ascontiguousarray(Y, dtype=float), M, D, out)
         return out
 
+    def set_measurement_noise(self, c: int, var: float) -> None:
+        """``R`` of row ``c`` from the next update on (m²/s², rad²): a sensor's learned noise."""
+        self.Pm[K.P_R + c] = var
+
+    def measurement_noise(self, c: int) -> float:
+        """``R`` of row ``c`` now (m²/s², rad²)."""
+        return float(self.Pm[K.P_R + c])
+
     # ---- views -------------------------------------------------------------------------------
+    def air_x(self) -> tuple[float, float, float]:
+        """The no-fault filter's ``V, α, β`` now (for the model's running prediction)."""
+        S = self.S
+        return float(S[K.XNF]), float(S[K.XNF + 1]), float(S[K.XNF + 2])
+
     @property
     def i_max(self) -> int:
         """The filter the last decision found more probable before clipping (0 no-fault, 1 fault)."""

@@ -15,6 +15,8 @@ part                   what it does (module)
 ``late_join``          a channel joins a running fault late only above its minimum detectable fault
                        (:mod:`.late_join`)
 ``stuck``              a frozen reading is not fused and is alerted as stuck (:mod:`.stuck`)
+``sensors``            each sensor's noise, resolution, rate and lag learned from the flight and used
+                       for ``R``, the lag and the stuck test (:mod:`.sensors`)
 ``wind_check``         the GNSS wind triangle checks the airspeed for slow drifts (:mod:`.drift`)
 =====================  ==============================================================================
 """
@@ -25,7 +27,7 @@ from dataclasses import dataclass
 
 from .params import P0F_CHANNEL, P0F_REF, DmaeParams
 
-PARTS = ("vane_epochs", "airspeed_hypothesis", "main_vanes_only", "heal", "late_join", "stuck", "wind_check")
+PARTS = ("vane_epochs", "airspeed_hypothesis", "main_vanes_only", "heal", "late_join", "stuck", "sensors", "wind_check")
 """Every part a method can have."""
 
 

@@ -29,13 +29,14 @@ The module never imports pymavlink, zenoh or mcap: it sees :mod:`uavfdd.samples`
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from ..channels import FAULT_KEYS, SENSORS, STATE_KEYS
-from ..payloads import vehicle_name
+from ..payloads import finite, vehicle_name
 from ..samples import Airspeed, AngleOfAttack, Attitude, GroundVelocity, Heartbeat, Imu, Reboot, Sideslip
 from .airspeed import AirspeedHypothesis
 from .alerts import AlertSettings, AlertTracker
@@ -46,6 +47,7 @@ from .findings import Finding, isolate
 from .heal import HealMemory
 from .late_join import LateJoin
 from .main import MainModel
+from .sensors import UNKNOWN, Learned, SensorBank
 from .settings import EstimatorSettings
 from .stuck import StuckDetector
 
@@ -75,14 +77,24 @@ class VehicleEstimator:
     """Everything the monitor does for one vehicle (one MAVLink system id)."""
 
     def __init__(self, sysid: int = 1, settings: EstimatorSettings | None = None,
-                 alert_settings: AlertSettings | None = None, vehicle: str | None = None):
+                 alert_settings: AlertSettings | None = None, vehicle: str | None = None,
+                 sensors: Sequence[Learned | None] = (None, None, None)):
+        """``sensors``: per air-data channel, the sensor values to start from (a ``VEHICLE.toml``)."""
         self.sysid = sysid
         self.vehicle = vehicle or vehicle_name(sysid)
         self.settings = settings or EstimatorSettings()
         self.alerts = AlertTracker(alert_settings or AlertSettings(), self.vehicle, self.settings.method)
         self.counters = Counters()
-        R = self.settings.noise()[1]
-        self.stuck = StuckDetector(self.settings.stuck, R, self.counters.extra) if self.settings.has("stuck") else None
+        self.R0 = self.settings.noise()[1]
+        s = self.settings
+        self.learn = s.has("sensors")
+        self.stuck = StuckDetector(s.stuck, self.counters.extra) if s.has("stuck") else None
+        self.sensors = SensorBank(s.sensors, sensors) if (self.learn or self.stuck) else None
+        """The sensors learned from this vehicle's data, and the model's running prediction."""
+        self.first_value: dict[int, float] = {}
+        self.moved: set[int] = set()
+        """Air-data channels whose reading has moved from its first value: the others are absent."""
+        self._t_noise = -math.inf
         self.parts: Parts | None = None
         """The running estimator's parts (None while it idles)."""
         self.fault_channels: tuple[int, ...] = ()
@@ -163,10 +175,17 @@ class VehicleEstimator:
             "method": self.settings.method,
             "armed": self.armed,
             "channels": [SENSORS[c] for c in self.fault_channels],
+            "absent_channels": [SENSORS[c] for c in self.absent()],
+            **({"sensors": self.sensors.payload(self.fault_channels)} if self.sensors and self.learn else {}),
             "counters": {**self.counters.as_dict(), **(self.parts.main.dmae.counters if self.parts else {})},
             "active_alerts": self.alerts.active,
             **extra,
         }
+
+    def absent(self) -> list[int]:
+        """Air-data channels that send readings but never moved from the first one (e.g. AOA_SSA's
+        sideslip 0 on a vehicle without a sideslip vane): not sensors, left out of the fault vector."""
+        return [c for c in (1, 2) if c in self.seen_channels and c not in self.moved]
 
     def mdf(self) -> list[float]:
         """Minimum detectable fault per channel right now (m/s, rad; NaN where unknown):
@@ -223,12 +242,19 @@ class VehicleEstimator:
         recent = {c for c, (tc, _) in self.latest.items() if t - tc <= 1.0}
         if 0 not in recent or 3 not in recent:
             return
-        self.fault_channels = tuple(c for c in (0, 1, 2) if c in self.seen_channels)
+        absent = self.absent()
+        self.fault_channels = tuple(c for c in (0, 1, 2) if c in self.seen_channels and c not in absent)
         p = self.parts = self._build(self.fault_channels)
-        x0 = np.array([self.latest[c][1] if c in self.latest else 0.0 for c in range(6)])
+        x0 = np.array([self.latest[c][1] if c in self.latest and c not in absent else 0.0 for c in range(6)])
         p.main.dmae.reset(x0, t)
         if p.airspeed is not None:
             p.airspeed.reset(x0, t)
+        if self.sensors is not None:
+            self.sensors.restart(p.main.dmae.air_x())
+            self._t_noise = -math.inf
+            self._use_noise(t)
+        if self.stuck is not None:
+            self.stuck.restart()
         self.t_filter = t
         self.epochs.cancel()
         self.state = "active"
@@ -261,7 +287,12 @@ class VehicleEstimator:
             self._decide(out)
             if self.parts is None:
                 return
+        bank = self.sensors
+        if bank is not None:
+            bank.before_predict(p.main.dmae.air_x())
         ok = p.main.dmae.predict(u, dt, u_start)
+        if ok and bank is not None:
+            bank.after_predict(p.main.dmae.air_x())
         if ok and p.airspeed is not None:  # the airspeed hypothesis integrates once per airspeed sample
             ok = p.airspeed.follow(dt, u if u_start is None else u_start, u)
         if not ok:
@@ -308,10 +339,19 @@ class VehicleEstimator:
                 self.counters.skipped_nonfinite += 1
                 return
         self.counters.measurements += 1
+        c = rows[0]  # an air-data channel (< 3), or the first attitude row
+        if c < 3 and c not in self.moved:
+            first = self.first_value.setdefault(c, values[0])
+            if values[0] != first or c == 0:
+                self.moved.add(c)
+            else:  # an absent channel so far: its reading is kept, never fused
+                self.latest[c] = (t, values[0])
+                self.seen_channels.add(c)
+                self.counters.extra.add("absent_samples")
+                return
         for r, v in zip(rows, values, strict=True):
             self.latest[r] = (t, v)
         self.seen_channels.update(rows)
-        c = rows[0]  # an air-data channel (< 3), or the first attitude row
         if c == 0:
             self.epochs.note_airspeed(t)
             self._gate(out, t)
@@ -328,17 +368,25 @@ class VehicleEstimator:
         if t < self.t_filter - self.settings.late_tolerance_s:
             self.counters.skipped_late += 1
             return
-        frozen = c < 3 and self.stuck is not None and self.stuck.observe(c, t, values[0])
         if t > self.t_filter and self.u_last is not None:
             self._propagate_to(t, self.u_last, out)
         p = self.parts
         if p is None:
             return
+        frozen = copy = False
+        if c < 3 and self.sensors is not None:
+            frozen, copy, value = self._sense(c, t, values[0])
+            if copy:  # a copy of the last reading is no new measurement
+                self.counters.extra.add("copies")
+                return
+            if value != values[0]:
+                values = (value,)
         if frozen:  # a frozen reading is not fused
             self.counters.extra.add("stuck_samples")
         else:
+            latest = self.latest if c != 0 or values[0] == self.latest[0][1] else {**self.latest, 0: (t, values[0])}
             if not p.main.update(rows, values) or (
-                    p.airspeed is not None and c == 0 and not p.airspeed.step(t, self.latest)):
+                    p.airspeed is not None and c == 0 and not p.airspeed.step(t, latest)):
                 self.counters.numerical_failures += 1
                 self._stop(out, t, "numerical failure (innovation covariance): restarting")
                 return
@@ -349,6 +397,33 @@ class VehicleEstimator:
             # airspeed opens the epoch; AoA/sideslip open their own (vane_epochs) or fold into the
             # next airspeed epoch, unless the airspeed has been silent for epoch_timeout_s
             self.epochs.open(t, self.t_filter)
+
+    def _sense(self, c: int, t: float, y: float) -> tuple[bool, bool, float]:
+        """A reading of air-data channel ``c`` through the sensor bank and the stuck test:
+        ``(frozen, copy, value to fuse)``; the learned noise goes into ``R`` every refit."""
+        bank = self.sensors
+        assert bank is not None
+        sensor = bank.sensor(c) if self.learn else UNKNOWN
+        copy = bank.learners[c].copy_of(y)
+        frozen = self.stuck is not None and self.stuck.observe(c, t, y, bank.m[c], sensor, copy)
+        copy, value = bank.reading(c, t, y, use=not frozen and self.alerts.idle(c))
+        if not self.learn:
+            value = y
+        if t - self._t_noise >= self.settings.sensors.every_s:
+            self._use_noise(t)
+        return frozen, copy, value
+
+    def _use_noise(self, t: float) -> None:
+        """The sensors' learned noise into both models' ``R``."""
+        p, bank = self.parts, self.sensors
+        self._t_noise = t
+        if p is None or bank is None or not self.learn:
+            return
+        for c in self.fault_channels:
+            r = bank.noise_var(c, self.R0[c])
+            p.main.dmae.set_measurement_noise(c, r)
+            if c == 0 and p.airspeed is not None:
+                p.airspeed.dmae.set_measurement_noise(0, r)
 
     def _airspeed_recent(self, t: float) -> bool:
         a = self.latest.get(0)
@@ -432,4 +507,8 @@ class VehicleEstimator:
         }
         if self.parts is not None and self.parts.drift is not None:
             est["wind"] = self.parts.drift.payload()
+        if self.sensors is not None and self.learn:
+            est["sensors"] = {SENSORS[c]: {"noise": finite(v.noise), "lag_s": finite(v.lag_s),
+                                           "settled": finite(v.settled)}
+                              for c in self.fault_channels for v in (self.sensors.sensor(c),)}
         return est

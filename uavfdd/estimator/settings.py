@@ -79,11 +79,44 @@ class StuckSettings:
     window_s: float = 1.0
     """s: a reading frozen this long, over at least 5 samples, is stuck."""
     tol: float = 0.1
-    """Frozen: the reading's range stays within this fraction of the channel's noise σ."""
+    """Frozen: the reading's movement (or roughness) is below this fraction of what its sensor and
+    the model say it should be (in RMS)."""
+    k_res: float = 3.0
+    """... and what they say is more than this many resolution steps per increment."""
 
     def __post_init__(self) -> None:
         _check(self, "estimator.stuck")
-        _positive(self, "estimator.stuck", "window_s", "tol")
+        _positive(self, "estimator.stuck", "window_s", "tol", "k_res")
+
+
+@dataclass(frozen=True)
+class SensorsSettings:
+    """``[estimator.sensors]``: each air-data sensor learned from the vehicle's own data
+    (:mod:`uavfdd.estimator.sensors`), and how the learned values are used."""
+
+    keep: int = 3000
+    """Readings kept per channel (5 min at 10 Hz)."""
+    every_s: float = 10.0
+    """s of vehicle time between refits."""
+    min_n: int = 200
+    """New values before the first fit."""
+    n_full: int = 1200
+    """New values at which the learned noise is used in full (2 min at 10 Hz); before, ``R`` goes
+    geometrically from the starting value to it."""
+    min_noise_airspeed: float = 0.05
+    """m/s: the least noise σ used for the airspeed in ``R`` (below it the model's own errors rule)."""
+    min_noise_deg: float = 0.02
+    """deg: the least noise σ used for the vanes in ``R``."""
+    lag_info: float = 0.3
+    """The learned lag is used (the reading de-lagged before it is fused) once the model explains
+    this share of the reading's movement and the values are half settled."""
+
+    def __post_init__(self) -> None:
+        _check(self, "estimator.sensors")
+        _positive(self, "estimator.sensors", "keep", "every_s", "min_n", "n_full", "min_noise_airspeed",
+                  "min_noise_deg")
+        if not 0 <= self.lag_info <= 1:
+            raise ValueError(f"[estimator.sensors].lag_info must be in [0, 1], got {self.lag_info}")
 
 
 @dataclass(frozen=True)
@@ -182,6 +215,7 @@ class EstimatorSettings:
     """Emit every k-th estimate (decisions still run every epoch)."""
     airspeed_hypothesis: AirspeedHypothesisSettings = field(default_factory=AirspeedHypothesisSettings)
     stuck: StuckSettings = field(default_factory=StuckSettings)
+    sensors: SensorsSettings = field(default_factory=SensorsSettings)
     wind_check: WindCheckSettings = field(default_factory=WindCheckSettings)
     heal: HealSettings = field(default_factory=HealSettings)
     late_join: LateJoinSettings = field(default_factory=LateJoinSettings)

@@ -1,0 +1,408 @@
+"""Each air-data sensor characterised from the vehicle's own data (README, "Real sensors").
+
+A reading ``y`` of channel ``c`` is compared with what the kinematic model predicts for it: ``m``,
+the running sum of the no-fault filter's predicted changes of row ``c`` (eq. 21's ``f̄(x, u)``
+integrated with the IMU, never corrected by a measurement), so ``Δm`` between two readings is the
+change the IMU alone says the true value made. From the pairs ``(Δy, Δm)`` the learner measures:
+
+- **noise σ**: the white part of the reading's disagreement with the model. The residual
+  increments ``e = Δy − Δm`` hold the sensor's white noise twice and the turbulence the IMU does not
+  see as a random walk: their variogram ``V(L) = Var(Σ_L e) = 2σ² + L g`` (:func:`variogram_fit`),
+  from robust (median-based) variances, so a step, a spike or a stuck stretch in the data moves
+  it little;
+- **resolution**: the smallest step the reading takes (:func:`resolution`);
+- **rate**: readings per second, and new values per second (a reading repeated exactly on the next
+  message is a copy, not a measurement: SITL sends each 10 Hz airspeed twice at 20 Hz);
+- **lag**: the time constant ``τ`` of a first-order lag of the reading behind the model,
+  ``y_k = a y_{k−1} + (1 − a) x_k`` with ``a = e^{−h/τ}`` (:func:`fit_lag`): the ``τ`` whose lagged
+  model increments best match the reading's, in a robust least-squares sense. Only manoeuvres the
+  IMU sees make it identifiable (their share of the reading's movement is in :attr:`Learned.lag_info`);
+- **timing offset**: the pure delay ``d`` that does the same (offline, :func:`fit_delay`): at the
+  frequencies of manoeuvres a delay and a first-order lag look alike, so both are reported and the
+  lag is the one used.
+
+:class:`SensorLearner` keeps the recent pairs of one channel and refits every ``every_s``; its
+:class:`Learned` says how settled each value is. The math is pure functions of arrays, shared by
+the online learner and ``uavfdd calibrate``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.signal import lfilter
+
+from .settings import SensorsSettings
+
+MAD_TO_SIGMA = 1.0 / 0.6744897501960817
+"""σ of a zero-mean normal per median of its absolute value."""
+
+LAGS = (1, 2, 3, 4)
+"""Variogram lags (readings) of :func:`variogram_fit`."""
+
+TAUS = (0.0, 0.02, 0.05, 0.08, 0.12, 0.16, 0.2, 0.25, 0.3, 0.35, 0.4, 0.5, 0.6, 0.8, 1.0)
+"""s: the lag time constants :func:`fit_lag` compares."""
+
+
+def robust_var(x: np.ndarray) -> float:
+    """Variance of zero-mean data from the median of ``|x|``: ``(median|x| / 0.6745)²`` (NaN if empty).
+    A few outliers (a fault's step, a spike) move it little, unlike the mean square."""
+    x = np.asarray(x, dtype=float)
+    x = x[np.isfinite(x)]
+    if x.size == 0:
+        return math.nan
+    return float((np.median(np.abs(x)) * MAD_TO_SIGMA) ** 2)
+
+
+def variogram_fit(e: np.ndarray, lags: Sequence[int] = LAGS) -> tuple[float, float]:
+    """White noise σ² and random-walk growth ``g`` per reading of residual increments ``e``.
+
+    ``V(L) = Var(e_{k−L+1} + … + e_k) = 2σ² + L g`` for white measurement noise of variance σ² plus
+    a random walk of variance ``g`` per step (the turbulence the model does not see). ``V(L)`` by
+    :func:`robust_var` of the non-overlapping sums of ``L`` increments, fitted by least squares;
+    both results clipped at 0. Returns ``(σ², g)`` (NaN with fewer than 8 sums per lag).
+    """
+    e = np.asarray(e, dtype=float)
+    vs, ls = [], []
+    for L in lags:
+        n = e.size // L
+        if n < 8:
+            continue
+        s = e[: n * L].reshape(n, L).sum(axis=1)
+        vs.append(robust_var(s))
+        ls.append(float(L))
+    if len(vs) < 2:
+        return math.nan, math.nan
+    A = np.column_stack([np.full(len(ls), 2.0), np.asarray(ls)])
+    (s2, g), *_ = np.linalg.lstsq(A, np.asarray(vs), rcond=None)
+    return max(float(s2), 0.0), max(float(g), 0.0)
+
+
+def resolution(dy: np.ndarray) -> float:
+    """The smallest step a reading takes: the 2nd percentile of its non-zero ``|Δy|`` (so a rare
+    rounding artefact does not set it; NaN if it never moved)."""
+    d = np.abs(np.asarray(dy, dtype=float))
+    d = d[np.isfinite(d) & (d > 0)]
+    return float(np.percentile(d, 2.0)) if d.size else math.nan
+
+
+def lag_coefficient(h: np.ndarray | float, tau: float) -> np.ndarray | float:
+    """``a = e^{−h/τ}`` of a first-order lag sampled every ``h`` s (0 for ``τ = 0``: no lag)."""
+    if tau <= 0:
+        return np.zeros_like(h) if isinstance(h, np.ndarray) else 0.0
+    return np.exp(-np.asarray(h) / tau) if isinstance(h, np.ndarray) else math.exp(-h / tau)
+
+
+def lagged(dm: np.ndarray, h: float, tau: float) -> np.ndarray:
+    """Increments of the first-order lag ``τ`` of a signal whose increments are ``dm`` (sampled every
+    ``h`` s): the lag is linear, so it lags the increments alike, ``l_k = a l_{k−1} + (1 − a) dm_k``."""
+    a = float(lag_coefficient(h, tau))
+    if a == 0.0:
+        return np.asarray(dm, dtype=float)
+    return lfilter([1.0 - a], [1.0, -a], np.asarray(dm, dtype=float))
+
+
+def fit_lag(dy: np.ndarray, dm: np.ndarray, h: float, taus: Sequence[float] = TAUS) -> tuple[float, np.ndarray]:
+    """The first-order lag ``τ`` (s) of the reading behind the model: the one of ``taus`` that
+    minimises ``J(τ) = median((Δy − lagged(Δm, τ))²)``, refined by a parabola through the best three.
+    The turbulence the IMU does not see is in ``Δy`` but not in ``Δm``, so it adds to every ``J``
+    alike and does not bias the choice. Returns ``(τ, J)``."""
+    dy = np.asarray(dy, dtype=float)
+    J = np.array([float(np.median((dy - lagged(dm, h, t)) ** 2)) for t in taus])
+    i = int(np.argmin(J))
+    tau = float(taus[i])
+    if 0 < i < len(taus) - 1:
+        x0, x1, x2 = taus[i - 1], taus[i], taus[i + 1]
+        y0, y1, y2 = J[i - 1], J[i], J[i + 1]
+        den = (x0 - x1) * (x0 - x2) * (x1 - x2)
+        A = (x2 * (y1 - y0) + x1 * (y0 - y2) + x0 * (y2 - y1)) / den
+        B = (x2 * x2 * (y0 - y1) + x1 * x1 * (y2 - y0) + x0 * x0 * (y1 - y2)) / den
+        if A > 0:
+            tau = float(min(max(-B / (2 * A), x0), x2))
+    return tau, J
+
+
+def fit_delay(dy: np.ndarray, dm: np.ndarray, h: float, max_s: float = 1.0) -> float:
+    """The pure delay ``d`` (s, a whole number of readings up to ``max_s``) that best aligns the
+    model's increments with the reading's: ``argmin_d median((Δy_k − Δm_{k−d/h})²)``."""
+    dy = np.asarray(dy, dtype=float)
+    dm = np.asarray(dm, dtype=float)
+    best, best_j = 0, math.inf
+    for k in range(int(max_s / h) + 1):
+        if dy.size - k < 16:
+            break
+        j = float(np.median((dy[k:] - dm[: dm.size - k]) ** 2))
+        if j < best_j:
+            best, best_j = k, j
+    return best * h
+
+
+def delag(y: float, y_prev: float, h: float, tau: float) -> float:
+    """The value a first-order lag ``τ`` was following: ``x_k = (y_k − a y_{k−1}) / (1 − a)``, the
+    lag inverted (``y`` itself for ``τ = 0``)."""
+    a = lag_coefficient(h, tau)
+    if a == 0.0:
+        return y
+    return (y - a * y_prev) / (1.0 - a)
+
+
+def delag_variance(sigma2: float, h: float, tau: float) -> float:
+    """Variance of :func:`delag`'s output for white reading noise ``σ²``: ``σ² (1 + a²) / (1 − a)²``."""
+    a = float(lag_coefficient(h, tau))
+    return sigma2 * (1.0 + a * a) / (1.0 - a) ** 2
+
+
+@dataclass(frozen=True, slots=True)
+class Learned:
+    """What a channel's sensor looks like so far (SI: m/s or rad, s, Hz)."""
+
+    n: int
+    """New readings seen."""
+    rate_hz: float
+    """Readings per second (messages)."""
+    update_hz: float
+    """New values per second (exact repeats of the previous reading left out)."""
+    noise: float
+    """White noise σ of the reading against the model."""
+    walk: float
+    """σ per reading of the random walk between the reading and the model (turbulence the IMU misses)."""
+    resolution: float
+    """The smallest step the reading takes."""
+    lag_s: float
+    """First-order lag time constant."""
+    lag_info: float
+    """Share of the reading's movement the model explains (0–1): how well the lag is identified."""
+    settled: float
+    """0 (nothing learned) … 1 (settled): ``min(n / n_full, 1)``, the weight the learned values get."""
+
+    def as_dict(self, scale: float = 1.0) -> dict[str, float | int | None]:
+        """For the status payload, in display units (``scale`` per SI unit)."""
+
+        def v(x: float, s: float = 1.0) -> float | None:
+            return round(x * s, 6) if math.isfinite(x) else None
+
+        return {"n": self.n, "rate_hz": v(self.rate_hz), "update_hz": v(self.update_hz),
+                "noise": v(self.noise, scale), "walk": v(self.walk, scale),
+                "resolution": v(self.resolution, scale), "lag_s": v(self.lag_s), "lag_info": v(self.lag_info),
+                "settled": v(self.settled)}
+
+
+UNKNOWN = Learned(0, math.nan, math.nan, math.nan, math.nan, math.nan, 0.0, 0.0, 0.0)
+
+
+class SensorLearner:
+    """The recent readings of one air-data channel against the model, and what they say of its sensor."""
+
+    def __init__(self, keep: int = 3000, every_s: float = 10.0, min_n: int = 200, n_full: int = 1200,
+                 taus: Sequence[float] = TAUS) -> None:
+        """``keep``: readings kept (5 min at 10 Hz); refit every ``every_s`` of vehicle time once
+        ``min_n`` new values are in; ``n_full``: new values at which the learned values are settled."""
+        self._dy: deque[float] = deque(maxlen=keep)
+        self._dm: deque[float] = deque(maxlen=keep)
+        self._h: deque[float] = deque(maxlen=keep)
+        self.every_s = every_s
+        self.n_full = n_full
+        self.min_n = min_n
+        self.taus = tuple(taus)
+        self.learned = UNKNOWN
+        self.copies = True
+        """An exact repeat of the last reading is a copy, not a measurement. True until the learned
+        resolution says the reading is quantised coarsely enough to repeat by itself."""
+        self.n = 0
+        self.n_msgs = 0
+        self._t_first = math.nan
+        self._t_fit = -math.inf
+        self._last: tuple[float, float, float] | None = None  # (t, y, m) of the last reading
+
+    def copy_of(self, y: float) -> bool:
+        """``y`` is a copy of the last reading (an exact repeat, where repeats are copies)."""
+        return self.copies and self._last is not None and y == self._last[1]
+
+    def observe(self, t: float, y: float, m: float, use: bool = True) -> None:
+        """A reading ``y`` at ``t`` with the model's running prediction ``m``; ``use`` False: count
+        it but leave it out of the statistics (a frozen or alerting channel's reading)."""
+        self.n_msgs += 1
+        if math.isnan(self._t_first):
+            self._t_first = t
+        last = self._last
+        self._last = (t, y, m)
+        if last is None:
+            return
+        h = t - last[0]
+        if not (h > 0) or not use:
+            return
+        self.n += y != last[1]
+        self._dy.append(y - last[1])
+        self._dm.append(m - last[2])
+        self._h.append(h)
+        if self.n >= self.min_n and t - self._t_fit >= self.every_s:
+            self._t_fit = t
+            self.learned = self.fit(t)
+
+    def restart(self) -> None:
+        """The estimator restarted: the model's running prediction starts anew (what was learned stays)."""
+        self._last = None
+
+    def fit(self, t: float) -> Learned:
+        """Refit from the readings kept (:func:`fit_sensor`)."""
+        span = t - self._t_first
+        rate = self.n_msgs / span if span > 0 else math.nan
+        out, self.copies = fit_sensor(np.fromiter(self._dy, float), np.fromiter(self._dm, float),
+                                      np.fromiter(self._h, float), self.taus)
+        return Learned(self.n, rate, out.update_hz, out.noise, out.walk, out.resolution, out.lag_s,
+                       out.lag_info, min(self.n / self.n_full, 1.0))
+
+
+def merge_copies(dy: np.ndarray, dm: np.ndarray, h: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Increments between new values only: a run of exact repeats (``Δy = 0``) is folded into the
+    next change, its model increments and intervals summed."""
+    keep = dy != 0
+    if keep.all() or not keep.any():
+        return dy, dm, h
+    idx = np.flatnonzero(keep)
+    cm, ch = np.concatenate([[0.0], np.cumsum(dm)]), np.concatenate([[0.0], np.cumsum(h)])
+    start = np.concatenate([[0], idx[:-1] + 1])
+    return dy[idx], cm[idx + 1] - cm[start], ch[idx + 1] - ch[start]
+
+
+def fit_sensor(dy: np.ndarray, dm: np.ndarray, h: np.ndarray,
+               taus: Sequence[float] = TAUS) -> tuple[Learned, bool]:
+    """One channel's sensor from consecutive readings' increments ``dy``, the model's ``dm`` over
+    the same intervals and the intervals ``h`` (s). Returns the values (``n`` and ``settled`` 0) and
+    whether exact repeats are copies: they are unless the reading's resolution is coarse, at least
+    a tenth of its typical step (then a constant reading is a real one, as a quantised sensor in
+    steady flight gives). Noise, walk and lag from the increments between new values where repeats
+    are copies, else from every reading."""
+    res = resolution(dy)
+    nz = np.abs(dy[dy != 0])
+    copies = not (nz.size and res >= 0.1 * float(np.median(nz)))
+    if copies:
+        dy, dm, h = merge_copies(dy, dm, h)
+    hm = float(np.median(h)) if h.size else math.nan
+    if dy.size < 32 or not hm > 0:
+        return Learned(0, math.nan, math.nan, math.nan, math.nan, res, 0.0, 0.0, 0.0), copies
+    tau, J = fit_lag(dy, dm, hm, taus)
+    move = float(np.median(dy * dy))
+    info = float(min(max(1.0 - float(np.min(J)) / move, 0.0), 1.0)) if move > 0 else 0.0
+    if info < 0.2:  # the model explains too little of the movement to tell a lag from turbulence
+        tau = 0.0
+    s2, g = variogram_fit(dy - lagged(dm, hm, tau))
+    if math.isfinite(res) and copies is False:
+        s2 = max(s2, res * res / 12.0)  # quantisation is noise too
+    return Learned(0, math.nan, 1.0 / hm, math.sqrt(s2) if math.isfinite(s2) else math.nan,
+                   math.sqrt(g) if math.isfinite(g) else math.nan, res, tau, info, 0.0), copies
+
+
+class SensorBank:
+    """The air-data sensors of one vehicle as the coordinator uses them: a learner per channel, the
+    model's running prediction ``m`` per channel, and what the learned values make of ``R`` and the
+    reading fused (README, "Real sensors")."""
+
+    def __init__(self, settings: SensorsSettings, start: Sequence[Learned | None] = (None, None, None)) -> None:
+        """``start``: per channel, values to start from (a ``VEHICLE.toml``), used as settled."""
+        self.settings = settings
+        s = settings
+        self.learners = [SensorLearner(s.keep, s.every_s, s.min_n, s.n_full) for _ in range(3)]
+        self.start = list(start)
+        for c, v in enumerate(self.start):
+            if v is not None:
+                self.learners[c].copies = v.resolution < 0.1 * max(v.noise, v.walk, 1e-12) or not math.isfinite(v.resolution)
+        self.m = [0.0, 0.0, 0.0]
+        self._x = (0.0, 0.0, 0.0)
+        self._prev: list[tuple[float, float] | None] = [None, None, None]
+        self.floor = (s.min_noise_airspeed, s.min_noise_deg * math.pi / 180.0, s.min_noise_deg * math.pi / 180.0)
+
+    def restart(self, x: tuple[float, float, float]) -> None:
+        """The estimator (re)started at state ``x`` (V, α, β)."""
+        self._x = x
+        for ln in self.learners:
+            ln.restart()
+        self._prev = [None, None, None]
+
+    def before_predict(self, x: tuple[float, float, float]) -> None:
+        self._x = x
+
+    def after_predict(self, x: tuple[float, float, float]) -> None:
+        """The filter predicted from the state given to :meth:`before_predict` to ``x``: the model's change."""
+        x0, m = self._x, self.m
+        m[0] += x[0] - x0[0]
+        m[1] += x[1] - x0[1]
+        m[2] += x[2] - x0[2]
+
+    def sensor(self, c: int) -> Learned:
+        """What is known of channel ``c``'s sensor: learned, else the start values, else nothing."""
+        ln = self.learners[c].learned
+        st = self.start[c]
+        if st is not None and (ln.n == 0 or ln.settled < 1.0):
+            return st if ln.n == 0 else _mix(st, ln)
+        return ln
+
+    def noise_var(self, c: int, r0: float) -> float:
+        """``R`` of channel ``c`` (SI²) from the starting ``r0``: geometrically towards the learned
+        noise (de-lagged where the lag is used) as the values settle, never below the floor."""
+        v = self.sensor(c)
+        if not math.isfinite(v.noise) or v.settled <= 0:
+            return r0
+        h = 1.0 / v.update_hz if v.update_hz > 0 else 0.1
+        r = max(v.noise, self.floor[c]) ** 2
+        if self.lag_used(c):
+            r = delag_variance(r, h, v.lag_s)
+        w = min(v.settled, 1.0)
+        return math.exp((1.0 - w) * math.log(r0) + w * math.log(r))
+
+    def lag_used(self, c: int) -> bool:
+        """The reading is de-lagged before it is fused: the lag is identified and half settled."""
+        v = self.sensor(c)
+        return v.lag_s > 0 and v.lag_info >= self.settings.lag_info and v.settled >= 0.5
+
+    def reading(self, c: int, t: float, y: float, use: bool) -> tuple[bool, float]:
+        """A reading of channel ``c``: ``(copy, value to fuse)``. A copy of the last reading is not
+        fused; the value is de-lagged where the lag is used. ``use``: the reading may teach the
+        learner (not frozen, no alert on the channel)."""
+        ln = self.learners[c]
+        copy = ln.copy_of(y)
+        ln.observe(t, y, self.m[c], use)
+        value = y
+        prev = self._prev[c]
+        if not copy:
+            if prev is not None and self.lag_used(c) and t > prev[0]:
+                value = delag(y, prev[1], t - prev[0], self.sensor(c).lag_s)
+            self._prev[c] = (t, y)
+        return copy, value
+
+    def payload(self, channels: Sequence[int]) -> dict[str, dict[str, object]]:
+        """Per channel: the learned values in display units, their settledness, and what is used."""
+        from ..channels import CHANNELS
+
+        out: dict[str, dict[str, object]] = {}
+        for c in channels:
+            ch = CHANNELS[c]
+            v = self.sensor(c)
+            d: dict[str, object] = dict(v.as_dict(ch.scale))
+            d["unit"] = ch.unit
+            d["lag_used"] = self.lag_used(c)
+            d["copies_skipped"] = self.learners[c].copies
+            d["from_vehicle_file"] = self.start[c] is not None
+            out[ch.sensor] = d
+        return out
+
+
+def _mix(start: Learned, learned: Learned) -> Learned:
+    """Start values moved towards the learned ones by the learned values' settledness (noise and walk
+    geometrically), reported as settled."""
+    w = learned.settled
+
+    def g(a: float, b: float) -> float:
+        if not (math.isfinite(a) and a > 0):
+            return b
+        if not (math.isfinite(b) and b > 0):
+            return a
+        return math.exp((1 - w) * math.log(a) + w * math.log(b))
+
+    return Learned(learned.n, learned.rate_hz, learned.update_hz, g(start.noise, learned.noise),
+                   g(start.walk, learned.walk), learned.resolution if math.isfinite(learned.resolution) else start.resolution,
+                   (1 - w) * start.lag_s + w * learned.lag_s, max(start.lag_info, learned.lag_info), 1.0)
