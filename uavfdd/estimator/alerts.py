@@ -125,10 +125,13 @@ class AlertTracker:
             self._tracks[i] = _Track()
         return out
 
-    def update(self, t: float, findings: Mapping[int, Finding], p_fault: Sequence[float]) -> list[dict]:
+    def update(self, t: float, findings: Mapping[int, Finding], p_fault: Sequence[float],
+               confirm_extra: Sequence[float] = (0.0, 0.0, 0.0)) -> list[dict]:
         """One decision: the findings, at most one per channel (a channel without one is no
         candidate), and per channel the fault probability of the model that calls it (what an
-        event reports). Returns the events this decision raised or cleared."""
+        event reports). ``confirm_extra``: s a channel's candidacy must hold beyond ``confirm_s``
+        (a lagged sensor spreads every change over its lag). Returns the events this decision
+        raised or cleared."""
         out: list[dict] = []
         for i, tr in enumerate(self._tracks):
             fd = findings.get(i)
@@ -140,7 +143,7 @@ class AlertTracker:
                     tr.sum_f += fd.bias
                     tr.sum_s2 += sigma**2
                     tr.n += 1
-                    if t - tr.since >= self.settings.confirm_s - 1e-9:
+                    if t - tr.since >= self.settings.confirm_s + confirm_extra[i] - 1e-9:
                         tr.active = True
                         tr.since = math.nan
                         tr.kind = fd.kind
@@ -149,6 +152,12 @@ class AlertTracker:
                 else:
                     self._tracks[i] = _Track()
             else:
+                if fd is not None and fd.kind == "stuck" and tr.kind != "stuck":
+                    # a bias alert whose reading then froze: the alert is raised again as what it is
+                    tr.kind = "stuck"
+                    out.append(self._event(i, "raised", t, tr, p_fault[i], bias=fd.bias,
+                                           sigma=fd.sigma if math.isfinite(fd.sigma) else 0.0,
+                                           note=" (the bias alert became a stuck one)", evidence=fd.evidence))
                 if fd is not None:
                     sigma = fd.sigma if math.isfinite(fd.sigma) else 0.0
                     tr.since = math.nan

@@ -405,7 +405,8 @@ class VehicleEstimator:
         assert bank is not None
         sensor = bank.sensor(c) if self.learn else UNKNOWN
         copy = bank.learners[c].copy_of(y)
-        frozen = self.stuck is not None and self.stuck.observe(c, t, y, bank.m[c], sensor, copy)
+        others_idle = all(self.alerts.idle(o) for o in self.fault_channels if o != c)
+        frozen = self.stuck is not None and self.stuck.observe(c, t, y, bank.m[c], sensor, copy, others_idle)
         copy, value = bank.reading(c, t, y, use=not frozen and self.alerts.idle(c))
         if not self.learn:
             value = y
@@ -478,13 +479,21 @@ class VehicleEstimator:
         findings = isolate(m.fault, f_alert, fs, p.main.z, p.main.floors)
         for c, fd in others.items():
             findings.setdefault(c, fd)
-        alerts = self.alerts.update(t, findings, prob)
+        alerts = self.alerts.update(t, findings, prob, self._confirm_extra())
         fw = [pc * fc for pc, fc in zip(prob, f, strict=True)]
         if self.counters.epochs % self.settings.estimate_every == 0:
             out.append(("estimate", self._estimate(t, m.p_nf, m.p_af, m.fault, x, f, fs, fw, m.verdict.qd0, mdf)))
         for a in alerts:
             self.counters.alerts += 1
             out.append(("alert", a))
+
+    def _confirm_extra(self) -> tuple[float, float, float]:
+        """Per channel the lag used: a candidacy must outlast it (a spike the sensor spread over its
+        lag is no step)."""
+        bank = self.sensors
+        if bank is None or not self.learn:
+            return (0.0, 0.0, 0.0)
+        return bank.lag(0), bank.lag(1), bank.lag(2)
 
     def _estimate(self, t: float, p_nf: float, p_af: float, fault: bool, x: list[float], f: list[float],
                   fs: list[float], fw: list[float], qd0: list[float], mdf: list[float]) -> dict[str, Any]:

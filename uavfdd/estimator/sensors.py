@@ -19,7 +19,10 @@ change the IMU alone says the true value made. From the pairs ``(Δy, Δm)`` the
   IMU sees make it identifiable (their share of the reading's movement is in :attr:`Learned.lag_info`);
 - **timing offset**: the pure delay ``d`` that does the same (offline, :func:`fit_delay`): at the
   frequencies of manoeuvres a delay and a first-order lag look alike, so both are reported and the
-  lag is the one used.
+  lag is the one used: the reading fused is ``y + (m − ℓ)``, the lag error the model predicts added
+  back (``ℓ``: the model's prediction lagged like the sensor). Inverting the lag instead,
+  ``(y_k − a y_{k−1}) / (1 − a)``, would multiply white noise by ``√(1 + a²) / (1 − a)`` (4.4 for
+  τ = 0.3 s at 10 Hz) and sharpen every gust.
 
 :class:`SensorLearner` keeps the recent pairs of one channel and refits every ``every_s``; its
 :class:`Learned` says how settled each value is. The math is pure functions of arrays, shared by
@@ -141,21 +144,6 @@ def fit_delay(dy: np.ndarray, dm: np.ndarray, h: float, max_s: float = 1.0) -> f
     return best * h
 
 
-def delag(y: float, y_prev: float, h: float, tau: float) -> float:
-    """The value a first-order lag ``τ`` was following: ``x_k = (y_k − a y_{k−1}) / (1 − a)``, the
-    lag inverted (``y`` itself for ``τ = 0``)."""
-    a = lag_coefficient(h, tau)
-    if a == 0.0:
-        return y
-    return (y - a * y_prev) / (1.0 - a)
-
-
-def delag_variance(sigma2: float, h: float, tau: float) -> float:
-    """Variance of :func:`delag`'s output for white reading noise ``σ²``: ``σ² (1 + a²) / (1 − a)²``."""
-    a = float(lag_coefficient(h, tau))
-    return sigma2 * (1.0 + a * a) / (1.0 - a) ** 2
-
-
 @dataclass(frozen=True, slots=True)
 class Learned:
     """What a channel's sensor looks like so far (SI: m/s or rad, s, Hz)."""
@@ -216,6 +204,7 @@ class SensorLearner:
         self.n_msgs = 0
         self._t_first = math.nan
         self._t_fit = -math.inf
+        self._lag = (0.0, 0.0)  # (τ, share of the movement explained) of the best-identified fit
         self._last: tuple[float, float, float] | None = None  # (t, y, m) of the last reading
 
     def copy_of(self, y: float) -> bool:
@@ -253,8 +242,10 @@ class SensorLearner:
         rate = self.n_msgs / span if span > 0 else math.nan
         out, self.copies = fit_sensor(np.fromiter(self._dy, float), np.fromiter(self._dm, float),
                                       np.fromiter(self._h, float), self.taus)
-        return Learned(self.n, rate, out.update_hz, out.noise, out.walk, out.resolution, out.lag_s,
-                       out.lag_info, min(self.n / self.n_full, 1.0))
+        if out.lag_info >= self._lag[1]:  # the lag is the sensor's: the best-identified fit says it
+            self._lag = (out.lag_s, out.lag_info)
+        return Learned(self.n, rate, out.update_hz, out.noise, out.walk, out.resolution, self._lag[0],
+                       self._lag[1], min(self.n / self.n_full, 1.0))
 
 
 def merge_copies(dy: np.ndarray, dm: np.ndarray, h: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -312,8 +303,10 @@ class SensorBank:
             if v is not None:
                 self.learners[c].copies = v.resolution < 0.1 * max(v.noise, v.walk, 1e-12) or not math.isfinite(v.resolution)
         self.m = [0.0, 0.0, 0.0]
+        self.ell = [0.0, 0.0, 0.0]
+        """Per channel the model's running prediction lagged like the sensor (at its last reading)."""
         self._x = (0.0, 0.0, 0.0)
-        self._prev: list[tuple[float, float] | None] = [None, None, None]
+        self._t_prev = [math.nan, math.nan, math.nan]
         self.floor = (s.min_noise_airspeed, s.min_noise_deg * math.pi / 180.0, s.min_noise_deg * math.pi / 180.0)
 
     def restart(self, x: tuple[float, float, float]) -> None:
@@ -321,7 +314,8 @@ class SensorBank:
         self._x = x
         for ln in self.learners:
             ln.restart()
-        self._prev = [None, None, None]
+        self._t_prev = [math.nan, math.nan, math.nan]
+        self.ell = list(self.m)
 
     def before_predict(self, x: tuple[float, float, float]) -> None:
         self._x = x
@@ -347,32 +341,33 @@ class SensorBank:
         v = self.sensor(c)
         if not math.isfinite(v.noise) or v.settled <= 0:
             return r0
-        h = 1.0 / v.update_hz if v.update_hz > 0 else 0.1
         r = max(v.noise, self.floor[c]) ** 2
-        if self.lag_used(c):
-            r = delag_variance(r, h, v.lag_s)
         w = min(v.settled, 1.0)
         return math.exp((1.0 - w) * math.log(r0) + w * math.log(r))
 
-    def lag_used(self, c: int) -> bool:
-        """The reading is de-lagged before it is fused: the lag is identified and half settled."""
+    def lag(self, c: int) -> float:
+        """The lag used for channel ``c`` (s): the learned one once it is identified (the model
+        explains at least ``lag_info`` of the reading's movement), else 0."""
         v = self.sensor(c)
-        return v.lag_s > 0 and v.lag_info >= self.settings.lag_info and v.settled >= 0.5
+        return v.lag_s if v.lag_s > 0 and v.lag_info >= self.settings.lag_info else 0.0
+
+    def lag_used(self, c: int) -> bool:
+        return self.lag(c) > 0
 
     def reading(self, c: int, t: float, y: float, use: bool) -> tuple[bool, float]:
         """A reading of channel ``c``: ``(copy, value to fuse)``. A copy of the last reading is not
-        fused; the value is de-lagged where the lag is used. ``use``: the reading may teach the
-        learner (not frozen, no alert on the channel)."""
+        fused. Where the lag is used the value is the reading plus the lag error the model predicts,
+        ``y + (m − ℓ)`` (``ℓ``: the model's prediction lagged like the sensor): the manoeuvres the IMU
+        sees are taken out of the lag without amplifying the noise, as inverting the lag would.
+        ``use``: the reading may teach the learner (not frozen, no alert on the channel)."""
         ln = self.learners[c]
         copy = ln.copy_of(y)
         ln.observe(t, y, self.m[c], use)
-        value = y
-        prev = self._prev[c]
-        if not copy:
-            if prev is not None and self.lag_used(c) and t > prev[0]:
-                value = delag(y, prev[1], t - prev[0], self.sensor(c).lag_s)
-            self._prev[c] = (t, y)
-        return copy, value
+        tau, t0 = self.lag(c), self._t_prev[c]
+        a = math.exp(-(t - t0) / tau) if tau > 0 and t > t0 else 0.0  # NaN t0: False
+        self.ell[c] = a * self.ell[c] + (1.0 - a) * self.m[c]
+        self._t_prev[c] = t
+        return copy, y + (self.m[c] - self.ell[c])
 
     def payload(self, channels: Sequence[int]) -> dict[str, dict[str, object]]:
         """Per channel: the learned values in display units, their settledness, and what is used."""

@@ -79,14 +79,16 @@ class StuckSettings:
     window_s: float = 1.0
     """s: a reading frozen this long, over at least 5 samples, is stuck."""
     tol: float = 0.1
-    """Frozen: the reading's movement (or roughness) is below this fraction of what its sensor and
-    the model say it should be (in RMS)."""
+    """Frozen: the reading's roughness is below this fraction (in RMS) of what its white noise
+    gives, or its range below this fraction of the change the model predicts."""
     k_res: float = 3.0
-    """... and what they say is more than this many resolution steps per increment."""
+    """... and what they say is more than this many resolution steps."""
+    k_sigma: float = 5.0
+    """The model's predicted change must exceed this many σ of its own prediction over the window."""
 
     def __post_init__(self) -> None:
         _check(self, "estimator.stuck")
-        _positive(self, "estimator.stuck", "window_s", "tol", "k_res")
+        _positive(self, "estimator.stuck", "window_s", "tol", "k_res", "k_sigma")
 
 
 @dataclass(frozen=True)

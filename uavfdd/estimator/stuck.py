@@ -1,24 +1,25 @@
 """Stuck sensors: a reading that stops moving while its sensor and the model say it should move.
 
-Over the last ``window_s`` a live reading moves by what the true value does plus its own noise.
-With the sensor's learned white noise σ, random walk ``w`` and lag ``τ``
-(:mod:`uavfdd.estimator.sensors`) and the model's predicted increments ``Δm`` lagged by ``τ``
-(``Δℓ``), a live reading's movement over ``n`` increments is expected to be about
+A live reading moves by what the true value does plus its own noise. With the sensor's learned
+white noise σ, its random walk ``w`` against the model per reading and its lag ``τ``
+(:mod:`uavfdd.estimator.sensors`), over the last ``window_s`` (``n`` increments a live sensor
+makes) the reading is **stuck** when either
 
-- ``E₁ = Σ Δℓ² + n (2σ² + w²)`` in its first differences (what the model says the value did, plus
-  noise and the turbulence the IMU does not see), and
-- ``E₂ = Σ (Δ²ℓ)² + n (6σ² + 2w²)`` in its second differences (its roughness: a noisy sensor is
-  rough however smooth the flight).
+- **its noise vanished**: its roughness, the sum of squared second differences ``O₂ = Σ (Δ²y)²``,
+  falls below ``tol²`` of what its white noise alone gives, ``E₂ = 6 σ² (n − 1)``, and that noise
+  is more than its resolution allows (``σ ≥ k_res · resolution``). A smooth sensor (σ near 0: an
+  air-data computer's filtered output, whose roughness follows the flight, not the sensor) is never
+  judged this way; or
+- **the model says it moved**: the model's predicted change over the window, lagged like the
+  sensor (``D = ℓ_last − ℓ_first``), exceeds ``k_sigma`` σ of the model's prediction over the window,
+  ``σ_D = √(n (w² + 2σ²))``, plus ``k_res`` resolution steps, while the reading's range stays below
+  ``tol |D|``, and no other air-data channel is alerting (a faulty sensor fused elsewhere makes the
+  model's prediction of this one wrong). A smooth sensor that tracks the model is healthy.
 
-The reading is **stuck** when its observed movement ``O₁ = Σ Δy²`` or roughness ``O₂ = Σ (Δ²y)²``
-falls below ``tol²`` of the expected one, and the expected one is more than the sensor's
-resolution allows: ``E ≥ n (k_res · resolution)²``. A quantised, smooth sensor in steady flight
-(expected movement below its resolution) is never stuck; one that tracks the model is healthy.
-Until the sensor's noise has been learned the test uses the model alone (σ = w = 0).
-
-A frozen reading is no longer fused (the estimator follows the IMU instead); the finding carries
-the evidence: the model's predicted change and the observed change over the window, and the
-expected and observed RMS movement per increment.
+Until the sensor has been learned (its first fit) the test does not judge: the uncertainty of the
+model's prediction is unknown. A frozen reading is no longer fused (the estimator follows the IMU
+instead); the finding carries the evidence: the predicted and the observed change over the window,
+and the observed against the expected RMS movement per reading.
 """
 
 from __future__ import annotations
@@ -33,24 +34,13 @@ from .sensors import Learned
 from .settings import StuckSettings
 
 
-def movement(y: Sequence[float], ell: Sequence[float], noise: float,
-             walk: float) -> tuple[float, float, float, float, int]:
-    """``(O₁, E₁, O₂, E₂, n)`` of readings ``y`` against the lagged model ``ell`` (same times), for
-    white noise σ = ``noise`` and random walk ``walk`` per increment (module docstring)."""
-    o1 = e1 = o2 = e2 = 0.0
-    dy0 = dl0 = math.nan
-    n = len(y) - 1
-    for k in range(n):
-        dy, dl = y[k + 1] - y[k], ell[k + 1] - ell[k]
-        o1 += dy * dy
-        e1 += dl * dl
-        if k:
-            a, b = dy - dy0, dl - dl0
-            o2 += a * a
-            e2 += b * b
-        dy0, dl0 = dy, dl
-    s2, w2 = noise * noise, walk * walk
-    return o1, e1 + n * (2 * s2 + w2), o2, e2 + max(n - 1, 0) * (6 * s2 + 2 * w2), n
+def roughness(y: Sequence[float]) -> float:
+    """``Σ (Δ²y)²``: the sum of squared second differences of the readings ``y``."""
+    o2 = 0.0
+    for k in range(len(y) - 2):
+        d = y[k + 2] - 2.0 * y[k + 1] + y[k]
+        o2 += d * d
+    return o2
 
 
 class StuckDetector:
@@ -68,10 +58,12 @@ class StuckDetector:
         for h in self._hist:
             h.clear()
 
-    def observe(self, c: int, t: float, y: float, m: float, sensor: Learned, copy: bool) -> bool:
+    def observe(self, c: int, t: float, y: float, m: float, sensor: Learned, copy: bool,
+                model_ok: bool = True) -> bool:
         """A reading ``y`` of channel ``c`` at ``t`` with the model's running prediction ``m``, the
-        channel's learned sensor, and whether ``y`` is a copy of the last reading; returns whether
-        the channel is frozen now."""
+        channel's learned sensor, whether ``y`` is a copy of the last reading, and whether the
+        model's prediction may be trusted (no other channel alerting); returns whether the channel
+        is frozen now."""
         h = self._hist[c]
         w = self.settings.window_s
         # the model lagged like the sensor: ℓ_k = a ℓ_{k−1} + (1 − a) m_k
@@ -87,35 +79,36 @@ class StuckDetector:
         frozen = False
         self.evidence[c] = {}
         if t - h[0][0] >= 0.9 * w and (len(h) >= 5 or copy):
-            frozen = self._test(c, h, sensor)
+            frozen = self._test(c, h, sensor, model_ok)
         if frozen and not self.stuck[c]:
             self.tally.add("stuck_detected")
         self.stuck[c] = frozen
         return frozen
 
-    def _test(self, c: int, h: deque[tuple[float, float, float]], sensor: Learned) -> bool:
+    def _test(self, c: int, h: deque[tuple[float, float, float]], sensor: Learned, model_ok: bool) -> bool:
         s = self.settings
+        if sensor.n == 0 or not math.isfinite(sensor.noise):
+            return False
         span = h[-1][0] - h[0][0]
         rate = sensor.update_hz if math.isfinite(sensor.update_hz) else len(h) / max(span, 1e-3)
+        steps = max(len(h) - 1, int(round(span * rate)))  # the increments a live sensor makes (copies folded)
         y = [e[1] for e in h]
-        ell = [e[2] for e in h]
-        learned = sensor.n > 0 and math.isfinite(sensor.noise)
-        noise = sensor.noise if learned else 0.0
-        walk = sensor.walk if learned and math.isfinite(sensor.walk) else 0.0
-        o1, e1, o2, e2, n = movement(y, ell, noise, walk)
-        steps = max(n, int(round(span * rate)))  # the increments a live sensor makes (copies folded)
-        per = 2 * noise * noise + walk * walk
-        e1 += (steps - n) * per
-        e2 *= steps / max(n, 1)
         res = sensor.resolution if math.isfinite(sensor.resolution) else 0.0
-        bar = steps * (s.k_res * res) ** 2
-        tol2 = s.tol * s.tol
-        frozen = (e1 > bar and e1 > 0 and o1 <= tol2 * e1) or (n >= 4 and e2 > bar and e2 > 0 and o2 <= tol2 * e2)
-        if frozen:
-            self.evidence[c] = {"predicted_change": ell[-1] - ell[0], "observed_change": y[-1] - y[0],
-                                "expected_rms": math.sqrt(e1 / steps), "observed_rms": math.sqrt(o1 / steps),
+        s2 = sensor.noise ** 2
+        walk = sensor.walk if math.isfinite(sensor.walk) else 0.0
+        o2 = roughness(y) * (steps - 1) / max(len(h) - 2, 1)
+        e2 = 6.0 * s2 * (steps - 1)
+        quiet = len(h) >= 5 and sensor.noise >= s.k_res * res and e2 > 0 and o2 <= s.tol ** 2 * e2
+        d, dy = h[-1][2] - h[0][2], y[-1] - y[0]
+        sigma_d = math.sqrt(steps * (walk * walk + 2.0 * s2))
+        moved = model_ok and abs(d) >= s.k_sigma * sigma_d + s.k_res * res and max(y) - min(y) <= s.tol * abs(d)
+        if quiet or moved:
+            self.evidence[c] = {"predicted_change": d, "observed_change": dy, "predicted_sigma": sigma_d,
+                                "expected_rms": math.sqrt(2.0 * s2 + walk * walk + d * d / steps / steps),
+                                "observed_rms": math.sqrt(sum((b - a) ** 2 for a, b in zip(y[:-1], y[1:], strict=True)) / steps),
                                 "window_s": span}
-        return frozen
+            return True
+        return False
 
     def findings(self, latest: Mapping[int, tuple[float, float]], x: Sequence[float],
                  innovation_var: Sequence[float]) -> dict[int, Finding]:
