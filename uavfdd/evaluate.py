@@ -8,7 +8,10 @@ A fixed, seeded scenario set on the small-UAV profile (``uav``: MEMS noise, int1
   the fault from 60 s (steps 40 s, ramp and stuck 60 s);
 - fault-free flights (20-min segments; by default one hour per turbulence level);
 - an *airspeed-only* variant (no AOA_SSA, the common ArduPilot/PX4 set-up) with the airspeed faults and
-  fault-free flights.
+  fault-free flights;
+- two *air-data computer* variants (:mod:`uavfdd.sim.sensors`: a 0.3 s first-order lag, low noise,
+  0.01-unit resolution, 10 Hz): ``adc`` with both vanes and ``adc-novane`` whose AOA_SSA reports a
+  sideslip of exactly 0, each with its fault flights and 20 fault-free minutes per level.
 
 Each flight goes the way a user's telemetry goes: the simulator's MAVLink bytes → :class:`BytesSource`
 → :class:`Ingester` (int16 quantisation, EAS → TAS, mixed rates) → :class:`VehicleEstimator` → alerts,
@@ -60,7 +63,11 @@ from .sim.faults import Fault
 
 TURBULENCE = ("light", "moderate", "severe")
 KINDS = ("step", "simultaneous", "ramp", "stuck", "fault-free")
-VARIANTS = ("vanes", "airspeed-only")
+VARIANTS = ("vanes", "airspeed-only", "adc", "adc-novane")
+"""MEMS sensors with vanes, MEMS without vanes, an air-data computer (lagged, quantised, 10 Hz)
+with vanes, and one without a sideslip vane (:mod:`uavfdd.sim.sensors`)."""
+ADC_FAULT_FREE_MIN = 20.0
+"""Fault-free minutes per turbulence level of each air-data-computer variant (quick: 10)."""
 TARGETS = ("step_1s", "ramp_3ms", "stuck_3s", "no_false_alarm")
 TARGET_TEXT = {
     "step_1s": "steps ≥ 3 m/s / ≥ 2° detected and isolated within 1 s (light, moderate)",
@@ -101,6 +108,8 @@ class Scenario:
     faults: tuple[Fault, ...] = ()
     airspeed_only: bool = False
     label: str = ""
+    sensors: str = "mems"
+    """The simulator's air-data sensor model (:mod:`uavfdd.sim.sensors`)."""
 
     def __post_init__(self) -> None:
         if self.kind not in KINDS:
@@ -112,6 +121,8 @@ class Scenario:
 
     @property
     def variant(self) -> str:
+        if self.sensors != "mems":
+            return self.sensors
         return "airspeed-only" if self.airspeed_only else "vanes"
 
     def sim_settings(self) -> Any:
@@ -119,15 +130,15 @@ class Scenario:
 
         rates = (("AOA_SSA", 0.0),) if self.airspeed_only else ()
         return SimSettings(profile="uav", turbulence=self.turbulence, duration=self.duration_s, seed=self.seed,
-                           faults=self.faults, manoeuvres=True, rates=rates)
+                           faults=self.faults, manoeuvres=True, rates=rates, sensors=self.sensors)
 
     def to_json(self) -> dict[str, Any]:
         return {"id": self.id, "label": self.label, "kind": self.kind, "variant": self.variant,
                 "turbulence": self.turbulence, "duration_s": self.duration_s, "seed": self.seed,
-                "faults": [f.to_json() for f in self.faults]}
+                "sensors": self.sensors, "faults": [f.to_json() for f in self.faults]}
 
 
-def _fault_templates(airspeed_only: bool) -> list[tuple[str, str, str, tuple[Fault, ...]]]:
+def _fault_templates(airspeed_only: bool, sideslip: bool = True) -> list[tuple[str, str, str, tuple[Fault, ...]]]:
     """``(id, label, kind, faults)`` of the fault flights (flight clock, SI)."""
     t0, t1, t2 = FAULT_T_ON, FAULT_T_ON + STEP_LEN_S, FAULT_T_ON + SLOW_LEN_S
     out = [
@@ -138,6 +149,9 @@ def _fault_templates(airspeed_only: bool) -> list[tuple[str, str, str, tuple[Fau
         out += [
             ("aoa_step_+2", "AoA +2° step", "step", (Fault("aoa", "bias", t0, t1, 2.0 * DEG_TO_RAD),)),
             ("aoa_step_-2", "AoA −2° step", "step", (Fault("aoa", "bias", t0, t1, -2.0 * DEG_TO_RAD),)),
+        ]
+    if not airspeed_only and sideslip:
+        out += [
             ("sideslip_step_+2", "sideslip +2° step", "step", (Fault("sideslip", "bias", t0, t1, 2.0 * DEG_TO_RAD),)),
             ("sideslip_step_-2", "sideslip −2° step", "step", (Fault("sideslip", "bias", t0, t1, -2.0 * DEG_TO_RAD),)),
         ]
@@ -168,22 +182,26 @@ def default_scenarios(seed: int = 6, quick: bool = False, fault_free_minutes: fl
     ffa = (10.0 if quick else 20.0) if fault_free_minutes_airspeed_only is None else float(fault_free_minutes_airspeed_only)
     if ff < 0 or ffa < 0 or not (math.isfinite(ff) and math.isfinite(ffa)):
         raise EvaluateError("fault-free minutes must be finite and >= 0")
+    adc = 10.0 if quick else ADC_FAULT_FREE_MIN
     out: list[Scenario] = []
-    for airspeed_only, minutes in ((False, ff), (True, ffa)):
-        tag = "as-only/" if airspeed_only else ""
+    for airspeed_only, minutes, sensors in ((False, ff, "mems"), (True, ffa, "mems"), (False, adc, "adc"),
+                                             (False, adc, "adc-novane")):
+        tag = "as-only/" if airspeed_only else ("" if sensors == "mems" else f"{sensors}/")
         for level in levels:
-            for fid, label, kind, faults in _fault_templates(airspeed_only):
-                out.append(Scenario(f"{tag}{level}/{fid}", kind, level, FAULT_FLIGHT_S, 0, faults, airspeed_only, label))
+            for fid, label, kind, faults in _fault_templates(airspeed_only, sensors != "adc-novane"):
+                out.append(Scenario(f"{tag}{level}/{fid}", kind, level, FAULT_FLIGHT_S, 0, faults, airspeed_only, label,
+                                    sensors))
             left, k = minutes * 60.0, 1
             while left > 1e-9:
                 d = min(SEGMENT_MIN * 60.0, left)
                 out.append(Scenario(f"{tag}{level}/fault_free_{k}", "fault-free", level, d, 0, (), airspeed_only,
-                                    f"fault-free {d / 60:g} min"))
+                                    f"fault-free {d / 60:g} min", sensors))
                 left -= d
                 k += 1
-    # seeds: one per flight, stable under the order of the list
-    return tuple(Scenario(s.id, s.kind, s.turbulence, s.duration_s, seed * 1000 + i, s.faults, s.airspeed_only, s.label)
-                 for i, s in enumerate(out))
+    # seeds: one per flight, stable under the order of the list (the air-data-computer flights come
+    # last, so the MEMS flights keep the seeds they had before the sensor models)
+    return tuple(Scenario(s.id, s.kind, s.turbulence, s.duration_s, seed * 1000 + i, s.faults, s.airspeed_only, s.label,
+                          s.sensors) for i, s in enumerate(out))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -575,7 +593,7 @@ def format_rows_md(rows: Sequence[Mapping[str, Any]]) -> str:
             "estimate error | ramp at detection | stuck Δt vs 2-unit (s) | target |")
     lines = [head, "|" + "---|" * 12]
     for r in rows:
-        name = ("airspeed-only: " if r["variant"] == "airspeed-only" else "") + (r.get("label") or r["scenario"])
+        name = ("" if r["variant"] == "vanes" else f"{r['variant']}: ") + (r.get("label") or r["scenario"])
         if r.get("error"):
             lines.append(f"| {name} | {r['turbulence']} | {r['method']} | error: {r['error'][:60]} |"
                          + " |" * 8 + f" {_targets_cell(r)} |")

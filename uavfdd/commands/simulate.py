@@ -38,6 +38,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     pace.add_argument("--speed", type=float, default=1.0, help="flight seconds per wall second when streaming (default 1)")
     pace.add_argument("--fast", action="store_true", help="stream without pacing")
     p.add_argument("--no-manoeuvres", action="store_true", help="straight and level")
+    p.add_argument("--sensors", choices=("mems", "adc", "adc-novane"), default="mems",
+                   help="air-data sensor model: mems (noisy, no lag), adc (air-data computer: 0.3 s lag, low noise, "
+                        "0.01-unit steps, 10 Hz), adc-novane (adc without a sideslip vane: sideslip 0); default mems")
     p.add_argument("--boot-offset", type=float, default=30.0, help="vehicle boot time at the start of the flight, s")
     p.add_argument("--sysid", type=int, default=1)
     p.add_argument("--tcp-wait", type=float, default=60.0, help="seconds to wait for the first TCP client")
@@ -78,6 +81,7 @@ def run(args: argparse.Namespace) -> int:
             speed=args.speed,
             fast=args.fast,
             manoeuvres=not args.no_manoeuvres,
+            sensors=args.sensors,
             boot_offset_s=args.boot_offset,
             sysid=args.sysid,
             tcp_wait_s=args.tcp_wait,

@@ -93,12 +93,17 @@ class AirspeedHypothesis:
         self._dt = 0.0
         return self.dmae.predict(u1, dt, u0)
 
-    def step(self, t: float, latest: Mapping[int, tuple[float, float]]) -> bool:
+    def step(self, t: float, latest: Mapping[int, tuple[float, float]],
+             angles: tuple[float, float] | None = None) -> bool:
         """At an airspeed sample: one time update over the interval since its last step (one air-data
         epoch, 0.1 s at 10 Hz), then the airspeed with the latest attitude if it is within
         ``attitude_s``. A fifth of the cost of following every IMU sample; what it leaves out (the
         IMU noise and the manoeuvre inside one epoch) moves V by millimetres per second against
-        0.35 m/s of airspeed noise. False on a numerical failure."""
+        0.35 m/s of airspeed noise. ``angles``: the main model's no-fault α, β, which this model
+        takes over before it predicts (it observes neither, and integrated freely they drift: 0.5° to
+        27° in 1 s in a real autopilot's turn). False on a numerical failure."""
+        if angles is not None:
+            self.dmae.pin_angles(*angles)
         if not self._predict():
             return False
         y, m = self._y, self._m

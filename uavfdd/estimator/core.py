@@ -164,6 +164,13 @@ class Dmae:
         """``R`` of row ``c`` now (m²/s², rad²)."""
         return float(self.Pm[K.P_R + c])
 
+    def pin_angles(self, alpha: float, beta: float) -> None:
+        """Set both filters' α and β (rad) to values from elsewhere, their covariances untouched:
+        a model that observes neither would otherwise integrate them freely."""
+        S = self.S
+        S[K.XNF + 1] = S[K.XAF + 1] = alpha
+        S[K.XNF + 2] = S[K.XAF + 2] = beta
+
     # ---- views -------------------------------------------------------------------------------
     def air_x(self) -> tuple[float, float, float]:
         """The no-fault filter's ``V, α, β`` now (for the model's running prediction)."""

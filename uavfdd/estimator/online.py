@@ -386,7 +386,7 @@ class VehicleEstimator:
         else:
             latest = self.latest if c != 0 or values[0] == self.latest[0][1] else {**self.latest, 0: (t, values[0])}
             if not p.main.update(rows, values) or (
-                    p.airspeed is not None and c == 0 and not p.airspeed.step(t, latest)):
+                    p.airspeed is not None and c == 0 and not p.airspeed.step(t, latest, self._angles())):
                 self.counters.numerical_failures += 1
                 self._stop(out, t, "numerical failure (innovation covariance): restarting")
                 return
@@ -397,6 +397,14 @@ class VehicleEstimator:
             # airspeed opens the epoch; AoA/sideslip open their own (vane_epochs) or fold into the
             # next airspeed epoch, unless the airspeed has been silent for epoch_timeout_s
             self.epochs.open(t, self.t_filter)
+
+    def _angles(self) -> tuple[float, float] | None:
+        """The main model's no-fault α, β for the airspeed hypothesis (``airspeed_hypothesis.pin_angles``)."""
+        p = self.parts
+        if p is None or not self.settings.airspeed_hypothesis.pin_angles:
+            return None
+        dm = p.main.dmae
+        return dm.nf_x(1), dm.nf_x(2)
 
     def _sense(self, c: int, t: float, y: float) -> tuple[bool, bool, float]:
         """A reading of air-data channel ``c`` through the sensor bank and the stuck test:

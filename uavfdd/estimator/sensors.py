@@ -15,8 +15,11 @@ change the IMU alone says the true value made. From the pairs ``(Δy, Δm)`` the
   message is a copy, not a measurement: SITL sends each 10 Hz airspeed twice at 20 Hz);
 - **lag**: the time constant ``τ`` of a first-order lag of the reading behind the model,
   ``y_k = a y_{k−1} + (1 − a) x_k`` with ``a = e^{−h/τ}`` (:func:`fit_lag`): the ``τ`` whose lagged
-  model increments best match the reading's, in a robust least-squares sense. Only manoeuvres the
-  IMU sees make it identifiable (their share of the reading's movement is in :attr:`Learned.lag_info`);
+  model increments best match the reading's, in a robust least-squares sense. Only what the IMU
+  sees (manoeuvres) identifies it: turbulence is coloured in ways no sensor model knows (fitting
+  the reading's own autocorrelation gave 0.04–0.53 s for a 0.3 s lag in simulated light and
+  moderate turbulence), so the share of the reading's movement the lagged model explains is
+  :attr:`Learned.lag_info`, and of all fits the best-identified one gives the lag;
 - **timing offset**: the pure delay ``d`` that does the same (offline, :func:`fit_delay`): at the
   frequencies of manoeuvres a delay and a first-order lag look alike, so both are reported and the
   lag is the one used: the reading fused is ``y + (m − ℓ)``, the lag error the model predicts added
@@ -61,11 +64,18 @@ def robust_var(x: np.ndarray) -> float:
     return float((np.median(np.abs(x)) * MAD_TO_SIGMA) ** 2)
 
 
-def variogram_fit(e: np.ndarray, lags: Sequence[int] = LAGS) -> tuple[float, float]:
+def walk_shape(L: int, a: float) -> float:
+    """Variogram of a unit random walk seen through a first-order lag ``a`` at lag ``L`` readings:
+    ``L − 2a (1 − a^L) / (1 − a²)`` (``L`` without lag): the lag smooths the walk's short scales."""
+    return L - 2.0 * a * (1.0 - a**L) / (1.0 - a * a) if a > 0 else float(L)
+
+
+def variogram_fit(e: np.ndarray, lags: Sequence[int] = LAGS, a: float = 0.0) -> tuple[float, float]:
     """White noise σ² and random-walk growth ``g`` per reading of residual increments ``e``.
 
-    ``V(L) = Var(e_{k−L+1} + … + e_k) = 2σ² + L g`` for white measurement noise of variance σ² plus
-    a random walk of variance ``g`` per step (the turbulence the model does not see). ``V(L)`` by
+    ``V(L) = Var(e_{k−L+1} + … + e_k) = 2σ² + g s(L)`` for white measurement noise of variance σ²
+    plus a random walk of variance ``g`` per step (the turbulence the model does not see), which a
+    lagged sensor (``a = e^{−h/τ}``) sees smoothed: ``s(L)`` = :func:`walk_shape`. ``V(L)`` by
     :func:`robust_var` of the non-overlapping sums of ``L`` increments, fitted by least squares;
     both results clipped at 0. Returns ``(σ², g)`` (NaN with fewer than 8 sums per lag).
     """
@@ -77,7 +87,7 @@ def variogram_fit(e: np.ndarray, lags: Sequence[int] = LAGS) -> tuple[float, flo
             continue
         s = e[: n * L].reshape(n, L).sum(axis=1)
         vs.append(robust_var(s))
-        ls.append(float(L))
+        ls.append(walk_shape(L, a))
     if len(vs) < 2:
         return math.nan, math.nan
     A = np.column_stack([np.full(len(ls), 2.0), np.asarray(ls)])
@@ -109,13 +119,35 @@ def lagged(dm: np.ndarray, h: float, tau: float) -> np.ndarray:
     return lfilter([1.0 - a], [1.0, -a], np.asarray(dm, dtype=float))
 
 
+def trimmed_ms(r: np.ndarray, trim: float = 0.02) -> float:
+    """Mean square of ``r`` without its largest ``trim`` share: robust to a fault's step or a spike,
+    yet (unlike a median) it still weighs the few readings where much happens, such as a manoeuvre."""
+    r2 = np.sort(np.asarray(r, dtype=float) ** 2)
+    k = max(int(round(r2.size * (1.0 - trim))), 1)
+    return float(r2[:k].mean()) if r2.size else math.nan
+
+
+LAG_WINDOW_S = 1.0
+"""s: :func:`fit_lag` compares the reading's and the lagged model's changes over windows this long."""
+
+
+def moving_sum(x: np.ndarray, L: int) -> np.ndarray:
+    """Sums of ``L`` consecutive values (the change over ``L`` readings, for increments)."""
+    c = np.concatenate([[0.0], np.cumsum(np.asarray(x, dtype=float))])
+    return c[L:] - c[:-L]
+
+
 def fit_lag(dy: np.ndarray, dm: np.ndarray, h: float, taus: Sequence[float] = TAUS) -> tuple[float, np.ndarray]:
     """The first-order lag ``τ`` (s) of the reading behind the model: the one of ``taus`` that
-    minimises ``J(τ) = median((Δy − lagged(Δm, τ))²)``, refined by a parabola through the best three.
-    The turbulence the IMU does not see is in ``Δy`` but not in ``Δm``, so it adds to every ``J``
-    alike and does not bias the choice. Returns ``(τ, J)``."""
+    minimises ``J(τ) =`` :func:`trimmed_ms` of the difference between the reading's change and the
+    lagged model's over :data:`LAG_WINDOW_S` windows (:func:`moving_sum` of ``Δy − lagged(Δm, τ)``),
+    refined by a parabola through the best three. Over a window the white noise adds ``2σ²`` only
+    while the manoeuvres add up, so small model changes stand out of a noisy reading; the turbulence
+    the IMU does not see adds to every ``J`` alike and does not bias the choice (it only blurs it).
+    Returns ``(τ, J)``."""
     dy = np.asarray(dy, dtype=float)
-    J = np.array([float(np.median((dy - lagged(dm, h, t)) ** 2)) for t in taus])
+    L = max(1, min(int(round(LAG_WINDOW_S / h)), dy.size // 4)) if h > 0 else 1
+    J = np.array([trimmed_ms(moving_sum(dy - lagged(dm, h, t), L)) for t in taus])
     i = int(np.argmin(J))
     tau = float(taus[i])
     if 0 < i < len(taus) - 1:
@@ -163,7 +195,7 @@ class Learned:
     lag_s: float
     """First-order lag time constant."""
     lag_info: float
-    """Share of the reading's movement the model explains (0–1): how well the lag is identified."""
+    """Share of the reading's movement the lagged model explains (0–1): how well the lag is identified."""
     settled: float
     """0 (nothing learned) … 1 (settled): ``min(n / n_full, 1)``, the weight the learned values get."""
 
@@ -277,11 +309,11 @@ def fit_sensor(dy: np.ndarray, dm: np.ndarray, h: np.ndarray,
     if dy.size < 32 or not hm > 0:
         return Learned(0, math.nan, math.nan, math.nan, math.nan, res, 0.0, 0.0, 0.0), copies
     tau, J = fit_lag(dy, dm, hm, taus)
-    move = float(np.median(dy * dy))
+    move = trimmed_ms(moving_sum(dy, max(1, min(int(round(LAG_WINDOW_S / hm)), dy.size // 4))))
     info = float(min(max(1.0 - float(np.min(J)) / move, 0.0), 1.0)) if move > 0 else 0.0
-    if info < 0.2:  # the model explains too little of the movement to tell a lag from turbulence
-        tau = 0.0
-    s2, g = variogram_fit(dy - lagged(dm, hm, tau))
+    if tau >= taus[-1]:  # the best fit at the longest lag compared: a drift of the model, not a lag
+        tau, info = 0.0, 0.0
+    s2, g = variogram_fit(dy - lagged(dm, hm, tau), a=float(lag_coefficient(hm, tau)))
     if math.isfinite(res) and copies is False:
         s2 = max(s2, res * res / 12.0)  # quantisation is noise too
     return Learned(0, math.nan, 1.0 / hm, math.sqrt(s2) if math.isfinite(s2) else math.nan,

@@ -62,6 +62,8 @@ class AirspeedHypothesisSettings:
     """Its adaptation window (decisions, eq. 33)."""
     rk2_max_dt: float = 0.25
     """s: its time updates (one per airspeed sample) up to this long integrate with Heun's method."""
+    pin_angles: bool = True
+    """It takes the main model's no-fault α, β at each airspeed sample (it observes neither)."""
 
     def __post_init__(self) -> None:
         _check(self, "estimator.airspeed_hypothesis")
@@ -110,8 +112,9 @@ class SensorsSettings:
     min_noise_deg: float = 0.02
     """deg: the least noise σ used for the vanes in ``R``."""
     lag_info: float = 0.3
-    """The learned lag is used (the reading de-lagged before it is fused) once the model explains
-    this share of the reading's movement and the values are half settled."""
+    """The learned lag is used (the model's predicted lag error added to the reading before it is
+    fused, and a candidacy must outlast it) once the lagged model explains this share of the
+    reading's movement."""
 
     def __post_init__(self) -> None:
         _check(self, "estimator.sensors")

@@ -36,6 +36,7 @@ from .. import atmosphere
 from ..channels import CHANNELS, DEG_TO_RAD, RAD_TO_DEG
 from ..estimator.model import wrap_angle
 from .faults import Fault, apply_channel
+from .sensors import get_sensor_model, quantise
 from .truth import Profile, Truth, generate_truth, get_profile
 from .turbulence import resolve_turbulence
 
@@ -75,6 +76,7 @@ class SimSettings:
     ``tcp_wait_s`` for the first client) or ``tcp:HOST:PORT`` (connect), ``None`` for no link;
     ``speed``: flight seconds per wall second when streaming; ``fast``: no pacing at all.
     ``rates``: overrides of the profile's message rates (Hz; 0 disables a message).
+    ``sensors``: the air-data sensor model (:mod:`.sensors`: ``mems``, ``adc``, ``adc-novane``).
     """
 
     profile: str = "uav"
@@ -96,9 +98,11 @@ class SimSettings:
     home_alt: float = 0.0
     tcp_wait_s: float = 60.0
     rates: tuple[tuple[str, float], ...] = ()
+    sensors: str = "mems"
 
     def __post_init__(self) -> None:
         get_profile(self.profile)
+        get_sensor_model(self.sensors)
         resolve_turbulence(self.turbulence)
         if not (math.isfinite(self.duration) and self.duration > 0):
             raise ValueError(f"duration must be positive, got {self.duration}")
@@ -114,6 +118,7 @@ class SimSettings:
 
     def message_rates(self) -> dict[str, float]:
         rates = dict(get_profile(self.profile).rates)
+        rates.update({k: v for k, v in get_sensor_model(self.sensors).rates() if rates.get(k, 0) > 0})
         rates.update(dict(self.rates))
         return {k: float(v) for k, v in rates.items() if v > 0}
 
@@ -178,11 +183,20 @@ def build_flight(settings: SimSettings) -> Flight:
         imu[:, 3:] = np.round(imu[:, 3:] / prof.imu_quant[1]) * prof.imu_quant[1]
     att = truth.x[:, 3:] + rng.standard_normal((n, 3)) * rn[3:]
     att[:, 2] = wrap_angle(att[:, 2])
-    air = truth.x[:, :3] + rng.standard_normal((n, 3)) * rn[:3]
+    model = get_sensor_model(settings.sensors)
     frng = np.random.default_rng([settings.seed, 2])
     faults = list(settings.faults)
-    tas, aoa, ssa = (apply_channel(truth.t, air[:, ch.index], ch.sensor, faults, frng) for ch in CHANNELS)
-    reported = tas * np.sqrt(truth.density / atmosphere.RHO0) if prof.airspeed_eas else tas.copy()
+    eas = np.sqrt(truth.density / atmosphere.RHO0) if prof.airspeed_eas else np.ones(n)
+    if model.name == "mems":
+        air = truth.x[:, :3] + rng.standard_normal((n, 3)) * rn[:3]
+        tas, aoa, ssa = (apply_channel(truth.t, air[:, ch.index], ch.sensor, faults, frng) for ch in CHANNELS)
+    else:  # the sensed value (faults in) through the sensor: lag, noise, resolution
+        sensed = np.column_stack([apply_channel(truth.t, truth.x[:, ch.index], ch.sensor, faults, frng)
+                                  for ch in CHANNELS])
+        out = model.sense(truth.t, sensed, rng, rn[:3])
+        tas = quantise(out[:, 0] * eas, model.resolution[0]) / eas
+        aoa, ssa = quantise(out[:, 1], model.resolution[1]), quantise(out[:, 2], model.resolution[2])
+    reported = tas * eas
     return Flight(settings, prof, truth, imu, att, tas, reported, aoa, ssa, rates)
 
 
@@ -326,6 +340,7 @@ def truth_document(settings: SimSettings) -> dict[str, Any]:
         "sysid": settings.sysid,
         "vehicle": f"sys{settings.sysid}",
         "airspeed_eas": prof.airspeed_eas,
+        "sensors": settings.sensors,
         "rates": settings.message_rates(),
         "unix_start": settings.unix_start,
         "home": {"lat": settings.home_lat, "lon": settings.home_lon, "alt": settings.home_alt},
