@@ -21,6 +21,7 @@ COMMANDS = (
     "review",
     "reproduce",
     "evaluate",
+    "calibrate",
     "bench",
 )
 

@@ -20,6 +20,7 @@ from typing import TYPE_CHECKING, Any, TypeVar
 from .config import ConfigError, load, read_file
 from .estimator.alerts import AlertSettings
 from .estimator.settings import EstimatorSettings
+from .estimator.vehicle_file import VehicleSettings
 from .ingest import IngestSettings
 from .monitor.options import MonitorOptions
 
@@ -43,6 +44,7 @@ class MonitorSettings:
     zenoh: ZenohSettings = field(default_factory=ZenohSettings)
     mcap: McapSettings = field(default_factory=McapSettings)
     monitor: MonitorOptions = field(default_factory=MonitorOptions)
+    vehicle: VehicleSettings = field(default_factory=VehicleSettings)
 
 
 SECTIONS = tuple(f.name for f in dataclasses.fields(MonitorSettings))
@@ -106,6 +108,18 @@ def load_settings(
     settings = load_aggregate(MonitorSettings, config_file, overrides, environ)
     validate(settings)
     return settings
+
+
+def read_vehicle(path: str | os.PathLike[str]) -> VehicleSettings:
+    """The ``[vehicle]`` table of a ``VEHICLE.toml`` (``uavfdd calibrate``); :class:`ConfigError`
+    naming the field if it is malformed or missing."""
+    data = read_file(path)
+    if "vehicle" not in data:
+        raise ConfigError(f"{path}: no [vehicle] table (uavfdd calibrate writes one)")
+    try:
+        return load(VehicleSettings, "vehicle", data, None, {})
+    except ConfigError as exc:
+        raise ConfigError(f"{path}: {exc}") from exc
 
 
 def validate(settings: MonitorSettings) -> None:

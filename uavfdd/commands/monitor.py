@@ -38,6 +38,8 @@ def add_pipeline_arguments(p: argparse.ArgumentParser, *, live: bool) -> None:
                    help="dmae-uav (default: DMAE-CA with an airspeed prior in m/s and stuck-sensor detection), "
                         "dmae-ca (the paper with covariance adaptation) or dmae (the paper's baseline)")
     e.add_argument("--profile", choices=("uav", "paper"), help="noise profile: uav (MEMS, default) or paper")
+    e.add_argument("--vehicle", metavar="VEHICLE.toml",
+                   help="start from this vehicle's sensors (written by uavfdd calibrate; overrides [vehicle] of --config)")
     m = p.add_argument_group("pipeline")
     m.add_argument("--queue", type=int, metavar="N", help="bounded queue size (default 4096)")
     m.add_argument("--no-console", action="store_true", help="no alert lines / status line on stderr")
@@ -91,6 +93,10 @@ def settings_from_args(args: argparse.Namespace) -> MonitorSettings:
     from ..settings import load_settings
 
     settings = load_settings(getattr(args, "config", None), overrides_from_args(args))
+    if getattr(args, "vehicle", None):
+        from ..settings import read_vehicle
+
+        settings = dataclasses.replace(settings, vehicle=read_vehicle(args.vehicle))
     if not settings.mcap.path:
         settings = dataclasses.replace(settings, mcap=dataclasses.replace(settings.mcap, path=default_mcap_path()))
     return settings

@@ -15,6 +15,7 @@ from typing import Any
 from .alerts import AlertSettings
 from .online import Output, VehicleEstimator
 from .settings import EstimatorSettings
+from .vehicle_file import VehicleSettings
 
 MAX_ERROR_TEXTS = 3
 """Error texts kept per fleet (every error is counted)."""
@@ -38,9 +39,12 @@ class FleetErrors:
 class Fleet:
     """The vehicles' estimators, by system id; ``feed`` a sample, ``flush`` at the end of data."""
 
-    def __init__(self, settings: EstimatorSettings | None = None, alerts: AlertSettings | None = None) -> None:
+    def __init__(self, settings: EstimatorSettings | None = None, alerts: AlertSettings | None = None,
+                 vehicle: VehicleSettings | None = None) -> None:
+        """``vehicle``: the sensors every vehicle's estimator starts from (``VEHICLE.toml``)."""
         self.settings = settings or EstimatorSettings()
         self.alert_settings = alerts or AlertSettings()
+        self.vehicle = vehicle
         self.estimators: dict[int, VehicleEstimator] = {}
         self.errors = FleetErrors()
 
@@ -54,7 +58,8 @@ class Fleet:
         """The estimator of vehicle ``sysid`` (made on first use)."""
         est = self.estimators.get(sysid)
         if est is None:
-            est = self.estimators[sysid] = VehicleEstimator(sysid, self.settings, self.alert_settings)
+            est = self.estimators[sysid] = VehicleEstimator(sysid, self.settings, self.alert_settings,
+                                                            vehicle_file=self.vehicle)
         return est
 
     def feed(self, sample: Any) -> tuple[VehicleEstimator, list[Output]]:

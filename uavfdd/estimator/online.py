@@ -29,7 +29,6 @@ The module never imports pymavlink, zenoh or mcap: it sees :mod:`uavfdd.samples`
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -47,9 +46,10 @@ from .findings import Finding, isolate
 from .heal import HealMemory
 from .late_join import LateJoin
 from .main import MainModel
-from .sensors import UNKNOWN, Learned, SensorBank
+from .sensors import UNKNOWN, SensorBank
 from .settings import EstimatorSettings
 from .stuck import StuckDetector
+from .vehicle_file import VehicleSettings
 
 Output = tuple[str, dict[str, Any]]
 """A payload the estimator produced: ``("estimate" | "alert" | "status", payload)``."""
@@ -78,8 +78,8 @@ class VehicleEstimator:
 
     def __init__(self, sysid: int = 1, settings: EstimatorSettings | None = None,
                  alert_settings: AlertSettings | None = None, vehicle: str | None = None,
-                 sensors: Sequence[Learned | None] = (None, None, None)):
-        """``sensors``: per air-data channel, the sensor values to start from (a ``VEHICLE.toml``)."""
+                 vehicle_file: VehicleSettings | None = None):
+        """``vehicle_file``: the sensors to start from (``VEHICLE.toml``, the ``[vehicle]`` table)."""
         self.sysid = sysid
         self.vehicle = vehicle or vehicle_name(sysid)
         self.settings = settings or EstimatorSettings()
@@ -89,7 +89,10 @@ class VehicleEstimator:
         s = self.settings
         self.learn = s.has("sensors")
         self.stuck = StuckDetector(s.stuck, self.counters.extra) if s.has("stuck") else None
-        self.sensors = SensorBank(s.sensors, sensors) if (self.learn or self.stuck) else None
+        self.vehicle_file = vehicle_file or VehicleSettings()
+        self.vehicle_note = ""
+        """Why the vehicle file is not used (empty while it is, or there is none)."""
+        self.sensors = SensorBank(s.sensors, self.vehicle_file.start()) if (self.learn or self.stuck) else None
         """The sensors learned from this vehicle's data, and the model's running prediction."""
         self.first_value: dict[int, float] = {}
         self.moved: set[int] = set()
@@ -176,6 +179,7 @@ class VehicleEstimator:
             "armed": self.armed,
             "channels": [SENSORS[c] for c in self.fault_channels],
             "absent_channels": [SENSORS[c] for c in self.absent()],
+            **({"vehicle_file": self.vehicle_note or "used"} if not self.vehicle_file.empty else {}),
             **({"sensors": self.sensors.payload(self.fault_channels)} if self.sensors and self.learn else {}),
             "counters": {**self.counters.as_dict(), **(self.parts.main.dmae.counters if self.parts else {})},
             "active_alerts": self.alerts.active,
@@ -250,6 +254,11 @@ class VehicleEstimator:
         if p.airspeed is not None:
             p.airspeed.reset(x0, t)
         if self.sensors is not None:
+            note = self.vehicle_file.mismatch(tuple(SENSORS[c] for c in self.fault_channels))
+            if note and not self.vehicle_note:
+                self.vehicle_note = note
+                self.sensors.start = [None, None, None]
+                self.counters.extra.add("vehicle_file_mismatch")
             self.sensors.restart(p.main.dmae.air_x())
             self._t_noise = -math.inf
             self._use_noise(t)
@@ -259,6 +268,8 @@ class VehicleEstimator:
         self.epochs.cancel()
         self.state = "active"
         self.message = "estimating (" + ", ".join(SENSORS[c] for c in self.fault_channels) + ")"
+        if self.vehicle_note:
+            self.message += "; " + self.vehicle_note
         out.append(("status", self.status()))
 
     def _build(self, chans: tuple[int, ...]) -> Parts:

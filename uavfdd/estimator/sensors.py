@@ -221,6 +221,10 @@ class SensorLearner:
                  taus: Sequence[float] = TAUS) -> None:
         """``keep``: readings kept (5 min at 10 Hz); refit every ``every_s`` of vehicle time once
         ``min_n`` new values are in; ``n_full``: new values at which the learned values are settled."""
+        self._t: deque[float] = deque(maxlen=keep)
+        self.unused: list[float] = []
+        """Times of readings left out of the statistics (frozen or alerting) while ``keep`` holds
+        everything (offline calibration)."""
         self._dy: deque[float] = deque(maxlen=keep)
         self._dm: deque[float] = deque(maxlen=keep)
         self._h: deque[float] = deque(maxlen=keep)
@@ -254,9 +258,14 @@ class SensorLearner:
         if last is None:
             return
         h = t - last[0]
-        if not (h > 0) or not use:
+        if not (h > 0):
+            return
+        if not use:
+            if self._t.maxlen is not None and self._t.maxlen > 10**6:
+                self.unused.append(t)
             return
         self.n += y != last[1]
+        self._t.append(t)
         self._dy.append(y - last[1])
         self._dm.append(m - last[2])
         self._h.append(h)
@@ -267,6 +276,11 @@ class SensorLearner:
     def restart(self) -> None:
         """The estimator restarted: the model's running prediction starts anew (what was learned stays)."""
         self._last = None
+
+    def pairs(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The readings kept: their times and ``(Δy, Δm, h)``."""
+        return (np.fromiter(self._t, float), np.fromiter(self._dy, float), np.fromiter(self._dm, float),
+                np.fromiter(self._h, float))
 
     def fit(self, t: float) -> Learned:
         """Refit from the readings kept (:func:`fit_sensor`)."""

@@ -71,7 +71,7 @@ class Monitor:
         self.intake = Intake(source, _ingest_settings(self.settings), self.settings.monitor, self.stop_event,
                              self.link, self.summary_data.errors, self._ended)
         self.sinks = SinkSet(self.summary_data.errors)
-        self.fleet = Fleet(self.settings.estimator, self.settings.alerts)
+        self.fleet = Fleet(self.settings.estimator, self.settings.alerts, self.settings.vehicle)
         """The vehicles' estimators, by system id."""
         given = None if sinks is None else tuple(sinks)
         self._sink_choice = SinkChoice(given, tuple(extra_sinks), console_stream)
