@@ -6,10 +6,10 @@ white noise σ, its random walk ``w`` against the model per reading and its lag 
 makes) the reading is **stuck** when either
 
 - **its noise vanished**: its roughness, the sum of squared second differences ``O₂ = Σ (Δ²y)²``,
-  falls below ``tol²`` of what its white noise alone gives, ``E₂ = 6 σ² (n − 1)``, and that noise
-  is more than its resolution allows (``σ ≥ k_res · resolution``). A smooth sensor (σ near 0: an
-  air-data computer's filtered output, whose roughness follows the flight, not the sensor) is never
-  judged this way; or
+  falls below ``tol²`` of what its white noise alone gives, ``E₂ = 6 σ² (n − 1)``, where that
+  noise is more than its resolution allows (``σ ≥ k_res · resolution``) and makes most of the
+  reading's roughness (``6σ² ≥ 2w²``). A smooth sensor (σ small: an air-data computer's filtered
+  output, whose roughness follows the flight, not the sensor) is never judged this way; or
 - **the model says it moved**: the model's predicted change over the window, lagged like the
   sensor (``D = ℓ_last − ℓ_first``), exceeds ``k_sigma`` σ of the model's prediction over the window,
   ``σ_D = √(n (w² + 2σ²))``, plus ``k_res`` resolution steps, while the reading's range stays below
@@ -98,7 +98,8 @@ class StuckDetector:
         walk = sensor.walk if math.isfinite(sensor.walk) else 0.0
         o2 = roughness(y) * (steps - 1) / max(len(h) - 2, 1)
         e2 = 6.0 * s2 * (steps - 1)
-        quiet = len(h) >= 5 and sensor.noise >= s.k_res * res and e2 > 0 and o2 <= s.tol ** 2 * e2
+        noisy = sensor.noise >= s.k_res * res and 3.0 * s2 >= walk * walk
+        quiet = len(h) >= 5 and noisy and e2 > 0 and o2 <= s.tol ** 2 * e2
         d, dy = h[-1][2] - h[0][2], y[-1] - y[0]
         sigma_d = math.sqrt(steps * (walk * walk + 2.0 * s2))
         moved = model_ok and abs(d) >= s.k_sigma * sigma_d + s.k_res * res and max(y) - min(y) <= s.tol * abs(d)
