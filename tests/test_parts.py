@@ -23,6 +23,7 @@ from uavfdd.estimator.heal import HealMemory, kept_near, near_miss, undoes
 from uavfdd.estimator.late_join import LateJoin
 from uavfdd.estimator.main import MainModel
 from uavfdd.estimator.methods import METHODS, PARTS, get_method
+from uavfdd.estimator.sensors import UNKNOWN, Learned
 from uavfdd.estimator.settings import (
     AirspeedHypothesisSettings,
     EstimatorSettings,
@@ -62,27 +63,48 @@ def test_alert_tracker_takes_kind_and_size_from_the_finding_and_reports_the_call
 
 
 # ---- stuck --------------------------------------------------------------------------------------
-def test_a_reading_frozen_for_the_window_is_stuck_and_one_that_moves_is_not() -> None:
-    """Tolerance ``tol · σ``: with σ = 0.35 m/s and tol 0.1 a band of 0.035 m/s, over ≥ 5 samples and
-    90 % of the 1 s window."""
+def _sensor(noise: float, walk: float, res: float = 1e-6, lag: float = 0.0) -> Learned:
+    return Learned(500, 10.0, 10.0, noise, walk, res, lag, 0.9, 1.0)
+
+
+def test_a_noisy_reading_that_goes_quiet_is_stuck_and_a_live_one_is_not() -> None:
+    """White noise σ = 0.35 m/s (and a walk of 0.1): a reading whose second differences fall below
+    tol = 0.1 of 6σ² in RMS over the 1 s window (≥ 5 readings, 90 % of it) is stuck; noise of σ is not."""
     tally = Tally()
-    det = StuckDetector(StuckSettings(window_s=1.0, tol=0.1), [0.35**2, 1e-4, 1e-4], tally)
-    frozen = [det.observe(0, 0.1 * k, 20.0 + 0.01 * (k % 2)) for k in range(12)]  # 0.01 m/s wiggle
-    assert frozen[:9] == [False] * 9 and all(frozen[9:])  # t = 0.9 s: 90 % of the window, 10 samples
+    det = StuckDetector(StuckSettings(window_s=1.0, tol=0.1), tally)
+    s = _sensor(0.35, 0.1)
+    frozen = [det.observe(0, 0.1 * k, 20.0 + 0.01 * (k % 2), 0.0, s) for k in range(12)]  # 0.01 wiggle
+    assert frozen[:9] == [False] * 9 and all(frozen[9:])  # t = 0.9 s: 90 % of the window, 10 readings
     assert det.names == [0] and tally == {"stuck_detected": 1}
-    assert not det.observe(0, 1.2, 20.05)  # 0.05 m/s > 0.035: a live sensor
-    assert det.observe(0, 1.3, 20.05) is False and tally == {"stuck_detected": 1}
-    det.observe(0, 1.4, 20.05)
-    f = det.findings({0: (1.4, 20.05)}, [19.0, 0.0, 0.0], [0.25, 1e-4, 1e-4])
-    assert f == {} or f[0] == Finding(0, "stuck", pytest.approx(1.05), 0.5)
+    rng = np.random.default_rng(3)
+    live = StuckDetector(StuckSettings(), Tally())
+    assert not any(live.observe(0, 0.1 * k, 20.0 + 0.35 * rng.standard_normal(), 0.0, s) for k in range(600))
+    f = det.findings({0: (1.1, 20.01)}, [19.0, 0.0, 0.0], [0.25, 1e-4, 1e-4])
+    assert f[0].kind == "stuck" and f[0].bias == pytest.approx(1.01) and f[0].sigma == pytest.approx(0.5)
+    assert f[0].evidence["observed_rms"] < 0.1 * f[0].evidence["expected_rms"]
 
 
-def test_a_slowly_sampled_reading_needs_five_samples() -> None:
-    det = StuckDetector(StuckSettings(window_s=1.0), [0.35**2] * 3, Tally())
-    assert not any(det.observe(2, 0.3 * k, 0.0) for k in range(4))  # 4 samples over 0.9 s
-    assert det.observe(2, 1.2, 0.0)
-    f = det.findings({2: (1.2, 0.0)}, [0.0, 0.0, D(1.0)], [0.0, 0.0, D(0.5) ** 2])
-    assert f[2].kind == "stuck" and f[2].bias == pytest.approx(-D(1.0)) and f[2].sigma == pytest.approx(D(0.5))
+def test_a_smooth_sensor_is_stuck_only_when_the_model_says_it_moved() -> None:
+    """An air-data computer's output (σ 0, walk 0.02 per reading, 0.01 steps) sitting on one value is
+    healthy in steady flight (the model predicts no change) and stuck once the model predicts more
+    than 5 σ of its own prediction (√(10 · 0.02²) = 0.063) plus 3 steps; the evidence says so."""
+    s = _sensor(0.0, 0.02, res=0.01)
+    det = StuckDetector(StuckSettings(), Tally())
+    assert not any(det.observe(0, 0.1 * k, 30.0, 0.001 * k, s) for k in range(40))  # model: 0.01 m/s/s
+    det = StuckDetector(StuckSettings(), Tally())
+    got = [det.observe(0, 0.1 * k, 30.0, 0.05 * k, s) for k in range(20)]  # model: 0.5 m/s per s
+    assert not any(got[:9]) and all(got[10:])
+    ev = det.evidence[0]
+    assert ev["predicted_change"] == pytest.approx(0.5, abs=0.06) and ev["observed_change"] == 0.0
+    det = StuckDetector(StuckSettings(), Tally())  # the same reading tracking the model: healthy
+    assert not any(det.observe(0, 0.1 * k, 30.0 + round(0.05 * k, 2), 0.05 * k, s) for k in range(20))
+    det = StuckDetector(StuckSettings(), Tally())  # another sensor alerting: the model is not trusted
+    assert not any(det.observe(0, 0.1 * k, 30.0, 0.05 * k, s, model_ok=False) for k in range(20))
+
+
+def test_nothing_is_stuck_before_the_sensor_is_learned() -> None:
+    det = StuckDetector(StuckSettings(), Tally())
+    assert not any(det.observe(0, 0.1 * k, 20.0, 0.5 * k, UNKNOWN) for k in range(30))
 
 
 # ---- heal memory -----------------------------------------------------------------------------------

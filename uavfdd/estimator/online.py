@@ -423,9 +423,8 @@ class VehicleEstimator:
         bank = self.sensors
         assert bank is not None
         sensor = bank.sensor(c) if self.learn else UNKNOWN
-        copy = bank.learners[c].copy_of(y)
         others_idle = all(self.alerts.idle(o) for o in self.fault_channels if o != c)
-        frozen = self.stuck is not None and self.stuck.observe(c, t, y, bank.m[c], sensor, copy, others_idle)
+        frozen = self.stuck is not None and self.stuck.observe(c, t, y, bank.m[c], sensor, others_idle)
         copy, value = bank.reading(c, t, y, use=not frozen and self.alerts.idle(c))
         if not self.learn:
             value = y

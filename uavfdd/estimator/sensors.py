@@ -217,7 +217,7 @@ UNKNOWN = Learned(0, math.nan, math.nan, math.nan, math.nan, math.nan, 0.0, 0.0,
 class SensorLearner:
     """The recent readings of one air-data channel against the model, and what they say of its sensor."""
 
-    def __init__(self, keep: int = 3000, every_s: float = 10.0, min_n: int = 200, n_full: int = 1200,
+    def __init__(self, keep: int = 3000, every_s: float = 10.0, min_n: int = 100, n_full: int = 1200,
                  taus: Sequence[float] = TAUS) -> None:
         """``keep``: readings kept (5 min at 10 Hz); refit every ``every_s`` of vehicle time once
         ``min_n`` new values are in; ``n_full``: new values at which the learned values are settled."""

@@ -102,8 +102,8 @@ class SensorsSettings:
     """Readings kept per channel (5 min at 10 Hz)."""
     every_s: float = 10.0
     """s of vehicle time between refits."""
-    min_n: int = 200
-    """New values before the first fit."""
+    min_n: int = 100
+    """New values before the first fit (10 s at 10 Hz): until then the stuck test does not judge."""
     n_full: int = 1200
     """New values at which the learned noise is used in full (2 min at 10 Hz); before, ``R`` goes
     geometrically from the starting value to it."""

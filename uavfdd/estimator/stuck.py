@@ -58,12 +58,10 @@ class StuckDetector:
         for h in self._hist:
             h.clear()
 
-    def observe(self, c: int, t: float, y: float, m: float, sensor: Learned, copy: bool,
-                model_ok: bool = True) -> bool:
-        """A reading ``y`` of channel ``c`` at ``t`` with the model's running prediction ``m``, the
-        channel's learned sensor, whether ``y`` is a copy of the last reading, and whether the
-        model's prediction may be trusted (no other channel alerting); returns whether the channel
-        is frozen now."""
+    def observe(self, c: int, t: float, y: float, m: float, sensor: Learned, model_ok: bool = True) -> bool:
+        """A reading ``y`` of channel ``c`` at ``t`` (copies of the last one included) with the model's
+        running prediction ``m``, the channel's learned sensor, and whether the model's prediction
+        may be trusted (no other channel alerting); returns whether the channel is frozen now."""
         h = self._hist[c]
         w = self.settings.window_s
         # the model lagged like the sensor: ℓ_k = a ℓ_{k−1} + (1 − a) m_k
@@ -71,14 +69,12 @@ class StuckDetector:
         if h and sensor.lag_s > 0:
             a = math.exp(-(t - h[-1][0]) / sensor.lag_s)
             ell = a * h[-1][2] + (1.0 - a) * m
-        if copy and len(h) > 1 and h[-1][1] == y and h[-2][1] == y:
-            h.pop()  # a run of copies keeps its first and its latest reading
         h.append((t, y, ell))
         while len(h) > 2 and t - h[1][0] >= w:
             h.popleft()
         frozen = False
         self.evidence[c] = {}
-        if t - h[0][0] >= 0.9 * w and (len(h) >= 5 or copy):
+        if t - h[0][0] >= 0.9 * w and len(h) >= 5:
             frozen = self._test(c, h, sensor, model_ok)
         if frozen and not self.stuck[c]:
             self.tally.add("stuck_detected")
@@ -91,15 +87,15 @@ class StuckDetector:
             return False
         span = h[-1][0] - h[0][0]
         rate = sensor.update_hz if math.isfinite(sensor.update_hz) else len(h) / max(span, 1e-3)
-        steps = max(len(h) - 1, int(round(span * rate)))  # the increments a live sensor makes (copies folded)
+        steps = min(len(h) - 1, int(round(span * rate)))  # the new values a live sensor gives (copies aside)
         y = [e[1] for e in h]
         res = sensor.resolution if math.isfinite(sensor.resolution) else 0.0
         s2 = sensor.noise ** 2
         walk = sensor.walk if math.isfinite(sensor.walk) else 0.0
-        o2 = roughness(y) * (steps - 1) / max(len(h) - 2, 1)
+        o2 = roughness(y)
         e2 = 6.0 * s2 * (steps - 1)
         noisy = sensor.noise >= s.k_res * res and 3.0 * s2 >= walk * walk
-        quiet = len(h) >= 5 and noisy and e2 > 0 and o2 <= s.tol ** 2 * e2
+        quiet = steps >= 5 and noisy and e2 > 0 and o2 <= s.tol ** 2 * e2
         d, dy = h[-1][2] - h[0][2], y[-1] - y[0]
         sigma_d = math.sqrt(steps * (walk * walk + 2.0 * s2))
         moved = model_ok and abs(d) >= s.k_sigma * sigma_d + s.k_res * res and max(y) - min(y) <= s.tol * abs(d)
