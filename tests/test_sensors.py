@@ -1,0 +1,255 @@
+"""Sensors learned from the vehicle's data: the statistics on synthetic data with known answers, the
+online learner, absent channels, the vehicle file, the simulator's sensor models and calibrate."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy.signal import lfilter
+
+from uavfdd.channels import DEG_TO_RAD
+from uavfdd.config import ConfigError
+from uavfdd.estimator.alerts import AlertTracker
+from uavfdd.estimator.findings import Finding
+from uavfdd.estimator.online import VehicleEstimator
+from uavfdd.estimator.sensors import (
+    SensorLearner,
+    fit_lag,
+    fit_sensor,
+    merge_copies,
+    resolution,
+    robust_var,
+    variogram_fit,
+)
+from uavfdd.estimator.settings import EstimatorSettings
+from uavfdd.estimator.vehicle_file import SensorSpec, VehicleSettings, to_toml
+from uavfdd.samples import Airspeed, AngleOfAttack, Attitude, Heartbeat, Imu, Sideslip
+from uavfdd.settings import read_vehicle
+from uavfdd.sim.vehicle import SimSettings, build_flight
+
+RNG = np.random.default_rng(11)
+
+
+def _walk_plus_noise(n: int, sigma: float, g: float, seed: int = 1) -> np.ndarray:
+    """Increments of a reading = random walk (variance g per step) + white noise σ."""
+    r = np.random.default_rng(seed)
+    x = np.cumsum(r.standard_normal(n + 1) * math.sqrt(g))
+    y = x + r.standard_normal(n + 1) * sigma
+    return np.diff(y)
+
+
+def test_robust_variance_ignores_a_few_steps() -> None:
+    x = RNG.standard_normal(20000) * 0.3
+    assert robust_var(x) == pytest.approx(0.09, rel=0.05)
+    x[::100] += 5.0  # 1 % steps of 17 σ
+    assert robust_var(x) == pytest.approx(0.09, rel=0.08)
+    assert np.mean(x * x) > 3 * 0.09  # the mean square would learn them as noise (0.34)
+
+
+def test_variogram_separates_white_noise_from_the_walk() -> None:
+    """V(L) = 2σ² + L g: σ = 0.3 and g = 0.2² recovered within 10 % (20,000 increments, seed fixed)."""
+    s2, g = variogram_fit(_walk_plus_noise(20000, 0.3, 0.04))
+    assert math.sqrt(s2) == pytest.approx(0.3, rel=0.1) and math.sqrt(g) == pytest.approx(0.2, rel=0.1)
+    s2, g = variogram_fit(_walk_plus_noise(20000, 0.0, 0.04))
+    assert math.sqrt(s2) < 0.05 and math.sqrt(g) == pytest.approx(0.2, rel=0.1)
+
+
+def test_resolution_is_the_smallest_step() -> None:
+    y = np.round(np.cumsum(RNG.standard_normal(5000) * 0.03) / 0.01) * 0.01
+    assert resolution(np.diff(y)) == pytest.approx(0.01, rel=1e-6)
+    assert math.isnan(resolution(np.zeros(10)))
+
+
+def test_lag_recovered_from_manoeuvres() -> None:
+    """A reading lagged by τ = 0.3 s behind a manoeuvring true value at 10 Hz, with turbulence the
+    model does not see and white noise: fit_lag finds τ within 10 %."""
+    h, tau = 0.1, 0.3
+    t = np.arange(6000) * h
+    x = 3.0 * np.sin(2 * np.pi * t / 30.0) + 1.5 * np.sign(np.sin(2 * np.pi * t / 47.0))  # model sees this
+    a = math.exp(-h / tau)
+    gust = np.cumsum(RNG.standard_normal(t.size) * 0.02)
+    y = lfilter([1 - a], [1, -a], x + gust - x[0]) + x[0] + RNG.standard_normal(t.size) * 0.05
+    fit, _ = fit_lag(np.diff(y), np.diff(x), h)
+    assert fit == pytest.approx(tau, rel=0.1)
+    assert fit_lag(np.diff(x + RNG.standard_normal(t.size) * 0.05), np.diff(x), h)[0] < 0.05  # no lag
+
+
+def test_copies_are_folded_and_told_from_quantised_repeats() -> None:
+    dy = np.array([0.0, 0.4, 0.0, -0.2, 0.0, 0.3])
+    dm = np.array([0.1, 0.1, 0.1, 0.1, 0.1, 0.1])
+    h = np.full(6, 0.05)
+    my, mm, mh = merge_copies(dy, dm, h)
+    assert my.tolist() == [0.4, -0.2, 0.3] and mm == pytest.approx([0.2, 0.2, 0.2]) and mh == pytest.approx([0.1] * 3)
+    fine = _walk_plus_noise(4000, 0.2, 0.01)
+    doubled = np.ravel(np.column_stack([np.zeros_like(fine), fine]))  # each reading sent twice
+    assert fit_sensor(doubled, np.zeros_like(doubled), np.full(doubled.size, 0.05))[1] is True
+    coarse = np.diff(np.round(np.cumsum(RNG.standard_normal(4000) * 0.01) / 0.01) * 0.01)  # 0.01 steps
+    learned, copies = fit_sensor(coarse, np.zeros_like(coarse), np.full(coarse.size, 0.1))
+    assert copies is False and learned.resolution == pytest.approx(0.01)
+
+
+def test_learner_settles_online_and_reports_rates() -> None:
+    """Readings at 20 Hz, each value sent twice (a 10 Hz sensor): the rate is 20 Hz, new values 10 Hz,
+    the noise 0.3 within 10 %, settled after n_full new values."""
+    ln = SensorLearner(every_s=5.0, min_n=100, n_full=1000)
+    r = np.random.default_rng(4)
+    v = 20.0
+    for k in range(4000):
+        if k % 2 == 0:
+            v = 20.0 + r.standard_normal() * 0.3
+        ln.observe(0.05 * k, v, 0.0)
+    L = ln.learned
+    assert L.rate_hz == pytest.approx(20.0, rel=0.01) and L.update_hz == pytest.approx(10.0, rel=0.01)
+    assert L.noise == pytest.approx(0.3, rel=0.1) and L.settled == 1.0 and ln.copies
+
+
+def _flight(ssa: float | None, n: int = 2000) -> list:
+    """Straight and level at 22 m/s, 50 Hz IMU, airspeed 10 Hz, AoA (and SSA) 20 Hz."""
+    r = np.random.default_rng(2)
+    out = [Heartbeat(0.0, 1, 1, 3, True)]
+    for k in range(n):
+        t = 1.0 + 0.02 * k
+        out += [Imu(t, 1, 0.0, 0.0, -9.80665, 0.0, 0.0, 0.0), Attitude(t, 1, 0.0, 0.0, 0.5)]
+        if k % 5 == 0:
+            out.append(Airspeed(t, 1, 22.0 + 0.3 * r.standard_normal()))
+        if k % 5 in (0, 2):
+            out.append(AngleOfAttack(t, 1, 0.0 + 0.004 * r.standard_normal()))
+            if ssa is not None:
+                out.append(Sideslip(t, 1, ssa))
+    return out
+
+
+def test_a_sideslip_that_never_moves_is_absent_not_stuck() -> None:
+    """AOA_SSA's sideslip exactly 0 all flight: reported absent in status, left out of the fault
+    vector, never alerted (a vehicle without the vane)."""
+    est = VehicleEstimator(1, EstimatorSettings())
+    outs = [o for s in _flight(0.0) for o in est.feed(s)] + est.flush()
+    status = [p for k, p in outs if k == "status"][-1]
+    assert status["absent_channels"] == ["sideslip"] and status["channels"] == ["airspeed", "aoa"]
+    assert est.parts is not None and est.parts.main.channels == (0, 1)
+    assert not [p for k, p in outs if k == "alert"]
+    assert "sideslip" not in status["sensors"] and status["sensors"]["airspeed"]["n"] > 0
+
+
+def test_an_absent_channel_that_starts_moving_joins_the_fault_vector() -> None:
+    est = VehicleEstimator(1, EstimatorSettings())
+    samples = _flight(0.0, 600) + [Sideslip(13.0 + 0.05 * k, 1, 0.001 * (k % 3)) for k in range(5)]
+    for s in sorted(samples, key=lambda s: s.t):
+        est.feed(s)
+    assert est.absent() == [] and 2 in est.fault_channels
+
+
+def test_a_bias_alert_whose_reading_froze_is_raised_again_as_stuck() -> None:
+    tr = AlertTracker()
+    p = [0.9, 0.9, 0.9]
+    ev = []
+    for k in range(5):
+        ev += tr.update(10.0 + 0.1 * k, {0: Finding(0, "bias", -3.0, 0.4)}, p)
+    ev += tr.update(10.5, {0: Finding(0, "stuck", -2.0, 0.4, {"predicted_change": 6.0, "observed_change": -0.2,
+                                                               "expected_rms": 0.4, "observed_rms": 0.02,
+                                                               "window_s": 1.0})}, p)
+    assert [(e["state"], e["kind"]) for e in ev] == [("raised", "bias"), ("raised", "stuck")]
+    assert "predicted +6.00 m/s" in ev[1]["message"] and ev[1]["evidence"]["observed_change"] == -0.2
+
+
+# ---- the vehicle file ---------------------------------------------------------------------------------
+def _vehicle() -> VehicleSettings:
+    return VehicleSettings(channels=("airspeed", "aoa"), absent=("sideslip",), source=("a.tlog",),
+                           airspeed=SensorSpec("m/s", 0.05, 0.3, 0.01, 10.0, 10.0, 0.3, 0.9, 0.2, 5000),
+                           aoa=SensorSpec("deg", 0.05, 0.2, 0.01, 10.0, 10.0, 0.3, 0.5, 0.2, 5000))
+
+
+def test_vehicle_file_round_trip(tmp_path) -> None:
+    path = tmp_path / "v.toml"
+    path.write_text(to_toml(_vehicle()))
+    assert read_vehicle(path) == _vehicle()
+    start = _vehicle().start()
+    assert start[2] is None and start[1].noise == pytest.approx(0.05 * DEG_TO_RAD)
+
+
+@pytest.mark.parametrize("edit,field", [
+    (('unit = "deg"\nnoise = 0.05', 'unit = "m/s"\nnoise = 0.05'), r"\[vehicle\.aoa\]\.unit"),
+    (("noise = 0.05", "noise = -1.0"), r"\[vehicle\.airspeed\]: noise"),
+    (("walk = 0.3", "wlak = 0.3"), r"\[vehicle\.airspeed\]: unknown setting.*wlak"),
+    (('channels = ["airspeed", "aoa"]', 'channels = ["airspeed", "aoa", "yaw"]'), r"\[vehicle\]\.channels.*yaw"),
+    (('channels = ["airspeed", "aoa"]', 'channels = ["airspeed", "aoa", "sideslip"]'), r"both list"),
+    (("readings = 5000\n", "readings = 5000\n[", 1), r"v\.toml"),
+])
+def test_a_malformed_vehicle_file_names_the_field(tmp_path, edit, field) -> None:
+    text = to_toml(_vehicle())
+    old, new, *count = edit
+    path = tmp_path / "v.toml"
+    path.write_text(text.replace(old, new, *count))
+    with pytest.raises(ConfigError, match=field):
+        read_vehicle(path)
+
+
+def test_a_vehicle_file_for_other_sensors_is_not_used_and_says_why() -> None:
+    """The file says airspeed and AoA; the vehicle also has a sideslip vane: status names the field
+    and the estimator learns from the profile instead."""
+    est = VehicleEstimator(1, EstimatorSettings(), vehicle_file=_vehicle())
+    samples = _flight(None, 800)
+    samples += [Sideslip(s.t, 1, 0.002 * math.sin(s.t)) for s in samples if isinstance(s, AngleOfAttack)]
+    for s in sorted(samples, key=lambda s: s.t):
+        est.feed(s)
+    st = est.status()
+    assert "[vehicle].channels" in st["vehicle_file"] and est.counters.extra["vehicle_file_mismatch"] == 1
+    assert est.sensors.start == [None, None, None]
+    fits = VehicleEstimator(1, EstimatorSettings(), vehicle_file=_vehicle())
+    for s in _flight(0.0, 800):
+        fits.feed(s)
+    assert fits.status()["vehicle_file"] == "used" and fits.sensors.sensor(0).noise == pytest.approx(0.05, rel=0.5)
+
+
+# ---- the simulator's sensor models ----------------------------------------------------------------------
+def test_adc_sensor_model_lags_quantises_and_may_have_no_vane() -> None:
+    base = dict(turbulence=None, duration=40.0, seed=3, manoeuvres=True)
+    mems = build_flight(SimSettings(**base))
+    adc = build_flight(SimSettings(**base, sensors="adc"))
+    novane = build_flight(SimSettings(**base, sensors="adc-novane"))
+    assert adc.rates["AOA_SSA"] == 10.0 and adc.rates["AIRSPEED"] == 10.0 and mems.rates["AOA_SSA"] == 20.0
+    deg = adc.aoa / DEG_TO_RAD
+    assert np.allclose(deg, np.round(deg / 0.01) * 0.01, atol=1e-9)
+    eas = adc.airspeed
+    assert np.allclose(eas, np.round(eas / 0.01) * 0.01, atol=1e-9)
+    assert np.all(novane.ssa == 0.0) and not np.all(adc.ssa == 0.0)
+    # the lag, in closed form: a unit step through the noise-free model reads 1 - a^k after k samples,
+    # a = exp(-dt/tau), so 1 - 1/e one time constant after the step
+    from uavfdd.sim.sensors import SENSOR_MODELS, SensorModel
+
+    tau, dt = SENSOR_MODELS["adc"].lag_s, 0.02
+    t = np.arange(0.0, 3.0, dt)
+    step = np.zeros((t.size, 3))
+    step[1:, :] = 1.0
+    y = SensorModel("lag only", lag_s=tau, noise=(0.0, 0.0, 0.0)).sense(t, step, np.random.default_rng(0),
+                                                                       np.zeros(3))
+    a = math.exp(-dt / tau)
+    k = np.arange(t.size)
+    expect = np.where(k >= 1, 1.0 - a ** np.maximum(k, 0), 0.0)
+    assert np.allclose(y[:, 0], expect, atol=1e-12) and np.allclose(y[:, 2], expect, atol=1e-12)
+    assert abs(y[round(tau / dt), 0] - (1.0 - math.exp(-1.0))) < 1e-12  # tau after the last zero reading
+    mems_again = build_flight(SimSettings(**base))
+    assert np.array_equal(mems.tas, mems_again.tas)  # the MEMS model is the simulator as it was
+
+
+@pytest.mark.slow
+def test_learned_noise_of_simulated_sensors_within_20_percent() -> None:
+    """The online learner on simulated flights (light turbulence, 5 min): MEMS noise 0.35 m/s, 0.25°,
+    0.25°; the air-data computer's airspeed noise 0.05 m/s, its vanes' 0.01° resolution and its
+    10 Hz: each within 20 %. (The air-data computer's vane noise is not separable from the lagged
+    turbulence the simulated IMU does not see; README, "Real sensors".)"""
+    from uavfdd.evaluate import Scenario, simulate_samples
+
+    for sensors, noise in (("mems", (0.35, 0.25, 0.25)), ("adc", (0.05,))):
+        _, samples, _ = simulate_samples(Scenario("x", "fault-free", "light", 300.0, 9, sensors=sensors))
+        est = VehicleEstimator(1, EstimatorSettings())
+        for s in samples:
+            est.feed(s)
+        got = est.status()["sensors"]
+        for name, want in zip(("airspeed", "aoa", "sideslip")[: len(noise)], noise, strict=True):
+            assert got[name]["noise"] == pytest.approx(want, rel=0.2), (sensors, name, got[name])
+        if sensors == "adc":
+            assert got["aoa"]["resolution"] == pytest.approx(0.01, rel=0.2)
+            assert got["airspeed"]["update_hz"] == pytest.approx(10.0, rel=0.02)
