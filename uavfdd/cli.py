@@ -22,6 +22,7 @@ COMMANDS = (
     "reproduce",
     "evaluate",
     "benchmark",
+    "calibrate",
     "bench",
     "keys",
     "layout",

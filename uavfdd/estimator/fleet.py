@@ -17,12 +17,15 @@ from .alerts import AlertSettings
 from .methods import PerVehicle, get_method
 from .online import Output
 from .settings import EstimatorSettings
+from .vehicle_file import VehicleSettings
 
 
-def build_estimator(sysid: int, settings: EstimatorSettings, alerts: AlertSettings | None = None) -> PerVehicle:
+def build_estimator(sysid: int, settings: EstimatorSettings, alerts: AlertSettings | None = None,
+                    vehicle_file: VehicleSettings | None = None) -> PerVehicle:
     """Vehicle ``sysid``'s estimator, of the kind its method builds (:attr:`~.methods.Method.estimator`:
-    the DMAE coordinator, or an autopilot baseline with the same interface)."""
-    return get_method(settings.method).estimator(sysid, settings, alerts)
+    the DMAE coordinator, or an autopilot baseline with the same interface); ``vehicle_file``: the
+    sensors a DMAE method starts from (the baselines learn nothing and ignore it)."""
+    return get_method(settings.method).estimator(sysid, settings, alerts, vehicle_file)
 
 
 MAX_ERROR_TEXTS = 3
@@ -47,9 +50,12 @@ class FleetErrors:
 class Fleet:
     """The vehicles' estimators, by system id; ``feed`` a sample, ``flush`` at the end of data."""
 
-    def __init__(self, settings: EstimatorSettings | None = None, alerts: AlertSettings | None = None) -> None:
+    def __init__(self, settings: EstimatorSettings | None = None, alerts: AlertSettings | None = None,
+                 vehicle: VehicleSettings | None = None) -> None:
+        """``vehicle``: the sensors every vehicle's estimator starts from (``VEHICLE.toml``)."""
         self.settings = settings or EstimatorSettings()
         self.alert_settings = alerts or AlertSettings()
+        self.vehicle = vehicle
         self.estimators: dict[int, PerVehicle] = {}
         self.errors = FleetErrors()
 
@@ -63,7 +69,8 @@ class Fleet:
         """The estimator of vehicle ``sysid`` (made on first use)."""
         est = self.estimators.get(sysid)
         if est is None:
-            est = self.estimators[sysid] = build_estimator(sysid, self.settings, self.alert_settings)
+            est = self.estimators[sysid] = build_estimator(sysid, self.settings, self.alert_settings,
+                                                            vehicle_file=self.vehicle)
         return est
 
     def feed(self, sample: Any) -> tuple[PerVehicle, list[Output]]:

@@ -15,6 +15,8 @@ part                   what it does (module)
 ``late_join``          a channel joins a running fault late only above its minimum detectable fault
                        (:mod:`.late_join`)
 ``stuck``              a frozen reading is not fused and is alerted as stuck (:mod:`.stuck`)
+``sensors``            each sensor's noise, resolution, rate and lag learned from the flight and used
+                       for ``R``, the lag and the stuck test (:mod:`.sensors`)
 ``wind_check``         the GNSS wind triangle checks the airspeed for slow drifts (:mod:`.drift`)
 =====================  ==============================================================================
 
@@ -36,8 +38,9 @@ if TYPE_CHECKING:
     from .alerts import AlertSettings
     from .counters import Counters
     from .settings import EstimatorSettings
+    from .vehicle_file import VehicleSettings
 
-PARTS = ("vane_epochs", "airspeed_hypothesis", "main_vanes_only", "heal", "late_join", "stuck", "wind_check")
+PARTS = ("vane_epochs", "airspeed_hypothesis", "main_vanes_only", "heal", "late_join", "stuck", "sensors", "wind_check")
 """Every part a method can have."""
 
 
@@ -55,25 +58,28 @@ class PerVehicle(Protocol):
     def status(self, **extra: Any) -> dict[str, Any]: ...
 
 
-EstimatorFactory = Callable[[int, "EstimatorSettings", "AlertSettings | None"], PerVehicle]
-"""``(sysid, settings, alert settings) -> PerVehicle``."""
+EstimatorFactory = Callable[[int, "EstimatorSettings", "AlertSettings | None", "VehicleSettings | None"], PerVehicle]
+"""``(sysid, settings, alert settings, vehicle file) -> PerVehicle``."""
 
 
-def dmae_estimator(sysid: int, settings: EstimatorSettings, alerts: AlertSettings | None) -> PerVehicle:
-    """The DMAE coordinator of the methods built around it."""
+def dmae_estimator(sysid: int, settings: EstimatorSettings, alerts: AlertSettings | None,
+                   vehicle_file: VehicleSettings | None = None) -> PerVehicle:
+    """The DMAE coordinator of the methods built around it, starting from ``vehicle_file``'s sensors."""
     from .online import VehicleEstimator
 
-    return VehicleEstimator(sysid, settings, alerts)
+    return VehicleEstimator(sysid, settings, alerts, vehicle_file=vehicle_file)
 
 
-def px4_estimator(sysid: int, settings: EstimatorSettings, alerts: AlertSettings | None) -> PerVehicle:
+def px4_estimator(sysid: int, settings: EstimatorSettings, alerts: AlertSettings | None,
+                   vehicle_file: VehicleSettings | None = None) -> PerVehicle:
     """PX4's airspeed validator as a baseline (:mod:`uavfdd.estimator.baselines.px4`)."""
     from .baselines.px4 import px4_estimator as make
 
     return make(sysid, settings, alerts)
 
 
-def ardupilot_estimator(sysid: int, settings: EstimatorSettings, alerts: AlertSettings | None) -> PerVehicle:
+def ardupilot_estimator(sysid: int, settings: EstimatorSettings, alerts: AlertSettings | None,
+                   vehicle_file: VehicleSettings | None = None) -> PerVehicle:
     """ArduPilot's airspeed health check as a baseline (:mod:`uavfdd.estimator.baselines.ardupilot`)."""
     from .baselines.ardupilot import ardupilot_estimator as make
 

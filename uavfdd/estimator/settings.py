@@ -49,6 +49,8 @@ class AirspeedHypothesisSettings:
     """Its adaptation window (decisions, eq. 33)."""
     rk2_max_dt: float = 0.25
     """s: its time updates (one per airspeed sample) up to this long integrate with Heun's method."""
+    pin_angles: bool = True
+    """It takes the main model's no-fault α, β at each airspeed sample (it observes neither)."""
 
     def __post_init__(self) -> None:
         _check(self, "estimator.airspeed_hypothesis")
@@ -66,11 +68,47 @@ class StuckSettings:
     window_s: float = 1.0
     """s: a reading frozen this long, over at least 5 samples, is stuck."""
     tol: float = 0.1
-    """Frozen: the reading's range stays within this fraction of the channel's noise σ."""
+    """Frozen: the reading's roughness is below this fraction (in RMS) of what its white noise
+    gives, or its range below this fraction of the change the model predicts."""
+    k_res: float = 3.0
+    """... and what they say is more than this many resolution steps."""
+    k_sigma: float = 5.0
+    """The model's predicted change must exceed this many σ of its own prediction over the window."""
 
     def __post_init__(self) -> None:
         _check(self, "estimator.stuck")
-        _positive(self, "estimator.stuck", "window_s", "tol")
+        _positive(self, "estimator.stuck", "window_s", "tol", "k_res", "k_sigma")
+
+
+@dataclass(frozen=True)
+class SensorsSettings:
+    """``[estimator.sensors]``: each air-data sensor learned from the vehicle's own data
+    (:mod:`uavfdd.estimator.sensors`), and how the learned values are used."""
+
+    keep: int = 3000
+    """Readings kept per channel (5 min at 10 Hz)."""
+    every_s: float = 10.0
+    """s of vehicle time between refits."""
+    min_n: int = 100
+    """New values before the first fit (10 s at 10 Hz): until then the stuck test does not judge."""
+    n_full: int = 1200
+    """New values at which the learned noise is used in full (2 min at 10 Hz); before, ``R`` goes
+    geometrically from the starting value to it."""
+    min_noise_airspeed: float = 0.05
+    """m/s: the least noise σ used for the airspeed in ``R`` (below it the model's own errors rule)."""
+    min_noise_deg: float = 0.02
+    """deg: the least noise σ used for the vanes in ``R``."""
+    lag_info: float = 0.3
+    """The learned lag is used (the model's predicted lag error added to the reading before it is
+    fused, and a candidacy must outlast it) once the lagged model explains this share of the
+    reading's movement."""
+
+    def __post_init__(self) -> None:
+        _check(self, "estimator.sensors")
+        _positive(self, "estimator.sensors", "keep", "every_s", "min_n", "n_full", "min_noise_airspeed",
+                  "min_noise_deg")
+        if not 0 <= self.lag_info <= 1:
+            raise ValueError(f"[estimator.sensors].lag_info must be in [0, 1], got {self.lag_info}")
 
 
 @dataclass(frozen=True)
@@ -170,6 +208,7 @@ class EstimatorSettings:
     """Emit every k-th estimate (decisions still run every epoch)."""
     airspeed_hypothesis: AirspeedHypothesisSettings = field(default_factory=AirspeedHypothesisSettings)
     stuck: StuckSettings = field(default_factory=StuckSettings)
+    sensors: SensorsSettings = field(default_factory=SensorsSettings)
     wind_check: WindCheckSettings = field(default_factory=WindCheckSettings)
     heal: HealSettings = field(default_factory=HealSettings)
     late_join: LateJoinSettings = field(default_factory=LateJoinSettings)
