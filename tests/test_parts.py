@@ -102,6 +102,33 @@ def test_a_smooth_sensor_is_stuck_only_when_the_model_says_it_moved() -> None:
     assert not any(det.observe(0, 0.1 * k, 30.0, 0.05 * k, s, model_ok=False) for k in range(20))
 
 
+def test_a_frozen_reading_stays_stuck_until_it_moves_again() -> None:
+    """Found frozen while the model moved, a reading stays stuck once the model stops moving (the
+    model-moved test alone would let it go, and the reading would be fused again), and is released
+    when it moves past the live range or follows a change the model calls; a reading found frozen by
+    its noise vanishing is released when the noise is back."""
+    s = _sensor(0.0, 0.02, res=0.01)
+    for moves in ("jump", "follows"):
+        tally = Tally()
+        det = StuckDetector(StuckSettings(), tally)
+        got = [det.observe(0, 0.1 * k, 30.0, 0.05 * k, s) for k in range(20)]  # found while the model moves
+        got += [det.observe(0, 0.1 * k, 30.0, 1.0, s) for k in range(20, 60)]  # the model still: held
+        assert all(got[10:]) and not any(det.released)
+        if moves == "jump":  # a range past max(0.1 · 5 · σ_D, 3 · 0.01) = 0.03 m/s
+            got = [det.observe(0, 0.1 * k, 30.5, 1.0, s) for k in range(60, 62)]
+        else:  # the model moves 0.05 m/s per reading again and the reading follows it
+            got = [det.observe(0, 0.1 * k, 30.0 + round(0.05 * (k - 60), 2), 1.0 + 0.05 * (k - 60), s)
+                   for k in range(60, 75)]
+        assert got[0] is (moves != "jump") and got[-1] is False and det.names == []
+        assert tally == {"stuck_detected": 1, "stuck_released": 1}
+    det = StuckDetector(StuckSettings(), Tally())
+    noisy = _sensor(0.35, 0.1)
+    assert all([det.observe(0, 0.1 * k, 20.0 + 0.01 * (k % 2), 0.0, noisy) for k in range(12)][9:])
+    rng = np.random.default_rng(5)
+    back = [det.observe(0, 0.1 * k, 20.0 + 0.35 * rng.standard_normal(), 0.0, noisy) for k in range(12, 30)]
+    assert back[-1] is False and not any(back[10:])
+
+
 def test_nothing_is_stuck_before_the_sensor_is_learned() -> None:
     det = StuckDetector(StuckSettings(), Tally())
     assert not any(det.observe(0, 0.1 * k, 20.0, 0.5 * k, UNKNOWN) for k in range(30))

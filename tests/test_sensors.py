@@ -253,3 +253,48 @@ def test_learned_noise_of_simulated_sensors_within_20_percent() -> None:
         if sensors == "adc":
             assert got["aoa"]["resolution"] == pytest.approx(0.01, rel=0.2)
             assert got["airspeed"]["update_hz"] == pytest.approx(10.0, rel=0.02)
+
+
+def _stuck_airspeed_alerts(seed: int) -> list[dict]:
+    """A 110 s air-data-computer flight in light turbulence whose manoeuvres change the airspeed by
+    8 m/s every 30 s, the airspeed stuck from 40 to 70 s (flight clock); its alerts."""
+    import dataclasses
+
+    from uavfdd.ingest import BytesSource, Ingester, IngestSettings
+    from uavfdd.samples import RawMessage
+    from uavfdd.sim.faults import Fault
+    from uavfdd.sim.truth import PROFILES, ManoeuvreSettings
+    from uavfdd.sim.vehicle import iter_messages
+
+    prof = dataclasses.replace(PROFILES["uav"], manoeuvre=ManoeuvreSettings(speed_delta=8.0, period_s=30.0,
+                                                                            transition_s=0.5))
+    flight = build_flight(SimSettings(profile=prof, turbulence="light", duration=110.0, seed=seed, sensors="adc",
+                                      faults=(Fault("airspeed", "stuck", 40.0, 70.0, 0.0),)))
+    data = b"".join(m.get_msgbuf() for _, m in iter_messages(flight))
+    est = VehicleEstimator(1, EstimatorSettings())
+    outs = [o for s in Ingester(IngestSettings()).samples(BytesSource(data, chunk=65536))
+            if not isinstance(s, RawMessage) for o in est.feed(s)] + est.flush()
+    off = flight.settings.boot_offset_s
+    return [{**p, "t": p["t_boot"] - off} for k, p in outs if k == "alert"]
+
+
+@pytest.mark.slow
+def test_a_stuck_airspeed_that_ends_is_cleared_and_its_end_raises_nothing() -> None:
+    """A smooth sensor stuck while the model moves is found by the model-moved test, which can only
+    judge while the model moves; held stuck until the reading moves again, it is not fused in
+    between, so nothing learns the frozen value as the airspeed and the alert clears once the
+    reading tracks the aircraft. Over 6 seeds: every stuck raised within 3 s of the first
+    manoeuvre in the fault (52.5 s), every alert cleared by the first manoeuvre after it (82.5 s,
+    + 3 s) and most within 3 s of the end; no alert raised after the fault's end, none on a vane.
+    (Before: the stuck alert became the airspeed hypothesis's bias once the model stopped moving and
+    held to the end of every flight.)"""
+    quick = 0
+    for seed in range(1, 7):
+        alerts = _stuck_airspeed_alerts(seed)
+        raised = [a for a in alerts if a["state"] == "raised"]
+        cleared = [a for a in alerts if a["state"] == "cleared"]
+        assert [a["sensor"] for a in alerts] == ["airspeed", "airspeed"], (seed, alerts)
+        assert raised[0]["kind"] == "stuck" and 52.0 <= raised[0]["t"] <= 55.5, (seed, raised)
+        assert cleared and 70.0 < cleared[0]["t"] <= 85.5, (seed, alerts)
+        quick += cleared[0]["t"] <= 73.0
+    assert quick >= 4

@@ -16,6 +16,13 @@ makes) the reading is **stuck** when either
   ``tol |D|``, and no other air-data channel is alerting (a faulty sensor fused elsewhere makes the
   model's prediction of this one wrong). A smooth sensor that tracks the model is healthy.
 
+A reading found frozen **stays frozen until it moves again** (:class:`Window`): until it follows a
+change the model calls (its change over the window nearer the predicted one than none), its range
+passes :func:`live_range`, or, if its noise vanishing gave it away, its noise is back. The
+model-moved test can only judge while the model moves; let go when the model is still, a frozen
+reading was fused again and the airspeed hypothesis, which cannot tell its airspeed from its bias
+without the vanes, learned the frozen value as the airspeed and held a bias past the fault's end.
+
 Until the sensor has been learned (its first fit) the test does not judge: the uncertainty of the
 model's prediction is unknown. A frozen reading is no longer fused (the estimator follows the IMU
 instead); the finding carries the evidence: the predicted and the observed change over the window,
@@ -27,6 +34,7 @@ from __future__ import annotations
 import math
 from collections import deque
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 
 from .counters import Tally
 from .findings import Finding
@@ -43,6 +51,61 @@ def roughness(y: Sequence[float]) -> float:
     return o2
 
 
+@dataclass(frozen=True, slots=True)
+class Window:
+    """What the readings of one window say against the sensor and the model (units of the reading)."""
+
+    quiet: bool
+    """Its noise vanished (the roughness test)."""
+    moved: bool
+    """The model says it moved and the reading did not (the model-moved test)."""
+    noise_back: bool
+    """Its roughness is what its white noise gives (where the roughness test can tell)."""
+    live: bool
+    """It moves as a live sensor does: it followed a change the model calls (its change is nearer
+    the predicted one than none), or its range is past :func:`live_range`."""
+    evidence: dict[str, float]
+    """The predicted and observed change over the window, and the RMS movement per reading (when frozen)."""
+
+
+def live_range(noise: float, sigma_d: float, res: float, tol: float, k_sigma: float, k_res: float) -> float:
+    """The range over the window past which a reading found frozen is moving again:
+    ``max(k_sigma √2 σ, tol k_sigma σ_D, k_res resolution)``: more than ``k_sigma`` σ of the white
+    noise between two readings, than the model-moved test tolerates of the least change it calls,
+    and than the resolution allows. A frozen value that drifts by a conversion (TAS from a stuck EAS
+    as the altitude changes) or keeps the sensor's noise stays within it."""
+    return max(k_sigma * math.sqrt(2.0) * noise, tol * k_sigma * sigma_d, k_res * res)
+
+
+def judge(h: Sequence[tuple[float, float, float]], sensor: Learned, s: StuckSettings, model_ok: bool) -> Window:
+    """The window ``h`` of ``(t, reading, lagged model)`` of a learned sensor (module docstring)."""
+    span = h[-1][0] - h[0][0]
+    rate = sensor.update_hz if math.isfinite(sensor.update_hz) else len(h) / max(span, 1e-3)
+    steps = min(len(h) - 1, int(round(span * rate)))  # the new values a live sensor gives (copies aside)
+    y = [e[1] for e in h]
+    res = sensor.resolution if math.isfinite(sensor.resolution) else 0.0
+    s2 = sensor.noise ** 2
+    walk = sensor.walk if math.isfinite(sensor.walk) else 0.0
+    o2 = roughness(y)
+    e2 = 6.0 * s2 * (steps - 1)
+    noisy = steps >= 5 and sensor.noise >= s.k_res * res and 3.0 * s2 >= walk * walk and e2 > 0
+    quiet = noisy and o2 <= s.tol ** 2 * e2
+    d, dy = h[-1][2] - h[0][2], y[-1] - y[0]
+    sigma_d = math.sqrt(steps * (walk * walk + 2.0 * s2))
+    rng = max(y) - min(y)
+    called = model_ok and abs(d) >= s.k_sigma * sigma_d + s.k_res * res
+    moved = called and rng <= s.tol * abs(d)
+    followed = called and dy * d > 0.5 * d * d  # its change nearer the model's than none
+    live = followed or rng > live_range(sensor.noise, sigma_d, res, s.tol, s.k_sigma, s.k_res)
+    evidence: dict[str, float] = {}
+    if quiet or moved:
+        evidence = {"predicted_change": d, "observed_change": dy, "predicted_sigma": sigma_d,
+                    "expected_rms": math.sqrt(2.0 * s2 + walk * walk + d * d / steps / steps),
+                    "observed_rms": math.sqrt(sum((b - a) ** 2 for a, b in zip(y[:-1], y[1:], strict=True)) / steps),
+                    "window_s": span}
+    return Window(quiet, moved, noisy and not quiet, live, evidence)
+
+
 class StuckDetector:
     """Frozen-reading test of the air-data channels of one vehicle (it lives as long as the vehicle)."""
 
@@ -51,12 +114,17 @@ class StuckDetector:
         self.tally = tally
         self.stuck = [False, False, False]
         self.evidence: list[dict[str, float]] = [{}, {}, {}]
+        self.released: list[bool] = [False, False, False]
+        """Per channel: its reading moved again at the last observation, after it was frozen."""
+        self._by_noise = [False, False, False]  # found frozen by its noise vanishing (else by the model)
         self._hist: list[deque[tuple[float, float, float]]] = [deque(), deque(), deque()]
 
     def restart(self) -> None:
         """The model's running prediction starts anew: forget the readings against the old one."""
         for h in self._hist:
             h.clear()
+        self.stuck = [False, False, False]
+        self.released = [False, False, False]
 
     def observe(self, c: int, t: float, y: float, m: float, sensor: Learned, model_ok: bool = True) -> bool:
         """A reading ``y`` of channel ``c`` at ``t`` (copies of the last one included) with the model's
@@ -73,39 +141,23 @@ class StuckDetector:
         while len(h) > 2 and t - h[1][0] >= w:
             h.popleft()
         frozen = False
-        self.evidence[c] = {}
-        if t - h[0][0] >= 0.9 * w and len(h) >= 5:
-            frozen = self._test(c, h, sensor, model_ok)
+        if t - h[0][0] >= 0.9 * w and len(h) >= 5 and sensor.n > 0 and math.isfinite(sensor.noise):
+            win = judge(h, sensor, self.settings, model_ok)
+            if self.stuck[c]:  # frozen until it moves again: the model need not keep predicting a change
+                frozen = not (win.live or (self._by_noise[c] and win.noise_back))
+            else:
+                frozen = win.quiet or win.moved
+                self._by_noise[c] = win.quiet
+                self.evidence[c] = win.evidence
+        else:
+            frozen = self.stuck[c]
         if frozen and not self.stuck[c]:
             self.tally.add("stuck_detected")
+        self.released[c] = self.stuck[c] and not frozen
+        if self.released[c]:
+            self.tally.add("stuck_released")
         self.stuck[c] = frozen
         return frozen
-
-    def _test(self, c: int, h: deque[tuple[float, float, float]], sensor: Learned, model_ok: bool) -> bool:
-        s = self.settings
-        if sensor.n == 0 or not math.isfinite(sensor.noise):
-            return False
-        span = h[-1][0] - h[0][0]
-        rate = sensor.update_hz if math.isfinite(sensor.update_hz) else len(h) / max(span, 1e-3)
-        steps = min(len(h) - 1, int(round(span * rate)))  # the new values a live sensor gives (copies aside)
-        y = [e[1] for e in h]
-        res = sensor.resolution if math.isfinite(sensor.resolution) else 0.0
-        s2 = sensor.noise ** 2
-        walk = sensor.walk if math.isfinite(sensor.walk) else 0.0
-        o2 = roughness(y)
-        e2 = 6.0 * s2 * (steps - 1)
-        noisy = sensor.noise >= s.k_res * res and 3.0 * s2 >= walk * walk
-        quiet = steps >= 5 and noisy and e2 > 0 and o2 <= s.tol ** 2 * e2
-        d, dy = h[-1][2] - h[0][2], y[-1] - y[0]
-        sigma_d = math.sqrt(steps * (walk * walk + 2.0 * s2))
-        moved = model_ok and abs(d) >= s.k_sigma * sigma_d + s.k_res * res and max(y) - min(y) <= s.tol * abs(d)
-        if quiet or moved:
-            self.evidence[c] = {"predicted_change": d, "observed_change": dy, "predicted_sigma": sigma_d,
-                                "expected_rms": math.sqrt(2.0 * s2 + walk * walk + d * d / steps / steps),
-                                "observed_rms": math.sqrt(sum((b - a) ** 2 for a, b in zip(y[:-1], y[1:], strict=True)) / steps),
-                                "window_s": span}
-            return True
-        return False
 
     def findings(self, latest: Mapping[int, tuple[float, float]], x: Sequence[float],
                  innovation_var: Sequence[float]) -> dict[int, Finding]:
