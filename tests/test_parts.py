@@ -23,6 +23,7 @@ from uavfdd.estimator.heal import HealMemory, kept_near, near_miss, undoes
 from uavfdd.estimator.late_join import LateJoin
 from uavfdd.estimator.main import MainModel
 from uavfdd.estimator.methods import METHODS, PARTS, get_method
+from uavfdd.estimator.onset import OnsetAnchor, persists
 from uavfdd.estimator.sensors import UNKNOWN, Learned
 from uavfdd.estimator.settings import (
     AirspeedHypothesisSettings,
@@ -132,6 +133,31 @@ def test_a_frozen_reading_stays_stuck_until_it_moves_again() -> None:
 def test_nothing_is_stuck_before_the_sensor_is_learned() -> None:
     det = StuckDetector(StuckSettings(), Tally())
     assert not any(det.observe(0, 0.1 * k, 20.0, 0.5 * k, UNKNOWN) for k in range(30))
+
+
+# ---- onset persistence --------------------------------------------------------------------------
+def test_an_onset_stands_while_the_reading_holds_it_and_a_gust_lets_go() -> None:
+    """Residuals against the model at 10 Hz: flat at 0.3 (noise-free), then a +2 m/s step or a
+    one-reading +1.6 m/s gust that decays through a 0.23 s lag (SITL's loiter): the fault
+    estimate +2 stands after the step and not once the gust has let go (d f > f²/2); without an
+    anchor, or once the model lets go, nothing is judged."""
+    assert persists(1.01, 2.0) and not persists(0.99, 2.0) and not persists(-3.0, 2.0) and persists(-2.0, -2.0)
+    a = math.exp(-0.1 / 0.23)
+    for shape, want in (("step", True), ("gust", False)):
+        anchor = OnsetAnchor(1.0)
+        for k in range(20):
+            anchor.note(0.1 * k, 0.3)
+        assert anchor.stands(2.0)  # no onset running
+        r = [2.3 if shape == "step" else 0.3 + 1.6 * a**j for j in range(5)]
+        anchor.note(2.0, r[0])
+        anchor.follow(True)  # the model won at this reading
+        assert anchor.r0 == pytest.approx(0.3)
+        for j, v in enumerate(r[1:], start=1):
+            anchor.note(2.0 + 0.1 * j, v)
+            anchor.follow(True)  # the anchor stays while the model keeps winning
+        assert anchor.r0 == pytest.approx(0.3) and anchor.stands(2.0) is want
+        anchor.follow(False)
+        assert math.isnan(anchor.r0) and anchor.stands(2.0)
 
 
 # ---- heal memory -----------------------------------------------------------------------------------

@@ -169,6 +169,11 @@ class AirspeedHypothesis:
             self.heal.commit(won)
         return release
 
+    @property
+    def winning(self) -> bool:
+        """Its fault hypothesis won its last decision."""
+        return self._won
+
     def rearm(self, x: np.ndarray, P: np.ndarray, t: float | None) -> None:
         """Back to no-fault from ``(x, P)`` (at time ``t``: the main filter's, whose time it then keeps)."""
         self.dmae.rearm(x, P, t)

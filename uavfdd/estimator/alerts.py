@@ -116,6 +116,10 @@ class AlertTracker:
         tr = self._tracks[i]
         return not tr.active and math.isnan(tr.since)
 
+    def raised(self, i: int) -> bool:
+        """Sensor ``i`` has an active alert."""
+        return self._tracks[i].active
+
     def reset(self, t: float) -> list[dict]:
         """Estimator restarted: clear every active alert (reported, not silently dropped)."""
         out = []

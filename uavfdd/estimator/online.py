@@ -47,6 +47,7 @@ from .gating import GROUNDED, airborne
 from .heal import HealMemory
 from .late_join import LateJoin
 from .main import MainModel
+from .onset import OnsetAnchor
 from .sensors import UNKNOWN, SensorBank
 from .settings import EstimatorSettings
 from .stuck import StuckDetector
@@ -93,6 +94,8 @@ class VehicleEstimator:
         """Why the vehicle file is not used (empty while it is, or there is none)."""
         self.sensors = SensorBank(s.sensors, self.vehicle_file.start()) if (self.learn or self.stuck) else None
         """The sensors learned from this vehicle's data, and the model's running prediction."""
+        self.onset = OnsetAnchor(s.airspeed_hypothesis.onset_window_s) if self.learn else None
+        """The airspeed's residual against the model before an onset the airspeed hypothesis confirms."""
         self.first_value: dict[int, float] = {}
         self.moved: set[int] = set()
         """Air-data channels whose reading has moved from its first value: the others are absent."""
@@ -261,6 +264,8 @@ class VehicleEstimator:
             self._use_noise(t)
         if self.stuck is not None:
             self.stuck.restart()
+        if self.onset is not None:
+            self.onset.restart()
         self.t_filter = t
         self.epochs.cancel()
         self.state = "active"
@@ -423,6 +428,8 @@ class VehicleEstimator:
         others_idle = all(self.alerts.idle(o) for o in self.fault_channels if o != c)
         frozen = self.stuck is not None and self.stuck.observe(c, t, y, bank.m[c], sensor, others_idle)
         copy, value = bank.reading(c, t, y, use=not frozen and self.alerts.idle(c))
+        if c == 0 and not copy and not frozen and self.onset is not None:
+            self.onset.note(t, y - bank.ell[0])
         if not self.learn:
             value = y
         if t - self._t_noise >= self.settings.sensors.every_s:
@@ -479,8 +486,13 @@ class VehicleEstimator:
             a = p.airspeed.verdict(t, p.main.nf_state, idle)
             if a.release is not None and p.drift is not None:
                 p.drift.release(a.release)
+            if self.onset is not None:
+                self.onset.follow(p.airspeed.winning)
             if a.finding is not None:
-                others.setdefault(0, a.finding)
+                if a.finding.kind == "bias" and not self.alerts.raised(0) and not self.onset_stands(a.finding.bias):
+                    self.counters.extra.add("onset_gusts")  # the reading let go of it: a gust
+                else:
+                    others.setdefault(0, a.finding)
             # the airspeed is the airspeed hypothesis's to call, and what is published for it is its own
             f_alert = [math.nan, f[1], f[2]]
             x[0], f[0], fs[0], prob[0] = a.x, a.f, a.f_sigma, a.p_fault
@@ -501,6 +513,10 @@ class VehicleEstimator:
         for a in alerts:
             self.counters.alerts += 1
             out.append(("alert", a))
+
+    def onset_stands(self, f: float) -> bool:
+        """An airspeed bias ``f`` being confirmed is still in the reading (:mod:`.onset`)."""
+        return self.onset is None or self.onset.stands(f)
 
     def _confirm_extra(self) -> tuple[float, float, float]:
         """Per channel the lag used: a candidacy must outlast it (a spike the sensor spread over its

@@ -51,10 +51,14 @@ class AirspeedHypothesisSettings:
     """s: its time updates (one per airspeed sample) up to this long integrate with Heun's method."""
     pin_angles: bool = True
     """It takes the main model's no-fault α, β at each airspeed sample (it observes neither)."""
+    onset_window_s: float = 1.0
+    """s: the readings before its win whose residual against the model anchors an onset being
+    confirmed (:mod:`uavfdd.estimator.onset`)."""
 
     def __post_init__(self) -> None:
         _check(self, "estimator.airspeed_hypothesis")
-        _positive(self, "estimator.airspeed_hypothesis", "rearm_s", "max_dt_s", "window", "rk2_max_dt")
+        _positive(self, "estimator.airspeed_hypothesis", "rearm_s", "max_dt_s", "window", "rk2_max_dt",
+                  "onset_window_s")
         if not 0.0 < self.p_floor < 0.5:
             raise ValueError(f"[estimator.airspeed_hypothesis].p_floor must be in (0, 0.5), got {self.p_floor}")
         if self.floor < 0 or self.attitude_s < 0:
