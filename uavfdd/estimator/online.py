@@ -389,14 +389,14 @@ class VehicleEstimator:
         frozen = copy = False
         if c < 3 and self.sensors is not None:
             frozen, copy, value = self._sense(c, t, values[0])
+            if frozen:  # a frozen reading is not fused (a copy of one included)
+                self.counters.extra.add("stuck_samples")
             if copy:  # a copy of the last reading is no new measurement
                 self.counters.extra.add("copies")
                 return
             if value != values[0]:
                 values = (value,)
-        if frozen:  # a frozen reading is not fused
-            self.counters.extra.add("stuck_samples")
-        else:
+        if not frozen:
             latest = self.latest if c != 0 or values[0] == self.latest[0][1] else {**self.latest, 0: (t, values[0])}
             if not p.main.update(rows, values) or (
                     p.airspeed is not None and c == 0 and not p.airspeed.step(t, latest, self._angles())):

@@ -264,7 +264,7 @@ class SensorLearner:
             if self._t.maxlen is not None and self._t.maxlen > 10**6:
                 self.unused.append(t)
             return
-        self.n += y != last[1]
+        self.n += int(y != last[1])  # a plain int: it goes into the status payload
         self._t.append(t)
         self._dy.append(y - last[1])
         self._dm.append(m - last[2])
