@@ -3,7 +3,9 @@ online learner, absent channels, the vehicle file, the simulator's sensor models
 
 from __future__ import annotations
 
+import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -298,3 +300,30 @@ def test_a_stuck_airspeed_that_ends_is_cleared_and_its_end_raises_nothing() -> N
         assert cleared and 70.0 < cleared[0]["t"] <= 85.5, (seed, alerts)
         quick += cleared[0]["t"] <= 73.0
     assert quick >= 4
+
+
+FLIGHTS = Path("/work/shared/flights")
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not (FLIGHTS / "sitl_stuck10.tlog").is_file(), reason="needs the shared flights folder")
+def test_the_sitl_flights_with_default_settings() -> None:
+    """ArduPlane SITL, default settings: no alert in the fault-free flight (takeoff, climb, loiter in
+    turbulence); the stuck pitot raised within 3 s (ArduPilot's own check: 6.6 s), cleared within
+    the scoring's grace of the fault's end, and nothing raised after it."""
+    from uavfdd.estimator.methods import DEFAULT_METHOD
+    from uavfdd.evaluate import run_estimator
+    from uavfdd.ingest import Ingester, IngestSettings, open_source
+    from uavfdd.samples import RawMessage
+    from uavfdd.scoring import GRACE_S, faults_on_boot_clock, score
+
+    for name in ("sitl_nofault", "sitl_stuck10"):
+        settings = IngestSettings()
+        with open_source(str(FLIGHTS / f"{name}.tlog"), settings) as src:
+            samples = [s for s in Ingester(settings).samples(src) if not isinstance(s, RawMessage)]
+        faults = faults_on_boot_clock(json.loads((FLIGHTS / f"{name}.truth.json").read_text()))
+        r = run_estimator(samples, DEFAULT_METHOD)
+        res = score(faults, r.alerts, r.t, r.fault)
+        assert res["false_alarms"] == 0 and res["end_alerts"] == 0 and r.errors == 0, (name, r.alerts)
+        for d in res["detected"]:
+            assert d["detected"] and d["delay_s"] <= 3.0 and d["held_after_s"] <= GRACE_S, (name, d)
