@@ -71,7 +71,7 @@ def flight_row(tlog: Path) -> dict[str, Any]:
 
 def _cell(r: dict[str, Any] | None) -> str:
     if r is None:
-        return "–"
+        return "– | –"
     per_h = r["false_alarms"] / r["hours"] if r["hours"] and r["hours"] > 0 else math.nan
     det = f"{r['detected']}/{r['faults']}" if r["faults"] else "–"
     return f"{r['false_alarms']} ({per_h:.1f}/h) | {det}"
@@ -80,7 +80,7 @@ def _cell(r: dict[str, Any] | None) -> str:
 def table(after: list[dict[str, Any]], before: list[dict[str, Any]] | None) -> str:
     """The markdown table: per flight its length, and before/after false alarms (per hour) and faults detected."""
     prev = {r["flight"]: r for r in before or []}
-    lines = ["| flight | min | false alarms before (per h) | faults detected before | false alarms after (per h)"
+    lines = ["| flight | min estimating | false alarms before (per h) | faults detected before | false alarms after (per h)"
              " | faults detected after |", "|---|---|---|---|---|---|"]
     for r in after:
         lines.append(f"| {r['flight']} | {r['hours'] * 60:.0f} | {_cell(prev.get(r['flight']))} | {_cell(r)} |")
