@@ -202,7 +202,8 @@ def test_stuck_airspeed(method: str, expect: bool) -> None:
     if expect:
         assert raised and raised[0]["sensor"] == "airspeed"
         assert 120.0 < raised[0]["t_boot"] <= 121.5
-        assert est.counters.extra["stuck_samples"] > 100
+        # not fused: a reading repeated exactly is a copy (no new measurement), a frozen one is skipped
+        assert est.counters.extra["stuck_samples"] + est.counters.extra["copies"] > 100
     else:
         assert not raised
 

@@ -203,9 +203,9 @@ class Learned:
         """For the status payload, in display units (``scale`` per SI unit)."""
 
         def v(x: float, s: float = 1.0) -> float | None:
-            return round(x * s, 6) if math.isfinite(x) else None
+            return round(float(x) * s, 6) if math.isfinite(x) else None
 
-        return {"n": self.n, "rate_hz": v(self.rate_hz), "update_hz": v(self.update_hz),
+        return {"n": int(self.n), "rate_hz": v(self.rate_hz), "update_hz": v(self.update_hz),
                 "noise": v(self.noise, scale), "walk": v(self.walk, scale),
                 "resolution": v(self.resolution, scale), "lag_s": v(self.lag_s), "lag_info": v(self.lag_info),
                 "settled": v(self.settled)}
