@@ -203,7 +203,7 @@ def test_stuck_airspeed(method: str, expect: bool) -> None:
         assert raised and raised[0]["sensor"] == "airspeed"
         assert 120.0 < raised[0]["t_boot"] <= 121.5
         # not fused: a reading repeated exactly is a copy (no new measurement), a frozen one is skipped
-        assert est.counters.extra["stuck_samples"] + est.counters.extra["copies"] > 100
+        assert est.counters.extra.get("stuck_samples", 0) + est.counters.extra.get("copies", 0) > 100
     else:
         assert not raised
 
