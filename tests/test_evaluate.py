@@ -12,6 +12,7 @@ from uavfdd.channels import DEG_TO_RAD as DEG
 from uavfdd.cli import main
 from uavfdd.estimator.methods import METHODS
 from uavfdd.evaluate import (
+    ADC_FAULT_FREE_MIN,
     TARGETS,
     EvaluateError,
     EvaluateSettings,
@@ -175,8 +176,12 @@ def test_default_scenarios_cover_every_level_kind_and_variant():
     assert sc == default_scenarios(6) and sc != default_scenarios(7)
     free = [s for s in sc if s.kind == "fault-free"]
     for level in ("light", "moderate", "severe"):
-        assert sum(s.duration_s for s in free if s.turbulence == level and not s.airspeed_only) == 3600.0
-        assert sum(s.duration_s for s in free if s.turbulence == level and s.airspeed_only) == 1200.0
+        mems = [s for s in free if s.turbulence == level and s.sensors == "mems"]
+        assert sum(s.duration_s for s in mems if not s.airspeed_only) == 3600.0
+        assert sum(s.duration_s for s in mems if s.airspeed_only) == 1200.0
+        for sensors in ("adc", "adc-novane"):
+            assert sum(s.duration_s for s in free if s.turbulence == level and s.sensors == sensors) == \
+                ADC_FAULT_FREE_MIN * 60.0
         kinds = {(s.kind, s.airspeed_only) for s in sc if s.turbulence == level}
         assert {("step", False), ("simultaneous", False), ("ramp", False), ("stuck", False),
                 ("step", True), ("ramp", True), ("stuck", True)} <= kinds
@@ -186,7 +191,8 @@ def test_default_scenarios_cover_every_level_kind_and_variant():
     assert all(f.sensor == "airspeed" for s in sc if s.airspeed_only for f in s.faults)
     quick = default_scenarios(6, quick=True)
     assert {s.turbulence for s in quick} == {"moderate"}
-    assert sum(s.duration_s for s in quick if s.kind == "fault-free") == 1200.0
+    assert sum(s.duration_s for s in quick if s.kind == "fault-free" and s.sensors == "mems") == 1200.0
+    assert {s.sensors for s in quick if s.kind == "fault-free"} == {"mems", "adc", "adc-novane"}
 
 
 def test_methods_validated():

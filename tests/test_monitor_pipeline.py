@@ -284,9 +284,9 @@ def test_statustext_alerts_go_back_on_the_link(free_udp_port: int) -> None:
         deadline = time.monotonic() + 300  # the kernels load (or compile, on a cold cache) before the link opens
         while not rec.statuses and time.monotonic() < deadline:
             tx.sendto(hb, ("127.0.0.1", free_udp_port))
-            _send(tx, free_udp_port, frames[:50], 40.0)
-        for k in range(50, len(frames), 200):
-            _send(tx, free_udp_port, frames[k : k + 200], 40.0)
+            _send(tx, free_udp_port, frames[:50], 10.0)
+        for k in range(50, len(frames), 200):  # 10x real time: a loaded 2-core machine keeps up
+            _send(tx, free_udp_port, frames[k : k + 200], 10.0)
             drain()
         deadline = time.monotonic() + 60  # a safety net, not a timing assertion
         while len(texts) < 2 and time.monotonic() < deadline:

@@ -171,7 +171,7 @@ def test_vehicle_file_round_trip(tmp_path) -> None:
 
 @pytest.mark.parametrize("edit,field", [
     (('unit = "deg"\nnoise = 0.05', 'unit = "m/s"\nnoise = 0.05'), r"\[vehicle\.aoa\]\.unit"),
-    (("noise = 0.05", "noise = -1.0"), r"\[vehicle\.airspeed\]: noise"),
+    (("noise = 0.05", "noise = -1.0", 1), r"\[vehicle\.airspeed\]: noise"),
     (("walk = 0.3", "wlak = 0.3"), r"\[vehicle\.airspeed\]: unknown setting.*wlak"),
     (('channels = ["airspeed", "aoa"]', 'channels = ["airspeed", "aoa", "yaw"]'), r"\[vehicle\]\.channels.*yaw"),
     (('channels = ["airspeed", "aoa"]', 'channels = ["airspeed", "aoa", "sideslip"]'), r"both list"),
