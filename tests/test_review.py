@@ -89,7 +89,8 @@ def test_generated_bias_is_in_the_alert_table(bias_review, flights):
     assert sc is not None and sc["detected"][0]["detected"]
     assert sc["detected"][0]["delay_s"] == pytest.approx(first["raised"] - t_on, abs=1e-9)
     assert sc["detected"][0]["bias_error"] == pytest.approx(first["bias"] - 6.0, abs=1e-9)
-    assert sc["false_alarms"] == sum(1 for r in v.alert_rows if not (t_on <= r["raised"] <= t_off + 2.0))
+    # a false alarm: any alert raised for a sensor without a fault at that moment
+    assert sc["false_alarms"] == sum(1 for r in v.alert_rows if not (r["sensor"] == "airspeed" and t_on <= r["raised"] <= t_off))
     text = " ".join(v.summary)
     assert "airspeed read" in text and "m/s high from" in text and "detected after" in text
 
@@ -101,11 +102,11 @@ def test_sample_log_alert_table_matches_its_truth(tmp_path):
     faults = faults_on_boot_clock(truth)
     (v,) = fr.vehicles
     assert v.score is not None and len(v.score["detected"]) == len(truth["faults"])
-    # whatever the estimator said: every table row is either a detection of a truth fault of its
-    # sensor, or counted as a false alarm (or raised within the grace after a fault) — nothing unaccounted
+    # whatever the estimator said: every table row is either raised while its own sensor has a truth
+    # fault, or counted as a false alarm — nothing unaccounted
     n_false = 0
     for r in v.alert_rows:
-        inside = [f for f in faults if f["t_on"] <= r["raised"] <= f["t_off"] + 2.0]
+        inside = [f for f in faults if f["sensor"] == r["sensor"] and f["t_on"] <= r["raised"] <= f["t_off"]]
         if not inside:
             n_false += 1
     assert v.score["false_alarms"] == n_false

@@ -29,25 +29,28 @@ def test_detection_window_and_delay():
     assert a["bias_est"] == 4.8 and a["bias_sigma"] == 0.25 and a["bias_error"] == pytest.approx(-0.2)
     assert not b["detected"] and b["delay_s"] is None and "bias_error" not in b
     assert r["false_alarms"] == 0
-    assert summary_counts(r) == {"detected": 1, "missed": 1, "false_alarms": 0}
+    assert summary_counts(r) == {"detected": 1, "missed": 1, "false_alarms": 0, "alerts_held": 0}
 
 
-def test_window_edges_are_inclusive_and_sensor_must_match():
+def test_a_false_alarm_is_any_alert_for_a_sensor_without_a_fault_at_that_moment():
     assert score(FAULTS, [alert(20.0)], [], [])["detected"][0]["detected"]
     assert score(FAULTS, [alert(10.0)], [], [])["detected"][0]["delay_s"] == 0.0
-    # an alert on the wrong sensor does not detect; inside [t_on, t_off + 2] it is not a false alarm
+    # an alert on the wrong sensor does not detect, and is a false alarm whatever the airspeed is doing
     r = score(FAULTS, [alert(12.0, sensor="sideslip")], [], [])
-    assert not r["detected"][0]["detected"] and r["false_alarms"] == 0
-    # raised after t_off but within the 2 s grace: neither detection nor false alarm
+    assert not r["detected"][0]["detected"] and r["false_alarms"] == 1
+    assert r["false_alarms_wrong_sensor"] == 1 and r["false_alarm_list"][0]["why"] == "wrong_sensor"
+    # raised after t_off: the sensor is healthy again, so it is no detection and a false alarm
     r = score(FAULTS, [alert(21.5)], [], [])
-    assert not r["detected"][0]["detected"] and r["false_alarms"] == 0
+    assert not r["detected"][0]["detected"] and r["false_alarms"] == 1 and r["false_alarms_at_end"] == 1
 
 
-def test_false_alarms_outside_every_window_plus_grace():
+def test_false_alarms_are_split_by_where_they_fall():
     alerts = [alert(5.0), alert(22.01), alert(25.0, state="cleared"), alert(41.9, sensor="aoa"), alert(50.0, "sideslip")]
     r = score(FAULTS, alerts, [], [])
-    # 5.0, 22.01 and 50.0 are outside; 41.9 is inside aoa's grace; cleared alerts never count
-    assert r["false_alarms"] == 3
+    # every raised alert is a false alarm here (cleared alerts never count): 41.9 is 1.9 s after the
+    # AoA fault ended (at its end), the others outside every fault window and its grace
+    assert r["false_alarms"] == 4
+    assert (r["false_alarms_at_end"], r["false_alarms_wrong_sensor"], r["false_alarms_fault_free"]) == (1, 0, 3)
 
 
 def test_alerts_held_past_a_fault_and_raised_at_its_end():
@@ -55,15 +58,35 @@ def test_alerts_held_past_a_fault_and_raised_at_its_end():
     flag = np.zeros(t.size, dtype=bool)
     # airspeed: raised in its window, cleared 1 s after its end (not held); aoa: raised, never
     # cleared, data go on for 20 s after its end (held 19.9 s); a sideslip alert 0.5 s after the
-    # airspeed fault's end (an end alert: inside the grace, inside no fault window)
-    alerts = [alert(10.2), alert(21.0, state="cleared"), alert(30.2, sensor="aoa"), alert(20.5, sensor="sideslip")]
+    # airspeed fault's end (a false alarm at an end), cleared at 21.5 s
+    alerts = [alert(10.2), alert(21.0, state="cleared"), alert(30.2, sensor="aoa"), alert(20.5, sensor="sideslip"),
+              alert(21.5, sensor="sideslip", state="cleared")]
     r = score(FAULTS, alerts, t, flag)
     air, aoa = r["detected"]
     assert air["held_after_s"] == pytest.approx(1.0) and not air["held"]
     assert aoa["held_after_s"] == pytest.approx(59.9 - 40.0) and aoa["held"]
-    assert r["end_alerts"] == 1 and r["false_alarms"] == 0
+    assert r["end_alerts"] == 1 and r["false_alarms"] == 1 and r["alerts_held"] == 1
+    # time an alert was up for a healthy sensor: the AoA's past its grace, the sideslip's whole second
+    assert r["false_alert_s"] == pytest.approx((59.9 - 40.0 - 2.0) + 1.0)
     # a fault that runs to the end of the data is never held
     assert not score(FAULTS, [alert(30.2, sensor="aoa")], t[t <= 41.0], flag[t <= 41.0])["detected"][1]["held"]
+
+
+def test_the_issue_review_cases_score_their_false_alarms():
+    """A missed +5 m/s step whose end is raised as −4.6 m/s and held to the end of the log; and a
+    caught one whose end brings a small AoA alert with no AoA fault: both are false alarms."""
+    step = [{"sensor": "airspeed", "kind": "bias", "t_on": 40.0, "t_off": 55.0, "magnitude": 5.0}]
+    t = np.arange(30.0, 150.0, 0.1)
+    flag = np.zeros(t.size, dtype=bool)
+    r = score(step, [alert(55.2, bias=-4.59)], t, flag)
+    assert not r["detected"][0]["detected"] and r["false_alarms"] == 1 and r["false_alarms_at_end"] == 1
+    assert r["false_alert_s"] == pytest.approx(t[-1] - 55.2)
+    step = [dict(step[0], t_on=70.0, t_off=85.0)]
+    alerts = [alert(70.2, bias=5.6), alert(86.0, state="cleared"), alert(85.2, sensor="aoa", bias=-0.0147),
+              alert(109.1, sensor="aoa", state="cleared")]
+    r = score(step, alerts, t, flag)
+    assert r["detected"][0]["detected"] and r["false_alarms"] == 1
+    assert r["false_alarm_list"] == [{"t_boot": 85.2, "sensor": "aoa", "bias": -0.0147, "kind": None, "why": "at_end"}]
 
 
 def test_false_alarm_fraction_counts_only_fault_free_epochs():

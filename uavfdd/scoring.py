@@ -8,18 +8,23 @@ Definitions:
 
 - a fault is **detected** when a ``raised`` alert for its sensor falls within ``[t_on, t_off]``;
   ``delay_s`` = time of the first such alert − ``t_on``;
-- ``false_alarms`` counts ``raised`` alerts outside every ``[t_on, t_off + grace_s]`` (``grace_s = 2``),
-  whatever their sensor;
+- a **false alarm** is any ``raised`` alert for a sensor that has no fault at that moment (no fault of
+  *that* sensor with ``t_on ≤ t ≤ t_off``), whatever another sensor is doing and however soon after a
+  fault ended: a healthy sensor called faulty. ``false_alarms`` counts them all, split into
+  ``false_alarms_at_end`` (``end_alerts``: raised in some ``(t_off, t_off + grace_s]``, typically a model
+  that missed the onset, absorbed the bias and sees the end as a new fault of the opposite sign, or a
+  vane called faulty as the airspeed fault ends), ``false_alarms_wrong_sensor`` (inside another sensor's
+  ``[t_on, t_off]`` and not at an end) and ``false_alarms_fault_free`` (outside every
+  ``[t_on, t_off + grace_s]``, ``grace_s = 2``);
 - ``false_alarm_fraction`` is the fraction of fault-free estimator epochs with the raw ``p_af > p_nf``
   (the paper's own criterion); an epoch is fault-free when it lies outside every
-  ``[t_on, t_off + grace_s]`` — the same grace, so the filters' recovery after a fault ends is not
-  counted as a false alarm;
-- ``end_alerts`` counts ``raised`` alerts in some ``(t_off, t_off + grace_s]`` and inside no
-  ``[t_on, t_off]``: a sensor that has just healed called faulty (typically by a model that missed
-  the onset, absorbed the bias, and sees its end as a new fault of the opposite sign);
+  ``[t_on, t_off + grace_s]`` — the grace, so the filters' recovery after a fault ends is not
+  counted;
 - a detected fault's alert is **held** past its end when it is still raised ``grace_s`` after
   ``t_off`` (``held_after_s`` = its clearing time, or the end of the data, − ``t_off``): a monitor
-  that keeps reporting a fault that has gone away;
+  that keeps reporting a fault that has gone away; ``alerts_held`` counts them, and
+  ``false_alert_s`` is the time alerts stayed up for a healthy sensor (past ``t_off + grace_s`` of a
+  fault they detected, or from a false alarm until it cleared or the data ended);
 - estimation error, for bias faults only: ``bias_error`` = estimated − true bias, where the estimate
   is the mean ``f̂`` the alert reported when it cleared (or, if it never cleared, the value at raising);
   and, when the probability-weighted estimates ``f̂_w = p_af f̂`` (eq. 27) are given,
@@ -143,10 +148,15 @@ def score(
     ``estimates_t`` / ``estimates_fault_flag``: each epoch's time and raw ``p_af > p_nf``.
     ``estimates_f_weighted``: optional N×3 array of ``f̂_w`` (m/s, rad, rad; NaN where absent).
 
-    Returns ``{"injected", "detected", "false_alarms", "end_alerts", "false_alarm_fraction", "fault_free_epochs",
-    "rmse_f_weighted"?}``; ``detected`` has one entry per injected fault with ``sensor``, ``kind``,
-    ``t_on``, ``t_off``, ``detected``, ``delay_s`` (None if missed), ``bias_true`` (None unless a bias),
-    for detected faults ``held_after_s`` and ``held``, and for detected biases ``bias_est``, ``bias_sigma``, ``bias_error``. ``false_alarm_fraction`` is None without fault-free epochs.
+    Returns ``{"injected", "detected", "false_alarms", "false_alarms_at_end", "end_alerts",
+    "false_alarms_wrong_sensor", "false_alarms_fault_free", "alerts_held", "false_alert_s",
+    "false_alarm_list", "false_alarm_fraction", "fault_free_epochs", "rmse_f_weighted"?}``; ``detected``
+    has one entry per injected fault with ``sensor``, ``kind``, ``t_on``, ``t_off``, ``detected``,
+    ``delay_s`` (None if missed), ``bias_true`` (None unless a bias), for detected faults
+    ``alert_kind`` (the first alert's ``kind``), ``held_after_s`` and ``held``, and for detected biases
+    ``bias_est``, ``bias_sigma``, ``bias_error``; ``false_alarm_list`` has ``{t_boot, sensor, bias,
+    kind, why}`` per false alarm (``why``: ``at_end``, ``wrong_sensor`` or ``fault_free``).
+    ``false_alarm_fraction`` is None without fault-free epochs.
     """
     faults = normalise_faults(injected_faults)
     alerts = list(alerts)
@@ -155,6 +165,7 @@ def score(
     t_end = max([float(a["t_boot"]) for a in alerts if math.isfinite(float(a.get("t_boot", math.nan)))]
                 + t[np.isfinite(t)].tolist(), default=-math.inf)  # the end of the data
     detected = []
+    false_alert_s = 0.0
     for f in faults:
         hits = [a for a in raised if a.get("sensor") == f["sensor"] and f["t_on"] <= float(a["t_boot"]) <= f["t_off"]]
         entry: dict[str, Any] = {"sensor": f["sensor"], "kind": f["kind"], "t_on": f["t_on"], "t_off": f["t_off"],
@@ -162,20 +173,34 @@ def score(
         if hits:
             first = hits[0]
             entry["delay_s"] = float(first["t_boot"]) - f["t_on"]
+            entry["alert_kind"] = first.get("kind")
             cleared = _clearing(alerts, first)
             held = (float(cleared["t_boot"]) if cleared is not None else t_end) - f["t_off"]
             entry["held_after_s"] = held
             entry["held"] = held > grace_s and t_end - f["t_off"] > grace_s
+            if entry["held"]:
+                false_alert_s += held - grace_s
             if f["kind"] == "bias" and f["bias"] is not None:
                 src = cleared if cleared is not None and math.isfinite(float(cleared.get("bias", math.nan))) else first
                 est = float(src.get("bias", math.nan))
                 entry.update(bias_est=est, bias_sigma=float(src.get("bias_sigma", math.nan)),
                              bias_error=est - f["bias"])
         detected.append(entry)
-    t_alert = np.array([float(a["t_boot"]) for a in raised])
-    false_alarms = int(np.count_nonzero(~in_any_window(t_alert, faults, grace_s))) if raised else 0
-    end_alerts = int(np.count_nonzero(in_any_window(t_alert, faults, grace_s)
-                                      & ~in_any_window(t_alert, faults, 0.0))) if raised else 0
+    false_list = []
+    for a in raised:
+        ta, sensor = float(a["t_boot"]), a.get("sensor")
+        if any(f["sensor"] == sensor and f["t_on"] <= ta <= f["t_off"] for f in faults):
+            continue  # the sensor is faulty at that moment
+        if any(f["t_off"] < ta <= f["t_off"] + grace_s for f in faults):
+            why = "at_end"
+        elif any(f["t_on"] <= ta <= f["t_off"] for f in faults):
+            why = "wrong_sensor"
+        else:
+            why = "fault_free"
+        false_list.append({"t_boot": ta, "sensor": sensor, "bias": a.get("bias"), "kind": a.get("kind"), "why": why})
+        cleared = _clearing(alerts, a)
+        false_alert_s += max((float(cleared["t_boot"]) if cleared is not None else t_end) - ta, 0.0)
+    n_why = {w: sum(1 for x in false_list if x["why"] == w) for w in ("at_end", "wrong_sensor", "fault_free")}
 
     flag = np.asarray(estimates_fault_flag, dtype=bool).ravel()
     if t.shape != flag.shape:
@@ -185,8 +210,14 @@ def score(
     out: dict[str, Any] = {
         "injected": [{k: f[k] for k in ("sensor", "kind", "t_on", "t_off", "bias")} for f in faults],
         "detected": detected,
-        "false_alarms": false_alarms,
-        "end_alerts": end_alerts,
+        "false_alarms": len(false_list),
+        "false_alarms_at_end": n_why["at_end"],
+        "end_alerts": n_why["at_end"],
+        "false_alarms_wrong_sensor": n_why["wrong_sensor"],
+        "false_alarms_fault_free": n_why["fault_free"],
+        "alerts_held": sum(1 for d in detected if d.get("held")),
+        "false_alert_s": false_alert_s,
+        "false_alarm_list": false_list,
         "false_alarm_fraction": float(np.count_nonzero(flag & free)) / n_free if n_free else None,
         "fault_free_epochs": n_free,
     }
@@ -203,8 +234,20 @@ def score(
     return out
 
 
+def false_alarm_text(result: Mapping[str, Any]) -> str:
+    """One line for people: the false alarms of a :func:`score` result, where they fell, and the alerts
+    held past a fault's end, e.g. ``False alarms: 1 (1 at a fault's end); alerts held past a fault's end: 0``."""
+    n = int(result.get("false_alarms", 0))
+    parts = [f"{result.get(k, 0)} {what}" for k, what in (
+        ("false_alarms_at_end", "at a fault's end"), ("false_alarms_wrong_sensor", "on a healthy sensor during another's fault"),
+        ("false_alarms_fault_free", "in fault-free flight")) if result.get(k)]
+    text = f"False alarms: {n}" + (f" ({', '.join(parts)})" if parts else "")
+    return text + f"; alerts held past a fault's end: {int(result.get('alerts_held', 0))}"
+
+
 def summary_counts(result: Mapping[str, Any]) -> dict[str, int]:
-    """``{"detected", "missed", "false_alarms"}`` counts from a :func:`score` result."""
+    """``{"detected", "missed", "false_alarms", "alerts_held"}`` counts from a :func:`score` result."""
     det = result.get("detected", [])
     n_det = sum(1 for d in det if d.get("detected"))
-    return {"detected": n_det, "missed": len(det) - n_det, "false_alarms": int(result.get("false_alarms", 0))}
+    return {"detected": n_det, "missed": len(det) - n_det, "false_alarms": int(result.get("false_alarms", 0)),
+            "alerts_held": int(result.get("alerts_held", 0))}

@@ -127,7 +127,9 @@ class DemoSummary:
                 lines.append(f"  {what} at {when}: detected after {d['delay_s']:.2f} s{tail}")
             else:
                 lines.append(f"  {what} at {when}: missed")
-        lines.append(f"  false alarms: {self.score['false_alarms']}")
+        lines.append("  " + scoring.false_alarm_text(self.score))
+        for fa in self.score.get("false_alarm_list", []):
+            lines.append(f"    false alarm: {fa['sensor']} at {fa['t_boot']:.1f} s ({fa['why'].replace('_', ' ')})")
         fa = self.score.get("false_alarm_fraction")
         if fa is not None:
             lines.append(f"  raw p_af > p_nf in fault-free epochs: {fa * 100:.1f} %")

@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from ..channels import CHANNELS, SENSORS, channel, format_value
-from ..scoring import faults_on_boot_clock, summary_counts
+from ..scoring import false_alarm_text, faults_on_boot_clock, summary_counts
 from .collect import Series
 from .plots import FIGURES, alert_intervals
 from .results import FlightReview, VehicleReview
@@ -129,7 +129,7 @@ def summary_lines(v: VehicleReview) -> list[str]:
             lines.append(head + tail + ".")
         faf = sc.get("false_alarm_fraction")
         faf_text = f"{100 * faf:.1f} %" if faf is not None else "n/a"
-        lines.append(f"False alarms: {sc['false_alarms']}; raw p_af > p_nf in {faf_text} of fault-free epochs.")
+        lines.append(f"{false_alarm_text(sc)}; raw p_af > p_nf in {faf_text} of fault-free epochs.")
     return lines
 
 
@@ -200,7 +200,8 @@ def _vehicle_html(v: VehicleReview, images: dict[str, bytes]) -> str:
         rm = v.score.get("rmse_f_weighted") or {}
         rm_text = ", ".join(
             f"{ch.key} {fmt_value(ch.sensor, rm[ch.key], signed=False)}" for ch in CHANNELS if rm.get(ch.key) is not None)
-        parts.append(f"<p>False alarms (raised outside every fault window + grace): <b>{v.score['false_alarms']}</b>. "
+        parts.append(f"<p>{_e(false_alarm_text(v.score))} (a false alarm: an alert raised for a sensor with no "
+                     "fault at that moment). "
                      f"Raw p_af &gt; p_nf in {_num(100 * faf if faf is not None else None, '.1f')} % of "
                      f"{v.score['fault_free_epochs']} fault-free epochs. RMSE of f̂_w against the true fault: "
                      f"{_e(rm_text or '–')}.</p>")
@@ -279,7 +280,7 @@ def write_flight_report(fr: FlightReview, series: Sequence[Series], truth: dict[
 CSV_FIELDS = ("file", "name", "kind", "ok", "error", "vehicle", "method", "estimates_from", "t_start", "t_end",
               "duration_s", "estimates", "fault_epoch_fraction", "alerts", "alerts_airspeed", "alerts_aoa",
               "alerts_sideslip", "resets", "skipped_nonfinite", "truth", "injected", "detected", "missed",
-              "false_alarms", "false_alarm_fraction", "mean_delay_s", "max_abs_airspeed_bias_error")
+              "false_alarms", "alerts_held", "false_alarm_fraction", "mean_delay_s", "max_abs_airspeed_bias_error")
 
 
 def csv_rows(flights: Sequence[FlightReview]) -> list[dict[str, Any]]:
@@ -305,7 +306,7 @@ def csv_rows(flights: Sequence[FlightReview]) -> list[dict[str, Any]]:
                 errs = [abs(d["bias_error"]) for d in v.score["detected"] if d.get("bias_error") is not None
                         and d["sensor"] == "airspeed"]
                 row.update(injected=len(v.score["detected"]), detected=c["detected"], missed=c["missed"],
-                           false_alarms=c["false_alarms"], false_alarm_fraction=v.score["false_alarm_fraction"],
+                           false_alarms=c["false_alarms"], alerts_held=c["alerts_held"], false_alarm_fraction=v.score["false_alarm_fraction"],
                            mean_delay_s=(sum(delays) / len(delays)) if delays else None,
                            max_abs_airspeed_bias_error=max(errs) if errs else None)
             rows.append(row)
