@@ -16,8 +16,13 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
             "Fly a kinematically consistent truth flight and emit ArduPilot-like MAVLink 2. "
             "Faults: --fault sensor:kind:t_on:t_off:magnitude with sensor airspeed|aoa|sideslip, kind "
             "bias|ramp|stuck|noise, times in s from the start of the flight, magnitude in m/s for airspeed "
-            "and DEGREES for aoa/sideslip (per second for ramps). --faults FILE takes a JSON schedule in SI "
-            "(rad), like the .truth.json written beside the log."
+            "and DEGREES for aoa/sideslip (per second for ramps). Pitot-static failures of the airspeed, in "
+            "the pressures the sensor measures: airspeed:blocked:T0:T1:TAU[:K] (ram port blocked, drain open: "
+            "decays with time constant TAU s toward the fraction K of the dynamic pressure, default 0), "
+            "airspeed:trapped:T0:T1[:PA] (ram port and drain blocked: reads like an altimeter), "
+            "airspeed:static:T0:T1 (static port blocked), airspeed:icing:T0:T1:RATE (scale-factor loss "
+            "growing at RATE per s), airspeed:water:T0:T1:PA[:NOISE_PA] (water in the line: offset plus "
+            "noise). --faults FILE takes a JSON schedule in SI (rad), like the .truth.json written beside the log."
         ),
     )
     p.add_argument("--profile", choices=("uav", "paper"), default="uav")

@@ -8,10 +8,16 @@ since the start of the flight. Kinds and the meaning of ``magnitude``:
 * ``ramp``:  ``y + magnitude · (t − t_on)`` (m/s per s or rad per s), e.g. icing;
 * ``stuck``: the channel holds its (noisy) value of the first sample at or after ``t_on``;
   ``magnitude`` is ignored;
-* ``noise``: ``y + N(0, magnitude²)`` (extra std, m/s or rad).
+* ``noise``: ``y + N(0, magnitude²)`` (extra std, m/s or rad);
+* the physical pitot-static failures of the airspeed, in the pressures the sensor measures
+  (:mod:`uavfdd.sim.failures`): ``blocked`` (``magnitude`` the decay time constant, s; ``param`` the
+  fraction of the dynamic pressure left, default 0), ``trapped`` (``magnitude`` Pa added to the
+  trapped total pressure, default 0), ``static`` (no magnitude), ``icing`` (``magnitude`` the airspeed
+  scale-factor loss per s, 1/s), ``water`` (``magnitude`` the offset, Pa; ``param`` the noise std, Pa).
 
-Text specs (``--fault`` on the command line) are ``sensor:kind:t_on:t_off:magnitude`` with angle
-magnitudes in **degrees** (deg, deg/s), e.g. ``aoa:bias:80:95:3`` is +3°. JSON schedules
+Text specs (``--fault`` on the command line) are ``sensor:kind:t_on:t_off:magnitude[:param]`` with angle
+magnitudes in **degrees** (deg, deg/s), e.g. ``aoa:bias:80:95:3`` is +3°; ``airspeed:blocked:60:120:2``
+a ram port blocked with the drain open, decaying with a 2 s time constant. JSON schedules
 (:func:`load_schedule`, the ``faults`` of a ``.truth.json``) are SI (rad), like everything written.
 Faults on the same sensor apply in list order.
 """
@@ -19,6 +25,7 @@ Faults on the same sensor apply in list order.
 from __future__ import annotations
 
 import json
+import math
 from collections.abc import Iterable, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -27,8 +34,13 @@ from typing import Any
 import numpy as np
 
 from ..channels import DEG_TO_RAD, SENSORS
+from .failures import PRESSURE_KINDS
 
-KINDS = ("bias", "ramp", "stuck", "noise")
+ADDITIVE_KINDS = ("bias", "ramp", "stuck", "noise")
+"""Kinds applied to the reading itself (:func:`apply_channel`)."""
+KINDS = ADDITIVE_KINDS + PRESSURE_KINDS
+OPTIONAL_MAGNITUDE = ("stuck", "trapped", "static")
+"""Kinds whose text spec may leave the magnitude out (it is 0)."""
 
 
 class FaultSpecError(ValueError):
@@ -39,7 +51,9 @@ class FaultSpecError(ValueError):
 class Fault:
     """One fault: ``sensor`` in :data:`~uavfdd.channels.SENSORS`, ``kind`` in :data:`KINDS`, active ``t_on ≤ t < t_off``.
 
-    ``magnitude`` is SI (m/s, rad; per second for ramps; std for noise; ignored for stuck).
+    ``magnitude`` is SI (m/s, rad; per second for ramps; std for noise; ignored for stuck; for the
+    pressure kinds see the module docstring), ``param`` the second number of the pressure kinds that
+    have one (None: its default).
     """
 
     sensor: str
@@ -47,6 +61,7 @@ class Fault:
     t_on: float
     t_off: float
     magnitude: float = 0.0
+    param: float | None = None
 
     def __post_init__(self) -> None:
         if self.sensor not in SENSORS:
@@ -63,6 +78,27 @@ class Fault:
             raise FaultSpecError(f"fault needs t_off > t_on, got t_on={self.t_on}, t_off={self.t_off}")
         if self.kind == "noise" and self.magnitude < 0:
             raise FaultSpecError(f"noise fault needs a non-negative std, got {self.magnitude}")
+        if self.param is not None and (isinstance(self.param, bool) or not isinstance(
+                self.param, (int, float, np.floating, np.integer)) or not math.isfinite(self.param)):
+            raise FaultSpecError(f"fault param must be a finite number, got {self.param!r}")
+        if self.kind in PRESSURE_KINDS:
+            self._check_pressure_kind()
+        elif self.param is not None:
+            raise FaultSpecError(f"a {self.kind} fault takes no second number, got {self.param}")
+
+    def _check_pressure_kind(self) -> None:
+        if self.sensor != "airspeed":
+            raise FaultSpecError(f"a {self.kind} failure is a pitot-static failure: the sensor must be airspeed")
+        if self.kind == "blocked" and not self.magnitude > 0:
+            raise FaultSpecError(f"a blocked pitot needs a decay time constant > 0 s, got {self.magnitude}")
+        if self.kind == "blocked" and not (self.param is None or 0.0 <= self.param <= 1.0):
+            raise FaultSpecError(f"a blocked pitot's remaining fraction must be in [0, 1], got {self.param}")
+        if self.kind == "icing" and self.magnitude < 0:
+            raise FaultSpecError(f"icing needs a scale-factor loss rate >= 0 per s, got {self.magnitude}")
+        if self.kind == "water" and not (self.param is None or self.param >= 0):
+            raise FaultSpecError(f"water needs a noise std >= 0 Pa, got {self.param}")
+        if self.kind in ("trapped", "static", "icing") and self.param is not None:
+            raise FaultSpecError(f"a {self.kind} failure takes no second number, got {self.param}")
 
     @property
     def channel(self) -> int:
@@ -74,17 +110,23 @@ class Fault:
         return (t >= self.t_on) & (t < self.t_off)
 
     def to_json(self) -> dict[str, Any]:
-        """SI dict ``{"sensor", "kind", "t_on", "t_off", "magnitude"}`` (an open end ``t_off = ∞`` → null)."""
+        """SI dict ``{"sensor", "kind", "t_on", "t_off", "magnitude"}`` (an open end ``t_off = ∞`` → null),
+        with ``"param"`` where one is set."""
         d = asdict(self)
         out = {k: (float(v) if k in ("t_on", "t_off", "magnitude") else v) for k, v in d.items()}
         if not np.isfinite(out["t_off"]):
             out["t_off"] = None
+        if self.param is None:
+            del out["param"]
+        else:
+            out["param"] = float(self.param)
         return out
 
     def to_spec(self) -> str:
         """Inverse of :func:`parse_fault` (angle magnitudes back to degrees)."""
         mag = self.magnitude / DEG_TO_RAD if self.sensor != "airspeed" else self.magnitude
-        return f"{self.sensor}:{self.kind}:{self.t_on:g}:{self.t_off:g}:{mag:.12g}"
+        tail = "" if self.param is None else f":{self.param:.12g}"
+        return f"{self.sensor}:{self.kind}:{self.t_on:g}:{self.t_off:g}:{mag:.12g}{tail}"
 
 
 def apply_channel(
@@ -113,6 +155,7 @@ def apply_channel(
             out[m] = out[np.argmax(m)]
         elif f.kind == "noise":
             out[m] += rng.standard_normal(int(m.sum())) * f.magnitude
+        # the pressure kinds act on the pressures, before the reading (:mod:`uavfdd.sim.failures`)
     return out
 
 
@@ -144,23 +187,25 @@ def fault_vector(t: np.ndarray, faults: Iterable[Fault]) -> np.ndarray:
 
 
 def parse_fault(spec: str) -> Fault:
-    """``"sensor:kind:t_on:t_off:magnitude"`` → :class:`Fault`; angle magnitudes in degrees.
+    """``"sensor:kind:t_on:t_off:magnitude[:param]"`` → :class:`Fault`; angle magnitudes in degrees.
 
-    ``magnitude`` may be omitted for ``stuck``. Raises :class:`FaultSpecError` with the reason.
+    ``magnitude`` may be omitted for ``stuck``, ``trapped`` and ``static``; ``param`` is the second
+    number of the pressure kinds that have one. Raises :class:`FaultSpecError` with the reason.
     """
     parts = [p.strip() for p in str(spec).split(":")]
-    if len(parts) == 4 and parts[1] == "stuck":
+    if len(parts) == 4 and parts[1].lower() in OPTIONAL_MAGNITUDE:
         parts.append("0")
-    if len(parts) != 5:
-        raise FaultSpecError(f"fault spec {spec!r} must be sensor:kind:t_on:t_off:magnitude")
+    if len(parts) not in (5, 6):
+        raise FaultSpecError(f"fault spec {spec!r} must be sensor:kind:t_on:t_off:magnitude[:param]")
     sensor, kind = parts[0].lower(), parts[1].lower()
     try:
-        t_on, t_off, mag = (float(p) for p in parts[2:])
+        t_on, t_off, mag = (float(p) for p in parts[2:5])
+        param = float(parts[5]) if len(parts) == 6 else None
     except ValueError:
-        raise FaultSpecError(f"fault spec {spec!r}: t_on, t_off and magnitude must be numbers") from None
+        raise FaultSpecError(f"fault spec {spec!r}: t_on, t_off, magnitude and param must be numbers") from None
     if sensor in ("aoa", "sideslip"):
         mag *= DEG_TO_RAD
-    return Fault(sensor, kind, t_on, t_off, mag)
+    return Fault(sensor, kind, t_on, t_off, mag, param)
 
 
 def fault_from_json(d: Any) -> Fault:
@@ -170,7 +215,7 @@ def fault_from_json(d: Any) -> Fault:
     missing = {"sensor", "kind", "t_on", "t_off"} - set(d)
     if missing:
         raise FaultSpecError(f"fault {d!r} lacks {sorted(missing)}")
-    extra = set(d) - {"sensor", "kind", "t_on", "t_off", "magnitude"}
+    extra = set(d) - {"sensor", "kind", "t_on", "t_off", "magnitude", "param"}
     if extra:
         raise FaultSpecError(f"fault {d!r} has unknown keys {sorted(extra)}")
     t_off = d["t_off"]
@@ -180,6 +225,7 @@ def fault_from_json(d: Any) -> Fault:
         t_on=d["t_on"],
         t_off=float("inf") if t_off is None else t_off,
         magnitude=d.get("magnitude", 0.0),
+        param=d.get("param"),
     )
 
 

@@ -35,6 +35,7 @@ import numpy as np
 from .. import atmosphere
 from ..channels import CHANNELS, DEG_TO_RAD, RAD_TO_DEG
 from ..estimator.model import wrap_angle
+from .failures import PRESSURE_KINDS, pitot_static
 from .faults import Fault, apply_channel
 from .truth import Profile, Truth, generate_truth, get_profile
 from .turbulence import resolve_turbulence
@@ -147,6 +148,7 @@ class Flight:
     aoa: np.ndarray  # (n,) faulty
     ssa: np.ndarray  # (n,) faulty
     rates: dict[str, float]
+    static_pressure: np.ndarray | None = None  # (n,) Pa reported (a blocked static port holds it); None: the truth's
 
 
 def grid_rate(base_rate: float, rates: Sequence[float]) -> int:
@@ -181,9 +183,12 @@ def build_flight(settings: SimSettings) -> Flight:
     air = truth.x[:, :3] + rng.standard_normal((n, 3)) * rn[:3]
     frng = np.random.default_rng([settings.seed, 2])
     faults = list(settings.faults)
+    static = None
+    if any(f.kind in PRESSURE_KINDS for f in faults):  # pitot-static failures act on the pressures
+        air[:, 0], static = pitot_static(truth, air[:, 0] - truth.x[:, 0], faults, np.random.default_rng([settings.seed, 3]))
     tas, aoa, ssa = (apply_channel(truth.t, air[:, ch.index], ch.sensor, faults, frng) for ch in CHANNELS)
     reported = tas * np.sqrt(truth.density / atmosphere.RHO0) if prof.airspeed_eas else tas.copy()
-    return Flight(settings, prof, truth, imu, att, tas, reported, aoa, ssa, rates)
+    return Flight(settings, prof, truth, imu, att, tas, reported, aoa, ssa, rates, static)
 
 
 def _schedule(flight: Flight) -> list[tuple[int, int, str]]:
@@ -243,7 +248,7 @@ class _Encoder:
                 0.0,
                 0.0,
                 0.0,
-                float(tr.pressure[k] / 100.0),
+                float(self._static(k) / 100.0),
                 float(self._q(k) / 100.0),
                 float(tr.alt[k]),
                 float(tr.temperature[k] - 273.15),
@@ -270,7 +275,7 @@ class _Encoder:
             )
         if name == "SCALED_PRESSURE":
             temp = int(round((tr.temperature[k] - 273.15) * 100.0))
-            return m.scaled_pressure_encode(self.boot_ms(k), float(tr.pressure[k] / 100.0), float(self._q(k) / 100.0), temp, temp)
+            return m.scaled_pressure_encode(self.boot_ms(k), float(self._static(k) / 100.0), float(self._q(k) / 100.0), temp, temp)
         if name == "AIRSPEED":
             temp = int(round((tr.temperature[k] - 273.15) * 100.0))
             return m.airspeed_encode(0, float(f.airspeed[k]), temp, float(self._q(k) / 100.0), self.m.AIRSPEED_SENSOR_USING)
@@ -283,6 +288,11 @@ class _Encoder:
         if name == "AOA_SSA":
             return m.aoa_ssa_encode(self.boot_us(k), float(f.aoa[k] * RAD_TO_DEG), float(f.ssa[k] * RAD_TO_DEG))
         raise ValueError(f"cannot encode {name}")
+
+    def _static(self, k: int) -> float:
+        """Static pressure reported (Pa): the truth's, or what a blocked static port holds."""
+        sp = self.f.static_pressure
+        return float(self.f.truth.pressure[k] if sp is None else sp[k])
 
     def _q(self, k: int) -> float:
         """Differential pressure (Pa) consistent with the reported (faulty) EAS: ``½ ρ₀ EAS |EAS|``."""
