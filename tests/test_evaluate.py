@@ -166,6 +166,23 @@ def test_row_targets_exact_limits():
     assert set(t) == set(TARGETS) and sum(v is not None for v in t.values()) == 1
 
 
+
+def test_row_targets_blockage_class_and_fault_ends():
+    def blk(turb: str = "light", **kw) -> dict:
+        return {**_row("blockage", turb, per=[_pf(**kw)]), "scenario": f"{turb}/airspeed_blocked_sitl"}
+
+    # the blockage target needs an alert of the right class within 4.5 s, in light turbulence only
+    assert row_targets(blk(class_delay_s=4.5))["blockage_4_5s"] is True
+    assert row_targets(blk(class_delay_s=4.6))["blockage_4_5s"] is False
+    assert row_targets(blk(class_delay_s=None, delay_s=1.0))["blockage_4_5s"] is False  # caught, but not named
+    assert row_targets(blk("moderate", class_delay_s=1.0))["blockage_4_5s"] is None
+    # every fault flight: no false alarm at a fault's end, no alert held past it
+    assert row_targets(blk())["no_end_alert"] is True
+    assert row_targets({**blk(), "false_alarms_at_end": 1})["no_end_alert"] is False
+    assert row_targets({**_row("step", per=[_pf()]), "alerts_held": 1})["no_end_alert"] is False
+    assert row_targets(_row("fault-free"))["no_end_alert"] is None
+
+
 # ---- scenario set and settings ---------------------------------------------------------------
 
 
@@ -184,6 +201,11 @@ def test_default_scenarios_cover_every_level_kind_and_variant():
     f = ramp.faults[0]
     assert f.magnitude == -0.1 and abs(f.magnitude) * (f.t_off - f.t_on) > 3.0 and f.t_off <= ramp.duration_s
     assert all(f.sensor == "airspeed" for s in sc if s.airspeed_only for f in s.faults)
+    # the physical failures fly in every level and variant, each with the class an alert should name
+    phys = {(s.id.split("/")[-1], s.turbulence, s.airspeed_only): s.expected_class for s in sc
+            if s.kind in ("blockage", "icing")}
+    assert len(phys) == 5 * 3 * 2 and set(phys.values()) == {"blockage", "icing"}
+    assert all(f.kind in ("blocked", "trapped", "static", "icing") for s in sc if s.expected_class for f in s.faults)
     quick = default_scenarios(6, quick=True)
     assert {s.turbulence for s in quick} == {"moderate"}
     assert sum(s.duration_s for s in quick if s.kind == "fault-free") == 1200.0

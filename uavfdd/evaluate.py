@@ -6,6 +6,10 @@ A fixed, seeded scenario set on the small-UAV profile (``uav``: MEMS noise, int1
 - airspeed ±3 m/s, AoA ±2°, sideslip ±2° steps; an airspeed ramp of −0.1 m/s per s (pitot icing); a
   stuck airspeed; a stuck AoA; simultaneous airspeed +3 m/s and AoA +2°; fault flights last 150 s with
   the fault from 60 s (steps 40 s, ramp and stuck 60 s);
+- the physical pitot-static failures (:mod:`uavfdd.sim.failures`), from 60 s for 60 s: a SITL-like
+  partial blockage (ram port blocked with the drain open, the reading sagging to 81 % within seconds),
+  a full one (decaying toward zero), a trapped total pressure and a blocked static port (altimeter-like),
+  icing (a scale-factor loss of 0.45 % per s, about −0.1 m/s per s);
 - fault-free flights (20-min segments; by default one hour per turbulence level);
 - an *airspeed-only* variant (no AOA_SSA, the common ArduPilot/PX4 set-up) with the airspeed faults and
   fault-free flights.
@@ -33,7 +37,10 @@ Targets (pass/fail, small-UAV profile):
 - ``ramp_3ms``: the ramp detected before it has accumulated 3 m/s;
 - ``stuck_3s``: a stuck sensor detected with ``delay_vs_threshold_s ≤ 3 s`` (not applicable when the truth
   never moves 2 units away inside the window);
-- ``no_false_alarm``: zero false alarms in every fault-free flight, severe turbulence included.
+- ``no_false_alarm``: zero false alarms in every fault-free flight, severe turbulence included;
+- ``blockage_4_5s``: a blocked ram port (partial, SITL-like, and full) in light turbulence flagged within
+  4.5 s of onset as ``blockage`` (an alert of that class raised for the airspeed by then);
+- ``no_end_alert``: no false alarm raised at a fault's end and no alert held past it (every fault flight).
 
 Nothing is cached on disk; the outputs are ``OUT/evaluation.json`` and ``OUT/evaluation.md``.
 """
@@ -46,7 +53,7 @@ import os
 import platform
 import time
 from collections.abc import Callable, Iterable, Mapping, Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -59,15 +66,20 @@ from .scoring import GRACE_S, faults_on_boot_clock, score
 from .sim.faults import Fault
 
 TURBULENCE = ("light", "moderate", "severe")
-KINDS = ("step", "simultaneous", "ramp", "stuck", "fault-free")
+KINDS = ("step", "simultaneous", "ramp", "stuck", "blockage", "icing", "fault-free")
 VARIANTS = ("vanes", "airspeed-only")
-TARGETS = ("step_1s", "ramp_3ms", "stuck_3s", "no_false_alarm")
+TARGETS = ("step_1s", "ramp_3ms", "stuck_3s", "no_false_alarm", "blockage_4_5s", "no_end_alert")
 TARGET_TEXT = {
     "step_1s": "steps ≥ 3 m/s / ≥ 2° detected and isolated within 1 s (light, moderate)",
     "ramp_3ms": "−0.1 m/s per s ramp detected before 3 m/s accumulated",
     "stuck_3s": "stuck sensor detected within 3 s of the 2 m/s / 2° moment",
     "no_false_alarm": "zero false alarms in the fault-free flights (severe included)",
+    "blockage_4_5s": "blocked ram port flagged as a blockage within 4.5 s (light)",
+    "no_end_alert": "no alert raised at a fault's end, none held past it",
 }
+BLOCKAGE_DELAY_MAX_S = 4.5
+BLOCKED_IDS = ("airspeed_blocked_sitl", "airspeed_blocked")
+"""The scenarios of ``blockage_4_5s``: a ram port blocked with the drain open (partial and full)."""
 STEP_DELAY_MAX_S = 1.0
 RAMP_ACCUM_MAX = 3.0
 STUCK_DELAY_MAX_S = 3.0
@@ -101,6 +113,8 @@ class Scenario:
     faults: tuple[Fault, ...] = ()
     airspeed_only: bool = False
     label: str = ""
+    expected_class: str | None = None
+    """The alert kind a right classification names (``blockage``, ``icing``), where there is one."""
 
     def __post_init__(self) -> None:
         if self.kind not in KINDS:
@@ -124,7 +138,29 @@ class Scenario:
     def to_json(self) -> dict[str, Any]:
         return {"id": self.id, "label": self.label, "kind": self.kind, "variant": self.variant,
                 "turbulence": self.turbulence, "duration_s": self.duration_s, "seed": self.seed,
+                "expected_class": self.expected_class,
                 "faults": [f.to_json() for f in self.faults]}
+
+
+SITL_BLOCKAGE = Fault("airspeed", "blocked", FAULT_T_ON, FAULT_T_ON + SLOW_LEN_S, 2.0, 0.65)
+"""A partial blockage like ArduPlane SITL's: the reading sags to √0.65 ≈ 81 % (about 22 → 17.7 m/s)
+with a 2 s time constant, and keeps following the air, scaled."""
+
+
+def _physical_templates() -> list[tuple[str, str, str, tuple[Fault, ...], str]]:
+    """``(id, label, kind, faults, class)`` of the pitot-static failure flights (airspeed only)."""
+    t0, t2 = FAULT_T_ON, FAULT_T_ON + SLOW_LEN_S
+    return [
+        ("airspeed_blocked_sitl", "ram port blocked, drain open, SITL-like (to 81 % in seconds)", "blockage",
+         (SITL_BLOCKAGE,), "blockage"),
+        ("airspeed_blocked", "ram port blocked, drain open (decays toward zero, τ 2 s)", "blockage",
+         (Fault("airspeed", "blocked", t0, t2, 2.0),), "blockage"),
+        ("airspeed_trapped", "ram port and drain blocked (altimeter-like)", "blockage",
+         (Fault("airspeed", "trapped", t0, t2, 0.0),), "blockage"),
+        ("airspeed_static", "static port blocked", "blockage", (Fault("airspeed", "static", t0, t2, 0.0),), "blockage"),
+        ("airspeed_icing", "icing, scale-factor loss 0.45 % per s", "icing",
+         (Fault("airspeed", "icing", t0, t2, 0.0045),), "icing"),
+    ]
 
 
 def _fault_templates(airspeed_only: bool) -> list[tuple[str, str, str, tuple[Fault, ...]]]:
@@ -158,10 +194,10 @@ def default_scenarios(seed: int = 6, quick: bool = False, fault_free_minutes: fl
                       fault_free_minutes_airspeed_only: float | None = None) -> tuple[Scenario, ...]:
     """The fixed scenario set (deterministic in ``seed``).
 
-    Full: light, moderate, severe × every fault flight, both variants; fault-free flights of
-    ``fault_free_minutes`` (default 60) per level with vanes and ``fault_free_minutes_airspeed_only``
-    (default 20) per level without, in segments of at most 20 min (each its own seed).
-    Quick: moderate turbulence only, 10 min fault-free per variant.
+    Full: light, moderate, severe × every fault flight (the physical failures included), both
+    variants; fault-free flights of ``fault_free_minutes`` (default 60) per level with vanes and
+    ``fault_free_minutes_airspeed_only`` (default 20) per level without, in segments of at most 20 min
+    (each its own seed). Quick: moderate turbulence only, 10 min fault-free per variant.
     """
     levels = ("moderate",) if quick else TURBULENCE
     ff = (10.0 if quick else 60.0) if fault_free_minutes is None else float(fault_free_minutes)
@@ -169,6 +205,7 @@ def default_scenarios(seed: int = 6, quick: bool = False, fault_free_minutes: fl
     if ff < 0 or ffa < 0 or not (math.isfinite(ff) and math.isfinite(ffa)):
         raise EvaluateError("fault-free minutes must be finite and >= 0")
     out: list[Scenario] = []
+    physical: list[Scenario] = []
     for airspeed_only, minutes in ((False, ff), (True, ffa)):
         tag = "as-only/" if airspeed_only else ""
         for level in levels:
@@ -181,9 +218,12 @@ def default_scenarios(seed: int = 6, quick: bool = False, fault_free_minutes: fl
                                     f"fault-free {d / 60:g} min"))
                 left -= d
                 k += 1
-    # seeds: one per flight, stable under the order of the list
-    return tuple(Scenario(s.id, s.kind, s.turbulence, s.duration_s, seed * 1000 + i, s.faults, s.airspeed_only, s.label)
-                 for i, s in enumerate(out))
+            for fid, label, kind, faults, cls in _physical_templates():
+                physical.append(Scenario(f"{tag}{level}/{fid}", kind, level, FAULT_FLIGHT_S, 0, faults, airspeed_only,
+                                         label, expected_class=cls))
+    # seeds: one per flight, stable under the order of the list (the physical failures, added later,
+    # come after the flights that were there before, so those keep their seeds)
+    return tuple(replace(s, seed=seed * 1000 + i) for i, s in enumerate(out + physical))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -277,6 +317,8 @@ def row_targets(row: Mapping[str, Any]) -> dict[str, bool | None]:
                       "fault-free": "no_false_alarm"}.get(row["kind"])
         if applicable and (applicable != "step_1s" or row["turbulence"] in ("light", "moderate")):
             out[applicable] = False
+        if row["kind"] != "fault-free":
+            out["no_end_alert"] = False
         return out
     per = row["per_fault"]
     kind = row["kind"]
@@ -292,6 +334,11 @@ def row_targets(row: Mapping[str, Any]) -> dict[str, bool | None]:
                                   and p["delay_vs_threshold_s"] <= STUCK_DELAY_MAX_S for p in per)
     elif kind == "fault-free":
         out["no_false_alarm"] = row["false_alarms"] == 0
+    if kind == "blockage" and row["turbulence"] == "light" and row.get("scenario", "").split("/")[-1] in BLOCKED_IDS:
+        out["blockage_4_5s"] = bool(per) and all(p.get("class_delay_s") is not None
+                                                 and p["class_delay_s"] <= BLOCKAGE_DELAY_MAX_S for p in per)
+    if per:
+        out["no_end_alert"] = not row.get("false_alarms_at_end") and not row.get("alerts_held")
     return out
 
 
@@ -382,6 +429,20 @@ def run_estimator(samples: Sequence[Any], method: str, profile: str = "uav",
                         np.asarray(fw, dtype=float).reshape(-1, 3), dict(counters), fleet.errors.count, first)
 
 
+def _accumulated(flight: Any, fault: Fault, delay_s: float | None) -> float | None:
+    """The error the sensor carried when the alert came: ``|rate| · delay`` for a ramp, the mean
+    reading error over the 0.5 s before the alert for the other slow failures (m/s)."""
+    if fault.kind == "ramp":
+        return ramp_accumulated(fault.magnitude, delay_s)
+    if delay_s is None or not math.isfinite(delay_s):
+        return None
+    t = flight.truth.t
+    t_det = fault.t_on + max(delay_s, 0.0)
+    m = (t > t_det - 0.5) & (t <= t_det)
+    err = flight.tas[m] - flight.truth.x[m, 0]
+    return float(abs(np.mean(err))) if err.size else None
+
+
 def _stuck_reference(flight: Any, fault: Fault) -> tuple[float | None, float | None]:
     """``(t₂ on the flight clock, held value)`` of a stuck fault from the truth and the faulty channel."""
     t = flight.truth.t
@@ -414,8 +475,14 @@ def score_run(scenario: Scenario, method: str, flight: Any, run: EstimatorRun, w
     for sim_f, det, iso_f in zip(scenario.faults, res["detected"], iso["per_fault"], strict=True):
         p = {**det, **iso_f, "magnitude": sim_f.magnitude,
              "accumulated_at_detection": None, "t_threshold": None, "stuck_value": None, "delay_vs_threshold_s": None}
-        if sim_f.kind == "ramp":
-            p["accumulated_at_detection"] = ramp_accumulated(sim_f.magnitude, det["delay_s"])
+        kinds = [(float(a["t_boot"]), a.get("kind", "bias")) for a in run.alerts if a.get("state") == "raised"
+                 and a.get("sensor") == det["sensor"] and det["t_on"] <= float(a["t_boot"]) <= det["t_off"]]
+        p["alert_kinds"] = sorted({k for _, k in kinds})
+        p["expected_class"] = scenario.expected_class
+        hit = [ta for ta, k in kinds if k == scenario.expected_class]
+        p["class_delay_s"] = hit[0] - det["t_on"] if hit else None
+        if sim_f.kind in ("ramp", "icing"):
+            p["accumulated_at_detection"] = _accumulated(flight, sim_f, det["delay_s"])
         if sim_f.kind == "stuck":
             t2, held = _stuck_reference(flight, sim_f)
             p["stuck_value"] = held
@@ -431,6 +498,9 @@ def score_run(scenario: Scenario, method: str, flight: Any, run: EstimatorRun, w
         "isolated": iso["isolated"], "wrong_sensor_alerts": iso["wrong_sensor_alerts"],
         "delay_s": max((p["delay_s"] for p in per if p["delay_s"] is not None), default=None),
         "false_alarms": res["false_alarms"], "end_alerts": res["end_alerts"], "fault_free_s": free_s,
+        "false_alarms_at_end": res["false_alarms_at_end"], "false_alarms_wrong_sensor": res["false_alarms_wrong_sensor"],
+        "false_alarms_fault_free": res["false_alarms_fault_free"], "alerts_held": res["alerts_held"],
+        "false_alert_s": res["false_alert_s"],
         "false_alarms_per_h": res["false_alarms"] / (free_s / 3600.0) if free_s > 0 else None,
         "false_alarm_fraction": res["false_alarm_fraction"], "rmse_f_weighted": res.get("rmse_f_weighted"),
         "per_fault": per, "alerts_raised": sum(1 for a in run.alerts if a.get("state") == "raised"),
@@ -539,11 +609,18 @@ def summarise(rows: Sequence[Mapping[str, Any]], methods: Sequence[str], referen
             if ref_rows and m != reference:
                 worse = [{"scenario": r["scenario"], "why": w} for r in rr
                          if r["scenario"] in ref_rows and (w := _worse(r, ref_rows[r["scenario"]]))]
+            classed = [p for r in faulty for p in r["per_fault"] if p.get("expected_class")]
             out.append({
                 "method": m, "variant": variant, "flights": len(rr),
+                "fault_flight_false_alarms": sum(r.get("false_alarms") or 0 for r in faulty),
+                "false_alarms_at_end": sum(r.get("false_alarms_at_end") or 0 for r in faulty),
+                "false_alarms_wrong_sensor": sum(r.get("false_alarms_wrong_sensor") or 0 for r in faulty),
+                "physical_faults": len(classed), "physical_detected": sum(1 for p in classed if p["detected"]),
+                "physical_classified": sum(1 for p in classed if p.get("class_delay_s") is not None),
                 "faults": sum(r["n_faults"] for r in faulty), "faults_detected": sum(r["detected"] for r in faulty),
                 "fault_flights_isolated": sum(1 for r in faulty if r["isolated"]), "fault_flights": len(faulty),
                 "alerts_held": sum(_held(r) for r in faulty),
+                "false_alert_s": sum(r.get("false_alert_s") or 0.0 for r in faulty),
                 "end_alerts": sum(r.get("end_alerts") or 0 for r in faulty),
                 "step_delay_median_s": float(np.median(delays)) if delays else None,
                 "fault_free_hours": ff_h, "fault_free_false_alarms": ff_fa,
@@ -582,16 +659,21 @@ def format_rows_md(rows: Sequence[Mapping[str, Any]]) -> str:
             continue
         per = r["per_fault"]
         det = f"{r['detected']}/{r['n_faults']}" if per else "–"
+        named = sorted({k for p in per for k in p.get("alert_kinds", []) if k != "bias"})
+        if named:
+            det += f" ({', '.join(named)})"
         delays = ", ".join(_fmt(p["delay_s"]) for p in per) if per else "–"
         iso = ("yes" if r["isolated"] else "no") if per else "–"
         if per and r["wrong_sensor_alerts"]:
             iso += f" ({r['wrong_sensor_alerts']} wrong)"
         fa = f"{r['false_alarms']} ({_fmt(r['false_alarms_per_h'], '.1f')})"
+        if r.get("false_alarms_at_end") or r.get("alerts_held"):
+            fa += f", {r.get('false_alarms_at_end', 0)} at an end, {r.get('alerts_held', 0)} held"
         frac = _fmt(None if r["false_alarm_fraction"] is None else 100 * r["false_alarm_fraction"], ".1f") + "%"
         err = ", ".join(format_value(p["sensor"], p.get("bias_error"), sep="", symbol=True, missing="–")
                         for p in per if p.get("bias_true") is not None) or "–"
         ramp = ", ".join(_fmt(p["accumulated_at_detection"]) + " m/s" if p["accumulated_at_detection"] is not None
-                         else "miss" for p in per if p["kind"] == "ramp") or "–"
+                         else "miss" for p in per if p["kind"] in ("ramp", "icing")) or "–"
         stuck = ", ".join(_fmt(p["delay_vs_threshold_s"]) if p["delay_vs_threshold_s"] is not None
                           else ("miss" if p["t_threshold"] is not None else "never 2 units")
                           for p in per if p["kind"] == "stuck") or "–"
@@ -608,9 +690,10 @@ def _targets_cell(r: Mapping[str, Any]) -> str:
 def format_summary_md(summary: Sequence[Mapping[str, Any]]) -> str:
     """Compact per-method table with pass/fail per target."""
     head = ("| method | variant | detected | isolated flights | median step delay (s) | "
-            "step ≤ 1 s | ramp < 3 m/s | stuck ≤ 3 s | fault-free FA (h) | all FA (h) | alerts held past / raised at a fault's end | "
-            "worse than dmae-ca |")
-    lines = [head, "|" + "---|" * 12]
+            "step ≤ 1 s | ramp < 3 m/s | stuck ≤ 3 s | blockage ≤ 4.5 s | fault-free FA (h) | "
+            "FA in fault flights: at an end / on a healthy sensor / total | alerts held past an end | "
+            "no end alert | physical failures detected / named | worse than dmae-ca |")
+    lines = [head, "|" + "---|" * 15]
     for s in summary:
         t = s["targets"]
 
@@ -620,10 +703,14 @@ def format_summary_md(summary: Sequence[Mapping[str, Any]]) -> str:
 
         ff = f"{s['fault_free_false_alarms']} in {s['fault_free_hours']:.2f} h {_tick(t['no_false_alarm']['pass'])}"
         worse = "–" if s["worse_than_reference"] is None else str(len(s["worse_than_reference"]))
-        lines.append(f"| {s['method']} | {s['variant']} | {s['faults_detected']}/{s['faults']} | "
+        variant = s["variant"]
+        fa = (f"{s.get('false_alarms_at_end', s['end_alerts'])} / {s.get('false_alarms_wrong_sensor', 0)} / "
+              f"{s.get('fault_flight_false_alarms', 0)}")
+        phys = f"{s.get('physical_detected', 0)} / {s.get('physical_classified', 0)} of {s.get('physical_faults', 0)}"
+        lines.append(f"| {s['method']} | {variant} | {s['faults_detected']}/{s['faults']} | "
                      f"{s['fault_flights_isolated']}/{s['fault_flights']} | {_fmt(s['step_delay_median_s'])} | "
-                     f"{cell('step_1s')} | {cell('ramp_3ms')} | {cell('stuck_3s')} | {ff} | "
-                     f"{s['all_false_alarms']} in {s['all_fault_free_hours']:.2f} h | {s['alerts_held']} / {s['end_alerts']} | {worse} |")
+                     f"{cell('step_1s')} | {cell('ramp_3ms')} | {cell('stuck_3s')} | {cell('blockage_4_5s')} | {ff} | "
+                     f"{fa} | {s['alerts_held']} | {cell('no_end_alert')} | {phys} | {worse} |")
     return "\n".join(lines)
 
 
