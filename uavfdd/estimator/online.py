@@ -246,9 +246,10 @@ class VehicleEstimator:
         main = MainModel(s.dmae_params(chans, self.epochs.rate()), z, floors,
                          HealMemory(s.heal) if s.has("heal") else None, calls_airspeed=airspeed is None,
                          absorb_airspeed=airspeed is not None and s.has("main_vanes_only"), tally=tally)
-        return Parts(main, airspeed,
-                     DriftCheck(s.wind_check, z, floors[0]) if s.has("wind_check") else None,
-                     LateJoin(s.late_join, chans, z, floors) if s.has("late_join") else None)
+        drift = DriftCheck(s.wind_check, z, floors[0]) if s.has("wind_check") else None
+        if drift is not None and 0 in chans:  # the wind triangle tells which side of a step is healthy
+            (airspeed if airspeed is not None else main).reference = drift.ends_offset
+        return Parts(main, airspeed, drift, LateJoin(s.late_join, chans, z, floors) if s.has("late_join") else None)
 
     # ---- time and measurement updates ---------------------------------------------------------
     def _propagate_to(self, t: float, u: np.ndarray, out: list[Output], u_start: np.ndarray | None = None) -> None:
@@ -328,6 +329,7 @@ class VehicleEstimator:
         if t < self.t_filter - self.settings.late_tolerance_s:
             self.counters.skipped_late += 1
             return
+        thawing = c < 3 and self.stuck is not None and self.stuck.stuck[c]
         frozen = c < 3 and self.stuck is not None and self.stuck.observe(c, t, values[0])
         if t > self.t_filter and self.u_last is not None:
             self._propagate_to(t, self.u_last, out)
@@ -345,10 +347,35 @@ class VehicleEstimator:
             if c < 3:
                 self.innovation_var[c] = p.main.dmae.nf_innovation(c)[1]
                 p.main.fused(c, t)
+            if thawing and c == 0:
+                self._airspeed_thawed(values[0])
         if c == 0 or (c < 3 and (self.epochs.vane_epochs or not self._airspeed_recent(t))):
             # airspeed opens the epoch; AoA/sideslip open their own (vane_epochs) or fold into the
             # next airspeed epoch, unless the airspeed has been silent for epoch_timeout_s
             self.epochs.open(t, self.t_filter)
+
+    def _airspeed_thawed(self, reading: float) -> None:
+        """A frozen airspeed moves again: the sensor is back, and the reading is the reference. While it
+        was frozen the model that calls the airspeed followed the IMU alone and its airspeed drifted;
+        left as it is, its fault filter explains the return by a bias and holds the alert long after
+        the fault's end. It returns to no-fault with its airspeed on the reading (the no-fault
+        filter's other states and covariance kept, the airspeed's variance the reading's)."""
+        p = self.parts
+        assert p is not None
+        model = p.airspeed.dmae if p.airspeed is not None else (p.main.dmae if p.main.calls_airspeed else None)
+        if model is None:
+            return
+        x, P = (a.copy() for a in model.nf_state())
+        s_v = model.nf_innovation(0)[1]
+        x[0] = reading
+        P[0, :] = 0.0
+        P[:, 0] = 0.0
+        P[0, 0] = s_v if math.isfinite(s_v) and s_v > 0 else self.settings.noise()[1][0]
+        if p.airspeed is not None:
+            p.airspeed.rearm(x, P, None)
+        else:
+            model.rearm(x, P)
+        self.counters.extra.add("airspeed_thaws")
 
     def _airspeed_recent(self, t: float) -> bool:
         a = self.latest.get(0)
