@@ -158,6 +158,21 @@ def test_the_drift_check_lets_go_of_what_the_caller_held_or_healed() -> None:
     assert P[3, 3] == pytest.approx(v0 + 4.1**2 + 10.0)
 
 
+def test_the_wind_triangle_says_when_a_step_ends_an_offset_it_holds() -> None:
+    """A new bias ``f ± σ_f`` ends the triangle's ``b̂ ± σ_b`` when ``|b̂| ≥ 2 σ_b``, the signs differ and
+    ``|f + b̂| ≤ 2 √(σ_f² + σ_b²)`` (the default ``end_z``, ``end_k``)."""
+    check = DriftCheck(WindCheckSettings(), 3.0, 1.0)
+    assert not check.ends_offset(3.0, 0.3)  # not ready
+    _ready(check, -3.0, 0.5)
+    lim = 2.0 * math.hypot(0.3, 0.5)
+    assert check.ends_offset(3.0, 0.3) and check.ends_offset(3.0 + lim - 1e-9, 0.3)
+    assert not check.ends_offset(3.0 + lim + 1e-6, 0.3) and not check.ends_offset(3.0 - lim - 1e-6, 0.3)
+    assert not check.ends_offset(-3.0, 0.3)  # the same sign: a second offset, not the end of one
+    assert not check.ends_offset(math.nan, 0.3)
+    _ready(check, -0.99, 0.5)  # under 2 σ_b: no offset held
+    assert not check.ends_offset(0.99, 0.3)
+
+
 # ---- epochs -----------------------------------------------------------------------------------------
 def test_epochs_open_close_and_their_rates() -> None:
     e = EpochClock(vane_epochs=True)
@@ -242,6 +257,36 @@ def test_airspeed_hypothesis_finds_a_step_and_releases_it_when_it_ends() -> None
     releases = [a.release for a in after if a.release is not None]
     assert releases and releases[0] == pytest.approx(25.0, rel=0.2)
     assert after[-1].finding is None and tally["airspeed_onsets"] == 1
+
+
+def test_airspeed_hypothesis_heals_a_step_its_reference_calls_the_sensor_returning() -> None:
+    """The same +5 m/s step with a reference that calls a positive bias a return (the wind triangle
+    holding an offset of −5): no finding, the model back at no-fault on the reading, the step's size
+    released, counted as a reference heal; a reference that says no leaves the finding."""
+    s = EstimatorSettings()
+    for says, healed in ((True, True), (False, False)):
+        tally = Tally()
+        hyp = AirspeedHypothesis(s.airspeed_params(10.0), AirspeedHypothesisSettings(), 3.0, None, tally)
+        hyp.reference = lambda f, sf, says=says: says and f > 0.0
+        hyp.reset(np.array([22.0, 0.0, 0.0, 0.0, 0.0, 0.0]), 0.0)
+        said = []
+
+        def main_nf() -> tuple[np.ndarray, np.ndarray, float]:
+            return np.array([22.0, 0, 0, 0, 0, 0.0]), np.eye(6) * 0.01, 0.0
+
+        def step(t: float, k: int, hyp=hyp, said=said) -> None:
+            v = 22.0 + (5.0 if t > 15.0 else 0.0)
+            assert hyp.step(t, {0: (t, v), 3: (t, 0.0), 4: (t, 0.0), 5: (t, 0.0)})
+            said.append((t, hyp.verdict(t, main_nf, idle=lambda c: True)))
+
+        _level(step, lambda dt, hyp=hyp: hyp.follow(dt, U_LEVEL, U_LEVEL), 1500, 22.0)
+        after = [a for t, a in said if t > 16.0]
+        if healed:
+            assert all(a.finding is None for a in after) and tally["reference_heals"] == 1
+            assert [a.release for _, a in said if a.release is not None][0] == pytest.approx(25.0, rel=0.2)
+            assert hyp.dmae.nf_x(0) == pytest.approx(27.0, abs=0.5)
+        else:
+            assert after and all(a.finding is not None for a in after) and "reference_heals" not in tally
 
 
 # ---- methods and settings ---------------------------------------------------------------------------

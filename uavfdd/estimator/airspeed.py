@@ -11,7 +11,9 @@ per airspeed sample; the airspeed is its to call (README, "The method").
 - a win without such a bias for ``rearm_s`` is a gust it took for a step: without the vanes its
   fault filter can never tell the two apart later and would hold on, so it returns to no-fault
   from the main model's no-fault state;
-- with ``heal``, a win that undoes its near miss is the end of a step it missed.
+- with ``heal``, a win that undoes its near miss is the end of a step it missed; so is one that an
+  independent reference says returns the reading to where it belongs (``reference``: the wind
+  triangle, :meth:`~uavfdd.estimator.drift.DriftCheck.ends_offset`).
 
 When it lets go of a bias it held, or heals one, it says by how much (:attr:`AirspeedVerdict.release`),
 so the drift check can let go too.
@@ -69,6 +71,9 @@ class AirspeedHypothesis:
         self._finding: Finding | None = None
         self._y = np.zeros(6)
         self._m = np.zeros(6, dtype=np.bool_)
+        self.reference: Callable[[float, float], bool] | None = None
+        """``reference(f, σ_f)``: is a new airspeed bias the sensor returning from an offset an
+        independent reference holds? (None without one.)"""
 
     def reset(self, x0: np.ndarray, t: float) -> None:
         self.dmae.reset(x0, t)
@@ -152,10 +157,10 @@ class AirspeedHypothesis:
             elif t - self._since >= self.settings.rearm_s:
                 self.rearm(*main_nf())
                 self.tally.add("airspeed_rearms")
-        elif self.heal is not None and idle(0) and self.heal.undoes(0, fv, sv, t):
+        elif idle(0) and self._ends_missed(t, fv, sv):
             self.rearm(*dv.on_measurement({0: (fv, sv)}), None)  # the end of a step it missed
-            self.heal.forget(0)
-            self.tally.add("heals")
+            if self.heal is not None:
+                self.heal.forget(0)
             release = fv * fv
         else:
             self._since = math.nan
@@ -163,6 +168,17 @@ class AirspeedHypothesis:
         if self.heal is not None:
             self.heal.commit(won)
         return release
+
+    def _ends_missed(self, t: float, f: float, sf: float) -> bool:
+        """The new bias ``f ± sf`` is the end of a fault it missed: it undoes its near miss (counted as
+        ``heals``), or the reference says the reading returns (``reference_heals``)."""
+        if self.heal is not None and self.heal.undoes(0, f, sf, t):
+            self.tally.add("heals")
+            return True
+        if self.reference is not None and self.reference(f, sf):
+            self.tally.add("reference_heals")
+            return True
+        return False
 
     def rearm(self, x: np.ndarray, P: np.ndarray, t: float | None) -> None:
         """Back to no-fault from ``(x, P)`` (at time ``t``: the main filter's, whose time it then keeps)."""

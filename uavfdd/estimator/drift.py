@@ -7,6 +7,10 @@ with the level ``k`` following the turbulence the check sees (:meth:`WindCheckSe
 When the model that calls the airspeed lets go of a bias it held, or heals one, the check is told
 (:meth:`DriftCheck.release`): its bias variance is widened by the bias squared, so a converged
 bias does not keep a healed pitot's alert up as a "drift".
+
+It is also the independent reference that tells which side of a step is healthy: a fault whose
+onset the DMAE missed has moved the triangle's bias by then, so a new airspeed bias that undoes it
+is the sensor returning (:meth:`DriftCheck.ends_offset`), not a new fault.
 """
 
 from __future__ import annotations
@@ -55,6 +59,17 @@ class DriftCheck:
         if not held and math.isfinite(self._held):
             self.release(self._held ** 2)
         self._held = f if held else math.nan
+
+    def ends_offset(self, f: float, sf: float) -> bool:
+        """Is a new airspeed bias ``f ± sf`` (m/s) the sensor returning from an offset the triangle holds?
+        Its bias ``b̂ ± σ_b`` must be at least ``end_z σ_b`` from zero, of the opposite sign, and undone
+        by ``f`` within ``end_k √(sf² + σ_b²)``."""
+        w, s = self.triangle, self.settings
+        b, sb = w.bias
+        if not (w.ready and math.isfinite(b) and math.isfinite(f) and math.isfinite(sf)):
+            return False
+        return (abs(b) >= s.end_z * sb and b * f < 0.0
+                and abs(f + b) <= s.end_k * math.sqrt(sf * sf + sb * sb))
 
     def finding(self) -> Finding | None:
         """A drift finding on the airspeed, or None; sets :attr:`level` for this decision."""

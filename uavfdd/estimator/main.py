@@ -57,6 +57,9 @@ class MainModel:
         self.tally = tally
         self._y = np.zeros(6)
         self._m = np.zeros(6, dtype=np.bool_)
+        self.reference: Callable[[float, float], bool] | None = None
+        """Where it calls the airspeed: ``reference(f, σ_f)`` says whether a new airspeed bias is the
+        sensor returning from an offset an independent reference holds (the wind triangle)."""
 
     def update(self, rows: Sequence[int], values: Sequence[float]) -> bool:
         """Measurement update with ``values`` of state rows ``rows`` (False on a numerical failure)."""
@@ -98,13 +101,21 @@ class MainModel:
         assert heal is not None
         chans = [c for c in self.channels if c > 0 or self.calls_airspeed]
         sig = [c for c in chans if significant(f[c], fs[c], self.z, self.floors[c])]
-        if not sig or not all(idle(c) for c in chans) or not all(heal.undoes(c, f[c], fs[c], t) for c in sig):
+        if not sig or not all(idle(c) for c in chans) or not all(self._undoes(c, f[c], fs[c], t) for c in sig):
             return False
         self.dmae.rearm(*self.dmae.on_measurement({c: (f[c], fs[c]) for c in sig}))
         for c in sig:
             heal.forget(c)
         self.tally.add("heals")
         return True
+
+    def _undoes(self, c: int, f: float, fs: float, t: float) -> bool:
+        """Channel ``c``'s new fault undoes its near miss, or (the airspeed, where it calls it) the
+        reference says the reading returns."""
+        assert self.heal is not None
+        if self.heal.undoes(c, f, fs, t):
+            return True
+        return c == 0 and self.calls_airspeed and self.reference is not None and self.reference(f, fs)
 
     def _airspeed_alone(self, f: list[float], fs: list[float], idle: Callable[[int], bool]) -> bool:
         """The fault is an airspeed bias alone: significant on the airspeed, on no vane, and no vane alerting."""

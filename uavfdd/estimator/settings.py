@@ -104,10 +104,15 @@ class WindCheckSettings:
     """The highest level (also while the turbulence is unknown)."""
     floor: float = 2.0
     """m/s: the smallest bias a drift alert is raised for."""
+    end_z: float = 2.0
+    """A new airspeed bias ``f`` is the end of a fault the triangle already holds (and no new fault)
+    when its bias ``b̂`` is at least ``end_z σ_b`` from zero ..."""
+    end_k: float = 2.0
+    """... of the opposite sign, and ``|f + b̂| ≤ end_k √(σ_f² + σ_b²)``."""
 
     def __post_init__(self) -> None:
         _check(self, "estimator.wind_check")
-        _positive(self, "estimator.wind_check", "k_min")
+        _positive(self, "estimator.wind_check", "k_min", "end_z", "end_k")
         if self.k_max < self.k_min or self.k_per_rms < 0 or self.floor < 0:
             raise ValueError("[estimator.wind_check]: need k_max >= k_min, k_per_rms >= 0, floor >= 0")
 
