@@ -227,6 +227,18 @@ def test_cli_rejects_unknown_method(tmp_path, capsys):
     assert "nope" in capsys.readouterr().err
 
 
+def test_cli_only_flies_the_matching_scenarios_with_their_seeds(tmp_path, capsys):
+    out = tmp_path / "e"
+    assert main(["evaluate", "--method", "dmae-uav", "--only", "as-only/light/airspeed_blocked_sitl", "--out", str(out),
+                 "--jobs", "1", "--no-progress"]) == 0
+    doc = json.loads((out / "evaluation.json").read_text())
+    want = next(s for s in default_scenarios(6) if s.id == "as-only/light/airspeed_blocked_sitl")
+    assert [s["id"] for s in doc["settings"]["scenarios"]] == [want.id]
+    assert doc["settings"]["scenarios"][0]["seed"] == want.seed
+    assert main(["evaluate", "--only", "nothing/*", "--out", str(out), "--no-progress"]) == 2
+    assert "no scenario" in capsys.readouterr().err
+
+
 def test_airspeed_only_flight_has_no_vane_samples():
     sc = Scenario("as-only/x", "fault-free", "light", 8.0, 3, airspeed_only=True)
     _, samples, stats = simulate_samples(sc)

@@ -5,7 +5,9 @@ fixed, seeded scenario set (README, "UAV-grade telemetry: what the method can an
 from __future__ import annotations
 
 import argparse
+import fnmatch
 import sys
+from dataclasses import replace
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
@@ -31,13 +33,16 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
                    help="fault-free minutes per turbulence level with vanes (default 60; quick 10)")
     p.add_argument("--fault-free-minutes-airspeed-only", type=float, metavar="MIN",
                    help="fault-free minutes per turbulence level without vanes (default 20; quick 10)")
+    p.add_argument("--only", action="append", metavar="GLOB",
+                   help="fly only the scenarios whose id matches GLOB (repeatable, e.g. 'light/airspeed_blocked*'; "
+                        "seeds as in the whole set)")
     p.add_argument("--no-progress", action="store_true", help="do not print progress to stderr")
     p.set_defaults(run=run)
     return p
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..evaluate import EvaluateError, EvaluateSettings, evaluate, format_summary_md
+    from ..evaluate import EvaluateError, EvaluateSettings, default_scenarios, evaluate, format_summary_md
 
     if args.jobs < 0:
         print("uavfdd evaluate: --jobs must be >= 0", file=sys.stderr)
@@ -46,6 +51,13 @@ def run(args: argparse.Namespace) -> int:
         settings = EvaluateSettings(out=args.out, methods=tuple(args.method or ()), quick=args.quick,
                                     jobs=args.jobs, seed=args.seed, fault_free_minutes=args.fault_free_minutes,
                                     fault_free_minutes_airspeed_only=args.fault_free_minutes_airspeed_only)
+        if args.only:
+            chosen = tuple(sc for sc in default_scenarios(settings.seed, settings.quick, settings.fault_free_minutes,
+                                                          settings.fault_free_minutes_airspeed_only)
+                           if any(fnmatch.fnmatchcase(sc.id, g) for g in args.only))
+            if not chosen:
+                raise EvaluateError(f"no scenario id matches {args.only}")
+            settings = replace(settings, scenarios=chosen)
 
         tty = sys.stderr.isatty()
 
