@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 
 import numpy as np
@@ -56,7 +57,7 @@ def run(samples, **kw):
     outs.extend(est.flush())
     for kind, payload in outs:
         payloads.validate(kind, payload)
-        payloads.dumps(payload)
+        json.dumps(payload, allow_nan=False)  # plain JSON, no NaN
     return est, outs
 
 
@@ -201,7 +202,8 @@ def test_stuck_airspeed(method: str, expect: bool) -> None:
     if expect:
         assert raised and raised[0]["sensor"] == "airspeed"
         assert 120.0 < raised[0]["t_boot"] <= 121.5
-        assert est.counters.extra["stuck_samples"] > 100
+        # not fused: a reading repeated exactly is a copy (no new measurement), a frozen one is skipped
+        assert est.counters.extra.get("stuck_samples", 0) + est.counters.extra.get("copies", 0) > 100
     else:
         assert not raised
 

@@ -20,10 +20,12 @@ from typing import TYPE_CHECKING, Any, TypeVar
 from .config import ConfigError, load, read_file
 from .estimator.alerts import AlertSettings
 from .estimator.settings import EstimatorSettings
+from .estimator.vehicle_file import VehicleSettings
 from .ingest import IngestSettings
 from .monitor.options import MonitorOptions
 
 # ZenohSettings / McapSettings are plain dataclasses; their sinks are imported only when built.
+from .sinks.foxglove_live import FoxgloveSettings
 from .sinks.mcap_sink import McapSettings
 from .sinks.zenoh_sink import ZenohSettings
 
@@ -42,7 +44,9 @@ class MonitorSettings:
     alerts: AlertSettings = field(default_factory=AlertSettings)
     zenoh: ZenohSettings = field(default_factory=ZenohSettings)
     mcap: McapSettings = field(default_factory=McapSettings)
+    foxglove: FoxgloveSettings = field(default_factory=FoxgloveSettings)
     monitor: MonitorOptions = field(default_factory=MonitorOptions)
+    vehicle: VehicleSettings = field(default_factory=VehicleSettings)
 
 
 SECTIONS = tuple(f.name for f in dataclasses.fields(MonitorSettings))
@@ -100,12 +104,24 @@ def load_settings(
     """Resolve the monitor's settings once: CLI ``overrides[section]`` > env > file > defaults.
 
     The TOML file may hold the :data:`SECTIONS` tables (``[ingest]``, ``[estimator]``, ``[alerts]``,
-    ``[zenoh]``, ``[mcap]``, ``[monitor]``); other top-level tables are an error.
+    ``[zenoh]``, ``[mcap]``, ``[foxglove]``, ``[monitor]``); other top-level tables are an error.
     Raises :class:`~uavfdd.config.ConfigError` (a ``ValueError``) naming the bad setting.
     """
     settings = load_aggregate(MonitorSettings, config_file, overrides, environ)
     validate(settings)
     return settings
+
+
+def read_vehicle(path: str | os.PathLike[str]) -> VehicleSettings:
+    """The ``[vehicle]`` table of a ``VEHICLE.toml`` (``uavfdd calibrate``); :class:`ConfigError`
+    naming the field if it is malformed or missing."""
+    data = read_file(path)
+    if "vehicle" not in data:
+        raise ConfigError(f"{path}: no [vehicle] table (uavfdd calibrate writes one)")
+    try:
+        return load(VehicleSettings, "vehicle", data, None, {})
+    except ConfigError as exc:
+        raise ConfigError(f"{path}: {exc}") from exc
 
 
 def validate(settings: MonitorSettings) -> None:

@@ -24,8 +24,11 @@ MCAP_HELP = "MCAP file to write (default logs/uavfdd-<UTC time>.mcap; 'none' rec
 def add_pipeline_arguments(p: argparse.ArgumentParser, *, live: bool) -> None:
     """Options every pipeline command takes (README, "Commands": the flags common to monitor, replay and
     demo); ``live`` adds the ones only a live link has."""
-    p.add_argument("--config", metavar="FILE", help="TOML settings: [ingest] [estimator] [alerts] [zenoh] [mcap] [monitor]")
+    p.add_argument("--config", metavar="FILE",
+                   help="TOML settings: [ingest] [estimator] [alerts] [zenoh] [mcap] [foxglove] [monitor]")
     p.add_argument("--mcap", metavar="PATH", help=MCAP_HELP)
+    p.add_argument("--foxglove", metavar="[HOST:]PORT",
+                   help="live Foxglove view: a Foxglove WebSocket server on HOST:PORT (HOST 127.0.0.1 unless given)")
     z = p.add_argument_group("zenoh")
     z.add_argument("--no-zenoh", action="store_true", help="do not publish on Zenoh")
     z.add_argument("--zenoh-listen", action="append", metavar="ENDPOINT",
@@ -33,11 +36,16 @@ def add_pipeline_arguments(p: argparse.ArgumentParser, *, live: bool) -> None:
     z.add_argument("--zenoh-connect", action="append", metavar="ENDPOINT", help="connect endpoint (repeatable)")
     z.add_argument("--zenoh-config", metavar="FILE", help="Zenoh JSON5 configuration file")
     z.add_argument("--zenoh-mode", choices=("peer", "client", "router"))
+    z.add_argument("--zenoh-signing-key", metavar="FILE",
+                   help="sign every payload published with this Ed25519 key (from 'uavfdd keys new NAME')")
+    add_signing_arguments(p)
     e = p.add_argument_group("estimator")
     e.add_argument("--method", choices=METHODS,
                    help="dmae-uav (default: DMAE-CA with an airspeed prior in m/s and stuck-sensor detection), "
                         "dmae-ca (the paper with covariance adaptation) or dmae (the paper's baseline)")
     e.add_argument("--profile", choices=("uav", "paper"), help="noise profile: uav (MEMS, default) or paper")
+    e.add_argument("--vehicle", metavar="VEHICLE.toml",
+                   help="start from this vehicle's sensors (written by uavfdd calibrate; overrides [vehicle] of --config)")
     m = p.add_argument_group("pipeline")
     m.add_argument("--queue", type=int, metavar="N", help="bounded queue size (default 4096)")
     m.add_argument("--no-console", action="store_true", help="no alert lines / status line on stderr")
@@ -52,6 +60,21 @@ def add_pipeline_arguments(p: argparse.ArgumentParser, *, live: bool) -> None:
                        help="seconds without telemetry before status says 'link lost' (default 3)")
 
 
+def add_signing_arguments(p: argparse.ArgumentParser, *, allow_unsigned: bool = True) -> None:
+    """MAVLink 2 signing options (README, "Security"), shared with ``uavfdd simulate``."""
+    s = p.add_argument_group("MAVLink signing")
+    k = s.add_mutually_exclusive_group()
+    k.add_argument("--signing-key", metavar="FILE",
+                   help="MAVLink 2 signing key: a file (mode 600) holding 64 hex digits or a passphrase, hashed "
+                        "as MAVProxy's 'signing setup' does; incoming frames must be signed with it, outgoing are")
+    k.add_argument("--signing-passphrase", metavar="TEXT",
+                   help="the passphrase itself (visible to other users in the process list: prefer --signing-key "
+                        "or UAVFDD_INGEST_SIGNING_PASSPHRASE)")
+    if allow_unsigned:
+        s.add_argument("--allow-unsigned", action="store_true",
+                       help="with a signing key, also use unsigned frames (counted); badly signed ones never")
+
+
 def _flag(value: bool, when: Any) -> Any:
     return when if value else None
 
@@ -61,7 +84,9 @@ def overrides_from_args(args: argparse.Namespace) -> dict[str, dict[str, Any]]:
     g = lambda name: getattr(args, name, None)  # noqa: E731
     mcap = g("mcap")
     return {
-        "ingest": {"request_rates": _flag(bool(g("no_request_rates")), False), "sysid": g("sysid")},
+        "ingest": {"request_rates": _flag(bool(g("no_request_rates")), False), "sysid": g("sysid"),
+                   "signing_key": g("signing_key"), "signing_passphrase": g("signing_passphrase"),
+                   "allow_unsigned": _flag(bool(g("allow_unsigned")), True)},
         "estimator": {"method": g("method"), "profile": g("profile")},
         "zenoh": {
             "enabled": _flag(bool(g("no_zenoh")), False),
@@ -69,8 +94,10 @@ def overrides_from_args(args: argparse.Namespace) -> dict[str, dict[str, Any]]:
             "connect": g("zenoh_connect"),
             "config_file": g("zenoh_config"),
             "mode": g("zenoh_mode"),
+            "signing_key": g("zenoh_signing_key"),
         },
         "mcap": {"path": mcap},
+        "foxglove": {"listen": g("foxglove")},
         "monitor": {
             "queue_size": g("queue"),
             "statustext": _flag(bool(g("statustext")), True),
@@ -91,6 +118,10 @@ def settings_from_args(args: argparse.Namespace) -> MonitorSettings:
     from ..settings import load_settings
 
     settings = load_settings(getattr(args, "config", None), overrides_from_args(args))
+    if getattr(args, "vehicle", None):
+        from ..settings import read_vehicle
+
+        settings = dataclasses.replace(settings, vehicle=read_vehicle(args.vehicle))
     if not settings.mcap.path:
         settings = dataclasses.replace(settings, mcap=dataclasses.replace(settings.mcap, path=default_mcap_path()))
     return settings

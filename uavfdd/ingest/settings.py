@@ -8,19 +8,21 @@ from dataclasses import dataclass
 from ..atmosphere import RHO0
 from ..channels import SENSORS
 
-CHANNEL_NAMES = ("imu", "attitude", *SENSORS, "ground_velocity")
+CHANNEL_NAMES = ("imu", "attitude", *SENSORS, "ground_velocity", "position")
 """The ingest's channels: one source is chosen for each (the air-data ones are :data:`~uavfdd.channels.SENSORS`)."""
 
 AUTO_PRIORITY: dict[str, tuple[str, ...]] = {
     # most preferred first; DataFlash record names (IMU, ATT, ARSP, AOA, GPS) only occur in .bin logs
-    "imu": ("HIGHRES_IMU", "RAW_IMU", "SCALED_IMU", "SCALED_IMU2", "SCALED_IMU3", "IMU"),
-    "attitude": ("ATTITUDE", "ATTITUDE_QUATERNION", "ATT"),
+    # PX4 ULog topics (sensor_combined, …) only occur in .ulg logs
+    "imu": ("HIGHRES_IMU", "RAW_IMU", "SCALED_IMU", "SCALED_IMU2", "SCALED_IMU3", "IMU", "sensor_combined"),
+    "attitude": ("ATTITUDE", "ATTITUDE_QUATERNION", "ATT", "vehicle_attitude"),
     # raw sensor before VFR_HUD: ArduPilot substitutes a synthetic airspeed there
-    "airspeed": ("AIRSPEED", "SCALED_PRESSURE", "ARSP", "VFR_HUD"),
+    "airspeed": ("AIRSPEED", "SCALED_PRESSURE", "ARSP", "VFR_HUD", "airspeed", "differential_pressure"),
     # a vane sent as NAMED_VALUE_FLOAT before ArduPilot's AHRS-derived AOA_SSA
     "aoa": ("NAMED_VALUE_FLOAT", "AOA_SSA", "AOA"),
     "sideslip": ("NAMED_VALUE_FLOAT", "AOA_SSA", "AOA"),
-    "ground_velocity": ("GLOBAL_POSITION_INT", "GPS_RAW_INT", "GPS"),
+    "ground_velocity": ("GLOBAL_POSITION_INT", "GPS_RAW_INT", "GPS", "sensor_gps", "vehicle_gps_position"),
+    "position": ("GLOBAL_POSITION_INT", "GPS_RAW_INT", "GPS", "sensor_gps", "vehicle_gps_position"),
 }
 
 DEFAULT_RATES = (
@@ -34,7 +36,7 @@ DEFAULT_RATES = (
     "GLOBAL_POSITION_INT:10",
 )
 
-_SOURCE_RE = re.compile(r"^([A-Z0-9_]+)(?:\[(\d+)\])?$")
+_SOURCE_RE = re.compile(r"^([A-Za-z0-9_]+)(?:\[(\d+)\])?$")
 
 
 def parse_rates(items: tuple[str, ...]) -> dict[str, float]:
@@ -67,6 +69,7 @@ class IngestSettings:
     aoa: str = "auto"
     sideslip: str = "auto"
     ground_velocity: str = "auto"
+    position: str = "auto"
     aoa_name: str = "AOA"
     """NAMED_VALUE_FLOAT name carrying the angle of attack."""
     sideslip_name: str = "SSA"
@@ -88,6 +91,13 @@ class IngestSettings:
     keep_raw: bool = False
     sysid: int | None = None
     """Only this MAVLink system id (None: every vehicle on the link)."""
+    signing_key: str = ""
+    """MAVLink 2 signing key file (64 hex digits or a passphrase, see :mod:`uavfdd.ingest.signing`);
+    with a key, incoming frames must be signed with it and outgoing frames are signed."""
+    signing_passphrase: str = ""
+    """The signing passphrase itself (hashed as MAVProxy does), instead of ``signing_key``."""
+    allow_unsigned: bool = False
+    """With a signing key: also use unsigned frames (counted); badly signed ones never."""
     own_sysid: int = 254
     own_compid: int = 191
     baud: int = 57600
@@ -123,6 +133,8 @@ class IngestSettings:
         if self.sysid is not None and not 1 <= self.sysid <= 255:
             raise ValueError(f"[ingest].sysid must be 1..255, got {self.sysid!r}")
         parse_rates(self.rates_hz)
+        if self.signing_key and self.signing_passphrase:
+            raise ValueError("[ingest]: give signing_key or signing_passphrase, not both")
 
     def rates(self) -> dict[str, float]:
         return parse_rates(self.rates_hz)

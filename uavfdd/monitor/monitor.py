@@ -71,7 +71,7 @@ class Monitor:
         self.intake = Intake(source, _ingest_settings(self.settings), self.settings.monitor, self.stop_event,
                              self.link, self.summary_data.errors, self._ended)
         self.sinks = SinkSet(self.summary_data.errors)
-        self.fleet = Fleet(self.settings.estimator, self.settings.alerts)
+        self.fleet = Fleet(self.settings.estimator, self.settings.alerts, self.settings.vehicle)
         """The vehicles' estimators, by system id."""
         given = None if sinks is None else tuple(sinks)
         self._sink_choice = SinkChoice(given, tuple(extra_sinks), console_stream)
@@ -112,7 +112,9 @@ class Monitor:
             raise
         feed = intake.feed
         assert feed is not None
-        status = StatusDecorator(feed, self.summary_data, self.sinks, self.link, intake.stats)
+        signer = next((e.sink.signer for e in self.sinks.entries if getattr(e.sink, "signer", None) is not None), None)
+        status = StatusDecorator(feed, self.summary_data, self.sinks, self.link, intake.stats,
+                                 None if signer is None else signer.provenance())
         self._worker = Worker(feed, self.fleet, self.sinks, self.link, status, self.summary_data,
                               batch=s.monitor.batch, live=intake.live)
         self._started = True

@@ -37,6 +37,7 @@ from ..channels import CHANNELS, DEG_TO_RAD, RAD_TO_DEG
 from ..estimator.model import wrap_angle
 from .failures import PRESSURE_KINDS, pitot_static
 from .faults import Fault, apply_channel
+from .sensors import get_sensor_model, quantise
 from .truth import Profile, Truth, generate_truth, get_profile
 from .turbulence import resolve_turbulence
 
@@ -76,6 +77,7 @@ class SimSettings:
     ``tcp_wait_s`` for the first client) or ``tcp:HOST:PORT`` (connect), ``None`` for no link;
     ``speed``: flight seconds per wall second when streaming; ``fast``: no pacing at all.
     ``rates``: overrides of the profile's message rates (Hz; 0 disables a message).
+    ``sensors``: the air-data sensor model (:mod:`.sensors`: ``mems``, ``adc``, ``adc-novane``).
     """
 
     profile: str = "uav"
@@ -97,9 +99,15 @@ class SimSettings:
     home_alt: float = 0.0
     tcp_wait_s: float = 60.0
     rates: tuple[tuple[str, float], ...] = ()
+    signing_key: str = ""
+    """MAVLink 2 signing key file (64 hex digits or a passphrase, as for the monitor): every frame is
+    signed, and incoming commands must be signed with the same key (as ArduPilot does with a key)."""
+    signing_passphrase: str = ""
+    sensors: str = "mems"
 
     def __post_init__(self) -> None:
         get_profile(self.profile)
+        get_sensor_model(self.sensors)
         resolve_turbulence(self.turbulence)
         if not (math.isfinite(self.duration) and self.duration > 0):
             raise ValueError(f"duration must be positive, got {self.duration}")
@@ -115,6 +123,7 @@ class SimSettings:
 
     def message_rates(self) -> dict[str, float]:
         rates = dict(get_profile(self.profile).rates)
+        rates.update({k: v for k, v in get_sensor_model(self.sensors).rates() if rates.get(k, 0) > 0})
         rates.update(dict(self.rates))
         return {k: float(v) for k, v in rates.items() if v > 0}
 
@@ -132,6 +141,8 @@ class SimResult:
     commands: dict[str, int] = field(default_factory=dict)
     wall_time_s: float = 0.0
     interrupted: bool = False
+    signing: dict[str, Any] = field(default_factory=dict)
+    """The link's MAVLink signing statistics (:meth:`uavfdd.ingest.signing.LinkSigning.as_dict`)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -180,14 +191,28 @@ def build_flight(settings: SimSettings) -> Flight:
         imu[:, 3:] = np.round(imu[:, 3:] / prof.imu_quant[1]) * prof.imu_quant[1]
     att = truth.x[:, 3:] + rng.standard_normal((n, 3)) * rn[3:]
     att[:, 2] = wrap_angle(att[:, 2])
-    air = truth.x[:, :3] + rng.standard_normal((n, 3)) * rn[:3]
+    model = get_sensor_model(settings.sensors)
     frng = np.random.default_rng([settings.seed, 2])
     faults = list(settings.faults)
+    eas = np.sqrt(truth.density / atmosphere.RHO0) if prof.airspeed_eas else np.ones(n)
     static = None
-    if any(f.kind in PRESSURE_KINDS for f in faults):  # pitot-static failures act on the pressures
-        air[:, 0], static = pitot_static(truth, air[:, 0] - truth.x[:, 0], faults, np.random.default_rng([settings.seed, 3]))
-    tas, aoa, ssa = (apply_channel(truth.t, air[:, ch.index], ch.sensor, faults, frng) for ch in CHANNELS)
-    reported = tas * np.sqrt(truth.density / atmosphere.RHO0) if prof.airspeed_eas else tas.copy()
+    prng = np.random.default_rng([settings.seed, 3])
+    pressure = any(f.kind in PRESSURE_KINDS for f in faults)  # pitot-static failures act on the pressures
+    if model.name == "mems":
+        air = truth.x[:, :3] + rng.standard_normal((n, 3)) * rn[:3]
+        if pressure:
+            air[:, 0], static = pitot_static(truth, air[:, 0] - truth.x[:, 0], faults, prng)
+        tas, aoa, ssa = (apply_channel(truth.t, air[:, ch.index], ch.sensor, faults, frng) for ch in CHANNELS)
+    else:  # the sensed value (faults in) through the sensor: lag, noise, resolution
+        clean = truth.x[:, :3].copy()
+        if pressure:
+            clean[:, 0], static = pitot_static(truth, np.zeros(n), faults, prng)
+        sensed = np.column_stack([apply_channel(truth.t, clean[:, ch.index], ch.sensor, faults, frng)
+                                  for ch in CHANNELS])
+        out = model.sense(truth.t, sensed, rng, rn[:3])
+        tas = quantise(out[:, 0] * eas, model.resolution[0]) / eas
+        aoa, ssa = quantise(out[:, 1], model.resolution[1]), quantise(out[:, 2], model.resolution[2])
+    reported = tas * eas
     return Flight(settings, prof, truth, imu, att, tas, reported, aoa, ssa, rates, static)
 
 
@@ -217,6 +242,8 @@ class _Encoder:
         lat0 = s.home_lat * DEG_TO_RAD
         self.dlat = 1.0 / EARTH_RADIUS
         self.dlon = 1.0 / (EARTH_RADIUS * math.cos(lat0))
+        self.signing: Any = None
+        """A :class:`~uavfdd.ingest.signing.LinkSigning` that signs every packed frame, if set."""
 
     def boot_ms(self, k: int) -> int:
         return int(round((self.f.settings.boot_offset_s + self.f.truth.t[k]) * 1000.0))
@@ -300,6 +327,8 @@ class _Encoder:
         return 0.5 * atmosphere.RHO0 * eas * abs(eas)
 
     def pack(self, msg: Any) -> bytes:
+        if self.signing is not None:
+            self.signing.stamp(self.mav)
         return msg.pack(self.mav)
 
 
@@ -336,6 +365,7 @@ def truth_document(settings: SimSettings) -> dict[str, Any]:
         "sysid": settings.sysid,
         "vehicle": f"sys{settings.sysid}",
         "airspeed_eas": prof.airspeed_eas,
+        "sensors": settings.sensors,
         "rates": settings.message_rates(),
         "unix_start": settings.unix_start,
         "home": {"lat": settings.home_lat, "lon": settings.home_lon, "alt": settings.home_alt},
@@ -350,7 +380,9 @@ def truth_document(settings: SimSettings) -> dict[str, Any]:
 class _Link:
     """A MAVLink byte link: ``send`` frames, ``poll`` returns decoded incoming messages and their replier."""
 
-    def __init__(self, url: str, wait_s: float) -> None:
+    def __init__(self, url: str, wait_s: float, accept: Callable[[Any], str | None] = lambda m: None) -> None:
+        self.accept = accept
+        """Incoming messages for which this returns a reason are dropped (MAVLink signing)."""
         kind, _, rest = url.partition(":")
         host, _, port_s = rest.rpartition(":")
         if kind not in ("udpout", "udp", "tcpin", "tcp") or not host or not port_s.isdigit():
@@ -465,7 +497,7 @@ class _Link:
             msgs = self._parser(key).parse_buffer(data) or []
         except Exception:  # noqa: BLE001 - a malformed frame must never stop the vehicle
             return []
-        return [m for m in msgs if m.get_type() != "BAD_DATA"]
+        return [m for m in msgs if m.get_type() != "BAD_DATA" and self.accept(m) is None]
 
     def close(self) -> None:
         for c in list(self.clients):
@@ -551,6 +583,10 @@ def simulate(settings: SimSettings) -> SimResult:
     """
     flight = build_flight(settings)
     enc = _Encoder(flight)
+    signing = sim_signing(settings)
+    if signing.key is not None:
+        signing.setup_sender(enc.mav)
+        enc.signing = signing
     handler = _CommandHandler(enc, flight.rates)
     tlog_path = truth_path = None
     fh = None
@@ -560,7 +596,7 @@ def simulate(settings: SimSettings) -> SimResult:
         truth_path = truth_file_path(tlog_path)
         truth_path.write_text(json.dumps(truth_document(settings), indent=2) + "\n")
         fh = tlog_path.open("wb")
-    link = _Link(settings.connection, settings.tcp_wait_s) if settings.connection else None
+    link = _Link(settings.connection, settings.tcp_wait_s, signing.accept) if settings.connection else None
     counts: dict[str, int] = {}
     sent = 0
     n_msgs = 0
@@ -631,4 +667,17 @@ def simulate(settings: SimSettings) -> SimResult:
         commands=dict(handler.counts),
         wall_time_s=time.monotonic() - wall0,
         interrupted=interrupted,
+        signing=signing.as_dict(),
     )
+
+
+def sim_signing(settings: SimSettings) -> Any:
+    """The vehicle's MAVLink signing (:class:`~uavfdd.ingest.signing.LinkSigning`): off without a key."""
+    from ..ingest.signing import LinkSigning, load_signing_key, passphrase_key
+
+    key = None
+    if settings.signing_key:
+        key = load_signing_key(settings.signing_key)
+    elif settings.signing_passphrase:
+        key = passphrase_key(settings.signing_passphrase)
+    return LinkSigning(key, allow_unsigned=False, live=True)
