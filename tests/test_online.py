@@ -23,7 +23,7 @@ UAV = PROFILES["uav"]
 
 def uav_samples(duration: float = 40.0, seed: int = 0, t0: float = 100.0, aoa: bool = True,
                 airspeed_bias: tuple[float, float, float] | None = None, stuck_from: float | None = None,
-                stuck_until: float = math.inf, stuck_at: float | None = None, aoa_bias: tuple[float, float, float] | None = None, turbulence: tuple[float, float] = (200.0, 0.5)):
+                aoa_bias: tuple[float, float, float] | None = None, turbulence: tuple[float, float] = (200.0, 0.5)):
     """Samples at telemetry rates: IMU/attitude 50 Hz, airspeed 10 Hz, AoA/sideslip 20 Hz."""
     tr = generate_truth(UAV, duration, turbulence=turbulence, seed=seed)
     um, y = measure(tr, UAV, np.random.default_rng(seed + 1))
@@ -37,8 +37,8 @@ def uav_samples(duration: float = 40.0, seed: int = 0, t0: float = 100.0, aoa: b
             v = y[k, 0]
             if airspeed_bias and airspeed_bias[0] <= t < airspeed_bias[1]:
                 v += airspeed_bias[2]
-            if stuck_from is not None and stuck_from <= t < stuck_until:
-                stuck_val = (v if stuck_at is None else stuck_at) if stuck_val is None else stuck_val
+            if stuck_from is not None and t >= stuck_from:
+                stuck_val = v if stuck_val is None else stuck_val
                 v = stuck_val
             out.append(Airspeed(tb, 1, v))
         if aoa and k % 5 in (0, 2):
@@ -206,26 +206,6 @@ def test_stuck_airspeed(method: str, expect: bool) -> None:
         assert est.counters.extra.get("stuck_samples", 0) + est.counters.extra.get("copies", 0) > 100
     else:
         assert not raised
-
-
-@pytest.mark.parametrize("aoa", [True, False])
-def test_a_stuck_airspeed_that_moves_again_is_not_held(aoa: bool) -> None:
-    """Stuck at 12 m/s for 20 s (a step to a frozen value, as the ArduPlane SITL failure sets it), then
-    live again: the step is seen as a bias, then the frozen reading is not fused and the fault filter
-    keeps its bias while its airspeed follows the IMU alone. At the thaw the model returns to
-    no-fault on the reading, so the airspeed alert clears within 3 s of the end and none is raised
-    after it (6 seeds; without the thaw the alert was held to the end of every flight)."""
-    late = []
-    for seed in range(6):
-        est, outs = run(uav_samples(70.0, seed=seed, aoa=aoa, stuck_from=20.0, stuck_until=40.0,
-                                    stuck_at=12.0, turbulence=(200.0, 1.0)))
-        ev = [p for k, p in outs if k == "alert" and p["sensor"] == "airspeed"]
-        assert any(p["state"] == "raised" and p["t_boot"] < 122.0 for p in ev), seed  # the stuck reading seen
-        assert est.counters.extra["airspeed_thaws"] >= 1
-        last_clear = max((p["t_boot"] for p in ev if p["state"] == "cleared"), default=math.inf)
-        raised_after = [p for p in ev if p["state"] == "raised" and p["t_boot"] >= 140.0]
-        late.append((seed, last_clear, len(raised_after)))
-    assert all(c <= 143.0 and n == 0 for _, c, n in late), late
 
 
 def test_minimum_detectable_fault_is_the_onset_threshold() -> None:

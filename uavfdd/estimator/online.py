@@ -383,7 +383,6 @@ class VehicleEstimator:
         if p is None:
             return
         frozen = copy = False
-        thawing = c < 3 and self.stuck is not None and self.stuck.stuck[c]
         if c < 3 and self.sensors is not None:
             frozen, copy, value = self._sense(c, t, values[0])
             if copy:  # a copy of the last reading is no new measurement
@@ -403,35 +402,10 @@ class VehicleEstimator:
             if c < 3:
                 self.innovation_var[c] = p.main.dmae.nf_innovation(c)[1]
                 p.main.fused(c, t)
-            if thawing and c == 0:
-                self._airspeed_thawed(values[0])
         if c == 0 or (c < 3 and (self.epochs.vane_epochs or not self._airspeed_recent(t))):
             # airspeed opens the epoch; AoA/sideslip open their own (vane_epochs) or fold into the
             # next airspeed epoch, unless the airspeed has been silent for epoch_timeout_s
             self.epochs.open(t, self.t_filter)
-
-    def _airspeed_thawed(self, reading: float) -> None:
-        """A frozen airspeed moves again: the sensor is back, and the reading is the reference. While it
-        was frozen the model that calls the airspeed followed the IMU alone and its airspeed drifted;
-        left as it is, its fault filter explains the return by a bias and holds the alert long after
-        the fault's end. It returns to no-fault with its airspeed on the reading (the no-fault
-        filter's other states and covariance kept, the airspeed's variance the reading's)."""
-        p = self.parts
-        assert p is not None
-        model = p.airspeed.dmae if p.airspeed is not None else (p.main.dmae if p.main.calls_airspeed else None)
-        if model is None:
-            return
-        x, P = (a.copy() for a in model.nf_state())
-        s_v = model.nf_innovation(0)[1]
-        x[0] = reading
-        P[0, :] = 0.0
-        P[:, 0] = 0.0
-        P[0, 0] = s_v if math.isfinite(s_v) and s_v > 0 else self.settings.noise()[1][0]
-        if p.airspeed is not None:
-            p.airspeed.rearm(x, P, None)
-        else:
-            model.rearm(x, P)
-        self.counters.extra.add("airspeed_thaws")
 
     def _angles(self) -> tuple[float, float] | None:
         """The main model's no-fault α, β for the airspeed hypothesis (``airspeed_hypothesis.pin_angles``)."""
