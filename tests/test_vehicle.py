@@ -292,3 +292,59 @@ def test_command_line(tmp_path, capsys):
     args = parser.parse_args(["simulate", "--fault", "aoa:bias:1"])
     assert args.run(args) == 2
     assert "sensor:kind" in capsys.readouterr().err
+
+
+# ---------------------------------------------------------------------------------------------
+# long flights are streamed in segments
+
+
+def test_truth_in_segments_is_the_same_flight():
+    from uavfdd.sim.truth import TruthStream, generate_truth
+
+    whole = generate_truth("uav", 40.0, None, seed=2, rate_hz=100.0)
+    parts = list(TruthStream("uav", 40.0, None, seed=2, rate_hz=100.0, segment_s=7.0))
+    assert [len(p) for p in parts] == [700] * 5 + [501]
+    for name in ("t", "x", "u", "vel_ned"):
+        assert np.array_equal(np.concatenate([getattr(p, name) for p in parts]), getattr(whole, name)), name
+    # the position is integrated across the joints (trapezoid), to rounding; the altitude follows it
+    for name in ("pos_ned", "alt"):
+        np.testing.assert_allclose(np.concatenate([getattr(p, name) for p in parts]), getattr(whole, name),
+                                   rtol=0, atol=1e-9)
+    # turbulence continues across the joints: same random stream, the same filter state carried on
+    turb = generate_truth("uav", 40.0, "moderate", seed=2, rate_hz=100.0)
+    tparts = list(TruthStream("uav", 40.0, "moderate", seed=2, rate_hz=100.0, segment_s=7.0))
+    np.testing.assert_allclose(np.concatenate([p.turbulence_body for p in tparts]), turb.turbulence_body,
+                               rtol=0, atol=1e-9)
+
+
+def test_a_long_flight_is_built_a_segment_at_a_time(monkeypatch):
+    """Memory stays flat in the duration: a flight four times longer peaks at about the same memory,
+    and a stuck fault that spans a joint keeps the reading it froze at."""
+    import tracemalloc
+
+    from uavfdd.sim import vehicle
+
+    monkeypatch.setattr(vehicle, "SEGMENT_S", 20.0)
+
+    def peak(duration: float) -> tuple[int, list[float]]:
+        s = SimSettings(duration=duration, seed=3, turbulence="light", faults=(parse_fault("airspeed:stuck:15:55:0"),))
+        tracemalloc.start()
+        stuck = []
+        n = 0
+        for seg in vehicle.flight_segments(s):
+            t = seg.truth.t
+            stuck += list(seg.tas[(t >= 15.0) & (t < 55.0)])
+            n += len(seg.truth)
+        _, top = tracemalloc.get_traced_memory()
+        tracemalloc.stop()
+        assert n == round(duration * 100) + 1
+        return top, stuck
+
+    short, _ = peak(60.0)
+    long, stuck = peak(240.0)
+    assert long < 1.5 * short  # built whole, the longer flight would need four times the memory
+    assert len(set(stuck)) == 1 and len(stuck) == 4000  # frozen at one reading across the joints at 20 s and 40 s
+    # a flight no longer than a segment is built whole, exactly as before
+    s = SimSettings(duration=15.0, seed=3)
+    (only,) = vehicle.flight_segments(s)
+    assert np.array_equal(only.imu, build_flight(s).imu)

@@ -41,6 +41,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     p.add_argument("--boot-offset", type=float, default=30.0, help="vehicle boot time at the start of the flight, s")
     p.add_argument("--sysid", type=int, default=1)
     p.add_argument("--tcp-wait", type=float, default=60.0, help="seconds to wait for the first TCP client")
+    p.add_argument("--loss", type=float, default=0.0, metavar="P",
+                   help="drop this fraction of the telemetry frames at random, like a lossy radio (0 <= P < 1; "
+                        "dropped frames keep their sequence numbers and are not written to the .tlog either)")
     p.set_defaults(run=run)
     return p
 
@@ -81,13 +84,15 @@ def run(args: argparse.Namespace) -> int:
             boot_offset_s=args.boot_offset,
             sysid=args.sysid,
             tcp_wait_s=args.tcp_wait,
+            loss=args.loss,
         )
         result = simulate(settings)
     except (ValueError, OSError, TimeoutError) as exc:
         print(f"uavfdd simulate: {exc}", file=sys.stderr)
         return 2
     where = [x for x in (result.tlog, result.truth_file, connection) if x]
-    print(f"simulated {result.duration:g} s: {result.messages} messages -> {', '.join(where)}")
+    lost = f" ({result.dropped} dropped by --loss)" if result.dropped else ""
+    print(f"simulated {result.duration:g} s: {result.messages} messages{lost} -> {', '.join(where)}")
     if result.commands:
         print("received: " + ", ".join(f"{k}×{v}" for k, v in sorted(result.commands.items())))
     return 130 if result.interrupted else 0

@@ -43,6 +43,7 @@ from .links import (
     LiveSource,
     Source,
     TlogSource,
+    open_link,
     open_source,
 )
 from .settings import AUTO_PRIORITY, CHANNEL_NAMES, IngestSettings
@@ -65,6 +66,7 @@ __all__ = [
     "Source",
     "TlogSource",
     "message_time",
+    "open_link",
     "open_source",
     "quaternion_to_euler",
 ]

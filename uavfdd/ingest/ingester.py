@@ -37,28 +37,39 @@ from ..samples import (
     Text,
 )
 from .frames import BadData, Event, Frame, LinkEvent
+from .link_stats import LinkStats
 from .settings import AUTO_PRIORITY, IngestSettings
 
 G0 = atm.G0
 MG = G0 * 1e-3  # milli-g → m/s²
 EPOCH_USEC = 1e15  # time_usec at or above this is Unix time, not boot time
-NON_VEHICLE_TYPES = frozenset({
-    mavlink.MAV_TYPE_GCS,  # 6
-    mavlink.MAV_TYPE_ONBOARD_CONTROLLER,  # 18
-    mavlink.MAV_TYPE_GIMBAL,  # 26
-    mavlink.MAV_TYPE_ADSB,  # 27
-    mavlink.MAV_TYPE_CAMERA,  # 30
-    mavlink.MAV_TYPE_CHARGING_STATION,  # 31
-    mavlink.MAV_TYPE_BATTERY,  # 36
-    mavlink.MAV_TYPE_PARACHUTE,  # 37
-    mavlink.MAV_TYPE_LOG,  # 38
-    mavlink.MAV_TYPE_OSD,  # 39
-    mavlink.MAV_TYPE_IMU,  # 40
-    mavlink.MAV_TYPE_GPS,  # 41
-    mavlink.MAV_TYPE_WINCH,  # 42
-    mavlink.MAV_TYPE_GENERIC_MULTIROTOR,  # 43
-})
-"""HEARTBEAT types taken for a component that is not the vehicle itself (counted as ``gcs_heartbeat``)."""
+_NON_VEHICLE_NAMES = (
+    "ANTENNA_TRACKER",  # 5, a ground installation
+    "GCS",  # 6
+    "ONBOARD_CONTROLLER",  # 18
+    "GIMBAL",  # 26
+    "ADSB",  # 27
+    "CAMERA",  # 30
+    "CHARGING_STATION",  # 31
+    "FLARM",  # 32
+    "SERVO",  # 33
+    "ODID",  # 34, Open Drone ID
+    "BATTERY",  # 36
+    "PARACHUTE",  # 37
+    "LOG",  # 38
+    "OSD",  # 39
+    "IMU",  # 40
+    "GPS",  # 41
+    "WINCH",  # 42
+    "ILLUMINATOR",  # 44
+    "GRIPPER",  # 48
+)
+NON_VEHICLE_TYPES = frozenset(
+    v for v in (getattr(mavlink, f"MAV_TYPE_{n}", None) for n in _NON_VEHICLE_NAMES) if v is not None
+)
+"""HEARTBEAT types (MAV_TYPE) of a component or installation that is not the vehicle itself (counted as
+``gcs_heartbeat``); every other type, MAV_TYPE_GENERIC (0) and MAV_TYPE_GENERIC_MULTIROTOR (43)
+included, is a vehicle. Names absent from the installed pymavlink are left out."""
 COUNTER_KEYS = (
     "frames",
     "samples",
@@ -140,7 +151,6 @@ class _Vehicle:
     sp_has_diff: bool = False
     conversion: str = ""
     airspeed_flags: dict[str, int] = field(default_factory=dict)
-    seq: dict[int, int] = field(default_factory=dict)
 
     def reset_timing(self) -> None:
         self.latest_t = None
@@ -160,6 +170,8 @@ class IngestStats:
         self.dropped: dict[str, int] = defaultdict(int)  # "<reason>:<message>"
         self.link_up: bool | None = None
         self.link: dict[str, Any] = {}
+        self.link_stats = LinkStats()
+        """Frames received and lost per sender (MAVLink sequence numbers), every system id on the link."""
         self._vehicles: dict[int, _Vehicle] = {}
 
     def count(self, key: str, n: int = 1) -> None:
@@ -196,6 +208,7 @@ class IngestStats:
             "vehicles": {str(k): v for k, v in self.vehicles.items()},
             "link_up": self.link_up,
             "link": dict(self.link),
+            "link_stats": self.link_stats.as_dict(sysid),
         }
         if sysid is not None:
             v = self._vehicles.get(sysid)
@@ -334,11 +347,11 @@ class Ingester:
             return []
         st.count("frames")
         st.per_message[name] += 1
+        self._track_seq(sysid, compid, msg, host_time)
         if self.settings.sysid is not None and sysid != self.settings.sysid:
             st.count("filtered_sysid")
             return []
         v = self._vehicle(sysid)
-        self._track_seq(v, compid, msg)
         try:
             return self._feed(msg, name, sysid, compid, v, host_time)
         except Exception as exc:  # a malformed field must never end the stream
@@ -347,17 +360,15 @@ class Ingester:
             st.link["last_error"] = f"{name}: {type(exc).__name__}: {exc}"
             return []
 
-    def _track_seq(self, v: _Vehicle, compid: int, msg: Any) -> None:
+    def _track_seq(self, sysid: int, compid: int, msg: Any, host_time: float) -> None:
+        """Count the frame, and the frames its sequence number says were lost, for its sender."""
         try:
             seq = int(msg.get_seq())
         except Exception:
             return
-        last = v.seq.get(compid)
-        if last is not None:
-            gap = (seq - last - 1) % 256
-            if 0 < gap < 128:
-                self.stats.count("lost_frames", gap)
-        v.seq[compid] = seq
+        gap = self.stats.link_stats.note(sysid, compid, seq, host_time)
+        if gap:
+            self.stats.count("lost_frames", gap)
 
     def _feed(
         self, msg: Any, name: str, sysid: int, compid: int, v: _Vehicle, host_time: float

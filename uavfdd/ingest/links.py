@@ -26,26 +26,32 @@ import collections
 import contextlib
 import errno
 import io
+import math
 import os
+import re
 import select
 import socket
 import sys
 import tempfile
 import threading
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from .frames import BadData, Event, Frame, FrameParser, LinkEvent
+from .ingester import NON_VEHICLE_TYPES
 from .settings import IngestSettings
 
 STATUSTEXT_LEN = 50
 """Bytes of text in one STATUSTEXT."""
 POLL_S = 0.1
 """s: longest wait for bytes before the periodic duties (heartbeat, link-loss check) run."""
+UDP_RCVBUF = 4 << 20
+"""Bytes of receive buffer asked for on UDP links (the kernel caps it at net.core.rmem_max): a few
+seconds of telemetry, so that a moment when the ingest thread is held up loses no datagram."""
 # REQUEST_DATA_STREAM stream ids and the messages ArduPilot sends in them
 _STREAMS = {
     mavlink.MAV_DATA_STREAM_RAW_SENSORS: ("RAW_IMU", "SCALED_IMU2", "SCALED_PRESSURE"),
@@ -93,6 +99,8 @@ class UdpTransport(_Transport):
         self.listen = listen
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.peers: dict[tuple[str, int], float] = {}
+        with contextlib.suppress(OSError):
+            self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, UDP_RCVBUF)
         try:
             if listen:
                 self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
@@ -473,15 +481,55 @@ class DataFlashSource(Source):
         if self._bad_bytes:
             yield BadData("junk", self._bad_bytes, self._index_note)
         r = self._reader
+        noise = _Noise(count_skipped=not self._bad_bytes)  # the index counted the bad bytes already
         while not self._stop.is_set():
+            # DFReader prints what it skips ("Skipped N bad bytes …") on standard error/output: take it
+            # as damage counts instead of letting it through to the console
+            saved = sys.stdout, sys.stderr
+            sys.stdout = sys.stderr = noise
             try:
                 rec = r.recv_msg()
             except Exception as exc:
-                yield BadData("corrupt", 0, f"DFReader: {type(exc).__name__}: {exc}")
+                rec = exc
+            finally:
+                sys.stdout, sys.stderr = saved
+            if noise.text:
+                yield from noise.take()
+            if isinstance(rec, Exception):
+                yield BadData("corrupt", 0, f"DFReader: {type(rec).__name__}: {rec}")
                 return
             if rec is None:
                 return
             yield Frame(rec, float("nan"), "dataflash")
+
+
+class _Noise(io.StringIO):
+    """What DFReader prints while reading, turned into :class:`BadData`: skipped bytes are junk, failed
+    parses and bad messages corrupt records; other lines (the exception text before a failed parse)
+    are dropped."""
+
+    _SKIPPED = re.compile(r"Skipped (\d+) bad bytes")
+    _CORRUPT = ("Failed to parse", "bad msg", "Failed to transform")
+
+    def __init__(self, count_skipped: bool = True) -> None:
+        super().__init__()
+        self.count_skipped = count_skipped
+
+    @property
+    def text(self) -> str:
+        return self.getvalue()
+
+    def take(self) -> Iterator[BadData]:
+        lines = self.getvalue().splitlines()
+        self.seek(0)
+        self.truncate()
+        for line in lines:
+            m = self._SKIPPED.search(line)
+            if m:
+                if self.count_skipped:
+                    yield BadData("junk", int(m.group(1)), f"DFReader: {line.strip()}")
+            elif line.startswith(self._CORRUPT):
+                yield BadData("corrupt", 0, f"DFReader: {line.strip()}")
 
 
 class LiveSource(Source):
@@ -575,7 +623,7 @@ class LiveSource(Source):
     def _is_vehicle_heartbeat(self, msg: Any) -> bool:
         if msg.get_type() != "HEARTBEAT":
             return False
-        if msg.type == mavlink.MAV_TYPE_GCS or msg.autopilot == mavlink.MAV_AUTOPILOT_INVALID:
+        if msg.type in NON_VEHICLE_TYPES or msg.autopilot == mavlink.MAV_AUTOPILOT_INVALID:
             return False
         return self.settings.sysid is None or msg.get_srcSystem() == self.settings.sysid
 
@@ -626,15 +674,26 @@ class LiveSource(Source):
                 self._fallback_streams()
         return out
 
-    def wait_heartbeat(self, timeout: float) -> None:
-        """Block until an autopilot heartbeat arrives; frames seen meanwhile are kept for ``events()``."""
-        deadline = time.monotonic() + timeout
+    def wait_heartbeat(self, timeout: float | None, on_wait: Callable[[float], None] | None = None) -> None:
+        """Block until an autopilot heartbeat arrives; frames seen meanwhile are kept for ``events()``.
+
+        ``timeout`` (s): raise :class:`IngestTimeout` after this long (None: wait until closed).
+        ``on_wait(elapsed_s)`` is called about once a second while waiting. Closing the source meanwhile
+        raises :class:`IngestError`."""
+        t0 = time.monotonic()
+        deadline = math.inf if timeout is None else t0 + timeout
+        next_note = t0
         while self.target is None:
             if self._stop.is_set():
                 raise IngestError(f"{self.connection}: closed while waiting for a heartbeat")
-            left = deadline - time.monotonic()
+            now = time.monotonic()
+            left = deadline - now
             if left <= 0:
+                assert timeout is not None
                 raise IngestTimeout(self._timeout_message(timeout))
+            if on_wait is not None and now >= next_note:
+                on_wait(now - t0)
+                next_note += 1.0
             self._pending.extend(self._pump(min(POLL_S, left)))
         self._last_rx = time.monotonic()
         self._last_gcs_hb = 0.0
@@ -694,13 +753,11 @@ def _serial_spec(conn: str, default_baud: int) -> tuple[str, int] | None:
     return spec, default_baud
 
 
-def open_source(connection: str, settings: IngestSettings | None = None,
-                stop: threading.Event | None = None) -> Source:
-    """Open any supported connection string (see module docstring).
-
-    Live links block until a vehicle heartbeat arrives (``IngestTimeout`` after
-    ``settings.heartbeat_timeout_s``) and then request message rates (unless ``request_rates`` is off).
-    """
+def open_link(connection: str, settings: IngestSettings | None = None,
+              stop: threading.Event | None = None) -> Source:
+    """Open any supported connection string (see module docstring) without waiting: a live link is
+    bound (or connecting) and receiving when this returns; :meth:`LiveSource.wait_heartbeat` waits
+    for the vehicle. Raises :class:`IngestError` if the link cannot be opened (a port in use)."""
     s = settings or IngestSettings()
     conn = connection.strip()
     low = conn.lower()
@@ -733,10 +790,22 @@ def open_source(connection: str, settings: IngestSettings | None = None,
             f"unrecognised connection {conn!r}: expected udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT, "
             "tcpin:HOST:PORT, /dev/ttyXXX[:BAUD], a .tlog or a .bin file"
         )
-    src = LiveSource(conn, transport, s, stop)
-    try:
-        src.wait_heartbeat(s.heartbeat_timeout_s)
-    except BaseException:
-        src.close()
-        raise
+    return LiveSource(conn, transport, s, stop)
+
+
+def open_source(connection: str, settings: IngestSettings | None = None,
+                stop: threading.Event | None = None) -> Source:
+    """Open any supported connection string (see module docstring).
+
+    Live links block until a vehicle heartbeat arrives (``IngestTimeout`` after
+    ``settings.heartbeat_timeout_s``) and then request message rates (unless ``request_rates`` is off).
+    """
+    s = settings or IngestSettings()
+    src = open_link(connection, s, stop)
+    if isinstance(src, LiveSource):
+        try:
+            src.wait_heartbeat(s.heartbeat_timeout_s)
+        except BaseException:
+            src.close()
+            raise
     return src

@@ -26,7 +26,7 @@ smoothed Dryden model (:mod:`uavfdd.sim.turbulence`). ``g = 9.81`` as in the mod
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
 from types import MappingProxyType
 
@@ -35,7 +35,7 @@ import numpy as np
 from .. import atmosphere
 from ..channels import DEG_TO_RAD
 from ..estimator.model import G0, air_data_from_body_velocity, turbulence_term, wrap_angle
-from .turbulence import resolve_turbulence, simulate_dryden_with_rate
+from .turbulence import DrydenStream, resolve_turbulence, simulate_dryden_with_rate
 
 
 @dataclass(frozen=True)
@@ -258,6 +258,18 @@ def _rot_bn(phi: np.ndarray, theta: np.ndarray, psi: np.ndarray) -> np.ndarray:
     return R
 
 
+@dataclass
+class TruthSegment:
+    """Samples ``first`` … ``first + n − 1`` of a longer flight (:class:`TruthStream`), and what carries
+    over from the segment before: the turbulence filters' state, the last position and velocity."""
+
+    first: int
+    n: int
+    turbulence: DrydenStream | None = None
+    pos_end: np.ndarray | None = None
+    vel_end: np.ndarray | None = None
+
+
 def generate_truth(
     profile: str | Profile,
     duration_s: float,
@@ -265,11 +277,13 @@ def generate_truth(
     seed: int = 0,
     manoeuvres: bool = True,
     rate_hz: float | None = None,
+    segment: TruthSegment | None = None,
 ) -> Truth:
     """Sample a truth flight of ``duration_s`` seconds at ``rate_hz`` (default: the profile's base rate).
 
     ``turbulence``: ``(L, σ)``, a Table I case (1–4), a level name or ``None``. ``seed`` drives the
-    turbulence only (noise is drawn by :func:`measure` or the vehicle).
+    turbulence only (noise is drawn by :func:`measure` or the vehicle). ``segment``: only those samples
+    of the flight (see :class:`TruthStream`); times stay those of the whole flight.
     """
     prof = get_profile(profile)
     rate = float(prof.base_rate_hz if rate_hz is None else rate_hz)
@@ -278,8 +292,8 @@ def generate_truth(
     if not (np.isfinite(rate) and rate > 0):
         raise ValueError(f"rate must be positive, got {rate}")
     turb = resolve_turbulence(turbulence)
-    n = int(round(duration_s * rate)) + 1
-    t = np.arange(n) / rate
+    n = int(round(duration_s * rate)) + 1 if segment is None else segment.n
+    t = (np.arange(n) if segment is None else segment.first + np.arange(n)) / rate
     m = prof.manoeuvre
     V0 = float(prof.airspeed)
     turn, pitch, speed = _schedule(m, V0, float(duration_s), manoeuvres)
@@ -322,6 +336,8 @@ def generate_truth(
     if turb is None:
         vt = np.zeros((n, 3))
         vt_d = np.zeros((n, 3))
+    elif segment is not None and segment.turbulence is not None:
+        vt, vt_d = segment.turbulence.next(n)
     else:
         L, sigma = turb
         vt, vt_d = simulate_dryden_with_rate(
@@ -338,6 +354,10 @@ def generate_truth(
     pos = np.zeros((n, 3))
     if n > 1:
         pos[1:] = np.cumsum(0.5 * (vel[1:] + vel[:-1]) / rate, axis=0)
+    if segment is not None:
+        if segment.pos_end is not None and segment.vel_end is not None:
+            pos += segment.pos_end + 0.5 * (vel[0] + segment.vel_end) / rate
+        segment.pos_end, segment.vel_end = pos[-1].copy(), vel[-1].copy()
     alt = prof.altitude - pos[:, 2]
     wind_body = np.einsum("nij,j->ni", R, W) + vt
     st_atm = atmosphere.isa(atmosphere.geopotential_altitude(alt))
@@ -363,6 +383,40 @@ def generate_truth(
         seed=int(seed),
         rate_hz=rate,
     )
+
+
+class TruthStream:
+    """The flight of :func:`generate_truth` in segments of ``segment_s`` seconds, for flights too long to
+    hold in memory at once: times, manoeuvres and the path are those of the whole flight; the
+    turbulence continues from segment to segment (drawn in chunks, so a flight longer than one segment
+    is not bit-identical to :func:`generate_truth`'s). Iterating yields each segment's :class:`Truth`."""
+
+    def __init__(self, profile: str | Profile, duration_s: float, turbulence: str | int | tuple[float, float] | None = None,
+                 seed: int = 0, manoeuvres: bool = True, rate_hz: float | None = None, segment_s: float = 600.0) -> None:
+        self.profile = get_profile(profile)
+        self.args = (duration_s, turbulence, seed, manoeuvres)
+        self.rate = float(self.profile.base_rate_hz if rate_hz is None else rate_hz)
+        if not (np.isfinite(segment_s) and segment_s > 0):
+            raise ValueError(f"segment_s must be positive, got {segment_s}")
+        self.segment_s = float(segment_s)
+
+    @property
+    def n(self) -> int:
+        """Samples in the whole flight."""
+        return int(round(self.args[0] * self.rate)) + 1
+
+    def __iter__(self) -> Iterator[Truth]:
+        duration_s, turbulence, seed, manoeuvres = self.args
+        turb = resolve_turbulence(turbulence)
+        stream = None
+        if turb is not None:
+            stream = DrydenStream(1.0 / self.rate, float(self.profile.airspeed), turb[0], turb[1],
+                                  np.random.default_rng(seed), 2 * np.pi * self.profile.turbulence_cutoff_hz)
+        per = max(1, int(round(self.segment_s * self.rate)))
+        seg = TruthSegment(0, 0, stream)
+        for first in range(0, self.n, per):
+            seg.first, seg.n = first, min(per, self.n - first)
+            yield generate_truth(self.profile, duration_s, turbulence, seed, manoeuvres, self.rate, segment=seg)
 
 
 def quantise(values: np.ndarray, step: float | None) -> np.ndarray:

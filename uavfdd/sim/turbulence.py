@@ -201,8 +201,10 @@ def _discrete(V: float, L: float, sigma: float, dt: float, cutoff: float | None)
 
 
 def _simulate_states(
-    n: int, dt: float, V: float, L: float, sigma: float, rng: np.random.Generator, cutoff: float | None
+    n: int, dt: float, V: float, L: float, sigma: float, rng: np.random.Generator, cutoff: float | None,
+    z0: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``n`` filter states, from the stationary distribution, or one step on from the state ``z0``."""
     if int(n) != n or n < 0:
         raise ValueError(f"n must be a non-negative integer, got {n}")
     if not (np.isfinite(dt) and dt > 0):
@@ -213,8 +215,13 @@ def _simulate_states(
     if n == 0:
         return z, A, C
     noise = rng.standard_normal((int(n), m))
-    z[0] = Sp @ noise[0]
-    inc = noise[1:] @ Sq.T
+    if z0 is None:
+        z[0] = Sp @ noise[0]
+        inc = noise[1:] @ Sq.T
+    else:
+        inc = noise @ Sq.T
+        z[0] = Ad @ z0 + inc[0]
+        inc = inc[1:]
     zk = z[0]
     for k in range(1, int(n)):
         zk = Ad @ zk + inc[k - 1]
@@ -259,3 +266,21 @@ def simulate_dryden_with_rate(
         raise ValueError("simulate_dryden_with_rate needs a smoothing cutoff: pure Dryden paths have no derivative")
     z, A, C = _simulate_states(n, dt, V, L, sigma, rng, cutoff)
     return z @ C.T, z @ (C @ A).T
+
+
+class DrydenStream:
+    """:func:`simulate_dryden_with_rate` in consecutive chunks, the shaping filters' state carried from
+    one to the next (the first starts from the stationary distribution), for flights too long to hold
+    at once. ``next(n)`` → ``(V_w, V̇_w)`` of the next ``n`` samples."""
+
+    def __init__(self, dt: float, V: float, L: float, sigma: float, rng: np.random.Generator, cutoff: float) -> None:
+        self.args = (dt, V, L, sigma)
+        self.rng = rng
+        self.cutoff = cutoff
+        self._z: np.ndarray | None = None
+
+    def next(self, n: int) -> tuple[np.ndarray, np.ndarray]:
+        z, A, C = _simulate_states(n, *self.args, self.rng, self.cutoff, self._z)
+        if n:
+            self._z = z[-1].copy()
+        return z @ C.T, z @ (C @ A).T

@@ -19,6 +19,7 @@ writes it); for a file-only run the host clock is ``unix_start + t``.
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 import select
@@ -36,7 +37,7 @@ from .. import atmosphere
 from ..channels import CHANNELS, DEG_TO_RAD, RAD_TO_DEG
 from ..estimator.model import wrap_angle
 from .faults import Fault, apply_channel
-from .truth import Profile, Truth, generate_truth, get_profile
+from .truth import Profile, Truth, TruthStream, generate_truth, get_profile
 from .turbulence import resolve_turbulence
 
 EARTH_RADIUS = 6378137.0
@@ -75,6 +76,9 @@ class SimSettings:
     ``tcp_wait_s`` for the first client) or ``tcp:HOST:PORT`` (connect), ``None`` for no link;
     ``speed``: flight seconds per wall second when streaming; ``fast``: no pacing at all.
     ``rates``: overrides of the profile's message rates (Hz; 0 disables a message).
+    ``loss``: fraction of the telemetry frames (0 ≤ loss < 1) dropped at random (seeded by ``seed``),
+    like a lossy radio: a dropped frame still takes its sequence number and is neither sent nor written
+    to the ``.tlog``, which holds what a ground station on the link would have recorded.
     """
 
     profile: str = "uav"
@@ -96,6 +100,7 @@ class SimSettings:
     home_alt: float = 0.0
     tcp_wait_s: float = 60.0
     rates: tuple[tuple[str, float], ...] = ()
+    loss: float = 0.0
 
     def __post_init__(self) -> None:
         get_profile(self.profile)
@@ -106,6 +111,13 @@ class SimSettings:
             raise ValueError(f"speed must be positive, got {self.speed}")
         if not (1 <= self.sysid <= 255 and 0 <= self.compid <= 255):
             raise ValueError(f"bad MAVLink ids sysid={self.sysid} compid={self.compid}")
+        if not 0.0 <= self.loss < 1.0:
+            raise ValueError(f"loss must be a fraction in [0, 1), got {self.loss}")
+        for name in ("boot_offset_s", "unix_start", "home_lat", "home_lon", "home_alt"):
+            if not math.isfinite(getattr(self, name)):
+                raise ValueError(f"{name} must be finite, got {getattr(self, name)}")
+        if not (math.isfinite(self.tcp_wait_s) and self.tcp_wait_s > 0):
+            raise ValueError(f"tcp_wait_s must be > 0, got {self.tcp_wait_s}")
         for name, r in self.rates:
             if name not in MESSAGE_ORDER:
                 raise ValueError(f"unknown message {name!r} in rates; known: {MESSAGE_ORDER}")
@@ -131,6 +143,8 @@ class SimResult:
     commands: dict[str, int] = field(default_factory=dict)
     wall_time_s: float = 0.0
     interrupted: bool = False
+    dropped: int = 0
+    """Telemetry frames dropped by ``loss`` (not counted in ``messages``)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -160,15 +174,16 @@ def grid_rate(base_rate: float, rates: Sequence[float]) -> int:
     return math.lcm(*ints)
 
 
-def build_flight(settings: SimSettings) -> Flight:
-    """Truth on the common grid and the noisy, faulty sensor channels (deterministic in ``seed``)."""
+def build_flight(settings: SimSettings, segment: _Segment | None = None) -> Flight:
+    """Truth on the common grid and the noisy, faulty sensor channels (deterministic in ``seed``);
+    ``segment``: only that segment of a long flight (:func:`flight_segments`)."""
     prof = get_profile(settings.profile)
     rates = settings.message_rates()
     rate = grid_rate(prof.base_rate_hz, list(rates.values()))
     truth = generate_truth(
         prof, settings.duration, settings.turbulence, seed=settings.seed, manoeuvres=settings.manoeuvres, rate_hz=rate
-    )
-    rng = np.random.default_rng([settings.seed, 1])
+    ) if segment is None else segment.truth
+    rng = np.random.default_rng([settings.seed, 1]) if segment is None else segment.rng
     n = len(truth)
     qn = np.asarray(prof.input_noise_std)
     rn = np.asarray(prof.meas_noise_std)
@@ -179,11 +194,63 @@ def build_flight(settings: SimSettings) -> Flight:
     att = truth.x[:, 3:] + rng.standard_normal((n, 3)) * rn[3:]
     att[:, 2] = wrap_angle(att[:, 2])
     air = truth.x[:, :3] + rng.standard_normal((n, 3)) * rn[:3]
-    frng = np.random.default_rng([settings.seed, 2])
+    frng = np.random.default_rng([settings.seed, 2]) if segment is None else segment.frng
     faults = list(settings.faults)
-    tas, aoa, ssa = (apply_channel(truth.t, air[:, ch.index], ch.sensor, faults, frng) for ch in CHANNELS)
+    if segment is None:
+        tas, aoa, ssa = (apply_channel(truth.t, air[:, ch.index], ch.sensor, faults, frng) for ch in CHANNELS)
+    else:
+        tas, aoa, ssa = (segment.apply(truth.t, air[:, ch.index], ch.sensor, faults) for ch in CHANNELS)
     reported = tas * np.sqrt(truth.density / atmosphere.RHO0) if prof.airspeed_eas else tas.copy()
     return Flight(settings, prof, truth, imu, att, tas, reported, aoa, ssa, rates)
+
+
+SEGMENT_S = 600.0
+"""s: flights longer than this are built and sent in segments of this length, so memory stays flat in the
+duration; shorter ones are built whole (:func:`build_flight`)."""
+
+
+@dataclass(eq=False)
+class _Segment:
+    """One segment of a long flight and what carries over between segments: the noise and fault random
+    streams, and the value each stuck fault froze at."""
+
+    truth: Truth
+    rng: np.random.Generator
+    frng: np.random.Generator
+    frozen: dict[int, float] = field(default_factory=dict)  # index of the fault → its frozen reading
+
+    def apply(self, t: np.ndarray, values: np.ndarray, sensor: str, faults: list[Fault]) -> np.ndarray:
+        """:func:`~uavfdd.sim.faults.apply_channel` on a segment: a stuck fault keeps the reading it froze
+        at in an earlier segment."""
+        out = np.array(values, dtype=float, copy=True)
+        for i, f in enumerate(faults):
+            if f.sensor != sensor:
+                continue
+            if f.kind != "stuck":
+                out = apply_channel(t, out, sensor, [f], self.frng)
+                continue
+            m = f.active(t)
+            if m.any():
+                out[m] = self.frozen.setdefault(i, float(out[np.argmax(m)]))
+        return out
+
+
+def flight_segments(settings: SimSettings) -> Iterator[Flight]:
+    """The flight as :func:`build_flight` makes it, whole if it lasts at most :data:`SEGMENT_S`, else in
+    consecutive segments (message schedules line up: a segment holds a whole number of seconds)."""
+    if settings.duration <= SEGMENT_S:
+        yield build_flight(settings)
+        return
+    prof = get_profile(settings.profile)
+    rate = grid_rate(prof.base_rate_hz, list(settings.message_rates().values()))
+    truths = TruthStream(prof, settings.duration, settings.turbulence, seed=settings.seed,
+                         manoeuvres=settings.manoeuvres, rate_hz=rate, segment_s=SEGMENT_S)
+    carry: _Segment | None = None
+    for truth in truths:
+        if carry is None:
+            carry = _Segment(truth, np.random.default_rng([settings.seed, 1]), np.random.default_rng([settings.seed, 2]))
+        carry.truth = truth
+        yield build_flight(settings, carry)
 
 
 def _schedule(flight: Flight) -> list[tuple[int, int, str]]:
@@ -290,18 +357,26 @@ class _Encoder:
         return 0.5 * atmosphere.RHO0 * eas * abs(eas)
 
     def pack(self, msg: Any) -> bytes:
-        return msg.pack(self.mav)
+        """The frame's bytes, with the next sequence number: every frame the vehicle makes takes one,
+        sent or not, as on a real autopilot (so a ground station counts the ones it lost)."""
+        buf = msg.pack(self.mav)
+        self.mav.seq = (self.mav.seq + 1) % 256
+        return buf
 
 
 def iter_messages(flight: Flight | SimSettings) -> Iterator[tuple[float, Any]]:
-    """``(t_flight, message)`` in time order, each message packed (``get_msgbuf()`` gives its bytes)."""
-    if isinstance(flight, SimSettings):
-        flight = build_flight(flight)
-    enc = _Encoder(flight)
-    for k, _, name in _schedule(flight):
-        msg = enc.encode(name, k)
-        enc.pack(msg)
-        yield float(flight.truth.t[k]), msg
+    """``(t_flight, message)`` in time order, each message packed (``get_msgbuf()`` gives its bytes).
+    From settings, a long flight is built segment by segment as it is iterated (:func:`flight_segments`)."""
+    segments = iter([flight]) if isinstance(flight, Flight) else flight_segments(flight)
+    enc: _Encoder | None = None
+    for seg in segments:
+        if enc is None:
+            enc = _Encoder(seg)
+        enc.f = seg
+        for k, _, name in _schedule(seg):
+            msg = enc.encode(name, k)
+            enc.pack(msg)
+            yield float(seg.truth.t[k]), msg
 
 
 def truth_file_path(tlog: str | Path) -> Path:
@@ -532,6 +607,25 @@ class _CommandHandler:
         return self.m.MAV_RESULT_ACCEPTED
 
 
+def _segment_schedules(enc: _Encoder, first: Flight, rest: Iterator[Flight]) -> Iterator[tuple[int, str]]:
+    """``(sample index, message name)`` of each segment in turn; ``enc`` is switched to each segment."""
+    for seg in itertools.chain([first], rest):
+        enc.f = seg
+        for k, _, name in _schedule(seg):
+            yield k, name
+
+
+class _Loss:
+    """Drops each frame with probability ``p`` (its own random stream, seeded by the flight's seed)."""
+
+    def __init__(self, p: float, seed: int) -> None:
+        self.p = p
+        self._rng = np.random.default_rng([seed, 3]) if p > 0 else None
+
+    def drop(self) -> bool:
+        return self._rng is not None and bool(self._rng.random() < self.p)
+
+
 def simulate(settings: SimSettings) -> SimResult:
     """Fly ``settings``: write the ``.tlog`` and truth file and/or stream over the link.
 
@@ -539,7 +633,8 @@ def simulate(settings: SimSettings) -> SimResult:
     (or not at all with ``fast``) and incoming commands are answered between frames. A
     ``KeyboardInterrupt`` ends the run cleanly (files closed, ``interrupted=True``).
     """
-    flight = build_flight(settings)
+    segments = flight_segments(settings)  # a long flight is built a segment at a time as it is sent
+    flight = next(segments)
     enc = _Encoder(flight)
     handler = _CommandHandler(enc, flight.rates)
     tlog_path = truth_path = None
@@ -554,6 +649,8 @@ def simulate(settings: SimSettings) -> SimResult:
     counts: dict[str, int] = {}
     sent = 0
     n_msgs = 0
+    dropped = 0
+    lossy = _Loss(settings.loss, settings.seed)
     interrupted = False
     wall0 = time.monotonic()
     host_now: Callable[[float], float] = (
@@ -585,8 +682,8 @@ def simulate(settings: SimSettings) -> SimResult:
 
     t_now = 0.0
     try:
-        for k, _, name in _schedule(flight):
-            t_now = float(flight.truth.t[k])
+        for k, name in _segment_schedules(enc, flight, segments):
+            t_now = float(enc.f.truth.t[k])
             if link is not None and not settings.fast:
                 target = wall0 + t_now / settings.speed
                 while True:
@@ -601,6 +698,9 @@ def simulate(settings: SimSettings) -> SimResult:
             enc.pack(msg)
             handler.last[name] = msg
             if link is not None and not handler.want(name):
+                continue
+            if lossy.drop():
+                dropped += 1
                 continue
             emit(t_now, msg)
         service()
@@ -621,4 +721,5 @@ def simulate(settings: SimSettings) -> SimResult:
         commands=dict(handler.counts),
         wall_time_s=time.monotonic() - wall0,
         interrupted=interrupted,
+        dropped=dropped,
     )
