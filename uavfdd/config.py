@@ -10,6 +10,7 @@ from __future__ import annotations
 import dataclasses
 import os
 import sys
+import types
 import typing
 from collections.abc import Mapping
 from pathlib import Path
@@ -44,7 +45,7 @@ def read_file(path: str | os.PathLike[str] | None) -> dict[str, Any]:
 def _coerce(tp: Any, value: Any, where: str) -> Any:
     origin = typing.get_origin(tp)
     args = typing.get_args(tp)
-    if origin is typing.Union or (origin is not None and str(origin) == "types.UnionType"):
+    if origin is typing.Union or origin is types.UnionType:
         if value is None or (isinstance(value, str) and value.lower() in ("none", "")):
             if type(None) in args:
                 return None
@@ -73,13 +74,35 @@ def _coerce(tp: Any, value: Any, where: str) -> Any:
             return False
         raise ConfigError(f"{where}: expected true/false, got {value!r}")
     if tp in (int, float):
+        if isinstance(value, bool):
+            raise ConfigError(f"{where}: expected {tp.__name__}, got {value!r}")
         try:
-            return tp(value)
-        except (TypeError, ValueError) as exc:
+            number = float(value) if tp is float else _integer(value)
+        except (TypeError, ValueError, OverflowError) as exc:
             raise ConfigError(f"{where}: expected {tp.__name__}, got {value!r}") from exc
+        return number
     if tp is str:
         return str(value)
     return value
+
+
+def _integer(value: Any) -> int:
+    """An int from an int, a whole float or a string of either (``"8"``, ``8.0``); else ValueError."""
+    if isinstance(value, str):
+        value = value.strip()
+        try:
+            return int(value)
+        except ValueError:
+            value = float(value)
+    if isinstance(value, float) and not value.is_integer():
+        raise ValueError(f"not a whole number: {value!r}")
+    return int(value)
+
+
+def unknown_sections(environ: Mapping[str, str], sections: Any) -> list[str]:
+    """``UAVFDD_<SECTION>_…`` variables whose section is none of ``sections`` (a typo in the section)."""
+    prefixes = tuple(f"UAVFDD_{name.upper()}_" for name in sections)
+    return sorted(k for k in environ if k.startswith("UAVFDD_") and not k.startswith(prefixes))
 
 
 def _is_settings(tp: Any) -> bool:

@@ -17,7 +17,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, TypeVar
 
-from .config import ConfigError, load, read_file
+from .config import ConfigError, load, read_file, unknown_sections
 from .estimator.alerts import AlertSettings
 from .estimator.settings import EstimatorSettings
 from .ingest import IngestSettings
@@ -47,6 +47,8 @@ class MonitorSettings:
 
 SECTIONS = tuple(f.name for f in dataclasses.fields(MonitorSettings))
 """The tables a monitor settings file may hold."""
+OTHER_TABLES = ("review",)
+"""Tables of other commands: their ``UAVFDD_<TABLE>_*`` variables may be set while a monitor runs."""
 
 
 def load_aggregate(
@@ -73,6 +75,10 @@ def load_aggregate(
         unknown = [k for k, v in data.items() if isinstance(v, dict) and k not in known]
         if unknown:
             raise ConfigError(f"{config_file}: unknown table(s) {sorted(unknown)}; known: {known}")
+        stray = unknown_sections(os.environ if environ is None else environ, [*known, *OTHER_TABLES])
+        if stray:
+            raise ConfigError(f"environment: unknown setting(s) {stray}; the sections are "
+                              f"{', '.join('UAVFDD_' + k.upper() + '_*' for k in known)}")
     overrides = overrides or {}
     try:
         own = load(cls, table, data, overrides.get(table), environ) if table is not None else None

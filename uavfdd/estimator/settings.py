@@ -10,8 +10,9 @@ Why the defaults are what they are is in the README's calibration tables.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, fields, replace
+from dataclasses import dataclass, field, replace
 
+from .. import checks
 from ..channels import DEG_TO_RAD
 from .methods import DEFAULT_METHOD, PARTS, get_method
 from .params import Q_REF, R_REF, DmaeParams
@@ -28,20 +29,9 @@ NOISE_PROFILES: dict[str, tuple[tuple[float, ...], tuple[float, ...]]] = {
 """Noise profiles: ``(Q, R)`` diagonals by name."""
 
 
-def _check(obj: object, table: str) -> None:
-    """Every number of a settings dataclass finite; the message names ``[table].field``."""
-    for f in fields(obj):  # type: ignore[arg-type]
-        v = getattr(obj, f.name)
-        values = v if isinstance(v, tuple) else (v,)
-        for x in values:
-            if isinstance(x, (int, float)) and not isinstance(x, bool) and not math.isfinite(x):
-                raise ValueError(f"[{table}].{f.name} must be finite, got {v!r}")
-
-
-def _positive(obj: object, table: str, *names: str) -> None:
-    for name in names:
-        if not getattr(obj, name) > 0:
-            raise ValueError(f"[{table}].{name} must be > 0, got {getattr(obj, name)!r}")
+_check = checks.finite
+"""Every number of a settings dataclass finite; the message names ``[table].field``."""
+_positive = checks.positive
 
 
 @dataclass(frozen=True)

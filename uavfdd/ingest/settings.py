@@ -5,6 +5,7 @@ from __future__ import annotations
 import re
 from dataclasses import dataclass
 
+from .. import checks
 from ..atmosphere import RHO0
 from ..channels import SENSORS
 
@@ -46,7 +47,7 @@ def parse_rates(items: tuple[str, ...]) -> dict[str, float]:
             rate = float(hz)
         except ValueError:
             rate = -1.0
-        if not sep or not name.strip() or not rate > 0:
+        if not sep or not name.strip() or not 0 < rate < float("inf"):
             raise ValueError(f"[ingest].rates_hz: expected 'MESSAGE:HZ' with HZ > 0, got {item!r}")
         out[name.strip().upper()] = rate
     return out
@@ -116,12 +117,14 @@ class IngestSettings:
                 )
         if self.tas_temperature not in ("sensor", "isa"):
             raise ValueError(f"[ingest].tas_temperature: expected 'sensor' or 'isa', got {self.tas_temperature!r}")
-        if not self.pitot_ratio > 0:
-            raise ValueError(f"[ingest].pitot_ratio must be > 0, got {self.pitot_ratio!r}")
-        if not self.heartbeat_timeout_s > 0:
-            raise ValueError(f"[ingest].heartbeat_timeout_s must be > 0, got {self.heartbeat_timeout_s!r}")
-        if self.sysid is not None and not 1 <= self.sysid <= 255:
-            raise ValueError(f"[ingest].sysid must be 1..255, got {self.sysid!r}")
+        checks.finite(self, "ingest")
+        checks.positive(self, "ingest", "pitot_ratio", "heartbeat_timeout_s", "atmosphere_max_age_s",
+                        "rate_ack_timeout_s", "baud", "reconnect_interval_s", "max_airspeed", "max_angle_deg",
+                        "max_accel_g", "max_gyro", "max_ground_speed")
+        checks.non_negative(self, "ingest", "reboot_tolerance_s")
+        for name in ("sysid", "own_sysid", "dataflash_sysid"):
+            checks.within(self, "ingest", name, 1, 255)
+        checks.within(self, "ingest", "own_compid", 0, 255)
         parse_rates(self.rates_hz)
 
     def rates(self) -> dict[str, float]:

@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
+
+from .. import checks
 
 
 @dataclass(frozen=True)
@@ -18,6 +19,9 @@ class MonitorOptions:
     ``speed``: replay pace, vehicle seconds per wall second; ``fast`` ignores it (as fast as possible).
     ``batch``: items the worker takes from the queue at a time. ``join_timeout_s``: host seconds
     :meth:`~uavfdd.monitor.monitor.Monitor.stop` waits for each thread (and the ingest process).
+    ``wait_timeout_s``: host seconds a live link waits for the vehicle's first heartbeat before the run
+    fails (None: until stopped). ``warm_up_queue_size``: items the queue may hold while the estimator's
+    kernels load or compile (at least ``queue_size``), so that a live link loses nothing meanwhile.
     """
 
     queue_size: int = 4096
@@ -40,13 +44,14 @@ class MonitorOptions:
     ingest_process: bool = True
     """``fast`` replays of a log file decode it in a child process (:class:`~uavfdd.ingest.process.ProcessFeed`),
     so decoding and estimation overlap on two cores; False keeps the ingest thread."""
+    wait_timeout_s: float | None = None
+    warm_up_queue_size: int = 1_000_000
 
     def __post_init__(self) -> None:
-        if not 1 <= self.queue_size <= 10_000_000:
-            raise ValueError(f"[monitor].queue_size must be in 1..10000000, got {self.queue_size}")
-        if not (math.isfinite(self.speed) and self.speed > 0):
-            raise ValueError(f"[monitor].speed must be > 0, got {self.speed}")
-        if not self.link_gap_s > 0:
-            raise ValueError(f"[monitor].link_gap_s must be > 0, got {self.link_gap_s}")
-        if self.batch < 1:
-            raise ValueError(f"[monitor].batch must be >= 1, got {self.batch}")
+        t = "monitor"
+        checks.finite(self, t)
+        checks.within(self, t, "queue_size", 1, 10_000_000)
+        checks.within(self, t, "warm_up_queue_size", 1, 100_000_000)
+        checks.positive(self, t, "speed", "link_gap_s", "batch", "join_timeout_s")
+        if self.wait_timeout_s is not None:
+            checks.positive(self, t, "wait_timeout_s")

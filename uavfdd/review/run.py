@@ -18,6 +18,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
+from .. import checks
 from ..estimator.alerts import AlertSettings
 from ..estimator.online import VehicleEstimator
 from ..estimator.settings import EstimatorSettings
@@ -64,6 +65,8 @@ class ReviewSettings:
             raise ValueError(f"[review].estimates must be one of {ESTIMATE_SOURCES}, got {self.estimates!r}")
         if not 20 <= self.dpi <= 600:
             raise ValueError(f"[review].dpi must be within 20..600, got {self.dpi!r}")
+        checks.finite(self, "review")
+        checks.non_negative(self, "review", "grace_s")
         self.estimator.noise()  # validates the profile
 
 
