@@ -1,7 +1,13 @@
 """Decision epochs: when the coordinator decides, and at what rate it does.
 
 An air-data sample opens an epoch at its time; the decision is taken when vehicle time moves past
-it, so channels stamped with the same time are fused into one decision (README, "The method").
+it, so channels stamped with the same time are fused into one decision (README, "The method") —
+or as soon as every input expected at that time is in: each input's :class:`Cadence` (its latest
+time and the median interval of its recent times) says whether a sample of it is due at the
+epoch's time, so the decision need not wait for the next sample (one IMU period later). Where an
+input's cadence is not known yet, or a sample it promised does not come, the decision waits for
+time to move on as before; a sample that comes at the epoch's time unannounced after an early
+decision is fused after it.
 The rates (from the median interval of recent sample times) set the warm-up length in decisions.
 """
 
@@ -10,6 +16,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
+
+SAME_TIME_S = 1e-9
+"""s: times this close are the same time stamp (ms and µs stamps of one instant differ in the last bit)."""
 
 
 def rate_hz(times: list[float]) -> float | None:
@@ -20,8 +29,52 @@ def rate_hz(times: list[float]) -> float | None:
     return 1.0 / d if d > 1e-3 else None
 
 
+class Cadence:
+    """When samples of one input arrive: the latest distinct times (s), and from them its period."""
+
+    KEEP = 8
+    """Distinct times kept."""
+    TOLERANCE = 0.1
+    """A sample is due at ``t`` if its next time (latest + period) is within this fraction of a period of
+    ``t`` (or :data:`MIN_TOLERANCE_S`): samples that share a decision share its time stamp exactly."""
+    MIN_TOLERANCE_S = 0.002
+    """s: twice the 1 ms resolution of ``time_boot_ms``."""
+    ACTIVE_PERIODS = 3.0
+    """An input whose latest sample is more than this many periods old is no longer expected."""
+
+    def __init__(self) -> None:
+        self.times: list[float] = []
+
+    def note(self, t: float) -> None:
+        if self.times and t < self.times[-1]:
+            self.times = []  # time went back (a reboot): learn the cadence again
+        if not self.times or t > self.times[-1]:
+            self.times.append(t)
+            del self.times[:-self.KEEP]
+
+    def period(self) -> float | None:
+        r = rate_hz(self.times)
+        return None if r is None else 1.0 / r
+
+    def blocks(self, t: float) -> bool | None:
+        """Does an epoch at ``t`` wait for this input? True if a sample of it is due at ``t`` and not in
+        yet; False if it is in, or none is due; None if its cadence is not known yet."""
+        if not self.times:
+            return False
+        last = self.times[-1]
+        if last >= t - SAME_TIME_S:
+            return False
+        period = self.period()
+        if period is None:
+            return None if t - last < 1.0 else False
+        if t - last > self.ACTIVE_PERIODS * period:
+            return False  # it has stopped: nothing to wait for
+        return abs(last + period - t) <= max(self.TOLERANCE * period, self.MIN_TOLERANCE_S)
+
+
 class EpochClock:
-    """The open epoch (if any), and the recent airspeed and vane sample times."""
+    """The open epoch (if any), the recent airspeed and vane sample times, and the cadence of every
+    input that feeds a decision (:meth:`seen`), which tells when an epoch is :meth:`complete`."""
 
     KEEP = 10
     """Sample times kept per kind, for the rates."""
@@ -35,6 +88,21 @@ class EpochClock:
         """Time of the open epoch (s)."""
         self._air: list[float] = []
         self._vane: list[float] = []
+        self._cadence: dict[str, Cadence] = {}
+
+    def seen(self, kind: str, t: float) -> None:
+        """A sample of input ``kind`` (attitude, an air-data channel, ground velocity) at ``t`` (s)."""
+        c = self._cadence.get(kind)
+        if c is None:
+            c = self._cadence[kind] = Cadence()
+        c.note(t)
+
+    def complete(self) -> bool:
+        """An epoch is open and every input due at its time is in: decide now."""
+        if not self.pending:
+            return False
+        t = self.t
+        return all(c.blocks(t) is False for c in self._cadence.values())
 
     def note_airspeed(self, t: float) -> None:
         self._air.append(t)
@@ -53,7 +121,7 @@ class EpochClock:
 
     def due(self, t: float) -> bool:
         """Time ``t`` is past the open epoch: decide before integrating on."""
-        return self.pending and t > self.t + 1e-9
+        return self.pending and t > self.t + SAME_TIME_S
 
     def close(self, t_filter: float) -> float:
         """Close the open epoch; returns its time (the filter time if it had none)."""

@@ -125,18 +125,23 @@ class VehicleEstimator:
             return out
         if isinstance(sample, Imu):
             self._on_imu(sample, out)
-        elif isinstance(sample, Attitude):
-            self._on_measurement(t, (3, 4, 5), (sample.roll, sample.pitch, sample.yaw), out)
-        elif isinstance(sample, Airspeed):
-            self._on_measurement(t, (0,), (sample.tas,), out)
-        elif isinstance(sample, AngleOfAttack):
-            self._on_measurement(t, (1,), (sample.alpha,), out)
-        elif isinstance(sample, Sideslip):
-            self._on_measurement(t, (2,), (sample.beta,), out)
-        elif isinstance(sample, GroundVelocity):
-            self._on_ground_velocity(sample)
         else:
-            return out
+            if isinstance(sample, Attitude):
+                self._on_measurement(t, (3, 4, 5), (sample.roll, sample.pitch, sample.yaw), out)
+            elif isinstance(sample, Airspeed):
+                self._on_measurement(t, (0,), (sample.tas,), out)
+            elif isinstance(sample, AngleOfAttack):
+                self._on_measurement(t, (1,), (sample.alpha,), out)
+            elif isinstance(sample, Sideslip):
+                self._on_measurement(t, (2,), (sample.beta,), out)
+            elif isinstance(sample, GroundVelocity):
+                self._on_ground_velocity(sample)
+            else:
+                return out
+            epochs = self.epochs
+            epochs.seen(type(sample).__name__, t)
+            if self.parts is not None and epochs.complete():  # every input due at its time is in
+                self._decide(out)
         if t > self.t_last:
             self.t_last = t
         if self.t_last - self.t_last_status >= self.settings.status_period_s:
