@@ -68,6 +68,13 @@ def _read_mcap(path: Path) -> tuple[Any, dict[str, list[Any]]]:
     return summary, topics
 
 
+def _listening(monitor: subprocess.Popen) -> subprocess.Popen:
+    """Wait until the monitor says it waits for a heartbeat: its UDP port is bound, its sinks are open."""
+    line = monitor.stderr.readline()
+    assert "waiting for a heartbeat" in line, line + monitor.stderr.read()
+    return monitor
+
+
 def _monitor_args(udp_port: int, endpoint: str, mcap: Path) -> list[str]:
     return ["monitor", f"udpin:127.0.0.1:{udp_port}", "--zenoh-listen", endpoint, "--mcap", str(mcap),
             "--no-request-rates"]
@@ -98,7 +105,7 @@ def _wait_for_estimate(endpoint: str, timeout: float = 40.0) -> dict[str, Any]:
 
 def test_alerts_reach_a_zenoh_subscriber_and_the_mcap(tmp_path: Path, free_udp_port: int, zenoh_endpoint: str) -> None:
     mcap = tmp_path / "e2e.mcap"
-    monitor = _uavfdd(*_monitor_args(free_udp_port, zenoh_endpoint, mcap))
+    monitor = _listening(_uavfdd(*_monitor_args(free_udp_port, zenoh_endpoint, mcap)))
     sub = sim = None
     try:
         # the subscriber keeps retrying its connect until the monitor's session listens
@@ -135,7 +142,7 @@ def test_state_queryable_answers_then_sigterm_leaves_a_finished_mcap(
     tmp_path: Path, free_udp_port: int, zenoh_endpoint: str
 ) -> None:
     mcap = tmp_path / "sigterm.mcap"
-    monitor = _uavfdd(*_monitor_args(free_udp_port, zenoh_endpoint, mcap))
+    monitor = _listening(_uavfdd(*_monitor_args(free_udp_port, zenoh_endpoint, mcap)))
     sim = _uavfdd(*_sim_args(free_udp_port, 120.0))
     try:
         first = _wait_for_estimate(zenoh_endpoint)

@@ -324,3 +324,32 @@ def test_cli_replay_fast_writes_mcap_with_estimates_and_mavlink(tmp_path: Path) 
     assert topics["/mavlink/SCALED_IMU"] == 6001 and topics["/mavlink/ATTITUDE"] == 6001
     assert {"/mavlink/AIRSPEED", "/mavlink/AOA_SSA", "/mavlink/HEARTBEAT"} <= set(topics)
     assert first_estimate["method"] == "dmae-uav"
+
+
+# ------------------------------------------------------------------------------------------ failures, bounds
+def test_a_threaded_sink_hands_its_sinks_failure_to_the_caller() -> None:
+    from uavfdd.monitor.threaded_sink import ThreadedSink
+
+    class Full(BaseSink):
+        def on_estimate(self, payload: dict[str, Any]) -> None:
+            raise OSError(28, "No space left on device")
+
+    ts = ThreadedSink(Full(), idle_flush_s=0.05)
+    ts.on_estimate({"t_boot": 1.0})
+    deadline = time.monotonic() + 10
+    while ts.errors == 0 and time.monotonic() < deadline:
+        time.sleep(0.01)
+    with pytest.raises(OSError, match="No space left"):
+        ts.on_status({"t_boot": 1.0})  # raised on the worker's next call, as the sink would have
+    ts.on_status({"t_boot": 2.0})  # once
+    ts.close()
+    assert ts.stats["errors"] >= 1
+
+
+def test_a_fast_replay_keeps_to_the_queue_size() -> None:
+    rec = Recorder()
+    s = quiet_settings(queue_size=64)
+    summary = run_pipeline(str(SAMPLE), s, extra_sinks=[rec], handle_signals=False)
+    pipeline = rec.statuses[-1]["pipeline"]
+    assert pipeline["queue_size"] == 64 and 0 < pipeline["queue_max_depth"] <= 64
+    assert summary.reason == "end of log" and summary.exit_code == 0 and summary.estimates > 1000

@@ -80,3 +80,68 @@ def test_progress_bar():
     assert out.getvalue().endswith("\n")
     with pytest.raises(ValueError):
         ProgressBar(0)
+
+
+def test_stuck_and_drift_alerts_show_their_kind_not_a_zero_bias(payload_factory):
+    from uavfdd.payloads import dumps
+    from uavfdd.sinks.subscriber import format_message
+
+    stuck = payload_factory["alert"](sensor="aoa", kind="stuck", bias=0.0, p_fault=0.0,
+                                     message="aoa stuck: reading frozen, +0.04 deg off the estimate")
+    line = format_alert(stuck)
+    assert line == "12.34 s sys1 RAISED aoa stuck: reading frozen, +0.04 deg off the estimate"
+    assert "p=" not in line and "bias +0.0" not in line
+    drift = payload_factory["alert"](kind="drift", message="airspeed drift against the GNSS wind triangle: "
+                                     "reads -3.1 m/s ± 0.40")
+    assert "airspeed drift against the GNSS wind triangle" in format_alert(drift)
+    # uavfdd subscribe prints what the console prints
+    assert format_message("uavfdd/sys1/alert", dumps(stuck)) == line
+
+
+def test_notices_and_link_health_on_a_pipe(payload_factory):
+    from uavfdd.monitor.notices import ERROR, WARNING, Notice
+
+    out = io.StringIO()
+    now = [0.0]
+    sink = ConsoleSink(out, clock=lambda: now[0])
+    for k in range(25):  # waiting, posted once a second: a line every 10 s on a pipe
+        now[0] = float(k)
+        sink.on_notice(Notice("waiting", f"waiting for a heartbeat on udpin:0.0.0.0:14550, {k} s", ongoing=True))
+    sink.on_notice(Notice("waiting", "heartbeat from sys1 on udpin:0.0.0.0:14550 after 24.0 s"))
+    sink.on_notice(Notice("link sys1", "link lost: no telemetry from sys1 for 3 s", WARNING))
+    sink.on_notice(Notice("sink", "sink mcap raw failed: No space left on device", ERROR))
+    lines = out.getvalue().splitlines()
+    assert lines == [
+        "waiting for a heartbeat on udpin:0.0.0.0:14550, 0 s",
+        "waiting for a heartbeat on udpin:0.0.0.0:14550, 10 s",
+        "waiting for a heartbeat on udpin:0.0.0.0:14550, 20 s",
+        "heartbeat from sys1 on udpin:0.0.0.0:14550 after 24.0 s",
+        "warning: link lost: no telemetry from sys1 for 3 s",
+        "error: sink mcap raw failed: No space left on device",
+    ]
+    quiet = io.StringIO()
+    errors_only = ConsoleSink(quiet, errors_only=True)
+    errors_only.on_notice(Notice("waiting", "waiting for a heartbeat", ongoing=True))
+    errors_only.on_alert(payload_factory["alert"]())
+    errors_only.on_notice(Notice("sink", "disk full", ERROR))
+    assert quiet.getvalue() == "error: disk full\n"
+
+
+def test_tty_status_line_says_link_lost_and_shows_link_health(payload_factory):
+    from uavfdd.monitor.notices import WARNING, Notice
+
+    out = TtyBuffer()
+    sink = ConsoleSink(out, interval_s=0.0, clock=lambda: 0.0)
+    link = {"state": "up", "telemetry_gap": False,
+            "stats": {"received": 1650, "lost": 13, "loss_pct": 0.78, "rate_hz": 157.0}}
+    sink.on_estimate(payload_factory["estimate"]())
+    sink.on_status(payload_factory["status"](link=link))
+    assert "link 1,650 pkts, 13 lost (0.8 %), 157/s" in sink.status_line() and sink.status_line().endswith(" ok")
+    sink.on_status(payload_factory["status"](link={**link, "telemetry_gap": True},
+                                             message="link lost: no telemetry from sys1 for 3 s"))
+    sink.on_notice(Notice("link sys1", "LINK LOST: no telemetry from sys1 for 8 s", WARNING, ongoing=True))
+    line = sink.status_line()
+    assert " LINK LOST" in line and "no telemetry from sys1 for 8 s" in line and not line.endswith(" ok")
+    assert "LINK LOST: no telemetry from sys1 for 8 s" in out.getvalue().rsplit("\r", 1)[-1]
+    sink.on_notice(Notice("link sys1", "link regained: telemetry from sys1 again after 8.4 s"))
+    assert "no telemetry from sys1 for 8 s" not in sink.status_line()

@@ -3,22 +3,25 @@
 Processes: this script (sender + Zenoh subscriber, one clock) and ``uavfdd monitor`` (a child process)
 in between, everything on 127.0.0.1::
 
-    python tools/bench_latency.py                       # 100 Hz for 60 s, then 400 Hz IMU for 10 min
+    python tools/bench_latency.py                       # 50 Hz and 100 Hz for 60 s, then 400 Hz IMU for 10 min
+    python tools/bench_latency.py --only 50 --seconds 60  # the small-UAV stream: target epoch p99 <= 5 ms
     python tools/bench_latency.py --seconds 30 --minutes 1
     python tools/bench_latency.py --only 400 --minutes 10 --json
 
-Traffic: the simulated vehicle's paper profile (HIGHRES_IMU, ATTITUDE and air data at 100 Hz); for the
-400 Hz case HIGHRES_IMU runs at 400 Hz and the rest stays at 100 Hz. Frames are sent paced at real
-time on the vehicle clock.
+Traffic: for the 50 Hz case the simulated vehicle's small-UAV profile (SCALED_IMU and ATTITUDE at 50 Hz,
+AOA_SSA at 20 Hz, airspeed at 10 Hz: 20 decisions per second); for the 100 Hz case its paper profile
+(HIGHRES_IMU, ATTITUDE and air data at 100 Hz); for the 400 Hz case the paper profile with HIGHRES_IMU at
+400 Hz. Frames are sent paced at real time on the vehicle clock.
 
-Matching: estimates carry ``t_boot``, the vehicle time of their air-data epoch. The estimator decides an
-epoch when vehicle time moves past it, i.e. on the first datagram of the *next* time step, so two
-latencies are reported per estimate (in ms):
+Matching: estimates carry ``t_boot``, the vehicle time of their air-data epoch. Two latencies are
+reported per estimate (in ms):
 
-- ``trigger``: from the datagram that lets the monitor decide (the first one with a later time) to the
-  estimate's arrival — the monitor's own processing + Zenoh;
-- ``epoch``: from the epoch's last datagram (its air data) — adds the wait for the next sample
-  (one IMU period, 10 ms at 100 Hz, 2.5 ms at 400 Hz), which no implementation can avoid.
+- ``epoch``: from the datagram whose time the estimate carries (the last one sent with that time) to
+  the estimate's arrival at the subscriber. The estimator decides as soon as every input due at that
+  time is in, so this is the monitor's processing + Zenoh (target p99 <= 5 ms at 50 Hz);
+- ``trigger``: from the first datagram with a later time to the estimate's arrival (negative when the
+  estimate arrived before it was sent). Before decisions were taken as soon as the epoch was complete,
+  that datagram was what let the monitor decide.
 
 Drops: the monitor's queue ``dropped`` and the ingest's sequence-gap ``lost_frames`` (from the last
 status, via the state queryable), plus estimates expected (epochs sent) vs received.
@@ -59,7 +62,19 @@ def zenoh_session(endpoint: str) -> zenoh.Session:
     return open_session(ZenohSettings(connect=(endpoint,)), role="subscriber")
 
 
-def run_case(imu_hz: float, seconds: float, mcap: bool, extra_args: list[str]) -> dict[str, Any]:
+CASES: dict[str, dict[str, Any]] = {
+    # name: simulated profile, message rate overrides, decisions per second
+    "50": {"profile": "uav", "rates": (), "epochs_per_s": 20},
+    "100": {"profile": "paper", "rates": (), "epochs_per_s": 100},
+    "400": {"profile": "paper", "rates": (("HIGHRES_IMU", 400.0),), "epochs_per_s": 100},
+}
+"""The streams measured, by their IMU rate (Hz)."""
+
+
+def run_case(imu_hz: float, seconds: float, mcap: bool, extra_args: list[str], skip_s: float = 5.0) -> dict[str, Any]:
+    """One stream through a ``uavfdd monitor``; estimates of the first ``skip_s`` seconds of flight are
+    left out of the latencies (the monitor may still be loading its kernels then)."""
+    case = CASES[f"{imu_hz:g}"]
     udp = free_port(socket.SOCK_DGRAM)
     endpoint = f"tcp/127.0.0.1:{free_port(socket.SOCK_STREAM)}"
     tmp = tempfile.mkdtemp(prefix="uavfdd-bench-")
@@ -68,7 +83,8 @@ def run_case(imu_hz: float, seconds: float, mcap: bool, extra_args: list[str]) -
     with open(config, "w") as fh:  # the paper's jet flies at ~256 m/s: above the ingest's default plausibility limits
         fh.write("[ingest]\nmax_airspeed = 400.0\nmax_ground_speed = 400.0\n")
     cmd = [sys.executable, "-m", "uavfdd", "monitor", f"udpin:127.0.0.1:{udp}", "--zenoh-listen", endpoint,
-           "--mcap", mcap_path, "--config", config, "--no-request-rates", "--profile", "paper", "--no-console", "--quiet", *extra_args]
+           "--mcap", mcap_path, "--config", config, "--no-request-rates", "--profile", case["profile"], "--no-console",
+           "--quiet", *extra_args]
     monitor = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     arrivals: dict[int, float] = {}
     n_received = [0]
@@ -82,8 +98,7 @@ def run_case(imu_hz: float, seconds: float, mcap: bool, extra_args: list[str]) -
         arrivals.setdefault(round(t * 1000), now)
         n_received[0] += 1
 
-    rates = (("HIGHRES_IMU", float(imu_hz)),) if imu_hz != 100 else ()
-    sim = SimSettings(profile="paper", duration=seconds, rates=rates, seed=5)
+    sim = SimSettings(profile=case["profile"], duration=seconds, rates=case["rates"], seed=5)
     tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     first_send: dict[int, float] = {}
     last_send: dict[int, float] = {}
@@ -146,7 +161,10 @@ def run_case(imu_hz: float, seconds: float, mcap: bool, extra_args: list[str]) -
         except subprocess.TimeoutExpired:
             monitor.kill()
     trig, epoch, series = [], [], []
+    first = min((k for k in first_send if k >= 0), default=0)
     for k, arr in sorted(arrivals.items()):
+        if k < first + skip_s * 1000:
+            continue
         nk = next_key.get(k)
         if nk is not None and nk in first_send:
             trig.append((arr - first_send[nk]) * 1e3)
@@ -156,7 +174,7 @@ def run_case(imu_hz: float, seconds: float, mcap: bool, extra_args: list[str]) -
     status = (state or {}).get("status") or {}
     counters = status.get("counters") or {}
     ingest = ((status.get("ingest") or {}).get("counters")) or {}
-    expected_epochs = int(round(seconds * 100))
+    expected_epochs = int(round(seconds * case["epochs_per_s"]))
 
     def pct(v: list[float]) -> dict[str, float]:
         if not v:
@@ -185,19 +203,23 @@ def run_case(imu_hz: float, seconds: float, mcap: bool, extra_args: list[str]) -
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--seconds", type=float, default=60.0, help="100 Hz case duration (default 60 s)")
+    ap.add_argument("--seconds", type=float, default=60.0, help="50 Hz and 100 Hz case duration (default 60 s)")
     ap.add_argument("--minutes", type=float, default=10.0, help="400 Hz case duration (default 10 min)")
-    ap.add_argument("--only", choices=("100", "400"), help="run one case")
+    ap.add_argument("--only", choices=tuple(CASES), help="run one case")
     ap.add_argument("--no-mcap", action="store_true", help="monitor without MCAP recording")
+    ap.add_argument("--skip", type=float, default=5.0, metavar="S",
+                    help="leave the estimates of the first S seconds of flight out (default 5)")
     ap.add_argument("--json", action="store_true")
     ap.add_argument("--dump", metavar="FILE", help="write every (t_boot, trigger latency ms) pair as JSON")
     args = ap.parse_args()
     cases = []
+    if args.only in (None, "50"):
+        cases.append((50.0, args.seconds))
     if args.only in (None, "100"):
         cases.append((100.0, args.seconds))
     if args.only in (None, "400"):
         cases.append((400.0, args.minutes * 60.0))
-    results = [run_case(hz, s, not args.no_mcap, []) for hz, s in cases]
+    results = [run_case(hz, s, not args.no_mcap, [], args.skip) for hz, s in cases]
     if args.dump:
         Path(args.dump).write_text(json.dumps([{"imu_hz": r["imu_hz"], "series": r["series"]} for r in results]))
     for r in results:
@@ -210,10 +232,10 @@ def main() -> int:
             print(f"IMU {r['imu_hz']:.0f} Hz, {r['seconds']:.0f} s, MCAP {'on' if r['mcap'] else 'off'}: "
                   f"{r['datagrams_sent']} datagrams, {r['estimates_received']} estimates "
                   f"(~{r['epochs_expected_approx']} epochs)")
+            if ep:
+                print(f"  epoch datagram   → estimate: p50 {ep['p50']:.2f} ms, p99 {ep['p99']:.2f} ms, max {ep['max']:.2f} ms")
             if tr:
                 print(f"  trigger datagram → estimate: p50 {tr['p50']:.2f} ms, p99 {tr['p99']:.2f} ms, max {tr['max']:.2f} ms")
-            if ep:
-                print(f"  epoch air data   → estimate: p50 {ep['p50']:.2f} ms, p99 {ep['p99']:.2f} ms, max {ep['max']:.2f} ms")
             print(f"  queue dropped {r['queue_dropped']}, max depth {r['queue_max_depth']}, "
                   f"ingest lost frames {r['ingest_lost_frames']}")
     return 0

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 
 from .monitor import add_pipeline_arguments, report_error, settings_from_args
 
@@ -54,4 +55,6 @@ def run(args: argparse.Namespace) -> int:
     except (ConfigError, IngestError, ZenohSinkError, ValueError, OSError) as exc:
         return report_error("demo", exc)
     print(summary.format())
-    return 0
+    for _, text in summary.pipeline.failures:
+        print(f"uavfdd demo: {text}", file=sys.stderr)
+    return summary.pipeline.exit_code

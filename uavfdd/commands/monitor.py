@@ -50,6 +50,9 @@ def add_pipeline_arguments(p: argparse.ArgumentParser, *, live: bool) -> None:
                        help="do not ask the autopilot for message rates")
         m.add_argument("--link-gap", type=float, metavar="S",
                        help="seconds without telemetry before status says 'link lost' (default 3)")
+        m.add_argument("--wait-timeout", type=float, metavar="S",
+                       help="fail (exit 2) if no vehicle heartbeat arrives within S seconds "
+                            "(default: wait until stopped)")
 
 
 def _flag(value: bool, when: Any) -> Any:
@@ -77,6 +80,7 @@ def overrides_from_args(args: argparse.Namespace) -> dict[str, dict[str, Any]]:
             "console": _flag(bool(g("no_console")), False),
             "quiet": _flag(bool(g("quiet")), True),
             "link_gap_s": g("link_gap"),
+            "wait_timeout_s": g("wait_timeout"),
             "fast": _flag(bool(g("fast")), True),
             "speed": g("speed"),
         },
@@ -143,4 +147,6 @@ def run_pipeline_command(name: str, runner: Any, target: str, args: argparse.Nam
         return report_error(name, exc)
     if not settings.monitor.quiet:
         print_summary(summary)
-    return 0
+    for _, text in summary.failures:
+        print(f"uavfdd {name}: {text}", file=sys.stderr)
+    return summary.exit_code

@@ -66,6 +66,14 @@ def source_events(src: Source, stop: threading.Event | None, on_progress: Callab
         on_progress(1.0)
 
 
+def child_env() -> dict[str, str]:
+    """The environment for a child ``python -m uavfdd…``: ours, with this ``uavfdd`` first on its path."""
+    env = dict(os.environ)
+    root = str(Path(__file__).resolve().parents[2])  # the directory holding the uavfdd package
+    env["PYTHONPATH"] = os.pathsep.join([root, *filter(None, [env.get("PYTHONPATH")])])
+    return env
+
+
 # Messages from the child: (kind, items, progress, stats, text)
 _OPENED, _ITEMS, _END, _ERROR = "opened", "items", "end", "error"
 
@@ -76,14 +84,37 @@ def _child_main() -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle; it stops us
     conn = Connection(int(sys.argv[1]), readable=False)
     path, settings, batch, stats_every = pickle.load(sys.stdin.buffer)
-    _child(path, settings, conn, batch, stats_every)
+    _child(path, settings, conn, batch, stats_every, _Credits(sys.stdin.buffer))
 
 
 class _ParentGone(Exception):
     """The pipe to the parent broke: it stopped reading."""
 
 
-def _child(path: str, settings: IngestSettings, conn: Connection, batch: int, stats_every: int) -> None:
+class _Credits:
+    """Batches the child may send before the parent has taken them: :data:`CREDITS` at first, then one
+    more for each byte the parent writes back on the child's stdin as it takes a batch."""
+
+    def __init__(self, stream: Any) -> None:
+        self._stream = stream
+        self._n = CREDITS
+
+    def take(self) -> None:
+        """Wait for a credit and use it (raises :class:`_ParentGone` if the parent has gone)."""
+        while self._n <= 0:
+            data = self._stream.read1(64)
+            if not data:
+                raise _ParentGone
+            self._n += len(data)
+        self._n -= 1
+
+
+CREDITS = 2
+"""Batches the child may send ahead of the parent."""
+
+
+def _child(path: str, settings: IngestSettings, conn: Connection, batch: int, stats_every: int,
+           credits: _Credits | None = None) -> None:
     """Open the log, ingest it, send batches. Ends quietly if the parent goes away; any other error,
     an ``OSError`` reading the log included, is reported to the parent after what was read."""
     ing = Ingester(settings)
@@ -93,6 +124,8 @@ def _child(path: str, settings: IngestSettings, conn: Connection, batch: int, st
         progress[0] = p
 
     def send(msg: tuple) -> None:
+        if msg[0] == _ITEMS and credits is not None:
+            credits.take()
         try:
             conn.send(msg)
         except (BrokenPipeError, EOFError, OSError) as exc:
@@ -140,6 +173,10 @@ class ProcessFeed:
     ``on_stats(stats)`` receives the child's :class:`~uavfdd.ingest.IngestStats` as they arrive
     (called on the reading thread). ``errors`` collects what went wrong on the child's side.
     :meth:`start` raises :class:`~uavfdd.ingest.IngestError` if the log cannot be opened.
+    ``queue_size`` bounds the items on their way (the monitor's ``--queue``): the child sends batches
+    of at most ``min(batch, queue_size // 4)`` items and at most :data:`CREDITS` batches ahead of the
+    worker (it waits for the worker to take one before it sends the next), so with the batch the
+    worker holds and the one the child builds no more than ``queue_size`` items are in flight.
     """
 
     drop = False
@@ -154,12 +191,15 @@ class ProcessFeed:
         *,
         on_stats: Callable[[Any], None],
         batch: int = 2048,
+        queue_size: int | None = None,
         stats_every: int = 16,
         open_timeout_s: float = 60.0,
     ) -> None:
         self.path = path
         self.settings = settings
-        self.maxsize = batch
+        if queue_size is not None:
+            batch = max(1, min(batch, queue_size // (CREDITS + 2)))
+        self.maxsize = batch if queue_size is None else queue_size
         self.max_depth = 0
         self.progress = 0.0
         self.errors: list[str] = []
@@ -183,9 +223,7 @@ class ProcessFeed:
         ``__main__`` is re-run (as multiprocessing's spawn would). Returns at once; the caller can
         do its own setup while the child starts, then call :meth:`wait_opened`."""
         r, w = os.pipe()
-        env = dict(os.environ)
-        root = str(Path(__file__).resolve().parents[2])  # the directory holding the uavfdd package
-        env["PYTHONPATH"] = os.pathsep.join([root, *filter(None, [env.get("PYTHONPATH")])])
+        env = child_env()
         try:
             self._proc = subprocess.Popen(
                 [sys.executable, "-m", "uavfdd.ingest.process", str(w)],
@@ -201,9 +239,9 @@ class ProcessFeed:
         reader = Connection(r, writable=False)
         self._conn = reader
         assert self._proc.stdin is not None
-        try:
+        try:  # stdin stays open: one byte back per batch taken is the child's credit for the next
             pickle.dump((self.path, self.settings, self._batch, self._stats_every), self._proc.stdin)
-            self._proc.stdin.close()
+            self._proc.stdin.flush()
         except OSError:
             pass  # it died already: reported by wait_opened
 
@@ -242,6 +280,8 @@ class ProcessFeed:
             self._finish()
             return []
         self.progress = progress
+        if kind == _ITEMS:
+            self._credit()
         if stats is not None:
             self._on_stats(stats)
         if kind == _END:
@@ -253,6 +293,17 @@ class ProcessFeed:
         if len(items) > self.max_depth:
             self.max_depth = len(items)
         return items
+
+    def _credit(self) -> None:
+        """Tell the child it may send one more batch."""
+        stdin = self._proc.stdin if self._proc is not None else None
+        if stdin is None:
+            return
+        try:
+            stdin.write(b"\x01")
+            stdin.flush()
+        except (OSError, ValueError):
+            pass  # the child has ended
 
     @property
     def finished(self) -> bool:
@@ -291,6 +342,9 @@ class ProcessFeed:
 
     def _finish(self) -> None:
         self._done = True
+        if self._proc is not None and self._proc.stdin is not None:
+            with contextlib.suppress(OSError):
+                self._proc.stdin.close()
         if self._conn is not None:
             with contextlib.suppress(Exception):
                 self._conn.close()

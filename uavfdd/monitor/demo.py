@@ -190,9 +190,9 @@ def run_demo(settings: DemoSettings, *, stop_event: threading.Event | None = Non
     mon = settings.monitor
     mon = dataclasses.replace(
         mon,
-        ingest=dataclasses.replace(mon.ingest, request_rates=False,
-                                   heartbeat_timeout_s=max(mon.ingest.heartbeat_timeout_s, settings.sim_start_timeout_s)),
+        ingest=dataclasses.replace(mon.ingest, request_rates=False),
         estimator=dataclasses.replace(mon.estimator, profile=settings.profile),
+        monitor=dataclasses.replace(mon.monitor, wait_timeout_s=mon.monitor.wait_timeout_s or settings.sim_start_timeout_s),
     )
     if settings.profile == "paper":  # the paper's jet flies at ~256 m/s, above the ingest's default limits
         mon = dataclasses.replace(mon, ingest=dataclasses.replace(
@@ -206,37 +206,65 @@ def run_demo(settings: DemoSettings, *, stop_event: threading.Event | None = Non
     port = free_udp_port()
     stop = stop_event or threading.Event()
     collector = _Collector()
-    proc = subprocess.Popen(sim_command(settings, port, tlog), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                            text=True)
-    stderr_lines: list[str] = []
+    sim = _Simulator(sim_command(settings, port, tlog), stop)
+    try:
+        # the simulator starts once the monitor listens: every datagram it sends is received (and queued
+        # while the estimator's kernels load or compile), so a first run sees the same flight as any other
+        summary = run_pipeline(f"udpin:127.0.0.1:{port}", mon, stop_event=stop, extra_sinks=[collector],
+                               on_start=sim.start)
+    finally:
+        sim.end()
+    proc = sim.proc
+    returncode = None if proc is None else proc.returncode
+    if returncode == 0 and summary.reason == "stopped":
+        summary.reason = "simulated flight ended"
+    result = None
+    if Path(truth).is_file():
+        try:
+            doc = json.loads(Path(truth).read_text())
+            result = scoring.score(scoring.faults_on_boot_clock(doc), collector.alerts, collector.t, collector.flag,
+                                   estimates_f_weighted=None)
+        except (OSError, ValueError) as exc:
+            sim.stderr_lines.append(f"truth file {truth} unreadable: {exc}\n")
+    return DemoSummary(summary, result, tlog, truth, returncode, "".join(sim.stderr_lines))
 
-    def watch() -> None:
-        assert proc.stderr is not None
+
+class _Simulator:
+    """The ``uavfdd simulate`` child process of a demo: started once the monitor listens; when its
+    flight has ended and the monitor has estimated everything it sent, ``stop`` is set."""
+
+    def __init__(self, cmd: list[str], stop: threading.Event) -> None:
+        self.cmd = cmd
+        self.stop = stop
+        self.proc: subprocess.Popen[str] | None = None
+        self.stderr_lines: list[str] = []
+        self._watcher: threading.Thread | None = None
+
+    def start(self, monitor: Any) -> None:
+        self.proc = subprocess.Popen(self.cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+        self._watcher = threading.Thread(target=self._watch, args=(monitor,), name="uavfdd-demo-sim", daemon=True)
+        self._watcher.start()
+
+    def _watch(self, monitor: Any) -> None:
+        proc = self.proc
+        assert proc is not None and proc.stderr is not None
         for line in proc.stderr:
-            stderr_lines.append(line)
+            self.stderr_lines.append(line)
         proc.wait()
         time.sleep(1.0)  # the last datagrams reach the queue
-        stop.set()
+        while not monitor.caught_up and not self.stop.is_set():
+            time.sleep(0.1)
+        self.stop.set()
 
-    watcher = threading.Thread(target=watch, name="uavfdd-demo-sim", daemon=True)
-    watcher.start()
-    try:
-        summary = run_pipeline(f"udpin:127.0.0.1:{port}", mon, stop_event=stop, extra_sinks=[collector])
-    finally:
-        if proc.poll() is None:
+    def end(self) -> None:
+        proc = self.proc
+        if proc is not None and proc.poll() is None:
             proc.terminate()
             try:
                 proc.wait(5.0)
             except subprocess.TimeoutExpired:
                 proc.kill()
                 proc.wait()
-        watcher.join(2.0)
-    if proc.returncode == 0 and summary.reason == "stopped":
-        summary.reason = "simulated flight ended"
-    result = None
-    if Path(truth).is_file():
-        doc = json.loads(Path(truth).read_text())
-        result = scoring.score(scoring.faults_on_boot_clock(doc), collector.alerts, collector.t, collector.flag,
-                               estimates_f_weighted=None)
-    return DemoSummary(summary, result, tlog, truth, proc.returncode, "".join(stderr_lines))
+        if self._watcher is not None:
+            self._watcher.join(2.0)
 

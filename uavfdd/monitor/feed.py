@@ -63,6 +63,11 @@ class DropOldestQueue:
     ``put`` on a full queue drops the oldest item (``drop=True``, counted in :attr:`dropped`) or
     waits for room (``drop=False``; returns False if the queue is aborted meanwhile). The consumer
     takes items in batches with :meth:`get_batch`. ``close()`` says no more items will come.
+
+    While the consumer is not ready yet (the estimator's kernels are being compiled), :meth:`hold`
+    lets the queue grow to a larger bound, so a live link loses nothing meanwhile; after
+    :meth:`release` the bound comes back down to ``maxsize`` as the consumer catches up (never below
+    the backlog plus ``maxsize``, so nothing held is dropped).
     """
 
     def __init__(self, maxsize: int, drop: bool = True) -> None:
@@ -74,6 +79,8 @@ class DropOldestQueue:
         self._cond = threading.Condition(threading.Lock())
         self._closed = False
         self._aborted = False
+        self._bound = maxsize  # the bound now: maxsize, or larger while held
+        self._releasing = False
         self.put_count = 0
         self.dropped = 0
         self.dropped_raw = 0
@@ -83,18 +90,37 @@ class DropOldestQueue:
     def depth(self) -> int:
         return len(self._items)
 
+    def hold(self, bound: int) -> None:
+        """Let the queue grow to ``bound`` items (at least ``maxsize``) until :meth:`release`."""
+        with self._cond:
+            self._bound = max(int(bound), self.maxsize)
+            self._releasing = False
+            self._cond.notify_all()
+
+    def release(self) -> None:
+        """The consumer is ready: the bound returns to ``maxsize`` as it catches up."""
+        with self._cond:
+            self._releasing = True
+            self._shrink()
+
+    def _shrink(self) -> None:
+        if self._releasing:
+            self._bound = max(self.maxsize, min(self._bound, len(self._items) + self.maxsize))
+            if self._bound == self.maxsize:
+                self._releasing = False
+
     def put(self, item: Any) -> bool:
         with self._cond:
             if self._aborted:
                 return False
-            if len(self._items) >= self.maxsize:
+            if len(self._items) >= self._bound:
                 if self.drop:
                     old = self._items.popleft()
                     self.dropped += 1
                     if isinstance(old, RawMessage):
                         self.dropped_raw += 1
                 else:
-                    while len(self._items) >= self.maxsize and not self._aborted:
+                    while len(self._items) >= self._bound and not self._aborted:
                         self._cond.wait(0.1)
                     if self._aborted:
                         return False
@@ -115,6 +141,7 @@ class DropOldestQueue:
             n = min(len(items), max_items)
             out = [items.popleft() for _ in range(n)]
             if n:
+                self._shrink()
                 self._cond.notify_all()
             return out
 

@@ -7,6 +7,10 @@ bounded :class:`~uavfdd.monitor.feed.DropOldestQueue`: on a live link a full que
 a replay is lossless, and a replay that is not ``fast`` is paced on the vehicle clock. Or, for a
 ``fast`` replay of a log file, a child process decodes it (:class:`~uavfdd.ingest.process.ProcessFeed`).
 The worker reads either as a :class:`~uavfdd.monitor.feed.Feed`.
+
+A live link is opened (bound, listening) at once and read from then on; the ingest thread then waits
+for the vehicle's heartbeat for as long as it takes (or ``wait_timeout_s``), saying so, and keeps
+what arrives meanwhile.
 """
 
 from __future__ import annotations
@@ -19,11 +23,21 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from ..ingest import Ingester, IngestError, IngestSettings, LinkEvent, Source, open_source
+from ..ingest import (
+    Ingester,
+    IngestError,
+    IngestSettings,
+    IngestTimeout,
+    LinkEvent,
+    LiveSource,
+    Source,
+    open_link,
+)
 from ..ingest.process import ProcessFeed, source_events
 from ..samples import RawMessage
 from .feed import DropOldestQueue, Feed
 from .link import LinkWatch
+from .notices import ERROR, Notice, NoticeBoard
 from .options import MonitorOptions
 
 LOG_SUFFIXES = (".tlog", ".mavlink", ".bin")
@@ -66,23 +80,27 @@ class Pace:
 class Intake:
     """Opens the source, or starts the child process that reads a log, and feeds the worker.
 
-    ``source``: a connection string for :func:`~uavfdd.ingest.open_source`, or an open
+    ``source``: a connection string for :func:`~uavfdd.ingest.open_link`, or an open
     :class:`~uavfdd.ingest.Source`. ``link`` gets the transport's link events; ``errors`` (the run's
     error texts) what went wrong while reading; ``on_end(reason)`` why reading ended by itself
-    (``end of log`` or ``ingest failed``; not called when stopped).
+    (``end of log``, ``ingest failed``, ``no heartbeat``; not called when stopped); ``on_fail(code, text)``
+    a failure that makes the run's exit code non-zero; ``notices`` what the operator is told meanwhile.
 
     In order: :meth:`launch`, :meth:`open`, :meth:`start`; :meth:`stop`, then :meth:`join` once the
     worker has drained :attr:`feed`. :meth:`abandon` undoes :meth:`launch` and :meth:`open`.
     """
 
     def __init__(self, source: str | Source, settings: IngestSettings, opts: MonitorOptions, stop: threading.Event,
-                 link: LinkWatch, errors: list[str], on_end: Callable[[str], None]) -> None:
+                 link: LinkWatch, errors: list[str], on_end: Callable[[str], None],
+                 on_fail: Callable[[int, str], None], notices: NoticeBoard) -> None:
         self.settings = settings
         self._opts = opts
         self._stop = stop
         self._link = link
         self._errors = errors
         self._on_end = on_end
+        self._on_fail = on_fail
+        self._notices = notices
         self._target = None if isinstance(source, Source) else str(source)  # what open_source opens
         self.source: Source | None = source if isinstance(source, Source) else None
         self.ingester = Ingester(settings)
@@ -92,6 +110,8 @@ class Intake:
         """The ingest thread's queue, if there is an ingest thread."""
         self._progress = math.nan
         self._thread: threading.Thread | None = None
+        self.heard = False
+        """A live link's vehicle heartbeat has arrived."""
 
     @property
     def feed(self) -> Feed | None:
@@ -108,11 +128,6 @@ class Intake:
         return self.process.progress if self.process is not None else self._progress
 
     @property
-    def waits_to_open(self) -> bool:
-        """True if :meth:`open` will wait: for a live link, or for the child process to start."""
-        return self.source is None and (self.process is not None or not self._is_log)
-
-    @property
     def _is_log(self) -> bool:
         return self._target is not None and is_log(self._target)
 
@@ -121,7 +136,8 @@ class Intake:
         returns at once. If no child can be started, the ingest thread reads the log instead."""
         if self._target is None or not (self._opts.fast and self._opts.ingest_process and self._is_log):
             return
-        process = ProcessFeed(self._target, self.settings, on_stats=self._set_ingest_stats)
+        process = ProcessFeed(self._target, self.settings, on_stats=self._set_ingest_stats,
+                              queue_size=self._opts.queue_size)
         try:
             process.launch()
             self.process = process
@@ -129,14 +145,15 @@ class Intake:
             self._errors.append(f"{exc}; ingesting on a thread instead")
 
     def open(self) -> None:
-        """Wait for the child process to open the log, or open the source (live: waits for a heartbeat),
-        and make the queue. Raises :class:`~uavfdd.ingest.IngestError` if the log or link cannot be opened."""
+        """Wait for the child process to open the log, or open the source (a live link is bound and
+        receiving, its heartbeat is waited for on the ingest thread), and make the queue. Raises
+        :class:`~uavfdd.ingest.IngestError` if the log or link cannot be opened (a port in use)."""
         if self.process is not None:
             self.process.wait_opened()  # an unreadable log raises IngestError here, before any sink exists
             return
         if self.source is None:
             assert self._target is not None
-            self.source = open_source(self._target, self.settings, stop=self._stop)
+            self.source = open_link(self._target, self.settings, stop=self._stop)
         drop = self._opts.drop_when_full if self._opts.drop_when_full is not None else self.live
         self.queue = DropOldestQueue(self._opts.queue_size, drop=drop)
 
@@ -186,6 +203,8 @@ class Intake:
             self._errors.extend(process.errors)
             if not self._stop.is_set():
                 self._on_end("end of log" if process.ended_normally else "ingest failed")
+                if not process.ended_normally:
+                    self._on_fail(1, "; ".join(process.errors) or "the ingest process failed")
 
     def stats(self, sysid: int | None = None) -> dict[str, Any]:
         """The ingest statistics (of vehicle ``sysid``, or all), as a dict ({} if unreadable right now)."""
@@ -195,6 +214,32 @@ class Intake:
             except RuntimeError:
                 continue
         return {}
+
+    def _wait_heartbeat(self, src: LiveSource) -> bool:
+        """Wait for the vehicle's heartbeat, saying so; False if stopped or timed out meanwhile."""
+        where = src.connection
+        notices = self._notices
+        t0 = time.monotonic()
+
+        def waiting(elapsed: float) -> None:
+            notices.post(Notice("waiting", f"waiting for a heartbeat on {where}, {elapsed:.0f} s", ongoing=True))
+
+        try:
+            src.wait_heartbeat(self._opts.wait_timeout_s, waiting)
+        except IngestTimeout as exc:
+            self._on_end("no heartbeat")
+            self._on_fail(2, str(exc))
+            notices.post(Notice("waiting", str(exc), ERROR))
+            return False
+        except IngestError:
+            if self._stop.is_set():  # stopped while waiting: a clean stop
+                return False
+            raise
+        hb = src.info.get("heartbeat") or {}
+        self.heard = True
+        notices.post(Notice("waiting", f"heartbeat from sys{hb.get('sysid', '?')} on {where} after "
+                            f"{time.monotonic() - t0:.1f} s"))
+        return True
 
     def _set_ingest_stats(self, stats: Any) -> None:
         self.ingester.stats = stats
@@ -212,6 +257,10 @@ class Intake:
         stop = self._stop
         process = self.ingester.process
         try:
+            if isinstance(src, LiveSource):
+                if src.target is None and not self._wait_heartbeat(src):
+                    return
+                self.heard = True
             for ev in source_events(src, stop, self._set_progress):
                 if stop.is_set():
                     break
@@ -224,6 +273,8 @@ class Intake:
                         return
         except Exception as exc:  # noqa: BLE001 - report, then end cleanly
             self._errors.append(f"ingest: {type(exc).__name__}: {exc}")
+            self._on_end("ingest failed")
+            self._on_fail(1, f"ingest: {type(exc).__name__}: {exc}")
         finally:
             if not stop.is_set():
                 self._on_end("end of log")

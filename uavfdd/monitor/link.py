@@ -75,9 +75,14 @@ class LinkWatch:
         self.state["telemetry_gaps"] = self.state.get("telemetry_gaps", 0) + 1
         return f"link lost: no telemetry from {vehicle} for {self.gap_s:g} s"
 
-    @staticmethod
-    def regained_message(vehicle: str, gap_s: float) -> str:
+    def regained_message(self, vehicle: str, gap_s: float) -> str:
+        """Count one more end of a telemetry gap; the status message saying so."""
+        self.state["telemetry_regained"] = self.state.get("telemetry_regained", 0) + 1
         return f"link regained: telemetry from {vehicle} again after {gap_s:.1f} s"
+
+    def gaps(self, now: float) -> dict[int, float]:
+        """The vehicles whose telemetry is gone now, with host seconds since their last sample."""
+        return {sysid: now - since for sysid, since in self._gap.items()}
 
     def payload(self, sysid: int | None = None) -> dict[str, Any]:
         """The ``link`` table of a status payload (with ``telemetry_gap`` for vehicle ``sysid``)."""

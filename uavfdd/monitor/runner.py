@@ -58,8 +58,11 @@ def run_pipeline(
 ) -> Summary:
     """Run the pipeline until the source ends or ``stop_event`` is set (SIGINT/SIGTERM set it).
 
-    Raises :class:`~uavfdd.ingest.IngestError` if the source cannot be opened (unless stopped while
-    waiting for a heartbeat, which is a clean stop), and the sinks' errors if they cannot be opened.
+    Raises :class:`~uavfdd.ingest.IngestError` if the source cannot be opened (a port in use, a
+    missing log), and the sinks' errors if they cannot be opened (a Zenoh port in use). What goes
+    wrong once running (no heartbeat within ``wait_timeout_s``, a log that is not MAVLink, a full
+    disk) is in the summary's ``failures`` and ``exit_code``. ``on_start(monitor)`` is called once the
+    link listens and the sinks are open.
     """
     stop = stop_event or threading.Event()
     cm = _signals_set(stop) if handle_signals else contextlib.nullcontext()
@@ -91,7 +94,8 @@ def run_pipeline(
         finally:
             if bar is not None:
                 bar.close()
-            summary = mon.stop()
+            mon.stop()
+            summary = mon.finish_summary()
     return summary
 
 

@@ -1,8 +1,9 @@
 """The run's sinks: which ones the settings open, and handing every payload to each of them.
 
 A sink that raises is counted (``sink_errors`` in the summary and in status payloads) and never
-stops the worker; the first failure of each (sink, operation) is kept as text. Closing flushes and
-closes **every** sink, even if one raises.
+stops the worker; the first failure of each (sink, operation) is kept as text and reported at once
+(``on_failure``: the run then fails, README "Exit codes"). Closing flushes and closes **every** sink,
+even if one raises. Notices (:mod:`uavfdd.monitor.notices`) go only to sinks that have an ``on_notice``.
 """
 
 from __future__ import annotations
@@ -20,6 +21,8 @@ from .threaded_sink import ThreadedSink
 
 KINDS = ("estimate", "alert", "status", "raw")
 """What a sink receives: ``kind`` is handed to its ``on_<kind>``."""
+OPTIONAL_KINDS = ("notice",)
+"""What a sink receives only if it has an ``on_<kind>``."""
 
 
 def mcap_enabled(settings: McapSettings) -> bool:
@@ -39,14 +42,17 @@ class SinkSet:
     """The sinks of a run, each under a unique name; payloads go to every one, failures are counted.
 
     ``errors``: the run's list of error texts, to which the first failure of each (sink, operation)
-    is added. Add the sinks, then :meth:`seal` the set before the first payload.
+    is added; ``on_failure(name, operation, exception)`` is called then too. Add the sinks, then
+    :meth:`seal` the set before the first payload.
     """
 
-    def __init__(self, errors: list[str]) -> None:
+    def __init__(self, errors: list[str],
+                 on_failure: Callable[[str, str, BaseException], None] | None = None) -> None:
         self.entries: list[SinkEntry] = []
         self.error_counts: dict[str, int] = {}
         """Failures per sink name."""
         self._errors = errors
+        self._on_failure = on_failure
         self._reported: set[tuple[str, str]] = set()
         self._dispatch: dict[str, list[tuple[str, Callable[[Any], None]]]] = {}
 
@@ -66,6 +72,9 @@ class SinkSet:
         self._dispatch = {
             kind: [(e.name, getattr(e.sink, f"on_{kind}")) for e in self.entries] for kind in KINDS
         }
+        for kind in OPTIONAL_KINDS:
+            self._dispatch[kind] = [(e.name, getattr(e.sink, f"on_{kind}")) for e in self.entries
+                                    if callable(getattr(e.sink, f"on_{kind}", None))]
 
     def wants(self, kind: str) -> bool:
         """True if some sink receives ``kind`` (the worker skips raw records nobody takes)."""
@@ -97,6 +106,8 @@ class SinkSet:
         if key not in self._reported:
             self._reported.add(key)
             self._errors.append(f"sink {name} {op}: {type(exc).__name__}: {exc}")
+            if self._on_failure is not None and not any(n == name for n, _ in self._reported - {key}):
+                self._on_failure(name, op, exc)
 
 
 @dataclass(frozen=True)
@@ -129,14 +140,14 @@ def open_sinks(settings: MonitorSettings, source: Source | None, console_stream:
 
     Each is added to ``into`` as soon as it is open, so that closing ``into`` closes what was opened
     if a later one fails. On a live link MCAP is written on its own thread (``mcap_thread``) and
-    STATUSTEXT (``statustext``) goes back on the link.
+    STATUSTEXT (``statustext``) goes back on the link. Without ``console`` (or ``quiet``) the console
+    still prints the warnings and errors the monitor notices.
     """
     s = settings
     live = bool(getattr(source, "live", False))
-    if s.monitor.console and not s.monitor.quiet:
-        from ..sinks.console import ConsoleSink
+    from ..sinks.console import ConsoleSink
 
-        into.add("console", ConsoleSink(console_stream))
+    into.add("console", ConsoleSink(console_stream, errors_only=not s.monitor.console or s.monitor.quiet))
     if mcap_enabled(s.mcap):
         from ..sinks.mcap_sink import McapSink
 

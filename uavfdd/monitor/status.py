@@ -2,8 +2,9 @@
 
 Merged in: ``counters.queue_depth``, ``counters.dropped``, ``counters.rate_hz`` (IMU samples per
 second of vehicle time), a ``pipeline`` table (queue and drop counters, samples and raw records
-taken, sink errors), the ``link`` table, and the ``ingest`` statistics with the ``sources`` chosen
-per channel.
+taken, sink errors), the ``link`` table with the vehicle's link statistics (``link.stats``: packets
+received, lost from MAVLink sequence gaps, % loss, rate; :mod:`uavfdd.ingest.link_stats`), and the
+``ingest`` statistics with the ``sources`` chosen per channel.
 """
 
 from __future__ import annotations
@@ -62,8 +63,9 @@ class StatusDecorator:
             "raw": self._summary.raw_messages,
             "sink_errors": dict(self._sinks.error_counts),
         }
-        out["link"] = self._link.payload(est.sysid)
         stats = self._ingest_stats(est.sysid)
+        out["link"] = self._link.payload(est.sysid)
+        out["link"]["stats"] = (stats.get("link_stats") or {}).get("total")
         out["ingest"] = stats
         out["sources"] = stats.get("sources", {})
         return out

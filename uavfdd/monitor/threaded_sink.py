@@ -34,6 +34,8 @@ class ThreadedSink:
     ``flush`` is queued like any call; ``close`` drains the queue, then closes the inner sink.
     When no call has come for ``idle_flush_s`` (s) after some did, the inner sink is flushed once, so an
     MCAP holds what a link sent before it went quiet without waiting for the next message.
+    The first exception the inner sink raises is raised again on the caller's next call (or at
+    ``close``), so the pipeline counts and reports it as it would for the sink on its own thread.
     """
 
     def __init__(self, sink: Sink, maxsize: int = 65536, name: str = "sink", idle_flush_s: float = 0.5) -> None:
@@ -44,6 +46,8 @@ class ThreadedSink:
         self._thread = threading.Thread(target=self._run, name=f"uavfdd-{name}", daemon=True)
         self.errors = 0
         self.idle_flushes = 0
+        self._error: BaseException | None = None  # the first failure, until the caller has seen it
+        self._error_lock = threading.Lock()
         self._thread.start()
 
     @property
@@ -53,19 +57,19 @@ class ThreadedSink:
                 "queue_max_depth": self._q.max_depth, "errors": self.errors, "idle_flushes": self.idle_flushes}
 
     def on_estimate(self, payload: dict[str, Any]) -> None:
-        self._q.put((Call.ESTIMATE, payload))
+        self._put(Call.ESTIMATE, payload)
 
     def on_alert(self, payload: dict[str, Any]) -> None:
-        self._q.put((Call.ALERT, payload))
+        self._put(Call.ALERT, payload)
 
     def on_status(self, payload: dict[str, Any]) -> None:
-        self._q.put((Call.STATUS, payload))
+        self._put(Call.STATUS, payload)
 
     def on_raw(self, message: RawMessage) -> None:
-        self._q.put((Call.RAW, message))
+        self._put(Call.RAW, message)
 
     def flush(self) -> None:
-        self._q.put((Call.FLUSH, None))
+        self._put(Call.FLUSH, None)
 
     def close(self) -> None:
         if self._closed:
@@ -73,7 +77,28 @@ class ThreadedSink:
         self._closed = True
         self._q.close()
         self._thread.join()
-        self.sink.close()
+        try:
+            self.sink.close()
+        finally:
+            self._raise_failure()
+
+    def _put(self, call: Call, arg: Any) -> None:
+        self._raise_failure()
+        self._q.put((call, arg))
+
+    def _raise_failure(self) -> None:
+        """Raise the inner sink's first failure, once."""
+        with self._error_lock:
+            exc, self._error = self._error, None
+        if exc is not None:
+            raise exc
+
+    def _note(self, exc: BaseException, seen: list[bool]) -> None:
+        self.errors += 1
+        if not seen[0]:
+            seen[0] = True
+            with self._error_lock:
+                self._error = exc
 
     def _run(self) -> None:
         s = self.sink
@@ -86,13 +111,14 @@ class ThreadedSink:
         }
         q = self._q
         dirty = False  # calls since the last flush
+        seen = [False]  # the first failure was handed on
         while True:
             batch = q.get_batch(1024, self.idle_flush_s)
             for call, arg in batch:
                 try:
                     calls[call](arg)
-                except Exception:  # noqa: BLE001 - counted; the sink keeps going
-                    self.errors += 1
+                except Exception as exc:  # noqa: BLE001 - counted and handed on; the sink keeps going
+                    self._note(exc, seen)
             if batch:
                 dirty = batch[-1][0] is not Call.FLUSH
             elif q.finished:
@@ -103,5 +129,5 @@ class ThreadedSink:
                 self.idle_flushes += 1
                 try:
                     s.flush()
-                except Exception:  # noqa: BLE001
-                    self.errors += 1
+                except Exception as exc:  # noqa: BLE001
+                    self._note(exc, seen)

@@ -4,34 +4,48 @@ Raw records go to the sinks. Samples go through the :class:`~uavfdd.estimator.fl
 estimator per MAVLink system id); every estimate, alert and status it produces goes to every sink,
 statuses with the pipeline's tables merged in (:class:`~uavfdd.monitor.status.StatusDecorator`).
 The link's news and, on a live link, each vehicle's telemetry gaps become statuses too
-(:class:`~uavfdd.monitor.link.LinkWatch`). The summary's counts are kept up to date as it goes.
+(:class:`~uavfdd.monitor.link.LinkWatch`), and notices for the operator; so do the notices other threads
+post (:class:`~uavfdd.monitor.notices.NoticeBoard`). The summary's counts are kept up to date as it goes.
+
+Until the estimator's kernels are loaded (``ready``) the worker only passes notices on: the items wait
+in the feed, and are estimated once it is set.
 """
 
 from __future__ import annotations
 
+import threading
 import time
+from collections.abc import Callable
 
 from ..estimator.fleet import Fleet
 from ..estimator.online import Output, VehicleEstimator
 from ..samples import Imu, RawMessage
 from .feed import Feed
 from .link import LinkWatch
+from .notices import INFO, WARNING, Notice, NoticeBoard
 from .sinkset import SinkSet
 from .status import StatusDecorator
 from .summary import Summary
 
 POLL_S = 0.1
 """Host seconds the worker waits for a batch before it looks at the link again."""
+GAP_NOTICE_S = 1.0
+"""Host seconds between the notices that say how long a vehicle's telemetry has been gone."""
 
 
 class Worker:
     """Routes the feed's items to the fleet and the sinks (see the module docstring).
 
     ``batch``: items taken from the feed at a time. ``live``: watch each vehicle's telemetry in host time.
+    ``notices``: the run's notice board. ``ready``: set once the estimator may run (None: at once);
+    ``on_ready()`` is called then, before the first item. ``t0``: host time the run started (s), for
+    the summary's time to the first estimate.
     """
 
     def __init__(self, feed: Feed, fleet: Fleet, sinks: SinkSet, link: LinkWatch, status: StatusDecorator,
-                 summary: Summary, *, batch: int, live: bool) -> None:
+                 summary: Summary, *, batch: int, live: bool, notices: NoticeBoard | None = None,
+                 ready: threading.Event | None = None, on_ready: Callable[[], None] | None = None,
+                 t0: float | None = None) -> None:
         self._feed = feed
         self.fleet = fleet
         self._sinks = sinks
@@ -40,7 +54,29 @@ class Worker:
         self._summary = summary
         self._batch = batch
         self._live = live
+        self._notices = notices or NoticeBoard()
+        self._ready = ready
+        self._on_ready = on_ready
+        self._t0 = time.monotonic() if t0 is None else t0
         self._error_texts = 0  # how many of the fleet's error texts the summary has
+        self._gap_noted: dict[int, float] = {}  # system id → host time of its last gap notice
+
+    def wait_ready(self, stopped: Callable[[], bool]) -> bool:
+        """Pass notices on until the estimator is ready; False if the run stopped first (``stopped()``)."""
+        ready = self._ready
+        while ready is not None and not ready.wait(POLL_S):
+            self.pass_notices()
+            if stopped():
+                return False
+        self.pass_notices()
+        if self._on_ready is not None:
+            self._on_ready()
+        return True
+
+    def pass_notices(self) -> None:
+        """Hand the notices posted since the last call to the sinks."""
+        for n in self._notices.take():
+            self._sinks.emit("notice", n)
 
     def run(self) -> None:
         """Take and route items until the feed is finished."""
@@ -72,6 +108,7 @@ class Worker:
                 self._link_news()
             if live:
                 self._watch_telemetry(now)
+            self.pass_notices()
             if not batch and q.finished:
                 break
 
@@ -85,6 +122,8 @@ class Worker:
         sd = self._summary
         for kind, payload in outs:
             if kind == "estimate":
+                if not sd.estimates:
+                    sd.first_estimate_s = round(time.monotonic() - self._t0, 3)
                 sd.estimates += 1
             elif kind == "alert":
                 sd.alerts.append(payload)
@@ -110,8 +149,9 @@ class Worker:
         self._summary.estimator_errors = errors.count
 
     def _link_news(self) -> None:
-        """Each transport link event as a status of every vehicle."""
+        """Each transport link event as a status of every vehicle, and a notice."""
         for message in self._link.news():
+            self._notices.post(Notice("link", message, WARNING if message.startswith("link lost") else INFO))
             for est in self.fleet:
                 self._status_now(est, message)
 
@@ -120,12 +160,26 @@ class Worker:
         gap_s = self._link.seen(sysid, now)
         if gap_s is not None:
             est = self.fleet.get(sysid)
-            self._status_now(est, self._link.regained_message(est.vehicle, gap_s))
+            message = self._link.regained_message(est.vehicle, gap_s)
+            self._gap_noted.pop(sysid, None)
+            self._notices.post(Notice(f"link {est.vehicle}", message))
+            self._status_now(est, message)
 
     def _watch_telemetry(self, now: float) -> None:
-        """For each vehicle whose telemetry has just gone: its pending decision, then a status saying so."""
-        for sysid in self._link.lapsed(now):
+        """For each vehicle whose telemetry has just gone: its pending decision, then a status saying so;
+        while it stays gone, a notice every :data:`GAP_NOTICE_S` saying for how long."""
+        link = self._link
+        for sysid in link.lapsed(now):
             est = self.fleet.get(sysid)
             self._outputs(est, self.fleet.flush_one(est))
             self._take_errors()
-            self._status_now(est, self._link.lost_message(est.vehicle))
+            message = link.lost_message(est.vehicle)
+            self._notices.post(Notice(f"link {est.vehicle}", message, WARNING))
+            self._status_now(est, message)
+            self._gap_noted[sysid] = now
+        for sysid, gone_s in link.gaps(now).items():
+            if now - self._gap_noted.get(sysid, -float("inf")) >= GAP_NOTICE_S:
+                self._gap_noted[sysid] = now
+                vehicle = self.fleet.get(sysid).vehicle
+                self._notices.post(Notice(f"link {vehicle}", f"LINK LOST: no telemetry from {vehicle} for "
+                                          f"{gone_s:.0f} s", WARNING, ongoing=True))

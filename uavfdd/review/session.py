@@ -13,7 +13,10 @@ from .results import FlightReview
 from .run import ReviewSettings, expand_inputs, review_flight, review_many
 
 
-def _print_flight(fr: FlightReview, out: IO[str]) -> None:
+def _print_flight(fr: FlightReview, out: IO[str], err: IO[str]) -> None:
+    truth_warning = (fr.ingest or {}).get("truth_warning")
+    if truth_warning:
+        print(f"warning: {truth_warning}", file=err)
     if not fr.ok:
         print(f"{fr.path}: FAILED: {fr.error}", file=out)
         return
@@ -38,7 +41,7 @@ def run_review(inputs: Sequence[str], settings: ReviewSettings, *, jobs: int | N
         finally:
             bar.close()
         print(f"{fr.path} ({fr.elapsed_s:.1f} s)", file=out)
-        _print_flight(fr, out)
+        _print_flight(fr, out, err)
         return 0 if fr.ok else 1
     print(f"reviewing {len(paths)} flight(s)" + (f" on Dask at {dask_address}" if dask_address else ""), file=err)
 
@@ -50,7 +53,7 @@ def run_review(inputs: Sequence[str], settings: ReviewSettings, *, jobs: int | N
     batch = review_many(paths, settings, jobs=jobs, dask_address=dask_address, on_done=done)
     for fr in batch.flights:
         print(f"{fr.path}", file=out)
-        _print_flight(fr, out)
+        _print_flight(fr, out, err)
     n_bad = sum(1 for f in batch.flights if not f.ok)
     print(f"{len(batch.flights)} flight(s) in {batch.elapsed_s:.1f} s, {n_bad} failed; "
           f"index: {batch.index_html}  csv: {batch.csv}", file=out)

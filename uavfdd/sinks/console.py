@@ -1,9 +1,13 @@
 """Human-readable output on a terminal: alert lines, a live status line, and a progress bar.
 
 On a TTY, :class:`ConsoleSink` keeps one ``\\r``-updated status line (vehicle, t_boot, estimate rate,
-queue depth, p_af, active alerts) and prints every alert as a full line above it. When the stream is
-not a terminal (a pipe, a log file, a test's ``StringIO``) it prints only the alert lines, one per
-raised/cleared event. :class:`ProgressBar` (for ``replay --fast``) is silent when not on a TTY.
+queue depth, link health, p_af, active alerts or LINK LOST, and what the monitor is waiting for) and
+prints every alert and every notice (:mod:`uavfdd.monitor.notices`: a heartbeat awaited, the
+estimator compiling, the link lost and regained, a sink failing) as a full line above it. When the
+stream is not a terminal (a pipe, a log file, a test's ``StringIO``) it prints the alert lines and the
+notices, an ongoing one (the seconds spent waiting) at most every :data:`PIPED_ONGOING_S`.
+``errors_only`` prints nothing but the warning and error notices. :class:`ProgressBar` (for
+``replay --fast``) is silent when not on a TTY.
 
 The formatting functions are shared with ``uavfdd subscribe``.
 """
@@ -18,6 +22,9 @@ from typing import IO, Any
 
 from ..channels import CHANNELS, SENSORS, Channel, channel
 from .base import BaseSink
+
+PIPED_ONGOING_S = 10.0
+"""Host seconds between two lines of the same ongoing notice when the stream is not a terminal."""
 
 
 def _num(v: Any) -> float:
@@ -42,18 +49,34 @@ def format_alert(payload: dict[str, Any]) -> str:
 
     Angle biases (aoa, sideslip) are shown in degrees. Missing or non-numeric values show as ``?``;
     a sensor name outside :data:`~uavfdd.channels.SENSORS` shows its value as it is, without a unit.
+    An alert of another kind than a bias (``stuck``, ``drift``) shows its kind and its message instead:
+    its bias is an offset off the estimate, and no fault probability stands behind it.
     """
     sensor = str(payload.get("sensor", "?"))
+    kind = str(payload.get("kind") or "bias")
+    head = f"{_fmt(payload.get('t_boot'), '.2f')} s {payload.get('vehicle', '?')} {str(payload.get('state', '?')).upper()}"
+    if kind != "bias":  # its message names the sensor and the kind: "aoa stuck: reading frozen, …"
+        return " ".join(f"{head} {payload.get('message') or f'{sensor} {kind}'}".split())
     ch = channel(sensor) if sensor in SENSORS else None
     unit, scale = (ch.unit, ch.scale) if ch is not None else ("", 1.0)
     bias = _num(payload.get("bias")) * scale
     sigma = _num(payload.get("bias_sigma")) * scale
     line = (
-        f"{_fmt(payload.get('t_boot'), '.2f')} s {payload.get('vehicle', '?')} "
-        f"{str(payload.get('state', '?')).upper()} {sensor} bias {_fmt(bias, '+.1f')} ± {_fmt(sigma, '.1f')} "
+        f"{head} {sensor} bias {_fmt(bias, '+.1f')} ± {_fmt(sigma, '.1f')} "
         f"{unit} (p={_fmt(payload.get('p_fault'), '.2f')})"
     )
     return " ".join(line.split())
+
+
+def format_link(stats: dict[str, Any] | None) -> str:
+    """``link 1,650 pkts, 13 lost (0.8 %), 157/s`` from a link-statistics table ("" without one)."""
+    if not stats or not stats.get("received"):
+        return ""
+    pct = stats.get("loss_pct")
+    rate = stats.get("rate_hz")
+    text = f"link {int(stats['received']):,} pkts, {int(stats.get('lost') or 0):,} lost"
+    text += f" ({pct:.1f} %)" if pct is not None else ""
+    return text + (f", {rate:.0f}/s" if rate is not None else "")
 
 
 def format_estimate(payload: dict[str, Any]) -> str:
@@ -81,6 +104,11 @@ def format_status(payload: dict[str, Any]) -> str:
         parts.append(f"queue {counters['queue_depth']}")
     if counters.get("dropped"):
         parts.append(f"dropped {counters['dropped']}")
+    link = payload.get("link") or {}
+    if link.get("telemetry_gap"):
+        parts.append("LINK LOST")
+    if format_link(link.get("stats")):
+        parts.append(format_link(link.get("stats")))
     alerts = payload.get("active_alerts") or []
     if alerts:
         parts.append("ALERTS " + ",".join(map(str, alerts)))
@@ -97,9 +125,10 @@ def _isatty(stream: IO[str]) -> bool:
 
 
 class ConsoleSink(BaseSink):
-    """Alerts as lines, plus a live status line when ``stream`` is a terminal.
+    """Alerts and notices as lines, plus a live status line when ``stream`` is a terminal.
 
     ``interval_s`` limits how often the status line is redrawn (host time from ``clock``).
+    ``errors_only``: print only the warning and error notices (``--quiet``, ``--no-console``).
     """
 
     def __init__(
@@ -107,21 +136,51 @@ class ConsoleSink(BaseSink):
         stream: IO[str] | None = None,
         interval_s: float = 0.5,
         *,
+        errors_only: bool = False,
         clock: Callable[[], float] = time.monotonic,
     ) -> None:
         self.stream = sys.stderr if stream is None else stream
         self.interval_s = float(interval_s)
-        self.tty = _isatty(self.stream)
+        self.errors_only = errors_only
+        self.tty = _isatty(self.stream) and not errors_only
         self._clock = clock
         self._last_draw = -math.inf
         self._line_len = 0
         self._closed = False
         self._vehicles: dict[str, dict[str, Any]] = {}
         self._rate: dict[str, tuple[float, int]] = {}
+        self._ongoing: dict[str, str] = {}  # notice kind → its text, while it lasts
+        self._ongoing_printed: dict[str, float] = {}  # notice kind → host time it was last printed (piped)
 
     # -- Sink protocol ---------------------------------------------------------------------------
-    def on_alert(self, payload: dict[str, Any]) -> None:
+    def on_notice(self, notice: Any) -> None:
+        """A notice of the monitor (:class:`~uavfdd.monitor.notices.Notice`): a line, or on a terminal an
+        ongoing state in the status line (a later notice of the same kind ends it)."""
         if self._closed:
+            return
+        level = getattr(notice, "level", "info")
+        if self.errors_only and level == "info":
+            return
+        kind, text = str(getattr(notice, "kind", "")), str(getattr(notice, "text", notice))
+        line = text if level == "info" else f"{level}: {text}"
+        if getattr(notice, "ongoing", False):
+            self._ongoing[kind] = line
+            if self.tty:
+                self._draw(force=True)
+                return
+            now = self._clock()
+            if now - self._ongoing_printed.get(kind, -math.inf) < PIPED_ONGOING_S:
+                return
+            self._ongoing_printed[kind] = now
+        else:
+            self._ongoing.pop(kind, None)
+            self._ongoing_printed.pop(kind, None)
+        self._clear_line()
+        self._write(line + "\n")
+        self._draw(force=True)
+
+    def on_alert(self, payload: dict[str, Any]) -> None:
+        if self._closed or self.errors_only:
             return
         v = self._vehicle(payload)
         active: set[str] = v.setdefault("alerts", set())
@@ -135,7 +194,7 @@ class ConsoleSink(BaseSink):
         self._draw(force=True)
 
     def on_estimate(self, payload: dict[str, Any]) -> None:
-        if self._closed:
+        if self._closed or self.errors_only:
             return
         v = self._vehicle(payload)
         v["t_boot"] = payload.get("t_boot")
@@ -144,13 +203,13 @@ class ConsoleSink(BaseSink):
         self._draw()
 
     def on_status(self, payload: dict[str, Any]) -> None:
-        if self._closed:
+        if self._closed or self.errors_only:
             return
         v = self._vehicle(payload)
         v["status"] = payload
         if "t_boot" in payload and v.get("t_boot") is None:
             v["t_boot"] = payload.get("t_boot")
-        self._draw()
+        self._draw(force=str(payload.get("message") or "").startswith("link "))
 
     def flush(self) -> None:
         try:
@@ -183,11 +242,12 @@ class ConsoleSink(BaseSink):
             self._line_len = 0
 
     def status_line(self) -> str:
-        """The text of the live status line (one segment per vehicle)."""
+        """The text of the live status line (one segment per vehicle, then the ongoing notices)."""
         now = self._clock()
         segs = []
         for name, v in sorted(self._vehicles.items()):
-            counters = (v.get("status") or {}).get("counters") or {}
+            status = v.get("status") or {}
+            counters = status.get("counters") or {}
             rate = counters.get("rate_hz")
             if rate is None:
                 t0, n0 = self._rate.get(name, (now, v.get("n_est", 0)))
@@ -200,10 +260,16 @@ class ConsoleSink(BaseSink):
                 seg += f" q={counters['queue_depth']}"
             if counters.get("dropped"):
                 seg += f" drop={counters['dropped']}"
+            link = status.get("link") or {}
+            if format_link(link.get("stats")):
+                seg += " " + format_link(link.get("stats"))
             seg += f" p_af={_fmt(v.get('p_af'), '.2f')}"
             alerts = sorted(v.get("alerts") or ())
-            seg += f" ALERT {','.join(alerts)}" if alerts else " ok"
+            if alerts:
+                seg += f" ALERT {','.join(alerts)}"
+            seg += " LINK LOST" if link.get("telemetry_gap") else ("" if alerts else " ok")
             segs.append(seg)
+        segs.extend(self._ongoing.values())
         return " | ".join(segs)
 
     def _draw(self, force: bool = False) -> None:

@@ -22,6 +22,12 @@ most that much data is lost. :meth:`McapSink.close` writes the summary and foote
 and safe to call from a signal handler (a close that interrupts a write is deferred until the write
 returns).
 
+A write that fails (a full disk, an I/O error) raises :class:`McapWriteError` once, and recording
+stops: later messages are counted as ``lost_after_failure``. On close the file is cut back to the end
+of the last chunk written whole and ended there (data end and footer, no summary), so it opens as a
+finished MCAP holding everything up to that chunk; should even that fail, the cut file is a clean
+prefix for :func:`recover`.
+
 Recovering a file after SIGKILL or power loss (no summary/footer)::
 
     python tools/recover_mcap.py flight.mcap flight-recovered.mcap
@@ -34,6 +40,7 @@ prefix, in order, of what was written.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
@@ -41,14 +48,15 @@ import struct
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import IO, Any
+from typing import Any
 
+from mcap.data_stream import RecordBuilder
 from mcap.exceptions import McapError
-from mcap.records import Channel, Message, Metadata, Schema
+from mcap.records import Channel, DataEnd, Footer, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
-from mcap.writer import CompressionType, Writer
+from mcap.writer import MCAP0_MAGIC, CompressionType, Writer
 
-from .. import __version__, payloads
+from .. import __version__, checks, payloads
 from ..payloads import json_safe
 from ..samples import RawMessage
 from ._common import CloseGuard, encode
@@ -106,11 +114,59 @@ class McapSettings:
 
     def __post_init__(self) -> None:
         if self.compression not in _COMPRESSION:
-            raise ValueError(f"mcap.compression must be one of {sorted(_COMPRESSION)}, got {self.compression!r}")
-        if self.chunk_size < 1024:
-            raise ValueError(f"mcap.chunk_size must be at least 1024 bytes, got {self.chunk_size}")
-        if not self.flush_interval_s > 0:
-            raise ValueError(f"mcap.flush_interval_s must be > 0, got {self.flush_interval_s}")
+            raise ValueError(f"[mcap].compression must be one of {sorted(_COMPRESSION)}, got {self.compression!r}")
+        checks.within(self, "mcap", "chunk_size", 1024, 1 << 30)
+        checks.finite(self, "mcap")
+        checks.positive(self, "mcap", "flush_interval_s")
+
+
+class McapWriteError(OSError):
+    """Writing the MCAP file failed (e.g. no space left on the device); recording has stopped."""
+
+
+class _RecordFile:
+    """The file under the MCAP writer: each write lands whole (or raises), nothing is buffered, and the
+    offset after the last writer call that completed is kept (:meth:`mark`), so that the file can be cut
+    back to a record boundary (:meth:`cut`) after a failed write."""
+
+    def __init__(self, path: str) -> None:
+        self._fh = open(path, "wb", buffering=0)  # noqa: SIM115 - closed in close()
+        self._pos = 0
+        self.good = 0
+        """Bytes from the start up to the end of the last complete writer call."""
+
+    def write(self, data: bytes | bytearray | memoryview) -> int:
+        view = memoryview(data)
+        total = len(view)
+        while view:
+            n = self._fh.write(view)
+            if not n:
+                raise OSError(f"write to {self._fh.name} made no progress")
+            self._pos += n
+            view = view[n:]
+        return total
+
+    def tell(self) -> int:
+        return self._pos
+
+    def flush(self) -> None:
+        pass  # unbuffered
+
+    def fileno(self) -> int:
+        return self._fh.fileno()
+
+    def mark(self) -> None:
+        self.good = self._pos
+
+    def cut(self) -> None:
+        """Drop what follows the last mark (a partly written record)."""
+        with contextlib.suppress(OSError):
+            os.ftruncate(self._fh.fileno(), self.good)
+        self._fh.seek(self.good)
+        self._pos = self.good
+
+    def close(self) -> None:
+        self._fh.close()
 
 
 def time_ns(t_boot: Any) -> int | None:
@@ -182,11 +238,22 @@ class McapSink(BaseSink):
         self.settings = settings
         self.path = settings.path
         self._clock = clock
-        self._fh: IO[bytes] = open(settings.path, "wb")  # noqa: SIM115 - closed in close()
-        self._writer = Writer(
-            self._fh, chunk_size=settings.chunk_size, compression=_COMPRESSION[settings.compression]
-        )
-        self._writer.start(profile="", library=LIBRARY)
+        try:
+            self._fh = _RecordFile(settings.path)
+            self._writer = Writer(
+                self._fh, chunk_size=settings.chunk_size, compression=_COMPRESSION[settings.compression]
+            )
+            self._writer.start(profile="", library=LIBRARY)
+            self._writer.add_metadata(
+                "uavfdd", {"version": __version__, "time_base": "vehicle boot clock (t_boot), ns"}
+            )
+        except OSError as exc:
+            with contextlib.suppress(Exception):
+                self._fh.close()
+            raise McapWriteError(f"cannot write the MCAP file {settings.path}: {exc}") from exc
+        self._fh.mark()
+        self.failure: str | None = None
+        """Why writing failed (None while it works)."""
         self._channels: dict[str, int] = {}
         self._last_t: int | None = None
         self._last_flush = clock()
@@ -196,14 +263,12 @@ class McapSink(BaseSink):
             "time_regressions": 0,
             "encode_errors": 0,
             "write_errors": 0,
+            "lost_after_failure": 0,
         }
         self._guard = CloseGuard(self._close_now)
         for kind, schema in payloads.SCHEMAS.items():
             self._channel(f"/uavfdd/{kind}", schema)
         self._channel("/uavfdd/log", FOXGLOVE_LOG_SCHEMA)
-        self._writer.add_metadata(
-            "uavfdd", {"version": __version__, "time_base": "vehicle boot clock (t_boot), ns"}
-        )
 
     # -- Sink protocol ---------------------------------------------------------------------------
     def on_estimate(self, payload: dict[str, Any]) -> None:
@@ -240,15 +305,27 @@ class McapSink(BaseSink):
             self._channels[topic] = cid
         return cid
 
+    def _failed(self, exc: BaseException) -> None:
+        """A write failed: recording stops; raised once, so the pipeline reports it."""
+        self.stats["write_errors"] += 1
+        if self.failure is None:
+            self.failure = f"{type(exc).__name__}: {exc}"
+            raise McapWriteError(f"writing {self.path} failed ({exc}): recording stopped, the file keeps "
+                                 "what was written before") from exc
+
     def _add(self, channel_id: int, t_ns: int, data: bytes) -> None:
+        if self.failure is not None:
+            self.stats["lost_after_failure"] += 1
+            return
         if self._last_t is not None and t_ns < self._last_t:
             self.stats["time_regressions"] += 1
         self._last_t = t_ns
         try:
             self._writer.add_message(channel_id=channel_id, log_time=t_ns, publish_time=t_ns, data=data)
-        except (OSError, ValueError):
-            self.stats["write_errors"] += 1
+        except OSError as exc:
+            self._failed(exc)
             return
+        self._fh.mark()
         self.stats["messages"] += 1
         now = self._clock()
         if now - self._last_flush >= self.settings.flush_interval_s:
@@ -290,29 +367,60 @@ class McapSink(BaseSink):
         topic = f"/mavlink/{name}"
         cid = self._channels.get(topic)
         if cid is None:
-            cid = self._channel(topic, mavlink_schema(name, fields))
+            if self.failure is not None:
+                self.stats["lost_after_failure"] += 1
+                return
+            try:
+                cid = self._channel(topic, mavlink_schema(name, fields))
+            except OSError as exc:
+                self._failed(exc)
+                return
         self._add(cid, t_ns, data)
 
     def _flush_now(self) -> None:
+        self._last_flush = self._clock()
+        if self.failure is not None:
+            return
         try:
             self._writer.flush()
+            self._fh.mark()
             if self.settings.fsync:
                 os.fsync(self._fh.fileno())
-        except (OSError, ValueError):
-            self.stats["write_errors"] += 1
-        self._last_flush = self._clock()
+        except OSError as exc:
+            self._failed(exc)
 
     def _close_now(self) -> None:
         try:
-            self._writer.add_metadata("uavfdd.stats", {k: str(v) for k, v in self.stats.items()})
-            self._writer.finish()
-            self._fh.flush()
-            if self.settings.fsync:
-                os.fsync(self._fh.fileno())
-        except (OSError, ValueError):
-            self.stats["write_errors"] += 1
+            if self.failure is None:
+                try:
+                    self._writer.add_metadata("uavfdd.stats", {k: str(v) for k, v in self.stats.items()})
+                    self._writer.finish()
+                    if self.settings.fsync:
+                        os.fsync(self._fh.fileno())
+                    return
+                except OSError as exc:
+                    self.stats["write_errors"] += 1
+                    self.failure = f"{type(exc).__name__}: {exc}"
+            self._end_after_failure()
+            raise McapWriteError(f"{self.path} ended early ({self.failure}): it holds the chunks written "
+                                 "before the failure")
         finally:
             self._fh.close()
+
+    def _end_after_failure(self) -> None:
+        """Cut the file back to its last whole record and end it there: data end and a footer without a
+        summary (a reader then reads the chunks in order). If that cannot be written either, the cut
+        file is a clean prefix for :func:`recover`."""
+        self._fh.cut()
+        end = RecordBuilder()
+        DataEnd(0).write(end)
+        Footer(0, 0, 0).write(end)
+        try:
+            self._fh.write(end.end() + MCAP0_MAGIC)
+            self.stats["ended_after_failure"] = 1
+        except OSError:
+            self._fh.cut()
+            self.stats["ended_after_failure"] = 0
 
 
 def recover(in_path: str | os.PathLike[str], out_path: str | os.PathLike[str], *, compression: str = "zstd") -> int:
