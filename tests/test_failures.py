@@ -123,7 +123,7 @@ def test_damaged_input_is_replayed_and_its_damage_counted_in_the_summary(tmp_pat
     for k in range(10_000, len(data), 50_000):  # flip a byte every 50 kB: bad CRCs and lost frames
         data[k] ^= 0xFF
     log = tmp_path / "damaged.tlog"
-    log.write_bytes(bytes(data) + b"\xfd\x1c\x00")  # and a truncated frame at the end
+    log.write_bytes(bytes(data) + bytes(8) + b"\xfd\x1c\x00")  # and a truncated record (timestamp, 3 of 40 bytes)
     r = _replay(log, "--mcap", "none")
     assert r.returncode == 0, r.stderr
     m = re.search(r"damaged input: (.*)", r.stdout)

@@ -129,3 +129,113 @@ def test_loss_on_a_live_link_reaches_the_monitor_summary(tmp_path: Path, free_ud
         statuses = [json.loads(msg.data) for _, ch, msg in make_reader(fh).iter_messages(topics=["/uavfdd/status"])]
     stats = statuses[-1]["link"]["stats"]
     assert stats["lost"] <= lost and stats["received"] <= received and stats["lost"] > 0
+
+
+def test_a_telemetry_gap_is_told_once_whichever_side_sees_its_end_first() -> None:
+    from uavfdd.monitor.link import LinkWatch
+
+    # the worker keeps up: it sees the gap open; the sample after it arrives and its item comes after
+    w = LinkWatch(gap_s=1.0)
+    assert w.arrived(1, 10.0) is None
+    assert w.watch(10.5) == ([], []) and w.watch(11.2) == ([1], [])
+    gap = w.arrived(1, 14.0)
+    assert gap is not None and (gap.since, gap.until) == (10.0, 14.0)
+    assert w.ended(gap) is True and w.gaps(14.0) == {}
+    # the worker looks between the sample's arrival and its gap item: the end is told by watch, not twice
+    assert w.watch(15.5) == ([1], [])
+    gap = w.arrived(1, 17.0)
+    assert gap is not None and w.watch(17.0) == ([], [(1, 3.0)])
+    assert w.ended(gap) is None
+    # the worker was behind (a backlog): it never saw the gap open, its item says lost then regained
+    gap = w.arrived(1, 19.0)
+    assert gap is not None and w.ended(gap) is False
+
+
+def _frames(duration: float) -> list[tuple[float, bytes]]:
+    from uavfdd.sim.vehicle import iter_messages
+
+    return [(t, bytes(m.get_msgbuf())) for t, m in iter_messages(SimSettings(duration=duration, seed=5))]
+
+
+def _send(port: int, frames: list[tuple[float, bytes]], speed: float) -> None:
+    import socket
+
+    tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    t0, w0 = frames[0][0], time.monotonic()
+    for t, b in frames:
+        delay = w0 + (t - t0) / speed - time.monotonic()
+        if delay > 0:
+            time.sleep(delay)
+        tx.sendto(b, ("127.0.0.1", port))
+    tx.close()
+
+
+def _outage(port: int, pause_s: float) -> None:
+    """12 s of flight at 4× real time with a ``pause_s`` silence after the first half."""
+    frames = _frames(12.0)
+    half = len(frames) // 2
+    _send(port, frames[:half], 4.0)
+    time.sleep(pause_s)
+    _send(port, frames[half:], 4.0)
+    time.sleep(1.0)
+
+
+def test_link_loss_is_printed_on_a_pipe(free_udp_port: int) -> None:
+    mon = subprocess.Popen([sys.executable, "-m", "uavfdd", "monitor", f"udpin:127.0.0.1:{free_udp_port}", "--no-zenoh",
+                            "--mcap", "none", "--no-request-rates", "--link-gap", "1"],
+                           cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        assert "waiting for a heartbeat" in mon.stderr.readline()
+        _outage(free_udp_port, 4.0)
+    finally:
+        mon.send_signal(signal.SIGTERM)
+        out, err = mon.communicate(timeout=120)
+    assert mon.returncode == 0, err
+    assert "warning: link lost: no telemetry from sys1 for 1 s" in err
+    assert re.search(r"link regained: telemetry from sys1 again after [3-9]\.\d s", err), err
+    # the outage, and perhaps the end of the stream a second before the stop
+    assert re.search(r"link lost [12] time\(s\), regained 1", out), out
+
+
+def test_link_loss_shows_in_the_status_line_on_a_terminal(free_udp_port: int) -> None:
+    import os
+    import pty
+    import select
+
+    master, slave = pty.openpty()
+    mon = subprocess.Popen([sys.executable, "-m", "uavfdd", "monitor", f"udpin:127.0.0.1:{free_udp_port}", "--no-zenoh",
+                            "--mcap", "none", "--no-request-rates", "--link-gap", "1"],
+                           cwd=ROOT, stdout=subprocess.PIPE, stderr=slave, text=True)
+    os.close(slave)
+    seen = bytearray()
+
+    def drain(seconds: float) -> None:
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            if select.select([master], [], [], 0.1)[0]:
+                try:
+                    seen.extend(os.read(master, 65536))
+                except OSError:
+                    return
+
+    try:
+        deadline = time.monotonic() + 120
+        while b"waiting for a heartbeat" not in seen and time.monotonic() < deadline:
+            drain(0.2)
+        frames = _frames(12.0)
+        half = len(frames) // 2
+        _send(free_udp_port, frames[:half], 4.0)
+        drain(4.0)  # the outage, read as it happens
+        during = bytes(seen)
+        _send(free_udp_port, frames[half:], 4.0)
+        drain(1.5)
+    finally:
+        mon.send_signal(signal.SIGTERM)
+        mon.communicate(timeout=120)
+        drain(0.5)
+        os.close(master)
+    assert mon.returncode == 0
+    text = during.decode(errors="replace")
+    redraws = text.split("\r")
+    assert any(" LINK LOST" in r and "no telemetry from sys1 for " in r for r in redraws), text[-2000:]
+    assert b"link regained: telemetry from sys1 again after" in seen

@@ -261,12 +261,19 @@ class Intake:
                 if src.target is None and not self._wait_heartbeat(src):
                     return
                 self.heard = True
+            live = self.live
+            arrived = self._link.arrived
             for ev in source_events(src, stop, self._set_progress):
                 if stop.is_set():
                     break
                 if isinstance(ev, LinkEvent):
                     self._link.note(ev)
+                now = time.monotonic() if live else 0.0
                 for item in process(ev):
+                    if live and not isinstance(item, RawMessage):
+                        gap = arrived(item.sysid, now)
+                        if gap is not None and not q.put(gap):
+                            return
                     if pace is not None and not isinstance(item, RawMessage) and not pace.wait(item.t):
                         break
                     if not q.put(item):

@@ -4,16 +4,29 @@ telemetry watched in host time.
 TCP reconnects and UDP keeps listening; the ingest side reports ``lost`` / ``regained`` as
 :class:`~uavfdd.ingest.LinkEvent` items. Independently, after ``gap_s`` host seconds without
 telemetry from a vehicle the worker publishes a status saying ``link lost`` (and takes the pending
-decision), and ``link regained`` when data returns (README, "Live monitor").
+decision), and ``link regained`` when data returns (README, "Live monitor"). Times are when the
+telemetry *arrived* (the ingest thread notes them, :meth:`LinkWatch.arrived`), not when the worker
+got to it, so a backlog (while the estimator's kernels load) neither hides a gap nor makes one.
 """
 
 from __future__ import annotations
 
 import collections
 from collections.abc import Iterator
+from dataclasses import dataclass
 from typing import Any
 
 from ..ingest import LinkEvent
+
+
+@dataclass(frozen=True, slots=True)
+class TelemetryGap:
+    """A vehicle's telemetry was silent from host time ``since`` to ``until`` (s), at least ``gap_s``:
+    queued by the ingest thread before the first sample after it, so the worker meets it in order."""
+
+    sysid: int
+    since: float
+    until: float
 
 
 class LinkWatch:
@@ -28,8 +41,9 @@ class LinkWatch:
         self.gap_s = gap_s
         self.state: dict[str, Any] = {"state": "up", "lost": 0, "regained": 0, "detail": ""}
         self._events: collections.deque[LinkEvent] = collections.deque(maxlen=1000)
-        self._last_seen: dict[int, float] = {}  # system id → host time (s) of its latest sample
         self._gap: dict[int, float] = {}  # system id → host time (s) last seen, while its telemetry is gone
+        self._arrived: dict[int, float] = {}  # system id → host time (s) its latest sample arrived (ingest thread)
+        self._closed: dict[int, float] = {}  # system id → start (s) of the gap :meth:`watch` saw end without its item
 
     # -- the transport (events noted on the ingest thread, taken on the worker) --------------------
     def note(self, event: LinkEvent) -> None:
@@ -55,20 +69,40 @@ class LinkWatch:
                 self.state.update(state="up", detail=ev.detail)
 
     # -- each vehicle's telemetry, in host time --------------------------------------------------
-    def seen(self, sysid: int, now: float) -> float | None:
-        """A sample from ``sysid`` at host time ``now`` (s); if it ends a gap, the gap's length (s)."""
-        since = self._gap.pop(sysid, None)
-        self._last_seen[sysid] = now
-        return None if since is None else now - since
+    def arrived(self, sysid: int, now: float) -> TelemetryGap | None:
+        """A sample of ``sysid`` arrived at host time ``now`` (s) (called on the ingest thread); if it
+        ends a silence of at least ``gap_s``, that gap (to be queued before the sample)."""
+        prev = self._arrived.get(sysid)
+        self._arrived[sysid] = now
+        if prev is not None and now - prev >= self.gap_s:
+            return TelemetryGap(sysid, prev, now)
+        return None
 
-    def lapsed(self, now: float) -> list[int]:
-        """The vehicles whose telemetry has just been gone for ``gap_s``: each is now in a gap."""
-        out = []
-        for sysid, seen in self._last_seen.items():
-            if sysid not in self._gap and now - seen >= self.gap_s:
-                self._gap[sysid] = seen
-                out.append(sysid)
-        return out
+    def watch(self, now: float) -> tuple[list[int], list[tuple[int, float]]]:
+        """Called by the worker once the feed holds nothing more: the vehicles whose telemetry has just
+        been gone for ``gap_s`` (each is now in a gap), and those in a gap whose telemetry is back
+        although no :class:`TelemetryGap` said so (it was dropped from a full queue), with the gap's
+        length (s)."""
+        lapsed, back = [], []
+        for sysid, t in list(self._arrived.items()):
+            since = self._gap.get(sysid)
+            if since is None and now - t >= self.gap_s:
+                self._gap[sysid] = t
+                lapsed.append(sysid)
+            elif since is not None and t > since:
+                del self._gap[sysid]
+                self._closed[sysid] = since
+                back.append((sysid, t - since))
+        return lapsed, back
+
+    def ended(self, gap: TelemetryGap) -> bool | None:
+        """A gap ended (its :class:`TelemetryGap` reached the worker): True if :meth:`watch` had reported
+        it lost, False if it passed while the worker was behind, None if :meth:`watch` has already reported
+        its end too (the sample after it arrived while its item was on the way)."""
+        if self._closed.get(gap.sysid) == gap.since:
+            del self._closed[gap.sysid]
+            return None
+        return self._gap.pop(gap.sysid, None) is not None
 
     def lost_message(self, vehicle: str) -> str:
         """Count one more telemetry gap; the status message saying so."""

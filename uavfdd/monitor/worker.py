@@ -21,7 +21,7 @@ from ..estimator.fleet import Fleet
 from ..estimator.online import Output, VehicleEstimator
 from ..samples import Imu, RawMessage
 from .feed import Feed
-from .link import LinkWatch
+from .link import LinkWatch, TelemetryGap
 from .notices import INFO, WARNING, Notice, NoticeBoard
 from .sinkset import SinkSet
 from .status import StatusDecorator
@@ -87,15 +87,15 @@ class Worker:
         batch_n, live = self._batch, self._live
         while True:
             batch = q.get_batch(batch_n, POLL_S)
-            now = time.monotonic()
             for item in batch:
                 if isinstance(item, RawMessage):
                     sd.raw_messages += 1
                     if raw_wanted:
                         emit("raw", item)
                     continue
-                if live:
-                    self._seen(item.sysid, now)
+                if type(item) is TelemetryGap:
+                    self._gap_ended(item)
+                    continue
                 sd.samples += 1
                 if type(item) is Imu:
                     sd.imu_samples += 1
@@ -106,8 +106,8 @@ class Worker:
                     self._take_errors()
             if link.has_news:
                 self._link_news()
-            if live:
-                self._watch_telemetry(now)
+            if live and q.depth == 0:  # a gap only counts once the feed holds nothing more
+                self._watch_telemetry(time.monotonic())
             self.pass_notices()
             if not batch and q.finished:
                 break
@@ -155,28 +155,41 @@ class Worker:
             for est in self.fleet:
                 self._status_now(est, message)
 
-    def _seen(self, sysid: int, now: float) -> None:
-        """A live sample from ``sysid`` at host time ``now`` (s): say so if its telemetry was gone."""
-        gap_s = self._link.seen(sysid, now)
-        if gap_s is not None:
-            est = self.fleet.get(sysid)
-            message = self._link.regained_message(est.vehicle, gap_s)
-            self._gap_noted.pop(sysid, None)
-            self._notices.post(Notice(f"link {est.vehicle}", message))
-            self._status_now(est, message)
+    def _gap_ended(self, gap: TelemetryGap) -> None:
+        """A vehicle's telemetry came back after ``gap``: say so (and, if the worker was behind and never
+        saw it go, that it was lost first)."""
+        seen = self._link.ended(gap)
+        if seen is None:
+            return
+        est = self.fleet.get(gap.sysid)
+        if not seen:
+            self._lost(est)
+        self._regained(est, gap.until - gap.since)
+
+    def _lost(self, est: VehicleEstimator) -> None:
+        """``est``'s telemetry is gone: its pending decision, then a status and a notice saying so."""
+        self._outputs(est, self.fleet.flush_one(est))
+        self._take_errors()
+        message = self._link.lost_message(est.vehicle)
+        self._notices.post(Notice(f"link {est.vehicle}", message, WARNING))
+        self._status_now(est, message)
+
+    def _regained(self, est: VehicleEstimator, gap_s: float) -> None:
+        message = self._link.regained_message(est.vehicle, gap_s)
+        self._gap_noted.pop(est.sysid, None)
+        self._notices.post(Notice(f"link {est.vehicle}", message))
+        self._status_now(est, message)
 
     def _watch_telemetry(self, now: float) -> None:
-        """For each vehicle whose telemetry has just gone: its pending decision, then a status saying so;
+        """With nothing left in the feed: the vehicles whose telemetry has just gone (see :meth:`_lost`);
         while it stays gone, a notice every :data:`GAP_NOTICE_S` saying for how long."""
         link = self._link
-        for sysid in link.lapsed(now):
-            est = self.fleet.get(sysid)
-            self._outputs(est, self.fleet.flush_one(est))
-            self._take_errors()
-            message = link.lost_message(est.vehicle)
-            self._notices.post(Notice(f"link {est.vehicle}", message, WARNING))
-            self._status_now(est, message)
+        lapsed, back = link.watch(now)
+        for sysid in lapsed:
+            self._lost(self.fleet.get(sysid))
             self._gap_noted[sysid] = now
+        for sysid, gap_s in back:
+            self._regained(self.fleet.get(sysid), gap_s)
         for sysid, gone_s in link.gaps(now).items():
             if now - self._gap_noted.get(sysid, -float("inf")) >= GAP_NOTICE_S:
                 self._gap_noted[sysid] = now
