@@ -21,7 +21,11 @@ COMMANDS = (
     "review",
     "reproduce",
     "evaluate",
+    "benchmark",
+    "calibrate",
     "bench",
+    "keys",
+    "layout",
 )
 
 

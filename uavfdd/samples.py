@@ -85,6 +85,19 @@ class GroundVelocity:
 
 
 @dataclass(frozen=True, slots=True)
+class Position:
+    """WGS-84 position: latitude and longitude in degrees (the one non-SI unit here: geodetic
+    coordinates are given in degrees everywhere, Foxglove's ``LocationFix`` included), altitude in m AMSL."""
+
+    t: float
+    sysid: int
+    lat: float
+    lon: float
+    alt: float = float("nan")
+    source: str = ""
+
+
+@dataclass(frozen=True, slots=True)
 class Heartbeat:
     t: float
     sysid: int
@@ -120,6 +133,10 @@ class RawMessage:
     """A decoded MAVLink message kept for the record (MCAP ``/mavlink/<NAME>``).
 
     ``t`` is the vehicle time assigned to it, ``host_time`` the tlog ``_timestamp`` or arrival time.
+    The record is either ``fields`` (a dict) or, as the ingester makes it, ``data``: the JSON bytes
+    the MCAP stores (the fields plus ``_sysid``, ``_compid``, ``_host_time``), encoded once where
+    the message is decoded, so a fast replay's child process pays for it and the sinks write the
+    bytes as they are. :meth:`values` gives the fields either way.
     """
 
     t: float
@@ -129,9 +146,21 @@ class RawMessage:
     host_time: float = float("nan")
     compid: int = 0
     """MAVLink source component (0 where there is none: DataFlash records)."""
+    data: bytes = b""
+
+    def values(self) -> dict:
+        """The message's fields (decoded from :attr:`data` when the record was made as bytes)."""
+        if self.fields or not self.data:
+            return dict(self.fields)
+        import json
+
+        d = json.loads(self.data)
+        for k in ("_sysid", "_compid", "_host_time"):
+            d.pop(k, None)
+        return d
 
 
-Sample = Imu | Attitude | Airspeed | AngleOfAttack | Sideslip | GroundVelocity | Heartbeat | Text | Reboot
+Sample = Imu | Attitude | Airspeed | AngleOfAttack | Sideslip | GroundVelocity | Position | Heartbeat | Text | Reboot
 
 
 def _reduce(self: object) -> tuple[type, tuple[object, ...]]:
@@ -140,6 +169,7 @@ def _reduce(self: object) -> tuple[type, tuple[object, ...]]:
     return type(self), tuple([getattr(self, n) for n in self.__slots__])  # type: ignore[attr-defined]
 
 
-for _cls in (Imu, Attitude, Airspeed, AngleOfAttack, Sideslip, GroundVelocity, Heartbeat, Text, Reboot, RawMessage):
+for _cls in (Imu, Attitude, Airspeed, AngleOfAttack, Sideslip, GroundVelocity, Position, Heartbeat, Text, Reboot,
+             RawMessage):
     _cls.__reduce__ = _reduce  # type: ignore[method-assign,assignment]
 del _cls

@@ -156,7 +156,27 @@ class Dmae:
                     np.ascontiguousarray(U, dtype=float), np.ascontiguousarray(Y, dtype=float), M, D, out)
         return out
 
+    def set_measurement_noise(self, c: int, var: float) -> None:
+        """``R`` of row ``c`` from the next update on (m²/s², rad²): a sensor's learned noise."""
+        self.Pm[K.P_R + c] = var
+
+    def measurement_noise(self, c: int) -> float:
+        """``R`` of row ``c`` now (m²/s², rad²)."""
+        return float(self.Pm[K.P_R + c])
+
+    def pin_angles(self, alpha: float, beta: float) -> None:
+        """Set both filters' α and β (rad) to values from elsewhere, their covariances untouched:
+        a model that observes neither would otherwise integrate them freely."""
+        S = self.S
+        S[K.XNF + 1] = S[K.XAF + 1] = alpha
+        S[K.XNF + 2] = S[K.XAF + 2] = beta
+
     # ---- views -------------------------------------------------------------------------------
+    def air_x(self) -> tuple[float, float, float]:
+        """The no-fault filter's ``V, α, β`` now (for the model's running prediction)."""
+        S = self.S
+        return float(S[K.XNF]), float(S[K.XNF + 1]), float(S[K.XNF + 2])
+
     @property
     def i_max(self) -> int:
         """The filter the last decision found more probable before clipping (0 no-fault, 1 fault)."""

@@ -14,6 +14,7 @@ from dataclasses import dataclass, field, replace
 
 from .. import checks
 from ..channels import DEG_TO_RAD
+from .baselines.settings import ArduPilotSettings, Px4Settings
 from .methods import DEFAULT_METHOD, PARTS, get_method
 from .params import Q_REF, R_REF, DmaeParams
 
@@ -27,11 +28,6 @@ NOISE_PROFILES: dict[str, tuple[tuple[float, ...], tuple[float, ...]]] = {
              (0.2 * DEG_TO_RAD) ** 2, (1.0 * DEG_TO_RAD) ** 2)),
 }
 """Noise profiles: ``(Q, R)`` diagonals by name."""
-
-
-_check = checks.finite
-"""Every number of a settings dataclass finite; the message names ``[table].field``."""
-_positive = checks.positive
 
 
 @dataclass(frozen=True)
@@ -52,10 +48,12 @@ class AirspeedHypothesisSettings:
     """Its adaptation window (decisions, eq. 33)."""
     rk2_max_dt: float = 0.25
     """s: its time updates (one per airspeed sample) up to this long integrate with Heun's method."""
+    pin_angles: bool = True
+    """It takes the main model's no-fault α, β at each airspeed sample (it observes neither)."""
 
     def __post_init__(self) -> None:
-        _check(self, "estimator.airspeed_hypothesis")
-        _positive(self, "estimator.airspeed_hypothesis", "rearm_s", "max_dt_s", "window", "rk2_max_dt")
+        checks.finite(self, "estimator.airspeed_hypothesis")
+        checks.positive(self, "estimator.airspeed_hypothesis", "rearm_s", "max_dt_s", "window", "rk2_max_dt")
         if not 0.0 < self.p_floor < 0.5:
             raise ValueError(f"[estimator.airspeed_hypothesis].p_floor must be in (0, 0.5), got {self.p_floor}")
         if self.floor < 0 or self.attitude_s < 0:
@@ -69,11 +67,47 @@ class StuckSettings:
     window_s: float = 1.0
     """s: a reading frozen this long, over at least 5 samples, is stuck."""
     tol: float = 0.1
-    """Frozen: the reading's range stays within this fraction of the channel's noise σ."""
+    """Frozen: the reading's roughness is below this fraction (in RMS) of what its white noise
+    gives, or its range below this fraction of the change the model predicts."""
+    k_res: float = 3.0
+    """... and what they say is more than this many resolution steps."""
+    k_sigma: float = 5.0
+    """The model's predicted change must exceed this many σ of its own prediction over the window."""
 
     def __post_init__(self) -> None:
-        _check(self, "estimator.stuck")
-        _positive(self, "estimator.stuck", "window_s", "tol")
+        checks.finite(self, "estimator.stuck")
+        checks.positive(self, "estimator.stuck", "window_s", "tol", "k_res", "k_sigma")
+
+
+@dataclass(frozen=True)
+class SensorsSettings:
+    """``[estimator.sensors]``: each air-data sensor learned from the vehicle's own data
+    (:mod:`uavfdd.estimator.sensors`), and how the learned values are used."""
+
+    keep: int = 3000
+    """Readings kept per channel (5 min at 10 Hz)."""
+    every_s: float = 10.0
+    """s of vehicle time between refits."""
+    min_n: int = 100
+    """New values before the first fit (10 s at 10 Hz): until then the stuck test does not judge."""
+    n_full: int = 1200
+    """New values at which the learned noise is used in full (2 min at 10 Hz); before, ``R`` goes
+    geometrically from the starting value to it."""
+    min_noise_airspeed: float = 0.05
+    """m/s: the least noise σ used for the airspeed in ``R`` (below it the model's own errors rule)."""
+    min_noise_deg: float = 0.02
+    """deg: the least noise σ used for the vanes in ``R``."""
+    lag_info: float = 0.3
+    """The learned lag is used (the model's predicted lag error added to the reading before it is
+    fused, and a candidacy must outlast it) once the lagged model explains this share of the
+    reading's movement."""
+
+    def __post_init__(self) -> None:
+        checks.finite(self, "estimator.sensors")
+        checks.positive(self, "estimator.sensors", "keep", "every_s", "min_n", "n_full", "min_noise_airspeed",
+                  "min_noise_deg")
+        if not 0 <= self.lag_info <= 1:
+            raise ValueError(f"[estimator.sensors].lag_info must be in [0, 1], got {self.lag_info}")
 
 
 @dataclass(frozen=True)
@@ -96,8 +130,8 @@ class WindCheckSettings:
     """m/s: the smallest bias a drift alert is raised for."""
 
     def __post_init__(self) -> None:
-        _check(self, "estimator.wind_check")
-        _positive(self, "estimator.wind_check", "k_min")
+        checks.finite(self, "estimator.wind_check")
+        checks.positive(self, "estimator.wind_check", "k_min")
         if self.k_max < self.k_min or self.k_per_rms < 0 or self.floor < 0:
             raise ValueError("[estimator.wind_check]: need k_max >= k_min, k_per_rms >= 0, floor >= 0")
 
@@ -118,8 +152,8 @@ class HealSettings:
     """s: how long a near miss is remembered."""
 
     def __post_init__(self) -> None:
-        _check(self, "estimator.heal")
-        _positive(self, "estimator.heal", "k", "memory_s")
+        checks.finite(self, "estimator.heal")
+        checks.positive(self, "estimator.heal", "k", "memory_s")
 
 
 @dataclass(frozen=True)
@@ -130,7 +164,7 @@ class LateJoinSettings:
     """s: a channel that is a candidate within this long of the fault's onset joins it freely."""
 
     def __post_init__(self) -> None:
-        _check(self, "estimator.late_join")
+        checks.finite(self, "estimator.late_join")
         if self.window_s < 0:
             raise ValueError(f"[estimator.late_join].window_s must be >= 0, got {self.window_s}")
 
@@ -140,7 +174,8 @@ class EstimatorSettings:
     """``[estimator]``: the method, its noise, and how telemetry is turned into decisions."""
 
     method: str = DEFAULT_METHOD
-    """``dmae-uav``, ``dmae-ca`` or ``dmae`` (:data:`uavfdd.estimator.methods.METHODS`)."""
+    """``dmae-uav``, ``dmae-ca``, ``dmae``, or the autopilot baselines ``px4`` and ``ardupilot``
+    (:data:`uavfdd.estimator.methods.METHODS`)."""
     without: tuple[str, ...] = ()
     """Parts of the method to leave out (e.g. ``("heal",)``; :data:`~uavfdd.estimator.methods.PARTS`)."""
     profile: str = "uav"
@@ -172,9 +207,14 @@ class EstimatorSettings:
     """Emit every k-th estimate (decisions still run every epoch)."""
     airspeed_hypothesis: AirspeedHypothesisSettings = field(default_factory=AirspeedHypothesisSettings)
     stuck: StuckSettings = field(default_factory=StuckSettings)
+    sensors: SensorsSettings = field(default_factory=SensorsSettings)
     wind_check: WindCheckSettings = field(default_factory=WindCheckSettings)
     heal: HealSettings = field(default_factory=HealSettings)
     late_join: LateJoinSettings = field(default_factory=LateJoinSettings)
+    px4: Px4Settings = field(default_factory=Px4Settings)
+    """The ``px4`` baseline's parameters (PX4's defaults)."""
+    ardupilot: ArduPilotSettings = field(default_factory=ArduPilotSettings)
+    """The ``ardupilot`` baseline's parameters (ArduPilot's defaults)."""
 
     def __post_init__(self) -> None:
         m = get_method(self.method)
@@ -183,8 +223,8 @@ class EstimatorSettings:
             raise ValueError(f"[estimator].without: method {self.method} has no part(s) {bad}; "
                              f"its parts: {list(m.parts) or 'none'}")
         self.noise()
-        _check(self, "estimator")
-        _positive(self, "estimator", "window", "airspeed_floor", "max_imu_gap_s", "epoch_timeout_s",
+        checks.finite(self, "estimator")
+        checks.positive(self, "estimator", "window", "airspeed_floor", "max_imu_gap_s", "epoch_timeout_s",
                   "status_period_s", "estimate_every")
         for name in ("warmup_s", "late_tolerance_s", "startup_s"):
             if getattr(self, name) < 0:

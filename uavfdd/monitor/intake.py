@@ -40,7 +40,7 @@ from .link import LinkWatch
 from .notices import ERROR, Notice, NoticeBoard
 from .options import MonitorOptions
 
-LOG_SUFFIXES = (".tlog", ".mavlink", ".bin")
+LOG_SUFFIXES = (".tlog", ".mavlink", ".bin", ".ulg")
 
 
 def connection_name(source: str | Source) -> str:

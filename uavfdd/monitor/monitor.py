@@ -84,7 +84,7 @@ class Monitor:
                              self.link, self.summary_data.errors, self._ended, self.summary_data.fail, self.notices)
         self.sinks = SinkSet(self.summary_data.errors, on_failure=self._sink_failed)
         self.warm_up: WarmUp | None = None
-        self.fleet = Fleet(self.settings.estimator, self.settings.alerts)
+        self.fleet = Fleet(self.settings.estimator, self.settings.alerts, self.settings.vehicle)
         """The vehicles' estimators, by system id."""
         given = None if sinks is None else tuple(sinks)
         self._sink_choice = SinkChoice(given, tuple(extra_sinks), console_stream)
@@ -129,7 +129,9 @@ class Monitor:
             ready = self.warm_up.ready
             if intake.queue is not None:
                 intake.queue.hold(s.monitor.warm_up_queue_size)
-        status = StatusDecorator(feed, self.summary_data, self.sinks, self.link, intake.stats)
+        signer = next((e.sink.signer for e in self.sinks.entries if getattr(e.sink, "signer", None) is not None), None)
+        status = StatusDecorator(feed, self.summary_data, self.sinks, self.link, intake.stats,
+                                 None if signer is None else signer.provenance())
         self._worker = Worker(feed, self.fleet, self.sinks, self.link, status, self.summary_data,
                               batch=s.monitor.batch, live=intake.live, notices=self.notices, ready=ready,
                               on_ready=self._warmed_up, t0=time.monotonic())

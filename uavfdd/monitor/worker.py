@@ -1,6 +1,7 @@
 """The worker: the one thread that takes the feed's items in batches and routes them.
 
-Raw records go to the sinks. Samples go through the :class:`~uavfdd.estimator.fleet.Fleet` (one
+Raw records go to the sinks, and so do the samples the Foxglove topics show (position and air-data
+readings, :data:`~uavfdd.sinks.topics.SAMPLE_TYPES`). Samples go through the :class:`~uavfdd.estimator.fleet.Fleet` (one
 estimator per MAVLink system id); every estimate, alert and status it produces goes to every sink,
 statuses with the pipeline's tables merged in (:class:`~uavfdd.monitor.status.StatusDecorator`).
 The link's news and, on a live link, each vehicle's telemetry gaps become statuses too
@@ -20,6 +21,7 @@ from collections.abc import Callable
 from ..estimator.fleet import Fleet
 from ..estimator.online import Output, VehicleEstimator
 from ..samples import Imu, RawMessage
+from ..sinks.topics import SAMPLE_TYPES
 from .feed import Feed
 from .link import LinkWatch, TelemetryGap
 from .notices import INFO, WARNING, Notice, NoticeBoard
@@ -82,28 +84,35 @@ class Worker:
         """Take and route items until the feed is finished."""
         q, fleet, link, sd = self._feed, self.fleet, self._link, self._summary
         feed, errors = fleet.feed, fleet.errors
-        emit = self._sinks.emit
+        emit, emit_raw = self._sinks.emit, self._sinks.emit_raw
         raw_wanted = self._sinks.wants("raw")
+        shown = frozenset(SAMPLE_TYPES) if self._sinks.wants("sample") else frozenset()
         batch_n, live = self._batch, self._live
         while True:
             batch = q.get_batch(batch_n, POLL_S)
+            raws: list[RawMessage] = []  # handed to the sinks once per batch
             for item in batch:
-                if isinstance(item, RawMessage):
-                    sd.raw_messages += 1
-                    if raw_wanted:
-                        emit("raw", item)
+                if type(item) is RawMessage:
+                    raws.append(item)
                     continue
                 if type(item) is TelemetryGap:
                     self._gap_ended(item)
                     continue
                 sd.samples += 1
-                if type(item) is Imu:
+                kind = type(item)
+                if kind is Imu:
                     sd.imu_samples += 1
+                elif kind in shown:
+                    emit("sample", item)
                 est, outs = feed(item)
                 if outs:
                     self._outputs(est, outs)
                 elif errors.count != sd.estimator_errors:
                     self._take_errors()
+            if raws:
+                sd.raw_messages += len(raws)
+                if raw_wanted:
+                    emit_raw(raws)
             if link.has_news:
                 self._link_news()
             if live and q.depth == 0:  # a gap only counts once the feed holds nothing more

@@ -20,7 +20,8 @@ from typing import Any
 
 from .. import checks
 from ..estimator.alerts import AlertSettings
-from ..estimator.online import VehicleEstimator
+from ..estimator.fleet import build_estimator
+from ..estimator.methods import PerVehicle
 from ..estimator.settings import EstimatorSettings
 from ..ingest import IngestSettings
 from ..samples import RawMessage, Reboot
@@ -96,7 +97,7 @@ def truth_path(path: str | Path) -> Path:
     """``NAME.truth.json`` beside ``NAME.tlog`` (also for ``NAME.bin`` / ``NAME.mcap``)."""
     p = Path(path)
     stem = p.name
-    for suffix in (".review.mcap", ".tlog", ".mavlink", ".bin", ".mcap"):
+    for suffix in (".review.mcap", ".tlog", ".mavlink", ".bin", ".ulg", ".mcap"):
         if stem.lower().endswith(suffix):
             stem = stem[: -len(suffix)]
             break
@@ -121,13 +122,13 @@ def _load_truth(path: str | Path) -> tuple[dict[str, Any] | None, str | None]:
 
 
 class _Runner:
-    """Feeds samples to one :class:`VehicleEstimator` per sysid and collects everything."""
+    """Feeds samples to one estimator per sysid (its method's kind) and collects everything."""
 
     def __init__(self, settings: ReviewSettings, collector: Collector, rerun: bool) -> None:
         self.s = settings
         self.c = collector
         self.rerun = rerun
-        self.est: dict[int, VehicleEstimator] = {}
+        self.est: dict[int, PerVehicle] = {}
 
     def __call__(self, item: Any) -> None:
         if isinstance(item, RawMessage):
@@ -140,7 +141,7 @@ class _Runner:
         e = self.est.get(item.sysid)
         if e is None:
             # every estimate is kept: the review wants the full time series
-            e = self.est[item.sysid] = VehicleEstimator(item.sysid, self.s.estimator, self.s.alerts)
+            e = self.est[item.sysid] = build_estimator(item.sysid, self.s.estimator, self.s.alerts)
         for kind, payload in e.feed(item):
             self.c.output(kind, payload)
 
@@ -150,7 +151,18 @@ class _Runner:
                 self.c.output(kind, payload)
 
 
-def _vehicle_review(s: Series, truth: dict[str, Any] | None, settings: ReviewSettings) -> VehicleReview:
+def provenance_of(s: Series, ingest: dict[str, Any]) -> dict[str, Any]:
+    """The provenance a monitor recorded in its status, else what this review's ingest saw: no payload
+    signature, and the log's own MAVLink signing (``recorded`` False)."""
+    recorded = (s.last_status or {}).get("provenance")
+    if isinstance(recorded, dict):
+        return {**recorded, "recorded": True}
+    link = (ingest.get("link") or {}).get("signing")
+    return {"payloads": None, "link": link, "recorded": False}
+
+
+def _vehicle_review(s: Series, truth: dict[str, Any] | None, settings: ReviewSettings,
+                    ingest: dict[str, Any] | None = None) -> VehicleReview:
     t0, t1 = s.time_range()
     fault = s.col("fault")
     sc = None
@@ -177,6 +189,7 @@ def _vehicle_review(s: Series, truth: dict[str, Any] | None, settings: ReviewSet
         score=sc,
         counters=counters,
         figures={},
+        provenance=provenance_of(s, ingest or {}),
     )
     vr.summary = summary_lines(vr)
     return vr
@@ -244,7 +257,7 @@ def review_flight(path: str | os.PathLike[str], settings: ReviewSettings | None 
         series = collector.series()
         if not series:
             raise ReviewInputError(f"{path}: no telemetry from any vehicle")
-        result.vehicles = [_vehicle_review(s, truth, settings) for s in series]
+        result.vehicles = [_vehicle_review(s, truth, settings, result.ingest) for s in series]
         result.html = write_flight_report(result, series, truth, dpi=settings.dpi, write_png=settings.write_png)
         result.ok = True
     except (ReviewInputError, OSError, ValueError) as exc:
@@ -259,7 +272,7 @@ def review_flight(path: str | os.PathLike[str], settings: ReviewSettings | None 
 
 
 # --------------------------------------------------------------------------------------- batch
-LOG_SUFFIXES = (".tlog", ".bin", ".mcap")
+LOG_SUFFIXES = (".tlog", ".bin", ".ulg", ".mcap")
 
 
 def expand_inputs(inputs: Sequence[str | os.PathLike[str]], out_dir: str | None = None) -> list[str]:
@@ -286,7 +299,7 @@ def expand_inputs(inputs: Sequence[str | os.PathLike[str]], out_dir: str | None 
         else:
             raise ReviewInputError(f"{p}: no such file or directory")
     if not out:
-        raise ReviewInputError("no flight logs (.tlog, .bin, .mcap) found in " + ", ".join(map(str, inputs)))
+        raise ReviewInputError("no flight logs (.tlog, .bin, .ulg, .mcap) found in " + ", ".join(map(str, inputs)))
     return list(dict.fromkeys(out))
 
 

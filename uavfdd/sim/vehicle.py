@@ -37,6 +37,7 @@ from .. import atmosphere
 from ..channels import CHANNELS, DEG_TO_RAD, RAD_TO_DEG
 from ..estimator.model import wrap_angle
 from .faults import Fault, apply_channel
+from .sensors import get_sensor_model, quantise
 from .truth import Profile, Truth, TruthStream, generate_truth, get_profile
 from .turbulence import resolve_turbulence
 
@@ -79,6 +80,7 @@ class SimSettings:
     ``loss``: fraction of the telemetry frames (0 ≤ loss < 1) dropped at random (seeded by ``seed``),
     like a lossy radio: a dropped frame still takes its sequence number and is neither sent nor written
     to the ``.tlog``, which holds what a ground station on the link would have recorded.
+    ``sensors``: the air-data sensor model (:mod:`.sensors`: ``mems``, ``adc``, ``adc-novane``).
     """
 
     profile: str = "uav"
@@ -101,9 +103,15 @@ class SimSettings:
     tcp_wait_s: float = 60.0
     rates: tuple[tuple[str, float], ...] = ()
     loss: float = 0.0
+    signing_key: str = ""
+    """MAVLink 2 signing key file (64 hex digits or a passphrase, as for the monitor): every frame is
+    signed, and incoming commands must be signed with the same key (as ArduPilot does with a key)."""
+    signing_passphrase: str = ""
+    sensors: str = "mems"
 
     def __post_init__(self) -> None:
         get_profile(self.profile)
+        get_sensor_model(self.sensors)
         resolve_turbulence(self.turbulence)
         if not (math.isfinite(self.duration) and self.duration > 0):
             raise ValueError(f"duration must be positive, got {self.duration}")
@@ -126,6 +134,7 @@ class SimSettings:
 
     def message_rates(self) -> dict[str, float]:
         rates = dict(get_profile(self.profile).rates)
+        rates.update({k: v for k, v in get_sensor_model(self.sensors).rates() if rates.get(k, 0) > 0})
         rates.update(dict(self.rates))
         return {k: float(v) for k, v in rates.items() if v > 0}
 
@@ -145,6 +154,8 @@ class SimResult:
     interrupted: bool = False
     dropped: int = 0
     """Telemetry frames dropped by ``loss`` (not counted in ``messages``)."""
+    signing: dict[str, Any] = field(default_factory=dict)
+    """The link's MAVLink signing statistics (:meth:`uavfdd.ingest.signing.LinkSigning.as_dict`)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -193,14 +204,25 @@ def build_flight(settings: SimSettings, segment: _Segment | None = None) -> Flig
         imu[:, 3:] = np.round(imu[:, 3:] / prof.imu_quant[1]) * prof.imu_quant[1]
     att = truth.x[:, 3:] + rng.standard_normal((n, 3)) * rn[3:]
     att[:, 2] = wrap_angle(att[:, 2])
-    air = truth.x[:, :3] + rng.standard_normal((n, 3)) * rn[:3]
+    model = get_sensor_model(settings.sensors)
     frng = np.random.default_rng([settings.seed, 2]) if segment is None else segment.frng
     faults = list(settings.faults)
-    if segment is None:
-        tas, aoa, ssa = (apply_channel(truth.t, air[:, ch.index], ch.sensor, faults, frng) for ch in CHANNELS)
-    else:
-        tas, aoa, ssa = (segment.apply(truth.t, air[:, ch.index], ch.sensor, faults) for ch in CHANNELS)
-    reported = tas * np.sqrt(truth.density / atmosphere.RHO0) if prof.airspeed_eas else tas.copy()
+
+    def faulty(values: np.ndarray, sensor: str) -> np.ndarray:
+        if segment is None:
+            return apply_channel(truth.t, values, sensor, faults, frng)
+        return segment.apply(truth.t, values, sensor, faults)  # stuck values carry over between segments
+
+    eas = np.sqrt(truth.density / atmosphere.RHO0) if prof.airspeed_eas else np.ones(n)
+    if model.name == "mems":
+        air = truth.x[:, :3] + rng.standard_normal((n, 3)) * rn[:3]
+        tas, aoa, ssa = (faulty(air[:, ch.index], ch.sensor) for ch in CHANNELS)
+    else:  # the sensed value (faults in) through the sensor: lag, noise, resolution (per segment)
+        sensed = np.column_stack([faulty(truth.x[:, ch.index], ch.sensor) for ch in CHANNELS])
+        out = model.sense(truth.t, sensed, rng, rn[:3])
+        tas = quantise(out[:, 0] * eas, model.resolution[0]) / eas
+        aoa, ssa = quantise(out[:, 1], model.resolution[1]), quantise(out[:, 2], model.resolution[2])
+    reported = tas * eas
     return Flight(settings, prof, truth, imu, att, tas, reported, aoa, ssa, rates)
 
 
@@ -279,6 +301,8 @@ class _Encoder:
         lat0 = s.home_lat * DEG_TO_RAD
         self.dlat = 1.0 / EARTH_RADIUS
         self.dlon = 1.0 / (EARTH_RADIUS * math.cos(lat0))
+        self.signing: Any = None
+        """A :class:`~uavfdd.ingest.signing.LinkSigning` that signs every packed frame, if set."""
 
     def boot_ms(self, k: int) -> int:
         return int(round((self.f.settings.boot_offset_s + self.f.truth.t[k]) * 1000.0))
@@ -357,8 +381,11 @@ class _Encoder:
         return 0.5 * atmosphere.RHO0 * eas * abs(eas)
 
     def pack(self, msg: Any) -> bytes:
-        """The frame's bytes, with the next sequence number: every frame the vehicle makes takes one,
-        sent or not, as on a real autopilot (so a ground station counts the ones it lost)."""
+        """The frame's bytes (signed if the link signs), with the next sequence number: every frame the
+        vehicle makes takes one, sent or not, as on a real autopilot (so a ground station counts the
+        ones it lost)."""
+        if self.signing is not None:
+            self.signing.stamp(self.mav)
         buf = msg.pack(self.mav)
         self.mav.seq = (self.mav.seq + 1) % 256
         return buf
@@ -401,6 +428,7 @@ def truth_document(settings: SimSettings) -> dict[str, Any]:
         "sysid": settings.sysid,
         "vehicle": f"sys{settings.sysid}",
         "airspeed_eas": prof.airspeed_eas,
+        "sensors": settings.sensors,
         "rates": settings.message_rates(),
         "unix_start": settings.unix_start,
         "home": {"lat": settings.home_lat, "lon": settings.home_lon, "alt": settings.home_alt},
@@ -415,7 +443,9 @@ def truth_document(settings: SimSettings) -> dict[str, Any]:
 class _Link:
     """A MAVLink byte link: ``send`` frames, ``poll`` returns decoded incoming messages and their replier."""
 
-    def __init__(self, url: str, wait_s: float) -> None:
+    def __init__(self, url: str, wait_s: float, accept: Callable[[Any], str | None] = lambda m: None) -> None:
+        self.accept = accept
+        """Incoming messages for which this returns a reason are dropped (MAVLink signing)."""
         kind, _, rest = url.partition(":")
         host, _, port_s = rest.rpartition(":")
         if kind not in ("udpout", "udp", "tcpin", "tcp") or not host or not port_s.isdigit():
@@ -530,7 +560,7 @@ class _Link:
             msgs = self._parser(key).parse_buffer(data) or []
         except Exception:  # noqa: BLE001 - a malformed frame must never stop the vehicle
             return []
-        return [m for m in msgs if m.get_type() != "BAD_DATA"]
+        return [m for m in msgs if m.get_type() != "BAD_DATA" and self.accept(m) is None]
 
     def close(self) -> None:
         for c in list(self.clients):
@@ -636,6 +666,10 @@ def simulate(settings: SimSettings) -> SimResult:
     segments = flight_segments(settings)  # a long flight is built a segment at a time as it is sent
     flight = next(segments)
     enc = _Encoder(flight)
+    signing = sim_signing(settings)
+    if signing.key is not None:
+        signing.setup_sender(enc.mav)
+        enc.signing = signing
     handler = _CommandHandler(enc, flight.rates)
     tlog_path = truth_path = None
     fh = None
@@ -645,7 +679,7 @@ def simulate(settings: SimSettings) -> SimResult:
         truth_path = truth_file_path(tlog_path)
         truth_path.write_text(json.dumps(truth_document(settings), indent=2) + "\n")
         fh = tlog_path.open("wb")
-    link = _Link(settings.connection, settings.tcp_wait_s) if settings.connection else None
+    link = _Link(settings.connection, settings.tcp_wait_s, signing.accept) if settings.connection else None
     counts: dict[str, int] = {}
     sent = 0
     n_msgs = 0
@@ -722,4 +756,17 @@ def simulate(settings: SimSettings) -> SimResult:
         wall_time_s=time.monotonic() - wall0,
         interrupted=interrupted,
         dropped=dropped,
+        signing=signing.as_dict(),
     )
+
+
+def sim_signing(settings: SimSettings) -> Any:
+    """The vehicle's MAVLink signing (:class:`~uavfdd.ingest.signing.LinkSigning`): off without a key."""
+    from ..ingest.signing import LinkSigning, load_signing_key, passphrase_key
+
+    key = None
+    if settings.signing_key:
+        key = load_signing_key(settings.signing_key)
+    elif settings.signing_passphrase:
+        key = passphrase_key(settings.signing_passphrase)
+    return LinkSigning(key, allow_unsigned=False, live=True)
