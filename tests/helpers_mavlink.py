@@ -250,3 +250,13 @@ def wait_for(cond: Callable[[], bool], timeout: float = 10.0) -> bool:
             return True
         time.sleep(0.01)
     return cond()
+
+
+def send_paced(sock: socket.socket, port: int, frames: list[tuple[float, bytes]], rate: float) -> None:
+    """Send ``(t, frame)`` pairs to 127.0.0.1:``port`` paced at ``rate`` × vehicle time."""
+    t0, w0 = frames[0][0], time.monotonic()
+    for t, b in frames:
+        delay = w0 + (t - t0) / rate - time.monotonic()
+        if delay > 0:
+            time.sleep(delay)
+        sock.sendto(b, ("127.0.0.1", port))

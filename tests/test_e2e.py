@@ -22,6 +22,7 @@ from typing import Any
 
 import pytest
 import zenoh
+from helpers_process import stop_process
 from mcap.reader import make_reader
 
 from uavfdd.sinks.zenoh_sink import ZenohSettings, open_session
@@ -33,17 +34,6 @@ ENV = {**os.environ, "PYTHONUNBUFFERED": "1"}
 def _uavfdd(*args: str, **kw: Any) -> subprocess.Popen:
     return subprocess.Popen([sys.executable, "-m", "uavfdd", *args], cwd=ROOT, env=ENV, text=True,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, **kw)
-
-
-def _stop(proc: subprocess.Popen, sig: int = signal.SIGTERM, timeout: float = 30.0) -> tuple[int, str, str]:
-    if proc.poll() is None:
-        proc.send_signal(sig)
-    try:
-        out, err = proc.communicate(timeout=timeout)
-    except subprocess.TimeoutExpired:
-        proc.kill()
-        out, err = proc.communicate()
-    return proc.returncode, out, err
 
 
 def _session(endpoint: str) -> zenoh.Session:
@@ -116,7 +106,7 @@ def test_alerts_reach_a_zenoh_subscriber_and_the_mcap(tmp_path: Path, free_udp_p
         assert sub.returncode == 0, sub_err
         assert sim.wait(120) == 0
     finally:
-        rc, out, err = _stop(monitor)
+        rc, out, err = stop_process(monitor)
         for p in (sub, sim):
             if p is not None and p.poll() is None:
                 p.kill()
@@ -159,7 +149,7 @@ def test_state_queryable_answers_then_sigterm_leaves_a_finished_mcap(
             session.close()
         assert later is not None and later["estimate"]["t_boot"] > est["t_boot"]
         assert sim.poll() is None  # still mid-flight
-        rc, out, err = _stop(monitor, signal.SIGTERM)
+        rc, out, err = stop_process(monitor, signal.SIGTERM)
     finally:
         if monitor.poll() is None:
             monitor.kill()

@@ -16,7 +16,7 @@ import sys
 import time
 from pathlib import Path
 
-from helpers_mavlink import Encoder, write_tlog
+from helpers_mavlink import Encoder, send_paced, write_tlog
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from uavfdd.ingest import Ingester, LiveSource, open_link, open_source
@@ -160,14 +160,8 @@ def _frames(duration: float) -> list[tuple[float, bytes]]:
 def _send(port: int, frames: list[tuple[float, bytes]], speed: float) -> None:
     import socket
 
-    tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    t0, w0 = frames[0][0], time.monotonic()
-    for t, b in frames:
-        delay = w0 + (t - t0) / speed - time.monotonic()
-        if delay > 0:
-            time.sleep(delay)
-        tx.sendto(b, ("127.0.0.1", port))
-    tx.close()
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as tx:
+        send_paced(tx, port, frames, speed)
 
 
 def _outage(port: int, pause_s: float) -> None:

@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from helpers_mavlink import send_paced
 from helpers_sinks import Recorder
 from mcap.reader import make_reader
 
@@ -201,16 +202,6 @@ def _live_settings(**monitor: Any) -> MonitorSettings:
     return dataclasses.replace(s, ingest=dataclasses.replace(s.ingest, request_rates=False, heartbeat_timeout_s=10.0))
 
 
-def _send(sock: socket.socket, port: int, frames: list[tuple[float, bytes]], rate: float) -> None:
-    """Send frames paced at ``rate`` × vehicle time (never faster than the monitor can keep up)."""
-    t0, w0 = frames[0][0], time.monotonic()
-    for t, b in frames:
-        delay = w0 + (t - t0) / rate - time.monotonic()
-        if delay > 0:
-            time.sleep(delay)
-        sock.sendto(b, ("127.0.0.1", port))
-
-
 def test_link_gap_reports_lost_and_regained(free_udp_port: int) -> None:
     frames, hb = _frames(16.0)
     half = len(frames) // 2
@@ -231,12 +222,12 @@ def test_link_gap_reports_lost_and_regained(free_udp_port: int) -> None:
         deadline = time.monotonic() + 300  # the kernels load (or compile, on a cold cache) before the link opens
         while not rec.statuses and time.monotonic() < deadline:
             tx.sendto(hb, ("127.0.0.1", free_udp_port))
-            _send(tx, free_udp_port, frames[:50], 20.0)
-        _send(tx, free_udp_port, frames[50:half], 20.0)
+            send_paced(tx, free_udp_port, frames[:50], 20.0)
+        send_paced(tx, free_udp_port, frames[50:half], 20.0)
         t_wait = time.monotonic() + 10
         while not any("link lost" in x.get("message", "") for x in rec.statuses) and time.monotonic() < t_wait:
             time.sleep(0.05)
-        _send(tx, free_udp_port, frames[half:], 20.0)
+        send_paced(tx, free_udp_port, frames[half:], 20.0)
         time.sleep(0.3)
     finally:
         stop.set()
@@ -284,9 +275,9 @@ def test_statustext_alerts_go_back_on_the_link(free_udp_port: int) -> None:
         deadline = time.monotonic() + 300  # the kernels load (or compile, on a cold cache) before the link opens
         while not rec.statuses and time.monotonic() < deadline:
             tx.sendto(hb, ("127.0.0.1", free_udp_port))
-            _send(tx, free_udp_port, frames[:50], 40.0)
+            send_paced(tx, free_udp_port, frames[:50], 40.0)
         for k in range(50, len(frames), 200):
-            _send(tx, free_udp_port, frames[k : k + 200], 40.0)
+            send_paced(tx, free_udp_port, frames[k : k + 200], 40.0)
             drain()
         deadline = time.monotonic() + 60  # a safety net, not a timing assertion
         while len(texts) < 2 and time.monotonic() < deadline:

@@ -10,7 +10,6 @@ from __future__ import annotations
 import json
 import os
 import re
-import signal
 import socket
 import subprocess
 import sys
@@ -19,6 +18,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from helpers_process import stop_process
 from mcap.reader import make_reader
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -28,17 +28,6 @@ ENV = {**os.environ, "PYTHONUNBUFFERED": "1"}
 def _uavfdd(*args: str, env: dict[str, str] | None = None) -> subprocess.Popen:
     return subprocess.Popen([sys.executable, "-m", "uavfdd", *args], cwd=ROOT, env=env or ENV, text=True,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE)
-
-
-def _stop(proc: subprocess.Popen, timeout: float = 60.0) -> tuple[int, str, str]:
-    if proc.poll() is None:
-        proc.send_signal(signal.SIGTERM)
-    try:
-        out, err = proc.communicate(timeout=timeout)
-    except subprocess.TimeoutExpired:
-        proc.kill()
-        out, err = proc.communicate()
-    return proc.returncode, out, err
 
 
 def _estimates(path: Path) -> list[dict[str, Any]]:
@@ -64,7 +53,7 @@ def test_a_monitor_started_before_the_aircraft_waits_then_monitors(tmp_path: Pat
         assert sim.returncode == 0, sim.stderr
         time.sleep(1.0)
     finally:
-        rc, out, err = _stop(mon)
+        rc, out, err = stop_process(mon, timeout=60.0)
     assert rc == 0, err
     assert "heartbeat from sys1" in err and "Traceback" not in err
     assert "stopped after" in out
