@@ -22,6 +22,7 @@ from typing import Any
 
 import pytest
 import zenoh
+from helpers_foxglove import decode_sdk
 from helpers_process import stop_process
 from mcap.reader import make_reader
 
@@ -122,8 +123,9 @@ def test_alerts_reach_a_zenoh_subscriber_and_the_mcap(tmp_path: Path, free_udp_p
     in_mcap = [json.loads(m.data) for m in topics["/uavfdd/alert"]]
     assert in_mcap == received  # the very same payloads on Zenoh and in MCAP
     assert [m.log_time for m in topics["/uavfdd/alert"]] == [round(a["t_boot"] * 1e9) for a in received]
-    logs = [json.loads(m.data) for m in topics["/uavfdd/log"]]
-    assert [entry["level"] for entry in logs] == [3, 2]
+    logs = [decode_sdk("foxglove.Log", m.data) for m in topics["/uavfdd/log"]]  # alerts and status changes
+    said = [a["message"] for a in received]
+    assert [(lg.message, lg.level) for lg in logs if lg.message in said] == [(said[0], 4), (said[1], 2)]  # ERROR, INFO
     assert len(topics["/uavfdd/estimate"]) > 100 and "/mavlink/SCALED_IMU" in topics
     assert "raised" in out  # the monitor's own summary lists the alerts
 
