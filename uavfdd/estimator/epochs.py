@@ -3,7 +3,7 @@
 An air-data sample opens an epoch at its time; the decision is taken when vehicle time moves past
 it, so channels stamped with the same time are fused into one decision (README, "The method") —
 or as soon as every input expected at that time is in: each input's :class:`Cadence` (its latest
-time and the median interval of its recent times) says whether a sample of it is due at the
+time and its recent intervals) says whether a sample of it is due at the
 epoch's time, so the decision need not wait for the next sample (one IMU period later). Where an
 input's cadence is not known yet, or a sample it promised does not come, the decision waits for
 time to move on as before; a sample that comes at the epoch's time unannounced after an early
@@ -35,8 +35,9 @@ class Cadence:
     KEEP = 8
     """Distinct times kept."""
     TOLERANCE = 0.1
-    """A sample is due at ``t`` if its next time (latest + period) is within this fraction of a period of
-    ``t`` (or :data:`MIN_TOLERANCE_S`): samples that share a decision share its time stamp exactly."""
+    """A sample is due at ``t`` if one of its recent intervals after its latest time lands within this
+    fraction of a period of ``t`` (or :data:`MIN_TOLERANCE_S`): samples that share a decision share its
+    time stamp exactly."""
     MIN_TOLERANCE_S = 0.002
     """s: twice the 1 ms resolution of ``time_boot_ms``."""
     ACTIVE_PERIODS = 3.0
@@ -67,9 +68,13 @@ class Cadence:
         period = self.period()
         if period is None:
             return None if t - last < 1.0 else False
-        if t - last > self.ACTIVE_PERIODS * period:
+        gap = t - last
+        if gap > self.ACTIVE_PERIODS * period:
             return False  # it has stopped: nothing to wait for
-        return abs(last + period - t) <= max(self.TOLERANCE * period, self.MIN_TOLERANCE_S)
+        # due if any recent interval leads from its latest time to ``t``: a schedule need not be regular
+        # (AoA on 2 of every 5 IMU ticks comes 40 and 60 ms apart, and at every airspeed time stamp)
+        tol = max(self.TOLERANCE * period, self.MIN_TOLERANCE_S)
+        return any(abs(b - a - gap) <= tol for a, b in zip(self.times, self.times[1:], strict=False))
 
 
 class EpochClock:
