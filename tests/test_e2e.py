@@ -22,6 +22,8 @@ from typing import Any
 
 import pytest
 import zenoh
+from helpers_foxglove import decode_sdk
+from helpers_process import stop_process
 from mcap.reader import make_reader
 
 from uavfdd.sinks.zenoh_sink import ZenohSettings, open_session
@@ -33,17 +35,6 @@ ENV = {**os.environ, "PYTHONUNBUFFERED": "1"}
 def _uavfdd(*args: str, **kw: Any) -> subprocess.Popen:
     return subprocess.Popen([sys.executable, "-m", "uavfdd", *args], cwd=ROOT, env=ENV, text=True,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, **kw)
-
-
-def _stop(proc: subprocess.Popen, sig: int = signal.SIGTERM, timeout: float = 30.0) -> tuple[int, str, str]:
-    if proc.poll() is None:
-        proc.send_signal(sig)
-    try:
-        out, err = proc.communicate(timeout=timeout)
-    except subprocess.TimeoutExpired:
-        proc.kill()
-        out, err = proc.communicate()
-    return proc.returncode, out, err
 
 
 def _session(endpoint: str) -> zenoh.Session:
@@ -66,6 +57,13 @@ def _read_mcap(path: Path) -> tuple[Any, dict[str, list[Any]]]:
         for _, channel, message in reader.iter_messages():
             topics.setdefault(channel.topic, []).append(message)
     return summary, topics
+
+
+def _listening(monitor: subprocess.Popen) -> subprocess.Popen:
+    """Wait until the monitor says it waits for a heartbeat: its UDP port is bound, its sinks are open."""
+    line = monitor.stderr.readline()
+    assert "waiting for a heartbeat" in line, line + monitor.stderr.read()
+    return monitor
 
 
 def _monitor_args(udp_port: int, endpoint: str, mcap: Path) -> list[str]:
@@ -98,7 +96,7 @@ def _wait_for_estimate(endpoint: str, timeout: float = 40.0) -> dict[str, Any]:
 
 def test_alerts_reach_a_zenoh_subscriber_and_the_mcap(tmp_path: Path, free_udp_port: int, zenoh_endpoint: str) -> None:
     mcap = tmp_path / "e2e.mcap"
-    monitor = _uavfdd(*_monitor_args(free_udp_port, zenoh_endpoint, mcap))
+    monitor = _listening(_uavfdd(*_monitor_args(free_udp_port, zenoh_endpoint, mcap)))
     sub = sim = None
     try:
         # the subscriber keeps retrying its connect until the monitor's session listens
@@ -109,7 +107,7 @@ def test_alerts_reach_a_zenoh_subscriber_and_the_mcap(tmp_path: Path, free_udp_p
         assert sub.returncode == 0, sub_err
         assert sim.wait(120) == 0
     finally:
-        rc, out, err = _stop(monitor)
+        rc, out, err = stop_process(monitor)
         for p in (sub, sim):
             if p is not None and p.poll() is None:
                 p.kill()
@@ -125,8 +123,9 @@ def test_alerts_reach_a_zenoh_subscriber_and_the_mcap(tmp_path: Path, free_udp_p
     in_mcap = [json.loads(m.data) for m in topics["/uavfdd/alert"]]
     assert in_mcap == received  # the very same payloads on Zenoh and in MCAP
     assert [m.log_time for m in topics["/uavfdd/alert"]] == [round(a["t_boot"] * 1e9) for a in received]
-    logs = [json.loads(m.data) for m in topics["/uavfdd/log"]]
-    assert [entry["level"] for entry in logs] == [3, 2]
+    logs = [decode_sdk("foxglove.Log", m.data) for m in topics["/uavfdd/log"]]  # alerts and status changes
+    said = [a["message"] for a in received]
+    assert [(lg.message, lg.level) for lg in logs if lg.message in said] == [(said[0], 4), (said[1], 2)]  # ERROR, INFO
     assert len(topics["/uavfdd/estimate"]) > 100 and "/mavlink/SCALED_IMU" in topics
     assert "raised" in out  # the monitor's own summary lists the alerts
 
@@ -135,7 +134,7 @@ def test_state_queryable_answers_then_sigterm_leaves_a_finished_mcap(
     tmp_path: Path, free_udp_port: int, zenoh_endpoint: str
 ) -> None:
     mcap = tmp_path / "sigterm.mcap"
-    monitor = _uavfdd(*_monitor_args(free_udp_port, zenoh_endpoint, mcap))
+    monitor = _listening(_uavfdd(*_monitor_args(free_udp_port, zenoh_endpoint, mcap)))
     sim = _uavfdd(*_sim_args(free_udp_port, 120.0))
     try:
         first = _wait_for_estimate(zenoh_endpoint)
@@ -152,7 +151,7 @@ def test_state_queryable_answers_then_sigterm_leaves_a_finished_mcap(
             session.close()
         assert later is not None and later["estimate"]["t_boot"] > est["t_boot"]
         assert sim.poll() is None  # still mid-flight
-        rc, out, err = _stop(monitor, signal.SIGTERM)
+        rc, out, err = stop_process(monitor, signal.SIGTERM)
     finally:
         if monitor.poll() is None:
             monitor.kill()

@@ -12,12 +12,11 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field, replace
 
+from .. import checks
 from ..channels import DEG_TO_RAD
 from .baselines.settings import ArduPilotSettings, Px4Settings
 from .methods import DEFAULT_METHOD, PARTS, get_method
 from .params import Q_REF, R_REF, DmaeParams
-from .validation import check_finite as _check
-from .validation import check_positive as _positive
 
 NOISE_PROFILES: dict[str, tuple[tuple[float, ...], tuple[float, ...]]] = {
     # the paper's reference Q and R (Section IV; Q is used as in eq. 41: G Q Gᵀ Δt)
@@ -53,8 +52,8 @@ class AirspeedHypothesisSettings:
     """It takes the main model's no-fault α, β at each airspeed sample (it observes neither)."""
 
     def __post_init__(self) -> None:
-        _check(self, "estimator.airspeed_hypothesis")
-        _positive(self, "estimator.airspeed_hypothesis", "rearm_s", "max_dt_s", "window", "rk2_max_dt")
+        checks.finite(self, "estimator.airspeed_hypothesis")
+        checks.positive(self, "estimator.airspeed_hypothesis", "rearm_s", "max_dt_s", "window", "rk2_max_dt")
         if not 0.0 < self.p_floor < 0.5:
             raise ValueError(f"[estimator.airspeed_hypothesis].p_floor must be in (0, 0.5), got {self.p_floor}")
         if self.floor < 0 or self.attitude_s < 0:
@@ -76,8 +75,8 @@ class StuckSettings:
     """The model's predicted change must exceed this many σ of its own prediction over the window."""
 
     def __post_init__(self) -> None:
-        _check(self, "estimator.stuck")
-        _positive(self, "estimator.stuck", "window_s", "tol", "k_res", "k_sigma")
+        checks.finite(self, "estimator.stuck")
+        checks.positive(self, "estimator.stuck", "window_s", "tol", "k_res", "k_sigma")
 
 
 @dataclass(frozen=True)
@@ -104,8 +103,8 @@ class SensorsSettings:
     reading's movement."""
 
     def __post_init__(self) -> None:
-        _check(self, "estimator.sensors")
-        _positive(self, "estimator.sensors", "keep", "every_s", "min_n", "n_full", "min_noise_airspeed",
+        checks.finite(self, "estimator.sensors")
+        checks.positive(self, "estimator.sensors", "keep", "every_s", "min_n", "n_full", "min_noise_airspeed",
                   "min_noise_deg")
         if not 0 <= self.lag_info <= 1:
             raise ValueError(f"[estimator.sensors].lag_info must be in [0, 1], got {self.lag_info}")
@@ -136,8 +135,8 @@ class WindCheckSettings:
     """... of the opposite sign, and ``|f + b̂| ≤ end_k √(σ_f² + σ_b²)``."""
 
     def __post_init__(self) -> None:
-        _check(self, "estimator.wind_check")
-        _positive(self, "estimator.wind_check", "k_min", "end_z", "end_k")
+        checks.finite(self, "estimator.wind_check")
+        checks.positive(self, "estimator.wind_check", "k_min", "end_z", "end_k")
         if self.k_max < self.k_min or self.k_per_rms < 0 or self.floor < 0:
             raise ValueError("[estimator.wind_check]: need k_max >= k_min, k_per_rms >= 0, floor >= 0")
 
@@ -158,8 +157,8 @@ class HealSettings:
     """s: how long a near miss is remembered."""
 
     def __post_init__(self) -> None:
-        _check(self, "estimator.heal")
-        _positive(self, "estimator.heal", "k", "memory_s")
+        checks.finite(self, "estimator.heal")
+        checks.positive(self, "estimator.heal", "k", "memory_s")
 
 
 @dataclass(frozen=True)
@@ -170,7 +169,7 @@ class LateJoinSettings:
     """s: a channel that is a candidate within this long of the fault's onset joins it freely."""
 
     def __post_init__(self) -> None:
-        _check(self, "estimator.late_join")
+        checks.finite(self, "estimator.late_join")
         if self.window_s < 0:
             raise ValueError(f"[estimator.late_join].window_s must be >= 0, got {self.window_s}")
 
@@ -229,8 +228,8 @@ class EstimatorSettings:
             raise ValueError(f"[estimator].without: method {self.method} has no part(s) {bad}; "
                              f"its parts: {list(m.parts) or 'none'}")
         self.noise()
-        _check(self, "estimator")
-        _positive(self, "estimator", "window", "airspeed_floor", "max_imu_gap_s", "epoch_timeout_s",
+        checks.finite(self, "estimator")
+        checks.positive(self, "estimator", "window", "airspeed_floor", "max_imu_gap_s", "epoch_timeout_s",
                   "status_period_s", "estimate_every")
         for name in ("warmup_s", "late_tolerance_s", "startup_s"):
             if getattr(self, name) < 0:

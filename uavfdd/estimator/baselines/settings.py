@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from ..validation import check_finite, check_nonnegative, check_positive
+from ... import checks
 
 
 @dataclass(frozen=True)
@@ -70,11 +70,11 @@ class Px4Settings:
 
     def __post_init__(self) -> None:
         t = "estimator.px4"
-        check_finite(self, t)
-        check_positive(self, t, "rate_hz", "innov_integ_threshold", "dt_min_s", "dt_max_s", "stuck_timeout_s",
+        checks.finite(self, t)
+        checks.positive(self, t, "rate_hz", "innov_integ_threshold", "dt_min_s", "dt_max_s", "stuck_timeout_s",
                        "missing_timeout_s", "stall_speed", "gnss_timeout_s", "tas_noise", "beta_noise", "tas_gate",
                        "beta_gate", "fuse_interval_s", "velocity_sigma")
-        check_nonnegative(self, t, "innov_threshold", "t_stop_s", "stuck_epsilon", "reset_blackout_s", "wind_nsd",
+        checks.non_negative(self, t, "innov_threshold", "t_stop_s", "stuck_epsilon", "reset_blackout_s", "wind_nsd",
                           "init_heading_error_deg", "init_beta_error_deg")
         if self.dt_max_s < self.dt_min_s:
             raise ValueError(f"[{t}]: need dt_max_s >= dt_min_s")
@@ -132,10 +132,10 @@ class ArduPilotSettings:
 
     def __post_init__(self) -> None:
         t = "estimator.ardupilot"
-        check_finite(self, t)
-        check_positive(self, t, "rate_hz", "check_interval_s", "wind_gate", "disabled_gate_scale", "health_data_age_s",
+        checks.finite(self, t)
+        checks.positive(self, t, "rate_hz", "check_interval_s", "wind_gate", "disabled_gate_scale", "health_data_age_s",
                        "gnss_timeout_s", "eas_noise", "tas_gate", "ekf_dt_s", "beta_var", "beta_clip", "wind_var_min")
-        check_nonnegative(self, t, "wind_max", "wind_p_nse", "wind_pscale", "velocity_sigma")
+        checks.non_negative(self, t, "wind_max", "wind_p_nse", "wind_pscale", "velocity_sigma")
         if not (0 < self.fail_coeff < 1 and 0 < self.pass_coeff < 1):
             raise ValueError(f"[{t}]: fail_coeff and pass_coeff must be in (0, 1)")
         if not 0 <= self.disable_below < self.enable_above <= 1:
