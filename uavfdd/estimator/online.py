@@ -142,18 +142,23 @@ class VehicleEstimator:
             return out
         if isinstance(sample, Imu):
             self._on_imu(sample, out)
-        elif isinstance(sample, Attitude):
-            self._on_measurement(t, (3, 4, 5), (sample.roll, sample.pitch, sample.yaw), out)
-        elif isinstance(sample, Airspeed):
-            self._on_measurement(t, (0,), (sample.tas,), out)
-        elif isinstance(sample, AngleOfAttack):
-            self._on_measurement(t, (1,), (sample.alpha,), out)
-        elif isinstance(sample, Sideslip):
-            self._on_measurement(t, (2,), (sample.beta,), out)
-        elif isinstance(sample, GroundVelocity):
-            self._on_ground_velocity(sample)
         else:
-            return out
+            if isinstance(sample, Attitude):
+                self._on_measurement(t, (3, 4, 5), (sample.roll, sample.pitch, sample.yaw), out)
+            elif isinstance(sample, Airspeed):
+                self._on_measurement(t, (0,), (sample.tas,), out)
+            elif isinstance(sample, AngleOfAttack):
+                self._on_measurement(t, (1,), (sample.alpha,), out)
+            elif isinstance(sample, Sideslip):
+                self._on_measurement(t, (2,), (sample.beta,), out)
+            elif isinstance(sample, GroundVelocity):
+                self._on_ground_velocity(sample)
+            else:
+                return out
+            epochs = self.epochs
+            epochs.seen(type(sample).__name__, t)
+            if self.parts is not None and epochs.complete():  # every input due at its time is in
+                self._decide(out)
         if t > self.t_last:
             self.t_last = t
         if self.t_last - self.t_last_status >= self.settings.status_period_s:
@@ -285,9 +290,10 @@ class VehicleEstimator:
         main = MainModel(s.dmae_params(chans, self.epochs.rate()), z, floors,
                          HealMemory(s.heal) if s.has("heal") else None, calls_airspeed=airspeed is None,
                          absorb_airspeed=airspeed is not None and s.has("main_vanes_only"), tally=tally)
-        return Parts(main, airspeed,
-                     DriftCheck(s.wind_check, z, floors[0]) if s.has("wind_check") else None,
-                     LateJoin(s.late_join, chans, z, floors) if s.has("late_join") else None)
+        drift = DriftCheck(s.wind_check, z, floors[0]) if s.has("wind_check") else None
+        if drift is not None and 0 in chans:  # the wind triangle tells which side of a step is healthy
+            (airspeed if airspeed is not None else main).reference = drift.ends_offset
+        return Parts(main, airspeed, drift, LateJoin(s.late_join, chans, z, floors) if s.has("late_join") else None)
 
     # ---- time and measurement updates ---------------------------------------------------------
     def _propagate_to(self, t: float, u: np.ndarray, out: list[Output], u_start: np.ndarray | None = None) -> None:

@@ -2,10 +2,12 @@
 
 Merged in: ``counters.queue_depth``, ``counters.dropped``, ``counters.rate_hz`` (IMU samples per
 second of vehicle time), a ``pipeline`` table (queue and drop counters, samples and raw records
-taken, sink errors), the ``link`` table, the ``ingest`` statistics with the ``sources`` chosen
-per channel, and ``provenance``: who signs the payloads (``payloads``: algorithm, key id and public key,
-or None when unsigned) and the MAVLink signing state of the link (``link``, see
-:meth:`uavfdd.ingest.signing.LinkSigning.as_dict`), so an MCAP records both with every status.
+taken, sink errors), the ``link`` table with the vehicle's link statistics (``link.stats``: packets
+received, lost from MAVLink sequence gaps, % loss, rate; :mod:`uavfdd.ingest.link_stats`), the
+``ingest`` statistics with the ``sources`` chosen per channel, and ``provenance``: who signs the
+payloads (``payloads``: algorithm, key id and public key, or None when unsigned) and the MAVLink
+signing state of the link (``link``, see :meth:`uavfdd.ingest.signing.LinkSigning.as_dict`), so an
+MCAP records both with every status.
 """
 
 from __future__ import annotations
@@ -66,8 +68,9 @@ class StatusDecorator:
             "raw": self._summary.raw_messages,
             "sink_errors": dict(self._sinks.error_counts),
         }
-        out["link"] = self._link.payload(est.sysid)
         stats = self._ingest_stats(est.sysid)
+        out["link"] = self._link.payload(est.sysid)
+        out["link"]["stats"] = (stats.get("link_stats") or {}).get("total")
         out["ingest"] = stats
         out["sources"] = stats.get("sources", {})
         link_signing = (stats.get("link") or {}).get("signing") or {"state": "off"}

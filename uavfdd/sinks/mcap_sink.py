@@ -18,6 +18,12 @@ and counts ``write_errors``. :meth:`McapSink.close` writes the summary and foote
 and safe to call from a signal handler (a close that interrupts a write is deferred until the write
 returns).
 
+A write that fails (a full disk, an I/O error) raises :class:`McapWriteError` once, so the pipeline
+reports it, and recording stops. On close the file is cut back to its last flush that succeeded (a
+record boundary: every chunk before it whole) and ended there (data end and footer, no summary), so it
+opens as a finished MCAP holding everything up to that point; should even that fail, the cut file is a
+clean prefix for :func:`recover`. A file that cannot be written at all (``/dev/full``) fails at once.
+
 Recovering a file after SIGKILL or power loss (no summary/footer)::
 
     python tools/recover_mcap.py flight.mcap flight-recovered.mcap
@@ -30,6 +36,7 @@ prefix, in order, of what was written.
 
 from __future__ import annotations
 
+import contextlib
 import io
 import os
 import struct
@@ -40,18 +47,19 @@ from typing import Any
 
 import foxglove
 from foxglove.mcap import MCAPCompression, MCAPWriteOptions
+from mcap.data_stream import RecordBuilder
 from mcap.exceptions import McapError
-from mcap.records import Channel, Message, Metadata, Schema
+from mcap.records import Channel, DataEnd, Footer, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
-from mcap.writer import CompressionType, Writer
+from mcap.writer import MCAP0_MAGIC, CompressionType, Writer
 
-from .. import __version__
+from .. import __version__, checks
 from ..samples import RawMessage
 from ._common import CloseGuard
 from .base import BaseSink
 from .topics import Topics, mavlink_schema, time_ns
 
-__all__ = ["McapSettings", "McapSink", "mavlink_schema", "recover", "time_ns"]
+__all__ = ["McapSettings", "McapSink", "McapWriteError", "mavlink_schema", "recover", "time_ns"]
 
 LIBRARY = f"uavfdd {__version__}"
 
@@ -72,11 +80,14 @@ class McapSettings:
 
     def __post_init__(self) -> None:
         if self.compression not in _COMPRESSION:
-            raise ValueError(f"mcap.compression must be one of {sorted(_COMPRESSION)}, got {self.compression!r}")
-        if self.chunk_size < 1024:
-            raise ValueError(f"mcap.chunk_size must be at least 1024 bytes, got {self.chunk_size}")
-        if not self.flush_interval_s > 0:
-            raise ValueError(f"mcap.flush_interval_s must be > 0, got {self.flush_interval_s}")
+            raise ValueError(f"[mcap].compression must be one of {sorted(_COMPRESSION)}, got {self.compression!r}")
+        checks.within(self, "mcap", "chunk_size", 1024, 1 << 30)
+        checks.finite(self, "mcap")
+        checks.positive(self, "mcap", "flush_interval_s")
+
+
+class McapWriteError(OSError):
+    """Writing the MCAP file failed (e.g. no space left on the device); recording has stopped."""
 
 
 class _File(io.RawIOBase):
@@ -98,7 +109,11 @@ class _File(io.RawIOBase):
             raise
 
     def seek(self, offset: int, whence: int = 0) -> int:
-        return self.fh.seek(offset, whence)
+        try:
+            return self.fh.seek(offset, whence)  # a buffered file writes its buffer first
+        except OSError as exc:
+            self.error = self.error or exc
+            raise
 
     def tell(self) -> int:
         return self.fh.tell()
@@ -127,7 +142,10 @@ class _File(io.RawIOBase):
         except OSError:
             pass  # kept in ``error``
         finally:
-            self.fh.close()
+            try:
+                self.fh.close()  # closes the file even when its last flush fails
+            except OSError as exc:
+                self.error = self.error or exc
 
 
 class McapSink(BaseSink):
@@ -142,7 +160,10 @@ class McapSink(BaseSink):
         self.settings = settings
         self.path = settings.path
         self._clock = clock
-        self._fh = _File(settings.path)
+        try:
+            self._fh = _File(settings.path)
+        except OSError as exc:
+            raise McapWriteError(f"cannot write the MCAP file {settings.path}: {exc}") from exc
         self._context = foxglove.Context()
         options = MCAPWriteOptions(compression=_SDK_COMPRESSION[settings.compression], profile="",
                                    chunk_size=settings.chunk_size, compression_threads=0)
@@ -150,9 +171,19 @@ class McapSink(BaseSink):
         self.topics = Topics(self._context)
         self._last_flush = clock()
         self._write_errors = 0
+        self.failure: str | None = None
+        """Why writing failed (None while it works)."""
         self._guard = CloseGuard(self._close_now)
-        self._writer.write_metadata(
-            "uavfdd", {"version": __version__, "library": LIBRARY, "time_base": "vehicle boot clock (t_boot), ns"})
+        with contextlib.suppress(OSError, RuntimeError):  # kept in ``_fh.error``
+            self._writer.write_metadata(
+                "uavfdd", {"version": __version__, "library": LIBRARY, "time_base": "vehicle boot clock (t_boot), ns"})
+            self._writer.flush()  # the header on disk now: a file that cannot be written fails here
+        if self._fh.error is not None:
+            exc = self._fh.error
+            with contextlib.suppress(Exception):
+                self._writer.close()
+            self._fh.close()
+            raise McapWriteError(f"cannot write the MCAP file {settings.path}: {exc}") from exc
 
     @property
     def stats(self) -> dict[str, int]:
@@ -202,34 +233,94 @@ class McapSink(BaseSink):
         if self._fh.error is not None:  # the writer is broken from its first failed write on
             self._write_errors += 1
             return
-        log(item)
+        try:
+            log(item)
+        except (OSError, RuntimeError):
+            pass  # the writer's error from a failed write: kept in ``_fh.error``
         if self._fh.error is not None:
-            self._write_errors += 1
+            self._failed()
         elif self._clock() - self._last_flush >= self.settings.flush_interval_s:
             self._flush_now()
 
+    def _failed(self) -> None:
+        """A write failed: recording stops; raised once, so the pipeline reports it."""
+        self._write_errors += 1
+        if self.failure is None:
+            exc = self._fh.error
+            self.failure = f"{type(exc).__name__}: {exc}"
+            raise McapWriteError(f"writing {self.path} failed ({exc}): recording stopped, the file keeps "
+                                 "what was written before") from exc
+
     def _flush_now(self) -> None:
+        self._last_flush = self._clock()
+        if self._fh.error is not None:
+            return
         try:
             self._writer.flush()
             if self.settings.fsync:
                 os.fsync(self._fh.fileno())
         except (OSError, RuntimeError):
-            self._write_errors += 1
-        self._last_flush = self._clock()
+            if self._fh.error is None:
+                self._write_errors += 1
+        if self._fh.error is not None:
+            self._failed()
 
     def _close_now(self) -> None:
         try:
             if self._fh.error is None:
-                self._writer.write_metadata("uavfdd.stats", {k: str(v) for k, v in self.stats.items()})
-            self._writer.close()
-            self._fh.flush()
-            if self.settings.fsync:
-                os.fsync(self._fh.fileno())
-        except (OSError, RuntimeError):
-            self._write_errors += 1
+                with contextlib.suppress(OSError, RuntimeError):  # kept in ``_fh.error``
+                    self._writer.write_metadata("uavfdd.stats", {k: str(v) for k, v in self.stats.items()})
+                    self._writer.close()
+                    self._fh.flush()
+                    if self.settings.fsync:
+                        os.fsync(self._fh.fileno())
+            else:
+                with contextlib.suppress(OSError, RuntimeError):
+                    self._writer.close()
         finally:
             self.topics.close()
             self._fh.close()
+        if self._fh.error is not None:
+            self._write_errors += 1
+            if self.failure is None:
+                self.failure = f"{type(self._fh.error).__name__}: {self._fh.error}"
+            if _end_at(self.path, max(self._fh.flushed, _whole_records(self.path))):
+                raise McapWriteError(f"{self.path} ended early ({self.failure}): it holds what was flushed "
+                                     "before the failure")
+            raise McapWriteError(f"{self.path} ended early ({self.failure}) and could not be finished: "
+                                 "python tools/recover_mcap.py reads what it holds")
+
+
+def _whole_records(path: str) -> int:
+    """Bytes at the start of the MCAP file ``path`` that are whole records (CRCs checked): where a file
+    whose writing failed can be cut (0 if not even its magic is whole)."""
+    good = 0
+    try:
+        with open(path, "rb") as fh:
+            reader = StreamReader(fh, validate_crcs=True)
+            for record in reader.records:
+                if isinstance(record, (DataEnd, Footer)):
+                    break
+                good = reader._stream.count  # past the last record read (a chunk: all of it)
+    except Exception:  # noqa: BLE001 - a truncated or damaged record (zstd errors too): stop there
+        pass
+    return good
+
+
+def _end_at(path: str, size: int) -> bool:
+    """Cut the file at ``path`` back to ``size`` bytes (a record boundary) and end it there: data end and
+    a footer without a summary, which a reader reads in order. True if the end was written."""
+    end = RecordBuilder()
+    DataEnd(0).write(end)
+    Footer(0, 0, 0).write(end)
+    try:
+        with open(path, "r+b", buffering=0) as fh:
+            fh.truncate(size)
+            fh.seek(size)
+            tail = end.end() + MCAP0_MAGIC
+            return fh.write(tail) == len(tail)
+    except OSError:
+        return False
 
 
 def recover(in_path: str | os.PathLike[str], out_path: str | os.PathLike[str], *, compression: str = "zstd") -> int:
