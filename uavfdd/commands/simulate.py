@@ -32,7 +32,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     )
     p.add_argument("--fault", action="append", default=[], metavar="SPEC", help="e.g. airspeed:bias:40:60:4, aoa:bias:80:95:3")
     p.add_argument("--faults", metavar="FILE", help="JSON fault schedule (SI units)")
-    p.add_argument("--paper-faults", choices=("consecutive", "simultaneous"), help="the reference scenarios (SPEC §6)")
+    p.add_argument("--paper-faults", choices=("consecutive", "simultaneous"), help="the paper's two reference fault scenarios (README: Reproduction of the paper)")
     p.add_argument("--duration", type=float, default=60.0, help="flight time, s (default 60)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", metavar="NAME.tlog", help="write the telemetry log and NAME.truth.json beside it")

@@ -72,7 +72,7 @@ class ReviewSettings:
 
 
 PAPER_SPEED_LIMIT = 400.0
-"""m/s: plausibility limit for the paper profile (about 256 m/s at 5000 m, SPEC §6)."""
+"""m/s: plausibility limit for the paper profile (the paper's reference flight reaches about 256 m/s at 5000 m; README: Reproduction of the paper)."""
 
 
 def with_profile_limits(settings: ReviewSettings) -> ReviewSettings:
