@@ -160,6 +160,23 @@ def test_an_onset_stands_while_the_reading_holds_it_and_a_gust_lets_go() -> None
         assert math.isnan(anchor.r0) and anchor.stands(2.0)
 
 
+def test_the_time_a_reading_has_let_go_of_an_onset_counts_from_the_first_time() -> None:
+    """``let_go_for`` is 0 at the first let-go and the vehicle time since then after it, whatever the
+    reading does in between; it starts again once the model stops winning or restarts."""
+    anchor = OnsetAnchor(1.0)
+    for k in range(12):
+        anchor.note(0.1 * k, 0.0)
+    anchor.follow(True)
+    assert anchor.let_go_for(1.2) == 0.0
+    assert anchor.let_go_for(1.7) == pytest.approx(0.5)
+    anchor.note(1.8, 2.0)  # the reading holds the bias again for a moment: the clock keeps running
+    assert anchor.stands(2.0) and anchor.let_go_for(2.2) == pytest.approx(1.0)
+    anchor.follow(False)
+    assert math.isnan(anchor.t_let_go) and anchor.let_go_for(3.0) == 0.0
+    anchor.restart()
+    assert math.isnan(anchor.t_let_go)
+
+
 # ---- heal memory -----------------------------------------------------------------------------------
 def test_near_misses_are_k_sigma_innovations_while_watching() -> None:
     assert near_miss(5.0, 2.25, 0.25, True, 4.5, None) == (5.0, 2.25, 0.25)  # 4.5 σ exactly

@@ -135,6 +135,35 @@ def test_a_sideslip_that_never_moves_is_absent_not_stuck() -> None:
     assert "sideslip" not in status["sensors"] and status["sensors"]["airspeed"]["n"] > 0
 
 
+def test_refits_and_status_wait_for_a_call_between_epochs() -> None:
+    """The sensors' refits (a few ms each) and the status never run in a call that decides an epoch
+    or leaves one open, one refit per call; they all still happen (every 10 s per channel, the
+    status every second, each within a second of falling due). Airspeed and AoA, no sideslip."""
+    est = VehicleEstimator(1, EstimatorSettings())
+    calls: list[tuple[float, bool, int, bool]] = []  # (t, decided or epoch open, refits, status)
+    refits = [0]
+    for ln in est.sensors.learners if est.sensors else []:
+        real = ln.refit
+
+        def counted(real=real) -> bool:
+            done = real()
+            refits[0] += int(done)
+            return done
+
+        ln.refit = counted
+    for s in _flight(None, 3000):
+        before = refits[0]
+        out = est.feed(s)
+        busy = est.epochs.pending or any(k == "estimate" for k, _ in out)
+        calls.append((s.t, busy, refits[0] - before, any(k == "status" for k, _ in out)))
+    assert all(n <= 1 for _, _, n, _ in calls)
+    assert not [c for c in calls if c[1] and (c[2] or c[3])]
+    t_end = calls[-1][0] - calls[0][0]
+    assert refits[0] >= 2 * int((t_end - 10.0) / 10.0)  # both channels, every 10 s after their first 100 values
+    status_t = [c[0] for c in calls if c[3]]
+    assert len(status_t) >= int(t_end) - 1 and max(np.diff(status_t)) <= 2.0
+
+
 def test_an_absent_channel_that_starts_moving_joins_the_fault_vector() -> None:
     est = VehicleEstimator(1, EstimatorSettings())
     samples = _flight(0.0, 600) + [Sideslip(13.0 + 0.05 * k, 1, 0.001 * (k % 3)) for k in range(5)]

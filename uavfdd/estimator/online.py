@@ -56,6 +56,9 @@ from .vehicle_file import VehicleSettings
 Output = tuple[str, dict[str, Any]]
 """A payload the estimator produced: ``("estimate" | "alert" | "status", payload)``."""
 
+HOUSEKEEPING_WAIT_S = 1.0
+"""s of vehicle time that a refit or a status may wait for a call that decides nothing."""
+
 
 @dataclass
 class Parts:
@@ -161,9 +164,24 @@ class VehicleEstimator:
                 self._decide(out)
         if t > self.t_last:
             self.t_last = t
-        if self.t_last - self.t_last_status >= self.settings.status_period_s:
-            out.append(("status", self.status()))
+        self._housekeeping(out)
         return out
+
+    def _housekeeping(self, out: list[Output]) -> None:
+        """The periodic work that decides nothing — a sensor refit (one channel per call, a few ms
+        each) and the status — in a call between epochs (none open, none decided in it), so that it
+        never delays an estimate: an open epoch's last input may be the very next sample (unless it
+        has waited :data:`HOUSEKEEPING_WAIT_S` of vehicle time for such a call)."""
+        decided = self.epochs.pending or any(kind == "estimate" for kind, _ in out)
+        t = self.t_last
+        bank = self.sensors
+        if bank is not None and bank.refits_due():
+            due = min(ln.due for ln in bank.learners if ln.due is not None)
+            if (not decided or t - due >= HOUSEKEEPING_WAIT_S) and bank.refit_one() is not None:
+                self._use_noise(t)
+        late = t - self.t_last_status - self.settings.status_period_s
+        if late >= 0 and (not decided or late >= HOUSEKEEPING_WAIT_S):
+            out.append(("status", self.status()))
 
     def flush(self) -> list[Output]:
         """End of data: take the pending decision and report status."""
@@ -497,6 +515,10 @@ class VehicleEstimator:
             if a.finding is not None:
                 if a.finding.kind == "bias" and not self.alerts.raised(0) and not self.onset_stands(a.finding.bias):
                     self.counters.extra.add("onset_gusts")  # the reading let go of it: a gust
+                    if self.onset is not None and self.onset.let_go_for(t) >= self.settings.airspeed_hypothesis.rearm_s:
+                        p.airspeed.rearm(*p.main.nf_state())
+                        self.onset.follow(False)
+                        self.counters.extra.add("onset_rearms")
                 else:
                     others.setdefault(0, a.finding)
             # the airspeed is the airspeed hypothesis's to call, and what is published for it is its own

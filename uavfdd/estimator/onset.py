@@ -10,7 +10,10 @@ within the sensor's lag. So while an onset is being confirmed, a bias finding of
 only while the reading's displacement since the onset, ``d = r_now − r₀``, is nearer ``f`` than
 none: ``d f > f² / 2``. ``r₀`` is the median of ``r`` over the ``window_s`` before the model's win
 (the readings before the one that won it); the turbulence the IMU does not see moves ``d`` as a
-random walk over the few readings of a confirmation only.
+random walk over the few readings of a confirmation only. A bias the reading has let go of for
+``rearm_s`` returns the hypothesis to no-fault, as an insignificant one does: left to win, the
+fault filter holds the gust's bias for seconds while the turbulence carries ``d`` across ``f/2``
+now and then, and one such streak raised it (``sitl_nofault.tlog``'s loiter: +2.0 m/s, 4.4 s).
 """
 
 from __future__ import annotations
@@ -33,6 +36,8 @@ class OnsetAnchor:
         self._r: deque[tuple[float, float]] = deque()
         self.r0 = math.nan
         """The residual before the onset being confirmed (NaN: no onset running)."""
+        self.t_let_go = math.nan
+        """When the reading first let go of the running onset's bias (NaN: it has not)."""
 
     def note(self, t: float, r: float) -> None:
         """A reading's residual ``r`` (units of the reading) at ``t``."""
@@ -45,6 +50,7 @@ class OnsetAnchor:
         first such decision, forget the anchor when it lets go."""
         if not winning:
             self.r0 = math.nan
+            self.t_let_go = math.nan
         elif math.isnan(self.r0) and len(self._r) >= 2:
             self.r0 = statistics.median(r for _, r in list(self._r)[:-1])
 
@@ -54,6 +60,16 @@ class OnsetAnchor:
             return True
         return persists(self._r[-1][1] - self.r0, f)
 
+    def let_go_for(self, t: float) -> float:
+        """The reading let go of the running onset's bias at ``t`` (s of vehicle time): how long since
+        it first did (0 the first time). A step that stays in the reading is raised within its
+        confirmation; a gust's bias that the fault filter keeps is not in the reading, which only
+        wanders across ``f/2`` with the turbulence now and then."""
+        if math.isnan(self.t_let_go):
+            self.t_let_go = t
+        return t - self.t_let_go
+
     def restart(self) -> None:
         self._r.clear()
         self.r0 = math.nan
+        self.t_let_go = math.nan

@@ -28,7 +28,8 @@ change the IMU alone says the true value made. From the pairs ``(Δy, Δm)`` the
   τ = 0.3 s at 10 Hz) and sharpen every gust.
 
 :class:`SensorLearner` keeps the recent pairs of one channel and refits every ``every_s``; its
-:class:`Learned` says how settled each value is. The math is pure functions of arrays, shared by
+:class:`Learned` says how settled each value is. The online estimator refits one channel at a time,
+in a call that decided nothing (:meth:`SensorBank.refit_one`), so a refit never delays an estimate. The math is pure functions of arrays, shared by
 the online learner and ``uavfdd calibrate``.
 """
 
@@ -242,14 +243,18 @@ class SensorLearner:
         self._t_fit = -math.inf
         self._lag = (0.0, 0.0)  # (τ, share of the movement explained) of the best-identified fit
         self._last: tuple[float, float, float] | None = None  # (t, y, m) of the last reading
+        self.due: float | None = None
+        """Time of the reading after which a refit is due (None: none is)."""
 
     def copy_of(self, y: float) -> bool:
         """``y`` is a copy of the last reading (an exact repeat, where repeats are copies)."""
         return self.copies and self._last is not None and y == self._last[1]
 
-    def observe(self, t: float, y: float, m: float, use: bool = True) -> None:
+    def note(self, t: float, y: float, m: float, use: bool = True) -> None:
         """A reading ``y`` at ``t`` with the model's running prediction ``m``; ``use`` False: count
-        it but leave it out of the statistics (a frozen or alerting channel's reading)."""
+        it but leave it out of the statistics (a frozen or alerting channel's reading). Where a refit
+        is due (every ``every_s`` once ``min_n`` new values are in) :attr:`due` says since when;
+        :meth:`refit` does it (a few ms: the caller chooses when)."""
         self.n_msgs += 1
         if math.isnan(self._t_first):
             self._t_first = t
@@ -271,7 +276,20 @@ class SensorLearner:
         self._h.append(h)
         if self.n >= self.min_n and t - self._t_fit >= self.every_s:
             self._t_fit = t
-            self.learned = self.fit(t)
+            self.due = t
+
+    def observe(self, t: float, y: float, m: float, use: bool = True) -> None:
+        """:meth:`note` the reading and refit at once where a refit is due."""
+        self.note(t, y, m, use)
+        self.refit()
+
+    def refit(self) -> bool:
+        """Refit if a refit is due (:attr:`due`); True if it did."""
+        if self.due is None:
+            return False
+        self.learned = self.fit(self.due)
+        self.due = None
+        return True
 
     def restart(self) -> None:
         """The estimator restarted: the model's running prediction starts anew (what was learned stays)."""
@@ -408,12 +426,23 @@ class SensorBank:
         ``use``: the reading may teach the learner (not frozen, no alert on the channel)."""
         ln = self.learners[c]
         copy = ln.copy_of(y)
-        ln.observe(t, y, self.m[c], use)
+        ln.note(t, y, self.m[c], use)
         tau, t0 = self.lag(c), self._t_prev[c]
         a = math.exp(-(t - t0) / tau) if tau > 0 and t > t0 else 0.0  # NaN t0: False
         self.ell[c] = a * self.ell[c] + (1.0 - a) * self.m[c]
         self._t_prev[c] = t
         return copy, y + (self.m[c] - self.ell[c])
+
+    def refits_due(self) -> bool:
+        return any(ln.due is not None for ln in self.learners)
+
+    def refit_one(self) -> int | None:
+        """Refit the first channel whose refit is due (one at a time: each takes a few ms); its index,
+        or None if none was due."""
+        for c, ln in enumerate(self.learners):
+            if ln.refit():
+                return c
+        return None
 
     def payload(self, channels: Sequence[int]) -> dict[str, dict[str, object]]:
         """Per channel: the learned values in display units, their settledness, and what is used."""
