@@ -15,8 +15,6 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
-
 SAME_TIME_S = 1e-9
 """s: times this close are the same time stamp (ms and µs stamps of one instant differ in the last bit)."""
 
@@ -25,8 +23,17 @@ def rate_hz(times: list[float]) -> float | None:
     """Sample rate (Hz) from the median interval of recent sample times (None if unknown)."""
     if len(times) < 3:
         return None
-    d = float(np.median(np.diff(times)))
+    d = median_interval(times)
     return 1.0 / d if d > 1e-3 else None
+
+
+def median_interval(times: list[float]) -> float:
+    """The median of the intervals between consecutive ``times`` (at least two), as ``np.median`` of
+    ``np.diff`` gives it, in plain Python: the lists are a few times long and this runs at every
+    check of an epoch (numpy's call overhead was a third of the estimator's time)."""
+    d = sorted(b - a for a, b in zip(times, times[1:], strict=False))
+    n = len(d)
+    return d[n // 2] if n % 2 else (d[n // 2 - 1] + d[n // 2]) / 2.0
 
 
 class Cadence:
@@ -45,17 +52,21 @@ class Cadence:
 
     def __init__(self) -> None:
         self.times: list[float] = []
+        self._period: float | None = None
 
     def note(self, t: float) -> None:
         if self.times and t < self.times[-1]:
             self.times = []  # time went back (a reboot): learn the cadence again
+            self._period = None
         if not self.times or t > self.times[-1]:
             self.times.append(t)
             del self.times[:-self.KEEP]
+            r = rate_hz(self.times)
+            self._period = None if r is None else 1.0 / r
 
     def period(self) -> float | None:
-        r = rate_hz(self.times)
-        return None if r is None else 1.0 / r
+        """s: the median interval of the recent times (None while unknown)."""
+        return self._period
 
     def blocks(self, t: float) -> bool | None:
         """Does an epoch at ``t`` wait for this input? True if a sample of it is due at ``t`` and not in

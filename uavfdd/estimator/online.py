@@ -172,14 +172,18 @@ class VehicleEstimator:
         each) and the status — in a call between epochs (none open, none decided in it), so that it
         never delays an estimate: an open epoch's last input may be the very next sample (unless it
         has waited :data:`HOUSEKEEPING_WAIT_S` of vehicle time for such a call)."""
-        decided = self.epochs.pending or any(kind == "estimate" for kind, _ in out)
         t = self.t_last
         bank = self.sensors
-        if bank is not None and bank.refits_due():
-            due = min(ln.due for ln in bank.learners if ln.due is not None)
+        refit = bank is not None and bank.refits_due
+        late = t - self.t_last_status - self.settings.status_period_s
+        if not refit and late < 0:
+            return
+        decided = self.epochs.pending or any(kind == "estimate" for kind, _ in out)
+        if refit:
+            assert bank is not None
+            due = min((ln.due for ln in bank.learners if ln.due is not None), default=t)
             if (not decided or t - due >= HOUSEKEEPING_WAIT_S) and bank.refit_one() is not None:
                 self._use_noise(t)
-        late = t - self.t_last_status - self.settings.status_period_s
         if late >= 0 and (not decided or late >= HOUSEKEEPING_WAIT_S):
             out.append(("status", self.status()))
 

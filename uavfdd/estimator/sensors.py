@@ -372,6 +372,8 @@ class SensorBank:
         self._x = (0.0, 0.0, 0.0)
         self._t_prev = [math.nan, math.nan, math.nan]
         self.floor = (s.min_noise_airspeed, s.min_noise_deg * math.pi / 180.0, s.min_noise_deg * math.pi / 180.0)
+        self.refits_due = False
+        """Some channel's refit is due (:meth:`refit_one` does one)."""
 
     def restart(self, x: tuple[float, float, float]) -> None:
         """The estimator (re)started at state ``x`` (V, α, β)."""
@@ -427,21 +429,22 @@ class SensorBank:
         ln = self.learners[c]
         copy = ln.copy_of(y)
         ln.note(t, y, self.m[c], use)
+        if ln.due is not None:
+            self.refits_due = True
         tau, t0 = self.lag(c), self._t_prev[c]
         a = math.exp(-(t - t0) / tau) if tau > 0 and t > t0 else 0.0  # NaN t0: False
         self.ell[c] = a * self.ell[c] + (1.0 - a) * self.m[c]
         self._t_prev[c] = t
         return copy, y + (self.m[c] - self.ell[c])
 
-    def refits_due(self) -> bool:
-        return any(ln.due is not None for ln in self.learners)
-
     def refit_one(self) -> int | None:
         """Refit the first channel whose refit is due (one at a time: each takes a few ms); its index,
         or None if none was due."""
         for c, ln in enumerate(self.learners):
             if ln.refit():
+                self.refits_due = any(o.due is not None for o in self.learners)
                 return c
+        self.refits_due = False
         return None
 
     def payload(self, channels: Sequence[int]) -> dict[str, dict[str, object]]:
