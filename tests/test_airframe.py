@@ -3,10 +3,15 @@ and a flight in segments that is the same flight."""
 
 from __future__ import annotations
 
+import argparse
+
 import numpy as np
 import pytest
 
+from uavfdd.commands import simulate as simulate_cmd
+from uavfdd.estimator.model import f_with_turbulence, wrap_angle
 from uavfdd.sim.airframe import (
+    AIRFRAMES,
     AirframeParams,
     AirframeStream,
     _foh,
@@ -15,6 +20,8 @@ from uavfdd.sim.airframe import (
     respond,
     system,
 )
+from uavfdd.sim.truth import TruthStream, generate_truth
+from uavfdd.sim.vehicle import SimSettings, build_flight, truth_document
 
 
 def test_closed_loop_is_stable_with_a_short_period_and_a_damped_phugoid():
@@ -106,3 +113,116 @@ def test_airframe_params_are_checked():
         AirframeParams(k_h=float("nan"))
     with pytest.raises(ValueError, match="trim"):
         system(0.0, 0.0, 1.2)
+
+
+def test_truth_on_the_linear_airframe_satisfies_eq21():
+    # the linear model decides how the aircraft moves; the truth still obeys eqs. (13)–(21) exactly:
+    # central differences at 2 kHz against f̄ + E d, within 1 % per air-data component (measured ≤ 0.1 %)
+    tr = generate_truth("uav", 30.0, "moderate", seed=3, rate_hz=2000.0, airframe="linear")
+    x, dt = tr.x, 1.0 / tr.rate_hz
+    fd = (x[2:] - x[:-2]) / (2 * dt)
+    fd[:, 5] = wrap_angle(x[2:, 5] - x[:-2, 5]) / (2 * dt)
+    f = f_with_turbulence(x[1:-1], tr.u[1:-1], tr.d[1:-1])
+    scale = np.abs(f).max(axis=0)
+    err = np.abs(fd - f).max(axis=0)
+    assert np.all(err < 0.01 * scale), (err, scale)
+    assert tr.airframe == "linear"
+
+
+def test_a_segmented_linear_flight_is_the_whole_flight():
+    # the airframe's state, last gust sample and climb-rate correction carry over between segments as the
+    # turbulence does: the segmented flight agrees with the whole one to 1e-9 (the turbulence's own
+    # tolerance across joints; measured: x, u and the velocity identical, the position, integrated
+    # across the joints, to 1e-12 m)
+    whole = generate_truth("uav", 40.0, "moderate", seed=2, rate_hz=100.0, airframe="linear")
+    parts = list(
+        TruthStream("uav", 40.0, "moderate", seed=2, rate_hz=100.0, segment_s=7.0, airframe="linear")
+    )
+    assert [len(p) for p in parts] == [700] * 5 + [501] and all(p.airframe == "linear" for p in parts)
+    for name in ("x", "u", "d", "vel_ned"):
+        np.testing.assert_allclose(
+            np.concatenate([getattr(p, name) for p in parts]),
+            getattr(whole, name),
+            rtol=0,
+            atol=1e-9,
+            err_msg=name,
+        )
+    for name in ("pos_ned", "alt"):
+        np.testing.assert_allclose(
+            np.concatenate([getattr(p, name) for p in parts]),
+            getattr(whole, name),
+            rtol=0,
+            atol=1e-6,
+            err_msg=name,
+        )
+    # and the aircraft does move in the segments (not a kinematic flight by accident)
+    kin = np.concatenate(
+        [p.x for p in TruthStream("uav", 40.0, "moderate", seed=2, rate_hz=100.0, segment_s=7.0)]
+    )
+    assert np.abs(np.concatenate([p.x for p in parts])[:, 4] - kin[:, 4]).max() > np.radians(0.5)
+
+
+def test_a_long_linear_flight_is_built_in_segments_like_the_whole(monkeypatch):
+    # the vehicle passes the airframe on to its segments (the sensor noise is drawn segment by segment,
+    # so it is the truth that is the same flight)
+    from uavfdd.sim import vehicle
+
+    s = SimSettings(duration=60.0, seed=3, turbulence="moderate", airframe="linear")
+    whole = build_flight(s).truth
+    monkeypatch.setattr(vehicle, "SEGMENT_S", 20.0)
+    segs = [f.truth for f in vehicle.flight_segments(s)]
+    assert len(segs) == 4 and all(
+        t.airframe == "linear" for t in segs
+    )  # 20 s, 20 s, 20 s and the last sample
+    for name in ("x", "u", "pos_ned"):
+        got = np.concatenate([getattr(t, name) for t in segs])
+        np.testing.assert_allclose(got, getattr(whole, name), rtol=0, atol=1e-6, err_msg=name)
+
+
+def test_gusts_move_the_aircraft_and_the_imu_feels_them():
+    k = generate_truth("uav", 600.0, "moderate", seed=5, rate_hz=50.0)
+    lin = generate_truth("uav", 600.0, "moderate", seed=5, rate_hz=50.0, airframe="linear")
+    # the option's default is the kinematic airframe, and the kinematic flight's first minute is that of
+    # a one-minute flight
+    assert np.array_equal(
+        generate_truth("uav", 600.0, "moderate", seed=5, rate_hz=50.0, airframe="kinematic").x, k.x
+    )
+    np.testing.assert_array_equal(generate_truth("uav", 60.0, "moderate", seed=5, rate_hz=50.0).x, k.x[:3001])
+    # the same gusts drive both
+    assert np.array_equal(lin.turbulence_body, k.turbulence_body)
+    # the IMU feels the heave and the pitching (vertical specific force and pitch rate), the aircraft
+    # wanders in altitude by metres, and it heaves with the vertical gusts so the AoA they cause shrinks
+    assert lin.u[:, 2].std() > 1.5 * k.u[:, 2].std()
+    assert lin.u[:, 4].std() > 1.5 * k.u[:, 4].std()
+    assert 1.0 < np.std(lin.alt - k.alt) < 10.0
+    assert lin.x[:, 1].std() < 0.6 * k.x[:, 1].std()
+    # the autopilot holds the path over minutes: altitude, heading and speed stay near the kinematic
+    # ones. The altitude loop holds the aircraft's altitude (eq. H2; measured: 1.2 m below on average,
+    # where the linearised climb rate alone let it sink 48 m); the loops are proportional, so the pitch-up
+    # that holds it against the climb rate's second-order sink costs airspeed (measured: 0.71 m/s)
+    assert abs(np.mean(lin.alt - k.alt)) < 5.0
+    assert np.degrees(np.abs(wrap_angle(lin.x[:, 5] - k.x[:, 5]))).max() < 15.0
+    assert abs(np.mean(lin.x[:, 0]) - np.mean(k.x[:, 0])) < 1.0
+
+
+def test_without_turbulence_the_linear_airframe_flies_the_path():
+    a = generate_truth("uav", 20.0, None, seed=1)
+    b = generate_truth("uav", 20.0, None, seed=1, airframe="linear")
+    for name in ("x", "u", "pos_ned"):
+        assert np.array_equal(getattr(a, name), getattr(b, name)), name
+
+
+def test_sim_settings_and_the_command_line_name_the_airframe():
+    assert SimSettings(airframe="linear").airframe == "linear"
+    assert SimSettings().airframe == "kinematic"
+    with pytest.raises(ValueError, match="airframe"):
+        SimSettings(airframe="jsbsim")
+    with pytest.raises(ValueError, match="airframe"):
+        generate_truth("uav", 1.0, airframe="jsbsim")
+    assert truth_document(SimSettings(airframe="linear"))["airframe"] == "linear"
+    parser = argparse.ArgumentParser()
+    simulate_cmd.add_parser(parser.add_subparsers())
+    (action,) = [
+        a for a in parser._subparsers._group_actions[0].choices["simulate"]._actions if a.dest == "airframe"
+    ]
+    assert tuple(action.choices) == AIRFRAMES and action.default == "kinematic"

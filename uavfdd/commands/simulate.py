@@ -44,6 +44,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     pace.add_argument("--speed", type=float, default=1.0, help="flight seconds per wall second when streaming (default 1)")
     pace.add_argument("--fast", action="store_true", help="stream without pacing")
     p.add_argument("--no-manoeuvres", action="store_true", help="straight and level")
+    p.add_argument("--airframe", choices=("kinematic", "linear"), default="kinematic",
+                   help="kinematic: gusts move only the air data (default); linear: they move the aircraft "
+                        "(short-period/phugoid/lateral dynamics of a small fixed wing under an autopilot)")
     p.add_argument("--sensors", choices=("mems", "adc", "adc-novane"), default="mems",
                    help="air-data sensor model: mems (noisy, no lag), adc (air-data computer: 0.3 s lag, low noise, "
                         "0.01-unit steps, 10 Hz), adc-novane (adc without a sideslip vane: sideslip 0); default mems")
@@ -91,6 +94,7 @@ def run(args: argparse.Namespace) -> int:
             speed=args.speed,
             fast=args.fast,
             manoeuvres=not args.no_manoeuvres,
+            airframe=args.airframe,
             sensors=args.sensors,
             boot_offset_s=args.boot_offset,
             sysid=args.sysid,

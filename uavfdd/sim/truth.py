@@ -22,6 +22,11 @@ specific force ``A = R_bn (a_g − g e_down) = v̇_nom + ω × v_nom − g_b`` w
 ``g_b = g [−sθ, sφ cθ, cφ cθ]``; the steady wind drops out. Then ``ẋ = f̄(x, u)`` without turbulence
 and ``ẋ = f̄(x, u) + E(x) d`` with ``d = −V̇_t − ω × V_t`` (eqs. 3, 21), ``V̇_t`` the exact rate of the
 smoothed Dryden model (:mod:`uavfdd.sim.turbulence`). ``g = 9.81`` as in the model (eqs. 13–21).
+
+With ``airframe="linear"`` the gusts also move the aircraft: the perturbation of :mod:`uavfdd.sim.airframe`
+(``[Δu, Δv, Δw]`` added to ``v_nom``, ``[Δφ, Δθ, Δψ]`` to the Euler angles, with their exact rates)
+enters before the body rates, the specific force and the ground path are formed, so all of the above
+still holds exactly, about the perturbed attitude and velocity.
 """
 
 from __future__ import annotations
@@ -35,6 +40,8 @@ import numpy as np
 from .. import atmosphere
 from ..channels import DEG_TO_RAD
 from ..estimator.model import G0, air_data_from_body_velocity, turbulence_term, wrap_angle
+from .airframe import AirframeStream, check_airframe, is_stable
+from .airframe import system as airframe_system
 from .turbulence import DrydenStream, resolve_turbulence, simulate_dryden_with_rate
 
 
@@ -161,7 +168,8 @@ class Truth:
     ``wind_body``: total wind (steady + turbulence) in body axes; ``turbulence_body`` and
     ``turbulence_rate``: ``V_t`` and ``V̇_t``; ``d``: turbulence term (eq. 3); ``vel_ned``, ``pos_ned``:
     ground velocity and position from the start point (m, NED); ``alt``: altitude AMSL (m);
-    ``pressure`` (Pa), ``temperature`` (K), ``density`` (kg/m³): ISA at ``alt``; ``eas``: true EAS.
+    ``pressure`` (Pa), ``temperature`` (K), ``density`` (kg/m³): ISA at ``alt``; ``eas``: true EAS;
+    ``airframe``: how the aircraft responds to the gusts (:data:`uavfdd.sim.airframe.AIRFRAMES`).
     """
 
     t: np.ndarray
@@ -182,6 +190,7 @@ class Truth:
     turbulence: tuple[float, float] | None
     seed: int
     rate_hz: float
+    airframe: str = "kinematic"
 
     def __len__(self) -> int:
         return int(self.t.shape[0])
@@ -258,16 +267,29 @@ def _rot_bn(phi: np.ndarray, theta: np.ndarray, psi: np.ndarray) -> np.ndarray:
     return R
 
 
+def airframe_response(prof: Profile, rate: float) -> AirframeStream:
+    """The linear airframe (:mod:`uavfdd.sim.airframe`) at the profile's trim (airspeed, level-flight
+    pitch ``θ₀ = α_trim``, ISA density at the profile's altitude), sampled at ``rate`` Hz. The trim is
+    the flight's, not a segment's, so every segment integrates the same system."""
+    rho0 = float(atmosphere.isa(atmosphere.geopotential_altitude(prof.altitude)).density)
+    A, B = airframe_system(float(prof.airspeed), prof.manoeuvre.alpha_trim_deg * DEG_TO_RAD, rho0)
+    if not is_stable(A):
+        raise ValueError(f"the linear airframe's closed loop is unstable at the trim of profile {prof.name!r}")
+    return AirframeStream(A, B, 1.0 / rate)
+
+
 @dataclass
 class TruthSegment:
     """Samples ``first`` … ``first + n − 1`` of a longer flight (:class:`TruthStream`), and what carries
-    over from the segment before: the turbulence filters' state, the last position and velocity."""
+    over from the segment before: the turbulence filters' state, the last position and velocity, and the
+    linear airframe's state with the gust sample it was last driven by."""
 
     first: int
     n: int
     turbulence: DrydenStream | None = None
     pos_end: np.ndarray | None = None
     vel_end: np.ndarray | None = None
+    airframe: AirframeStream | None = None
 
 
 def generate_truth(
@@ -278,12 +300,16 @@ def generate_truth(
     manoeuvres: bool = True,
     rate_hz: float | None = None,
     segment: TruthSegment | None = None,
+    airframe: str = "kinematic",
 ) -> Truth:
     """Sample a truth flight of ``duration_s`` seconds at ``rate_hz`` (default: the profile's base rate).
 
     ``turbulence``: ``(L, σ)``, a Table I case (1–4), a level name or ``None``. ``seed`` drives the
     turbulence only (noise is drawn by :func:`measure` or the vehicle). ``segment``: only those samples
-    of the flight (see :class:`TruthStream`); times stay those of the whole flight.
+    of the flight (see :class:`TruthStream`); times stay those of the whole flight. ``airframe``:
+    ``kinematic`` (the path is flown exactly, gusts change only the air data) or ``linear`` (the gusts
+    move the aircraft through the linear dynamics of :mod:`uavfdd.sim.airframe`, from rest at the
+    start of the flight).
     """
     prof = get_profile(profile)
     rate = float(prof.base_rate_hz if rate_hz is None else rate_hz)
@@ -292,6 +318,7 @@ def generate_truth(
     if not (np.isfinite(rate) and rate > 0):
         raise ValueError(f"rate must be positive, got {rate}")
     turb = resolve_turbulence(turbulence)
+    check_airframe(airframe)
     n = int(round(duration_s * rate)) + 1 if segment is None else segment.n
     t = (np.arange(n) if segment is None else segment.first + np.arange(n)) / rate
     m = prof.manoeuvre
@@ -319,18 +346,12 @@ def generate_truth(
     c_d = -np.sin(phi) * phi_d * np.tan(alpha) + np.cos(phi) * alpha_d / np.cos(alpha) ** 2
     theta_d = c_d / (1.0 + c**2) + pitch.d1(t)
 
-    # body rates (inverse of eqs. 16–18)
-    sp, cp, st, ct = np.sin(phi), np.cos(phi), np.sin(theta), np.cos(theta)
-    omega = np.stack([phi_d - psi_d * st, theta_d * cp + psi_d * ct * sp, -theta_d * sp + psi_d * ct * cp], axis=-1)
     # nominal body-axis air velocity and its body-frame derivative
     ca, sa, cb, sb = np.cos(alpha), np.sin(alpha), np.cos(beta), np.sin(beta)
     v_nom = V[:, None] * np.stack([ca * cb, sb, sa * cb], axis=-1)
     v_nom_d = Vd[:, None] * np.stack([ca * cb, sb, sa * cb], axis=-1) + V[:, None] * np.stack(
         [-sa * cb * alpha_d - ca * sb * beta_d, cb * beta_d, ca * cb * alpha_d - sa * sb * beta_d], axis=-1
     )
-    g_b = G0 * np.stack([-st, sp * ct, cp * ct], axis=-1)
-    A = v_nom_d + np.cross(omega, v_nom) - g_b
-    u = np.concatenate([A, omega], axis=-1)
 
     # turbulence (body axes, Dryden at the profile airspeed)
     if turb is None:
@@ -343,6 +364,26 @@ def generate_truth(
         vt, vt_d = simulate_dryden_with_rate(
             n, 1.0 / rate, V0, L, sigma, np.random.default_rng(seed), cutoff=2 * np.pi * prof.turbulence_cutoff_hz
         )
+    if airframe == "linear" and turb is not None:  # the gusts move the aircraft (:mod:`.airframe`)
+        if segment is None:
+            response = airframe_response(prof, rate)
+        else:  # the state carries over from the segment before
+            if segment.airframe is None:
+                segment.airframe = airframe_response(prof, rate)
+            response = segment.airframe
+        dx, dx_d = response.next(vt, (phi, theta, v_nom))  # Δh from the exact climb rate
+        v_nom = v_nom + dx[:, [0, 5, 1]]
+        v_nom_d = v_nom_d + dx_d[:, [0, 5, 1]]
+        phi, theta, psi = phi + dx[:, 8], theta + dx[:, 3], psi + dx[:, 9]
+        phi_d, theta_d, psi_d = phi_d + dx_d[:, 8], theta_d + dx_d[:, 3], psi_d + dx_d[:, 9]
+
+    # body rates (inverse of eqs. 16–18), specific force
+    sp, cp, st, ct = np.sin(phi), np.cos(phi), np.sin(theta), np.cos(theta)
+    omega = np.stack([phi_d - psi_d * st, theta_d * cp + psi_d * ct * sp, -theta_d * sp + psi_d * ct * cp], axis=-1)
+    g_b = G0 * np.stack([-st, sp * ct, cp * ct], axis=-1)
+    A = v_nom_d + np.cross(omega, v_nom) - g_b
+    u = np.concatenate([A, omega], axis=-1)
+
     d = turbulence_term(vt, vt_d, omega)
     air = air_data_from_body_velocity(v_nom - vt)
     x = np.concatenate([air, phi[:, None], theta[:, None], wrap_angle(psi)[:, None]], axis=-1)
@@ -382,6 +423,7 @@ def generate_truth(
         turbulence=turb,
         seed=int(seed),
         rate_hz=rate,
+        airframe=airframe,
     )
 
 
@@ -389,11 +431,14 @@ class TruthStream:
     """The flight of :func:`generate_truth` in segments of ``segment_s`` seconds, for flights too long to
     hold in memory at once: times, manoeuvres and the path are those of the whole flight; the
     turbulence continues from segment to segment (drawn in chunks, so a flight longer than one segment
-    is not bit-identical to :func:`generate_truth`'s). Iterating yields each segment's :class:`Truth`."""
+    is not bit-identical to :func:`generate_truth`'s), and so does the linear airframe's state
+    (``airframe``). Iterating yields each segment's :class:`Truth`."""
 
     def __init__(self, profile: str | Profile, duration_s: float, turbulence: str | int | tuple[float, float] | None = None,
-                 seed: int = 0, manoeuvres: bool = True, rate_hz: float | None = None, segment_s: float = 600.0) -> None:
+                 seed: int = 0, manoeuvres: bool = True, rate_hz: float | None = None, segment_s: float = 600.0,
+                 airframe: str = "kinematic") -> None:
         self.profile = get_profile(profile)
+        self.airframe = check_airframe(airframe)
         self.args = (duration_s, turbulence, seed, manoeuvres)
         self.rate = float(self.profile.base_rate_hz if rate_hz is None else rate_hz)
         if not (np.isfinite(segment_s) and segment_s > 0):
@@ -416,7 +461,8 @@ class TruthStream:
         seg = TruthSegment(0, 0, stream)
         for first in range(0, self.n, per):
             seg.first, seg.n = first, min(per, self.n - first)
-            yield generate_truth(self.profile, duration_s, turbulence, seed, manoeuvres, self.rate, segment=seg)
+            yield generate_truth(self.profile, duration_s, turbulence, seed, manoeuvres, self.rate, segment=seg,
+                                 airframe=self.airframe)
 
 
 def quantise(values: np.ndarray, step: float | None) -> np.ndarray:

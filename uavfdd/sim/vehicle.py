@@ -36,6 +36,7 @@ import numpy as np
 from .. import atmosphere
 from ..channels import CHANNELS, DEG_TO_RAD, RAD_TO_DEG
 from ..estimator.model import wrap_angle
+from .airframe import check_airframe
 from .failures import PRESSURE_KINDS, pitot_static
 from .faults import Fault, apply_channel
 from .sensors import get_sensor_model, quantise
@@ -82,6 +83,8 @@ class SimSettings:
     like a lossy radio: a dropped frame still takes its sequence number and is neither sent nor written
     to the ``.tlog``, which holds what a ground station on the link would have recorded.
     ``sensors``: the air-data sensor model (:mod:`.sensors`: ``mems``, ``adc``, ``adc-novane``).
+    ``airframe``: ``kinematic`` (the path is flown exactly, gusts move only the air data) or ``linear``
+    (they move the aircraft, and the IMU feels them: :mod:`.airframe`).
     """
 
     profile: str = "uav"
@@ -109,10 +112,12 @@ class SimSettings:
     signed, and incoming commands must be signed with the same key (as ArduPilot does with a key)."""
     signing_passphrase: str = ""
     sensors: str = "mems"
+    airframe: str = "kinematic"
 
     def __post_init__(self) -> None:
         get_profile(self.profile)
         get_sensor_model(self.sensors)
+        check_airframe(self.airframe)
         resolve_turbulence(self.turbulence)
         if not (math.isfinite(self.duration) and self.duration > 0):
             raise ValueError(f"duration must be positive, got {self.duration}")
@@ -194,7 +199,8 @@ def build_flight(settings: SimSettings, segment: _Segment | None = None) -> Flig
     rates = settings.message_rates()
     rate = grid_rate(prof.base_rate_hz, list(rates.values()))
     truth = generate_truth(
-        prof, settings.duration, settings.turbulence, seed=settings.seed, manoeuvres=settings.manoeuvres, rate_hz=rate
+        prof, settings.duration, settings.turbulence, seed=settings.seed, manoeuvres=settings.manoeuvres, rate_hz=rate,
+        airframe=settings.airframe,
     ) if segment is None else segment.truth
     rng = np.random.default_rng([settings.seed, 1]) if segment is None else segment.rng
     n = len(truth)
@@ -276,7 +282,7 @@ def flight_segments(settings: SimSettings) -> Iterator[Flight]:
     prof = get_profile(settings.profile)
     rate = grid_rate(prof.base_rate_hz, list(settings.message_rates().values()))
     truths = TruthStream(prof, settings.duration, settings.turbulence, seed=settings.seed,
-                         manoeuvres=settings.manoeuvres, rate_hz=rate, segment_s=SEGMENT_S)
+                         manoeuvres=settings.manoeuvres, rate_hz=rate, segment_s=SEGMENT_S, airframe=settings.airframe)
     carry: _Segment | None = None
     for truth in truths:
         if carry is None:
@@ -440,6 +446,7 @@ def truth_document(settings: SimSettings) -> dict[str, Any]:
         "seed": settings.seed,
         "duration_s": settings.duration,
         "manoeuvres": settings.manoeuvres,
+        "airframe": settings.airframe,
         "sysid": settings.sysid,
         "vehicle": f"sys{settings.sysid}",
         "airspeed_eas": prof.airspeed_eas,
