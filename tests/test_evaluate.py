@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 
@@ -13,6 +14,7 @@ from uavfdd.cli import main
 from uavfdd.estimator.methods import METHODS
 from uavfdd.evaluate import (
     ADC_FAULT_FREE_MIN,
+    AIRFRAME_SEED_OFFSET,
     TARGETS,
     EvaluateError,
     EvaluateSettings,
@@ -300,3 +302,82 @@ def test_tiny_set_end_to_end(tmp_path):
     md = (out / "evaluation.md").read_text()
     assert "| method | variant |" in md and "| scenario | turb. | method |" in md
     assert md.count("| airspeed stuck | moderate |") == 2 and md.count("| airspeed-only: fault-free | light |") == 2
+
+
+# ---- airframes -------------------------------------------------------------------------------
+
+
+def test_default_scenarios_are_unchanged_without_an_airframe():
+    # ids, seeds, durations and kinds of the default sets exactly as on main before the airframe option
+    # (80169ba: 144 flights, quick 46)
+    for quick, n, digest in ((False, 144, "b4b3770b3887454cde26677db9e3ff14e3b76c261da570c09de00891dfc45dd5"),
+                             (True, 46, "62d964c275befcfd5219c4d197d4e4b3cb62db50a779195d81e4f78e51545cce")):
+        sc = default_scenarios(6, quick=quick)
+        text = "\n".join(f"{s.id} {s.seed} {s.duration_s:g} {s.kind}" for s in sc)
+        assert len(sc) == n and hashlib.sha256(text.encode()).hexdigest() == digest
+        assert all(s.airframe == "kinematic" and s.sim_settings().airframe == "kinematic" for s in sc)
+        assert sc == default_scenarios(6, quick=quick, airframes=("kinematic",)) == EvaluateSettings(quick=quick).scenario_set()
+
+
+def test_each_airframe_flies_the_set_seeded_apart():
+    kin = default_scenarios(6, quick=True)
+    both = default_scenarios(6, quick=True, airframes=("kinematic", "linear"))
+    assert both[:len(kin)] == kin
+    lin = both[len(kin):]
+    assert [s.id for s in lin] == [f"linear/{s.id}" for s in kin]
+    assert [s.seed for s in lin] == [s.seed + AIRFRAME_SEED_OFFSET for s in kin]
+    assert all(s.airframe == "linear" and s.sim_settings().airframe == "linear" for s in lin)
+    assert len({s.seed for s in both}) == len(both)
+    # the seeds do not depend on which airframes fly or in what order
+    assert default_scenarios(6, quick=True, airframes=("linear",)) == lin
+    assert default_scenarios(6, quick=True, airframes=("linear", "kinematic")) == lin + kin
+    for bad in ((), ("jsbsim",), ("linear", "linear")):
+        with pytest.raises(EvaluateError, match="airframes"):
+            default_scenarios(airframes=bad)
+        with pytest.raises(EvaluateError, match="airframes"):
+            EvaluateSettings(airframes=bad)
+    with pytest.raises(EvaluateError, match="airframe"):
+        Scenario("x", "fault-free", "light", 10.0, 1, airframe="jsbsim")
+
+
+def test_cli_airframe_chooses_the_set_and_only_matches_its_ids(tmp_path, monkeypatch):
+    import uavfdd.evaluate as ev
+
+    seen = []
+
+    def fake(settings, progress=None):
+        seen.append(settings)
+        return {"summary": [], "classes": [],
+                "settings": {"methods": [], "flights": 0, "flight_hours": 0.0, "wall_s": 0.0, "jobs": 1}}
+
+    monkeypatch.setattr(ev, "evaluate", fake)
+    out = str(tmp_path / "e")
+    assert main(["evaluate", "--quick", "--out", out, "--no-progress"]) == 0
+    assert seen[-1].airframes == ("kinematic",) and seen[-1].scenarios is None
+    assert main(["evaluate", "--quick", "--airframe", "kinematic", "--airframe", "linear", "--only", "linear/*stuck",
+                 "--out", out, "--no-progress"]) == 0
+    chosen = seen[-1].scenarios
+    assert chosen and all(s.id.startswith("linear/") and s.airframe == "linear" for s in chosen)
+    by_id = {s.id: s for s in default_scenarios(6, quick=True)}
+    assert all(s.seed == by_id[s.id.removeprefix("linear/")].seed + AIRFRAME_SEED_OFFSET for s in chosen)
+    with pytest.raises(SystemExit):
+        main(["evaluate", "--airframe", "jsbsim", "--out", out])
+
+
+def test_two_airframes_end_to_end_are_summarised_apart(tmp_path):
+    scenarios = (
+        Scenario("light/free", "fault-free", "light", 30.0, 21, label="fault-free"),
+        Scenario("linear/light/free", "fault-free", "light", 30.0, 21, label="fault-free", airframe="linear"),
+    )
+    out = tmp_path / "e"
+    doc = evaluate(EvaluateSettings(out=str(out), methods=("dmae-uav",), jobs=1, scenarios=scenarios))
+    assert doc["settings"]["airframes"] == ["kinematic", "linear"]
+    assert [s["airframe"] for s in doc["settings"]["scenarios"]] == ["kinematic", "linear"]
+    assert [r["airframe"] for r in doc["rows"]] == ["kinematic", "linear"] and not any(r["error"] for r in doc["rows"])
+    assert {(s["airframe"], s["variant"]) for s in doc["summary"]} == {
+        (a, v) for a in ("kinematic", "linear") for v in ("vanes", "all")}
+    assert all(s["flights"] == 1 for s in doc["summary"])
+    assert {e["airframe"] for e in doc["classes"]} == {"kinematic", "linear"}
+    md = (out / "evaluation.md").read_text()
+    assert "| dmae-uav | vanes, linear airframe |" in md and "| dmae-uav | vanes |" in md
+    assert "linear airframe:" in md and "airframes `kinematic`, `linear`;" in md

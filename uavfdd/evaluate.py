@@ -15,7 +15,10 @@ A fixed, seeded scenario set on the small-UAV profile (``uav``: MEMS noise, int1
   fault-free flights;
 - two *air-data computer* variants (:mod:`uavfdd.sim.sensors`: a 0.3 s first-order lag, low noise,
   0.01-unit resolution, 10 Hz): ``adc`` with both vanes and ``adc-novane`` whose AOA_SSA reports a
-  sideslip of exactly 0, each with its fault flights and 20 fault-free minutes per level.
+  sideslip of exactly 0, each with its fault flights and 20 fault-free minutes per level;
+- optionally the same set on an airframe that responds to the gusts (``airframes``: ``linear``,
+  :mod:`uavfdd.sim.airframe`: the gusts move the aircraft and the IMU feels them), scenario ids
+  prefixed ``linear/`` and seeded apart; the summary then has one group per airframe.
 
 Each flight goes the way a user's telemetry goes: the simulator's MAVLink bytes → :class:`BytesSource`
 → :class:`Ingester` (int16 quantisation, EAS → TAS, mixed rates) → :class:`VehicleEstimator` → alerts,
@@ -66,6 +69,7 @@ from .channels import DEG_TO_RAD, FAULT_KEYS, format_value
 from .estimator.alerts import AlertSettings
 from .payloads import json_safe
 from .scoring import GRACE_S, faults_on_boot_clock, score
+from .sim.airframe import AIRFRAMES
 from .sim.faults import Fault
 
 TURBULENCE = ("light", "moderate", "severe")
@@ -98,6 +102,9 @@ FAULT_FLIGHT_S = 150.0
 STEP_LEN_S = 40.0
 SLOW_LEN_S = 60.0
 SEGMENT_MIN = 20.0
+AIRFRAME_SEED_OFFSET = 100_000
+"""Seeds of another airframe's flights: the kinematic flight's plus this times the airframe's index in
+:data:`~uavfdd.sim.airframe.AIRFRAMES` (the same whichever airframes fly and in what order)."""
 
 
 class EvaluateError(ValueError):
@@ -124,8 +131,12 @@ class Scenario:
     """The simulator's air-data sensor model (:mod:`uavfdd.sim.sensors`)."""
     expected_class: str | None = None
     """The alert kind a right classification names (``blockage``, ``icing``), where there is one."""
+    airframe: str = "kinematic"
+    """How the aircraft responds to the gusts (:data:`uavfdd.sim.airframe.AIRFRAMES`)."""
 
     def __post_init__(self) -> None:
+        if self.airframe not in AIRFRAMES:
+            raise EvaluateError(f"scenario {self.id!r}: airframe must be one of {AIRFRAMES}, got {self.airframe!r}")
         if self.kind not in KINDS:
             raise EvaluateError(f"scenario {self.id!r}: kind must be one of {KINDS}, got {self.kind!r}")
         if not (math.isfinite(self.duration_s) and self.duration_s > 0):
@@ -144,12 +155,13 @@ class Scenario:
 
         rates = (("AOA_SSA", 0.0),) if self.airspeed_only else ()
         return SimSettings(profile="uav", turbulence=self.turbulence, duration=self.duration_s, seed=self.seed,
-                           faults=self.faults, manoeuvres=True, rates=rates, sensors=self.sensors)
+                           faults=self.faults, manoeuvres=True, rates=rates, sensors=self.sensors,
+                           airframe=self.airframe)
 
     def to_json(self) -> dict[str, Any]:
         return {"id": self.id, "label": self.label, "kind": self.kind, "variant": self.variant,
                 "turbulence": self.turbulence, "duration_s": self.duration_s, "seed": self.seed,
-                "sensors": self.sensors, "expected_class": self.expected_class,
+                "sensors": self.sensors, "airframe": self.airframe, "expected_class": self.expected_class,
                 "faults": [f.to_json() for f in self.faults]}
 
 
@@ -204,15 +216,29 @@ def _fault_templates(airspeed_only: bool, sideslip: bool = True) -> list[tuple[s
     return out
 
 
+def check_airframes(airframes: Sequence[str]) -> tuple[str, ...]:
+    """``airframes`` as a tuple if they are distinct names of :data:`~uavfdd.sim.airframe.AIRFRAMES`, at
+    least one (:class:`EvaluateError` otherwise)."""
+    out = tuple(airframes)
+    if not out or len(set(out)) != len(out) or any(a not in AIRFRAMES for a in out):
+        raise EvaluateError(f"airframes must be distinct names of {AIRFRAMES}, got {out}")
+    return out
+
+
 def default_scenarios(seed: int = 6, quick: bool = False, fault_free_minutes: float | None = None,
-                      fault_free_minutes_airspeed_only: float | None = None) -> tuple[Scenario, ...]:
+                      fault_free_minutes_airspeed_only: float | None = None,
+                      airframes: Sequence[str] = ("kinematic",)) -> tuple[Scenario, ...]:
     """The fixed scenario set (deterministic in ``seed``).
 
     Full: light, moderate, severe × every fault flight (the physical failures included), both
     variants; fault-free flights of ``fault_free_minutes`` (default 60) per level with vanes and
     ``fault_free_minutes_airspeed_only`` (default 20) per level without, in segments of at most 20 min
-    (each its own seed). Quick: moderate turbulence only, 10 min fault-free per variant.
+    (each its own seed). Quick: moderate turbulence only, 10 min fault-free per variant. Each airframe
+    of ``airframes`` flies the whole set: the kinematic one with the ids and seeds it always had, the
+    others with ids prefixed by their name and seeds offset by :data:`AIRFRAME_SEED_OFFSET` × their
+    index in :data:`~uavfdd.sim.airframe.AIRFRAMES`.
     """
+    airframes = check_airframes(airframes)
     levels = ("moderate",) if quick else TURBULENCE
     ff = (10.0 if quick else 60.0) if fault_free_minutes is None else float(fault_free_minutes)
     ffa = (10.0 if quick else 20.0) if fault_free_minutes_airspeed_only is None else float(fault_free_minutes_airspeed_only)
@@ -242,7 +268,15 @@ def default_scenarios(seed: int = 6, quick: bool = False, fault_free_minutes: fl
     # seeds: one per flight, stable under the order of the list (the air-data-computer flights come
     # after the MEMS ones, and the physical failures, added later still, last, so the flights that
     # were there before keep their seeds)
-    return tuple(replace(s, seed=seed * 1000 + i) for i, s in enumerate(out + physical))
+    base = [replace(s, seed=seed * 1000 + i) for i, s in enumerate(out + physical)]
+    result: list[Scenario] = []
+    for af in airframes:
+        if af == "kinematic":
+            result += base
+        else:
+            offset = AIRFRAME_SEED_OFFSET * AIRFRAMES.index(af)
+            result += [replace(s, id=f"{af}/{s.id}", airframe=af, seed=s.seed + offset) for s in base]
+    return tuple(result)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -519,7 +553,7 @@ def score_run(scenario: Scenario, method: str, flight: Any, run: EstimatorRun, w
         "false_alarms": res["false_alarms"], "end_alerts": res["end_alerts"], "fault_free_s": free_s,
         "false_alarms_at_end": res["false_alarms_at_end"], "false_alarms_wrong_sensor": res["false_alarms_wrong_sensor"],
         "false_alarms_fault_free": res["false_alarms_fault_free"], "alerts_held": res["alerts_held"],
-        "false_alert_s": res["false_alert_s"],
+        "false_alert_s": res["false_alert_s"], "airframe": scenario.airframe,
         "false_alarms_per_h": res["false_alarms"] / (free_s / 3600.0) if free_s > 0 else None,
         "false_alarm_fraction": res["false_alarm_fraction"], "rmse_f_weighted": res.get("rmse_f_weighted"),
         "per_fault": per, "alerts_raised": sum(1 for a in run.alerts if a.get("state") == "raised"),
@@ -536,6 +570,7 @@ def error_row(scenario: Scenario, method: str, message: str) -> dict[str, Any]:
     """A row for a flight that could not be evaluated (counted as a failure of its target)."""
     row: dict[str, Any] = {"method": method, "scenario": scenario.id, "label": scenario.label, "kind": scenario.kind,
                            "variant": scenario.variant, "turbulence": scenario.turbulence,
+                           "airframe": scenario.airframe,
                            "duration_s": scenario.duration_s, "seed": scenario.seed, "n_faults": len(scenario.faults),
                            "detected": 0, "isolated": False, "per_fault": [], "false_alarms": None,
                            "fault_free_s": 0.0, "error": message}
@@ -601,14 +636,22 @@ def _held(row: Mapping[str, Any]) -> int:
     return sum(1 for p in row.get("per_fault") or () if p.get("held"))
 
 
+def _airframes(rows: Iterable[Mapping[str, Any]]) -> list[str]:
+    """The airframes the rows were flown on, in the order of :data:`~uavfdd.sim.airframe.AIRFRAMES`."""
+    present = {r.get("airframe", "kinematic") for r in rows}
+    return [a for a in AIRFRAMES if a in present]
+
+
 def summarise(rows: Sequence[Mapping[str, Any]], methods: Sequence[str], reference: str = "dmae-ca") -> list[dict[str, Any]]:
-    """One summary per method × variant (and ``"all"``): target pass counts, detections, false alarms,
-    and the flights where the method is worse than ``reference`` (missing when it was not run)."""
+    """One summary per method × airframe × variant (and ``"all"`` variants): target pass counts,
+    detections, false alarms, and the flights where the method is worse than ``reference`` (missing
+    when it was not run)."""
     ref_rows = {r["scenario"]: r for r in rows if r["method"] == reference}
     out = []
     for m in methods:
-        for variant in (*VARIANTS, "all"):
-            rr = [r for r in rows if r["method"] == m and (variant == "all" or r["variant"] == variant)]
+        for airframe, variant in ((a, v) for a in _airframes(rows) for v in (*VARIANTS, "all")):
+            rr = [r for r in rows if r["method"] == m and (variant == "all" or r["variant"] == variant)
+                  and r.get("airframe", "kinematic") == airframe]
             if not rr:
                 continue
             targets = {}
@@ -630,7 +673,7 @@ def summarise(rows: Sequence[Mapping[str, Any]], methods: Sequence[str], referen
                          if r["scenario"] in ref_rows and (w := _worse(r, ref_rows[r["scenario"]]))]
             classed = [p for r in faulty for p in r["per_fault"] if p.get("expected_class")]
             out.append({
-                "method": m, "variant": variant, "flights": len(rr),
+                "method": m, "variant": variant, "airframe": airframe, "flights": len(rr),
                 "fault_flight_false_alarms": sum(r.get("false_alarms") or 0 for r in faulty),
                 "false_alarms_at_end": sum(r.get("false_alarms_at_end") or 0 for r in faulty),
                 "false_alarms_wrong_sensor": sum(r.get("false_alarms_wrong_sensor") or 0 for r in faulty),
@@ -722,7 +765,7 @@ def format_summary_md(summary: Sequence[Mapping[str, Any]]) -> str:
 
         ff = f"{s['fault_free_false_alarms']} in {s['fault_free_hours']:.2f} h {_tick(t['no_false_alarm']['pass'])}"
         worse = "–" if s["worse_than_reference"] is None else str(len(s["worse_than_reference"]))
-        variant = s["variant"]
+        variant = s["variant"] + ("" if s.get("airframe", "kinematic") == "kinematic" else f", {s['airframe']} airframe")
         fa = (f"{s.get('false_alarms_at_end', s['end_alerts'])} / {s.get('false_alarms_wrong_sensor', 0)} / "
               f"{s.get('fault_flight_false_alarms', 0)}")
         phys = f"{s.get('physical_detected', 0)} / {s.get('physical_classified', 0)} of {s.get('physical_faults', 0)}"
@@ -733,11 +776,26 @@ def format_summary_md(summary: Sequence[Mapping[str, Any]]) -> str:
     return "\n".join(lines)
 
 
+def class_tables(rows: Sequence[Mapping[str, Any]], methods: Sequence[str]) -> list[dict[str, Any]]:
+    """:func:`uavfdd.benchmark.class_table` per airframe flown, each entry naming its ``airframe``."""
+    from .benchmark import class_table
+
+    return [{**e, "airframe": a} for a in _airframes(rows)
+            for e in class_table([r for r in rows if r.get("airframe", "kinematic") == a], methods)]
+
+
 def format_classes_md(doc: Mapping[str, Any]) -> str:
-    """The per-fault-class comparison of every method (:func:`uavfdd.benchmark.class_table`)."""
+    """The per-fault-class comparison of every method (:func:`uavfdd.benchmark.class_table`), one table
+    per airframe when more than one flew."""
     from .benchmark import format_class_md
 
-    return format_class_md(doc.get("classes") or [], doc["settings"]["methods"])
+    table = doc.get("classes") or []
+    methods = doc["settings"]["methods"]
+    airframes = list(dict.fromkeys(e.get("airframe", "kinematic") for e in table))
+    if len(airframes) <= 1:
+        return format_class_md(table, methods)
+    return "\n\n".join(f"{a} airframe:\n\n" + format_class_md([e for e in table if e.get("airframe", "kinematic") == a],
+                                                                 methods) for a in airframes)
 
 
 def format_markdown(doc: Mapping[str, Any]) -> str:
@@ -747,7 +805,10 @@ def format_markdown(doc: Mapping[str, Any]) -> str:
         "",
         f"Profile `{s['profile']}`, seed {s['seed']}, {'quick' if s['quick'] else 'full'} set: "
         f"{s['flights']} flights, {s['flight_hours']:.2f} flight hours per method; methods "
-        f"{', '.join(f'`{m}`' for m in s['methods'])}; wall time {s['wall_s']:.0f} s on {s['jobs']} process(es).",
+        f"{', '.join(f'`{m}`' for m in s['methods'])}; "
+        + ("" if s.get("airframes", ["kinematic"]) == ["kinematic"]
+           else f"airframes {', '.join(f'`{a}`' for a in s['airframes'])}; ")
+        + f"wall time {s['wall_s']:.0f} s on {s['jobs']} process(es).",
         "",
         "Targets: " + "; ".join(f"`{k}`: {v}" for k, v in TARGET_TEXT.items()) + ".",
         "",
@@ -796,14 +857,21 @@ class EvaluateSettings:
     scenarios: tuple[Scenario, ...] | None = None
     alerts: AlertSettings = field(default_factory=AlertSettings)
     reference: str = "dmae-ca"
+    airframes: tuple[str, ...] = ("kinematic",)
+    """The airframes that fly the default set (:data:`uavfdd.sim.airframe.AIRFRAMES`, :func:`default_scenarios`)."""
 
     def __post_init__(self) -> None:
         if self.jobs < 0:
             raise EvaluateError(f"jobs must be >= 0, got {self.jobs}")
+        check_airframes(self.airframes)
+
+    def default_set(self) -> tuple[Scenario, ...]:
+        """:func:`default_scenarios` of these settings (seed, quick, fault-free minutes, airframes)."""
+        return default_scenarios(self.seed, self.quick, self.fault_free_minutes, self.fault_free_minutes_airspeed_only,
+                                 self.airframes)
 
     def scenario_set(self) -> tuple[Scenario, ...]:
-        sc = self.scenarios if self.scenarios is not None else default_scenarios(
-            self.seed, self.quick, self.fault_free_minutes, self.fault_free_minutes_airspeed_only)
+        sc = self.scenarios if self.scenarios is not None else self.default_set()
         if not sc:
             raise EvaluateError("the scenario set is empty")
         ids = [s.id for s in sc]
@@ -849,7 +917,6 @@ def evaluate(settings: EvaluateSettings, progress: Progress | None = None) -> di
     wall = time.perf_counter() - t0
     rows = [r for sc in scenarios for r in results[sc.id]]  # scenario order, methods side by side
     summary = summarise(rows, methods, settings.reference)
-    from .benchmark import class_table
 
     doc = {
         "settings": {
@@ -857,12 +924,13 @@ def evaluate(settings: EvaluateSettings, progress: Progress | None = None) -> di
             "quick": settings.quick, "jobs": jobs, "flights": len(scenarios),
             "flight_hours": sum(s.duration_s for s in scenarios) / 3600.0, "wall_s": wall,
             "alerts": asdict(settings.alerts), "grace_s": GRACE_S, "reference": settings.reference,
+            "airframes": [a for a in AIRFRAMES if any(s.airframe == a for s in scenarios)],
             "targets": TARGET_TEXT, "python": platform.python_version(),
             "scenarios": [s.to_json() for s in scenarios],
         },
         "rows": rows,
         "summary": summary,
-        "classes": class_table(rows, methods),
+        "classes": class_tables(rows, methods),
     }
     doc = json_safe(doc)
     (out / "evaluation.json").write_text(json.dumps(doc, indent=1, allow_nan=False) + "\n")
@@ -871,11 +939,14 @@ def evaluate(settings: EvaluateSettings, progress: Progress | None = None) -> di
 
 
 __all__ = [
+    "AIRFRAME_SEED_OFFSET",
     "TARGETS",
     "EvaluateError",
     "EvaluateSettings",
     "EstimatorRun",
     "Scenario",
+    "check_airframes",
+    "class_tables",
     "default_scenarios",
     "delay_vs_threshold",
     "evaluate",

@@ -35,7 +35,10 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
                    help="fault-free minutes per turbulence level without vanes (default 20; quick 10)")
     p.add_argument("--only", action="append", metavar="GLOB",
                    help="fly only the scenarios whose id matches GLOB (repeatable, e.g. 'light/airspeed_blocked*'; "
-                        "seeds as in the whole set)")
+                        "seeds as in the whole set; a linear-airframe id starts with 'linear/')")
+    p.add_argument("--airframe", action="append", choices=("kinematic", "linear"), metavar="NAME",
+                   help="airframe that flies the set (repeatable): kinematic (default; gusts move only the air "
+                        "data) or linear (they move the aircraft); the linear flights' ids start with 'linear/'")
     p.add_argument("--no-progress", action="store_true", help="do not print progress to stderr")
     p.set_defaults(run=run)
     return p
@@ -45,7 +48,6 @@ def run(args: argparse.Namespace) -> int:
     from ..evaluate import (
         EvaluateError,
         EvaluateSettings,
-        default_scenarios,
         evaluate,
         format_classes_md,
         format_summary_md,
@@ -57,11 +59,10 @@ def run(args: argparse.Namespace) -> int:
     try:
         settings = EvaluateSettings(out=args.out, methods=tuple(args.method or ()), quick=args.quick,
                                     jobs=args.jobs, seed=args.seed, fault_free_minutes=args.fault_free_minutes,
-                                    fault_free_minutes_airspeed_only=args.fault_free_minutes_airspeed_only)
+                                    fault_free_minutes_airspeed_only=args.fault_free_minutes_airspeed_only,
+                                    airframes=tuple(args.airframe or ("kinematic",)))
         if args.only:
-            chosen = tuple(sc for sc in default_scenarios(settings.seed, settings.quick, settings.fault_free_minutes,
-                                                          settings.fault_free_minutes_airspeed_only)
-                           if any(fnmatch.fnmatchcase(sc.id, g) for g in args.only))
+            chosen = tuple(sc for sc in settings.default_set() if any(fnmatch.fnmatchcase(sc.id, g) for g in args.only))
             if not chosen:
                 raise EvaluateError(f"no scenario id matches {args.only}")
             settings = replace(settings, scenarios=chosen)
