@@ -42,21 +42,16 @@ import zenoh
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from bench_latency import await_monitor, free_port  # noqa: E402  (tools/, beside this script)
+
 from uavfdd.ingest import message_time  # noqa: E402
 from uavfdd.sim.vehicle import SimSettings, iter_messages  # noqa: E402
-from uavfdd.sinks.zenoh_sink import ZenohSettings, open_session  # noqa: E402
 
 EPOCHS_PER_S = 20
 """Air-data epochs per second of one small-UAV vehicle (AoA at 20 Hz, airspeed at 10 Hz on shared ticks)."""
 
 LINK_LINE = re.compile(r"^link (\d+)/(\d+): ([\d,]+) packets, ([\d,]+) lost")
 DROPPED = re.compile(r"dropped (\d+)")
-
-
-def free_port(kind: int) -> int:
-    with socket.socket(socket.AF_INET, kind) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 IMU_PERIOD_S = 0.02
@@ -78,8 +73,7 @@ def fleet_frames(n: int, seconds: float) -> list[tuple[float, int, float | None,
 def run_fleet(n: int, seconds: float, skip_s: float, mcap: bool) -> dict[str, Any]:
     frames = fleet_frames(n, seconds)
     udp = free_port(socket.SOCK_DGRAM)
-    zport = free_port(socket.SOCK_STREAM)
-    endpoint = f"tcp/127.0.0.1:{zport}"
+    endpoint = f"tcp/127.0.0.1:{free_port(socket.SOCK_STREAM)}"
     tmp = tempfile.mkdtemp(prefix="uavfdd-fleet-")
     cmd = [sys.executable, "-m", "uavfdd", "monitor", f"udpin:127.0.0.1:{udp}", "--zenoh-listen", endpoint,
            "--mcap", os.path.join(tmp, "fleet.mcap") if mcap else "none", "--no-request-rates", "--no-console"]
@@ -104,17 +98,7 @@ def run_fleet(n: int, seconds: float, skip_s: float, mcap: bool) -> dict[str, An
         heartbeats = {}
         for _, sysid, _, data in frames:  # the first frame of each vehicle is its heartbeat
             heartbeats.setdefault(sysid, data)
-        deadline = time.monotonic() + 300  # a cold numba cache compiles first
-        while session is None and time.monotonic() < deadline:
-            tx.sendto(heartbeats[1], ("127.0.0.1", udp))
-            try:
-                with socket.create_connection(("127.0.0.1", zport), timeout=0.2):
-                    pass
-                session = open_session(ZenohSettings(connect=(endpoint,)), role="subscriber")
-            except OSError:
-                time.sleep(0.2)
-        if session is None:
-            raise RuntimeError("monitor did not come up: " + (monitor.stderr.read() if monitor.poll() is not None else ""))
+        session = await_monitor(monitor, tx, heartbeats[1], udp, endpoint, 300.0)  # a cold numba cache compiles first
         sub = session.declare_subscriber("uavfdd/*/estimate", on_estimate)
         time.sleep(0.5)
         latest: dict[int, float] = {}

@@ -68,6 +68,23 @@ def zenoh_session(endpoint: str) -> zenoh.Session:
     return open_session(ZenohSettings(connect=(endpoint,)), role="subscriber")
 
 
+def await_monitor(monitor: subprocess.Popen, tx: socket.socket, heartbeat: bytes, udp: int, endpoint: str,
+                  timeout_s: float) -> zenoh.Session:
+    """Send the vehicle's ``heartbeat`` to the monitor's UDP port until its Zenoh ``endpoint`` listens
+    (the heartbeat lets it start), then open a subscriber session there; RuntimeError after ``timeout_s``."""
+    port = int(endpoint.rsplit(":", 1)[1])
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        tx.sendto(heartbeat, ("127.0.0.1", udp))
+        try:
+            with socket.create_connection(("127.0.0.1", port), timeout=0.2):
+                pass
+            return zenoh_session(endpoint)
+        except OSError:
+            time.sleep(0.2)
+    raise RuntimeError("monitor did not come up: " + (monitor.stderr.read() if monitor.poll() is not None else ""))
+
+
 CASES: dict[str, dict[str, Any]] = {
     # name: simulated profile, message rate overrides, decisions per second
     "50": {"profile": "uav", "rates": (), "epochs_per_s": 20},
@@ -114,21 +131,9 @@ def run_case(imu_hz: float, seconds: float, mcap: bool, extra_args: list[str], s
     next_key: dict[int, int] = {}
     session = None
     try:
-        # the vehicle heartbeat lets the monitor start; then its Zenoh session listens
         messages = iter_messages(sim)
         t0, hb = next(messages)
-        deadline = time.monotonic() + 30
-        session = None
-        while session is None and time.monotonic() < deadline:
-            tx.sendto(signing.frame(hb) if signing else bytes(hb.get_msgbuf()), ("127.0.0.1", udp))
-            try:
-                with socket.create_connection(("127.0.0.1", int(endpoint.rsplit(":", 1)[1])), timeout=0.2):
-                    pass
-                session = zenoh_session(endpoint)
-            except OSError:
-                time.sleep(0.2)
-        if session is None:
-            raise RuntimeError("monitor did not come up: " + (monitor.stderr.read() if monitor.poll() is not None else ""))
+        session = await_monitor(monitor, tx, signing.frame(hb) if signing else bytes(hb.get_msgbuf()), udp, endpoint, 30.0)
         sub = session.declare_subscriber("uavfdd/*/estimate", on_estimate)
         time.sleep(0.5)
         wall0 = time.perf_counter()
