@@ -636,9 +636,15 @@ def _held(row: Mapping[str, Any]) -> int:
     return sum(1 for p in row.get("per_fault") or () if p.get("held"))
 
 
+def _airframe(entry: Mapping[str, Any]) -> str:
+    """The airframe a row, summary or class-table entry was flown on (rows written before there was a
+    choice were kinematic)."""
+    return entry.get("airframe", "kinematic")
+
+
 def _airframes(rows: Iterable[Mapping[str, Any]]) -> list[str]:
     """The airframes the rows were flown on, in the order of :data:`~uavfdd.sim.airframe.AIRFRAMES`."""
-    present = {r.get("airframe", "kinematic") for r in rows}
+    present = {_airframe(r) for r in rows}
     return [a for a in AIRFRAMES if a in present]
 
 
@@ -651,7 +657,7 @@ def summarise(rows: Sequence[Mapping[str, Any]], methods: Sequence[str], referen
     for m in methods:
         for airframe, variant in ((a, v) for a in _airframes(rows) for v in (*VARIANTS, "all")):
             rr = [r for r in rows if r["method"] == m and (variant == "all" or r["variant"] == variant)
-                  and r.get("airframe", "kinematic") == airframe]
+                  and _airframe(r) == airframe]
             if not rr:
                 continue
             targets = {}
@@ -765,7 +771,7 @@ def format_summary_md(summary: Sequence[Mapping[str, Any]]) -> str:
 
         ff = f"{s['fault_free_false_alarms']} in {s['fault_free_hours']:.2f} h {_tick(t['no_false_alarm']['pass'])}"
         worse = "–" if s["worse_than_reference"] is None else str(len(s["worse_than_reference"]))
-        variant = s["variant"] + ("" if s.get("airframe", "kinematic") == "kinematic" else f", {s['airframe']} airframe")
+        variant = s["variant"] + ("" if _airframe(s) == "kinematic" else f", {s['airframe']} airframe")
         fa = (f"{s.get('false_alarms_at_end', s['end_alerts'])} / {s.get('false_alarms_wrong_sensor', 0)} / "
               f"{s.get('fault_flight_false_alarms', 0)}")
         phys = f"{s.get('physical_detected', 0)} / {s.get('physical_classified', 0)} of {s.get('physical_faults', 0)}"
@@ -781,7 +787,7 @@ def class_tables(rows: Sequence[Mapping[str, Any]], methods: Sequence[str]) -> l
     from .benchmark import class_table
 
     return [{**e, "airframe": a} for a in _airframes(rows)
-            for e in class_table([r for r in rows if r.get("airframe", "kinematic") == a], methods)]
+            for e in class_table([r for r in rows if _airframe(r) == a], methods)]
 
 
 def format_classes_md(doc: Mapping[str, Any]) -> str:
@@ -791,10 +797,10 @@ def format_classes_md(doc: Mapping[str, Any]) -> str:
 
     table = doc.get("classes") or []
     methods = doc["settings"]["methods"]
-    airframes = list(dict.fromkeys(e.get("airframe", "kinematic") for e in table))
+    airframes = list(dict.fromkeys(_airframe(e) for e in table))
     if len(airframes) <= 1:
         return format_class_md(table, methods)
-    return "\n\n".join(f"{a} airframe:\n\n" + format_class_md([e for e in table if e.get("airframe", "kinematic") == a],
+    return "\n\n".join(f"{a} airframe:\n\n" + format_class_md([e for e in table if _airframe(e) == a],
                                                                  methods) for a in airframes)
 
 

@@ -57,7 +57,7 @@ Output = tuple[str, dict[str, Any]]
 """A payload the estimator produced: ``("estimate" | "alert" | "status", payload)``."""
 
 HOUSEKEEPING_WAIT_S = 1.0
-"""s of vehicle time that a refit or a status may wait for a call that decides nothing."""
+"""s of vehicle time that a refit or a status may wait for a call between epochs."""
 
 
 @dataclass

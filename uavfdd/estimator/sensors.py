@@ -29,8 +29,8 @@ change the IMU alone says the true value made. From the pairs ``(Δy, Δm)`` the
 
 :class:`SensorLearner` keeps the recent pairs of one channel and refits every ``every_s``; its
 :class:`Learned` says how settled each value is. The online estimator refits one channel at a time,
-in a call that decided nothing (:meth:`SensorBank.refit_one`), so a refit never delays an estimate. The math is pure functions of arrays, shared by
-the online learner and ``uavfdd calibrate``.
+between epochs (:meth:`SensorBank.refit_one`), so a refit never delays an estimate. The math is pure
+functions of arrays, shared by the online learner and ``uavfdd calibrate``.
 """
 
 from __future__ import annotations
