@@ -141,8 +141,11 @@ def test_every_sink_is_closed_even_if_one_raises() -> None:
 
 
 def test_overload_drops_oldest_counted_memory_bounded() -> None:
+    """The steady-state bound. Without the warm-up: while the kernels load, the queue holds up to
+    ``warm_up_queue_size`` by design (a live link loses nothing then), and how much a log source puts
+    in that time depends on the machine (3,155 items in one CI run, fewer than 8 in others)."""
     rec = Recorder()
-    s = quiet_settings(queue_size=8, drop_when_full=True, batch=4)
+    s = quiet_settings(queue_size=8, drop_when_full=True, batch=4, warm_up=False)
     with Monitor(TlogSource(SAMPLE), s, sinks=[Slow(), rec]) as mon:
         assert mon.finished.wait(120)
     summary = mon.summary()
