@@ -83,6 +83,13 @@ def _message(sensor: str, state: str, kind: str, bias: float, sigma: float,
         if state == "raised":
             return f"{sensor} drift against the GNSS wind triangle: reads {format_value(sensor, bias)} ± {sigma:.2f}"
         return f"{sensor} drift cleared (mean {format_value(sensor, bias)})"
+    if kind == "blockage":
+        if state == "raised":
+            ev = evidence or {}
+            over = f" over {ev['over_s']:.1f} s" if "over_s" in ev else ""
+            return (f"{sensor} blockage: the reading fell {format_value(sensor, bias)}{over} while the motion"
+                    f" says it held (a blocked pitot)")
+        return f"{sensor} blockage cleared: reading back (mean offset {format_value(sensor, bias)})"
     return describe(sensor, state, bias, sigma)
 
 

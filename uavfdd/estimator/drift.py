@@ -71,6 +71,12 @@ class DriftCheck:
         return (abs(b) >= s.end_z * sb and b * f < 0.0
                 and abs(f + b) <= s.end_k * math.sqrt(sf * sf + sb * sb))
 
+    def agrees(self, f: float) -> bool:
+        """The triangle holds an airspeed offset of the sign of ``f``, at least ``end_z σ_b`` from zero."""
+        w = self.triangle
+        b, sb = w.bias
+        return w.ready and math.isfinite(b) and b * f > 0.0 and abs(b) >= self.settings.end_z * sb
+
     def finding(self) -> Finding | None:
         """A drift finding on the airspeed, or None; sets :attr:`level` for this decision."""
         w = self.triangle

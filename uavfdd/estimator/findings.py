@@ -21,7 +21,8 @@ class Finding:
     channel: int
     """0 airspeed, 1 AoA, 2 sideslip (:mod:`uavfdd.channels`)."""
     kind: str
-    """``bias`` (a model's fault estimate), ``stuck`` (a frozen reading), ``drift`` (the wind triangle)."""
+    """``bias`` (a model's fault estimate), ``stuck`` (a frozen reading), ``drift`` (the wind triangle),
+    ``blockage`` (a sag against the model, :mod:`.sag`)."""
     bias: float
     """The reading minus what the vehicle's motion says it should be (m/s or rad)."""
     sigma: float

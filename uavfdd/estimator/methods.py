@@ -18,6 +18,8 @@ part                   what it does (module)
 ``sensors``            each sensor's noise, resolution, rate and lag learned from the flight and used
                        for ``R``, the lag and the stuck test (:mod:`.sensors`)
 ``wind_check``         the GNSS wind triangle checks the airspeed for slow drifts (:mod:`.drift`)
+``sag_check``          an airspeed falling away from the model within seconds, against the spread of
+                       such drops measured on the flight: a blocked pitot (:mod:`.sag`)
 =====================  ==============================================================================
 
 A method also says which per-vehicle estimator it builds (:attr:`Method.estimator`): the DMAE
@@ -40,7 +42,8 @@ if TYPE_CHECKING:
     from .settings import EstimatorSettings
     from .vehicle_file import VehicleSettings
 
-PARTS = ("vane_epochs", "airspeed_hypothesis", "main_vanes_only", "heal", "late_join", "stuck", "sensors", "wind_check")
+PARTS = ("vane_epochs", "airspeed_hypothesis", "main_vanes_only", "heal", "late_join", "stuck", "sensors", "wind_check",
+         "sag_check")
 """Every part a method can have."""
 
 

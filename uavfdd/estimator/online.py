@@ -48,6 +48,7 @@ from .heal import HealMemory
 from .late_join import LateJoin
 from .main import MainModel
 from .onset import OnsetAnchor
+from .sag import SagCheck
 from .sensors import UNKNOWN, SensorBank
 from .settings import EstimatorSettings
 from .stuck import StuckDetector
@@ -99,6 +100,8 @@ class VehicleEstimator:
         """The sensors learned from this vehicle's data, and the model's running prediction."""
         self.onset = OnsetAnchor(s.airspeed_hypothesis.onset_window_s) if self.learn else None
         """The airspeed's residual against the model before an onset the airspeed hypothesis confirms."""
+        self.sag = SagCheck(s.sag) if self.learn and s.has("sag_check") else None
+        """The airspeed's drops against the model, and the spread of them measured on this flight."""
         self.first_value: dict[int, float] = {}
         self.moved: set[int] = set()
         """Air-data channels whose reading has moved from its first value: the others are absent."""
@@ -293,6 +296,8 @@ class VehicleEstimator:
             self.stuck.restart()
         if self.onset is not None:
             self.onset.restart()
+        if self.sag is not None:
+            self.sag.restart()
         self.t_filter = t
         self.epochs.cancel()
         self.state = "active"
@@ -456,8 +461,11 @@ class VehicleEstimator:
         others_idle = all(self.alerts.idle(o) for o in self.fault_channels if o != c)
         frozen = self.stuck is not None and self.stuck.observe(c, t, y, bank.m[c], sensor, others_idle)
         copy, value = bank.reading(c, t, y, use=not frozen and self.alerts.idle(c))
-        if c == 0 and not copy and not frozen and self.onset is not None:
-            self.onset.note(t, y - bank.ell[0])
+        if c == 0 and not copy and not frozen:
+            if self.onset is not None:
+                self.onset.note(t, y - bank.ell[0])
+            if self.sag is not None:
+                self.sag.note(t, y - bank.ell[0], use=self.alerts.idle(0))
         if not self.learn:
             value = y
         if t - self._t_noise >= self.settings.sensors.every_s:
@@ -516,7 +524,9 @@ class VehicleEstimator:
                 p.drift.release(a.release)
             if self.onset is not None:
                 self.onset.follow(p.airspeed.winning)
-            if a.finding is not None:
+            if a.finding is not None and self._sag_returns(t, a.finding):
+                p.airspeed.rearm(*p.airspeed.dmae.on_measurement({0: (a.finding.bias, a.finding.sigma)}), None)
+            elif a.finding is not None:
                 if a.finding.kind == "bias" and not self.alerts.raised(0) and not self.onset_stands(a.finding.bias):
                     self.counters.extra.add("onset_gusts")  # the reading let go of it: a gust
                     if self.onset is not None and self.onset.let_go_for(t) >= self.settings.airspeed_hypothesis.rearm_s:
@@ -531,11 +541,22 @@ class VehicleEstimator:
         mdf = self.mdf()
         if p.late is not None:
             f_alert = p.late.admit(t, m.fault, f_alert, fs, mdf, idle)
+        if self.sag is not None and 0 in self.fault_channels:
+            sg = self.sag.finding(t, self.sensors.lag(0) if self.sensors is not None else 0.0, self.alerts.idle(0),
+                                  p.drift.agrees if p.drift is not None else None)
+            if sg is not None and self.alerts.idle(0) and self._ends_offset(t, sg):
+                self.sag.forget_return()  # the drop undoes an offset held elsewhere: a missed fault's end
+                self.counters.extra.add("sag_ends")
+            elif sg is not None:
+                others.setdefault(0, sg)
         if p.drift is not None:
             d = p.drift.finding()
             if d is not None:
                 others.setdefault(0, d)
         findings = isolate(m.fault, f_alert, fs, p.main.z, p.main.floors)
+        if p.airspeed is None and 0 in findings and self._sag_returns(t, findings[0]):
+            del findings[0]  # the main model calls the airspeed: back to no-fault with the return
+            p.main.dmae.rearm(*p.main.dmae.on_measurement({0: (f[0], fs[0])}))
         for c, fd in others.items():
             findings.setdefault(c, fd)
         alerts = self.alerts.update(t, findings, prob, self._confirm_extra())
@@ -545,6 +566,25 @@ class VehicleEstimator:
         for a in alerts:
             self.counters.alerts += 1
             out.append(("alert", a))
+
+    def _ends_offset(self, t: float, fd: Finding) -> bool:
+        """A new sag undoes an offset another part holds: the wind triangle's bias
+        (:meth:`~.drift.DriftCheck.ends_offset`) or the near miss of the model that calls the airspeed."""
+        p = self.parts
+        assert p is not None
+        if p.drift is not None and p.drift.ends_offset(fd.bias, fd.sigma):
+            return True
+        heal = p.airspeed.heal if p.airspeed is not None else p.main.heal
+        return heal is not None and heal.undoes(0, fd.bias, fd.sigma, t)
+
+    def _sag_returns(self, t: float, fd: Finding) -> bool:
+        """A new airspeed bias is the reading returning from the sag the sag check holds or let go
+        of (:meth:`~.sag.SagCheck.ends_offset`): the return is no new fault (counted ``sag_returns``)."""
+        if self.sag is None or fd.kind != "bias" or not self.sag.ends_offset(t, fd.bias, fd.sigma):
+            return False
+        self.sag.forget_return()
+        self.counters.extra.add("sag_returns")
+        return True
 
     def onset_stands(self, f: float) -> bool:
         """An airspeed bias ``f`` being confirmed is still in the reading (:mod:`.onset`)."""
@@ -579,6 +619,8 @@ class VehicleEstimator:
         }
         if self.parts is not None and self.parts.drift is not None:
             est["wind"] = self.parts.drift.payload()
+        if self.sag is not None:
+            est["sag"] = self.sag.payload()
         if self.sensors is not None and self.learn:
             est["sensors"] = {SENSORS[c]: {"noise": finite(v.noise), "lag_s": finite(v.lag_s),
                                            "settled": finite(v.settled)}

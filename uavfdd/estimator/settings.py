@@ -152,6 +152,41 @@ class WindCheckSettings:
 
 
 @dataclass(frozen=True)
+class SagSettings:
+    """``[estimator.sag]``: the sag check of the airspeed (:mod:`uavfdd.estimator.sag`)."""
+
+    windows_s: tuple[float, ...] = (1.0, 2.0, 3.0, 4.0)
+    """s: the windows over which a drop of the reading against the model is tested."""
+    k: float = 6.0
+    """A drop must exceed this many of its window's measured robust σ ..."""
+    floor: float = 2.5
+    """m/s: ... and this."""
+    smooth: int = 3
+    """Readings averaged before the drops are taken."""
+    history_s: float = 300.0
+    """s: the readings whose drops give the scales."""
+    min_history_s: float = 45.0
+    """s: no judging before this much history (the scales are not yet measured)."""
+    refit_s: float = 10.0
+    """s of vehicle time between refits of the scales."""
+    hold_s: float = 10.0
+    """s: the longest a sag is held from the level before it (the open-loop model drifts)."""
+    step_rise_s: float = 0.5
+    """s: a drop whose 10–90 % rise takes no longer than this (plus 2.2 × the sensor's lag) is named a
+    step (``bias``), else a ``blockage``."""
+
+    def __post_init__(self) -> None:
+        checks.finite(self, "estimator.sag")
+        checks.positive(self, "estimator.sag", "k", "history_s", "refit_s", "smooth", "hold_s")
+        if not self.windows_s or any(not (math.isfinite(w) and w > 0) for w in self.windows_s):
+            raise ValueError(f"[estimator.sag].windows_s must be positive seconds, got {self.windows_s!r}")
+        if self.floor < 0 or self.min_history_s < 0 or self.step_rise_s < 0:
+            raise ValueError("[estimator.sag]: need floor >= 0, min_history_s >= 0, step_rise_s >= 0")
+        if self.min_history_s > self.history_s:
+            raise ValueError("[estimator.sag].min_history_s must not exceed history_s")
+
+
+@dataclass(frozen=True)
 class HealSettings:
     """``[estimator.heal]``: near misses remembered, so the end of a missed fault is no new fault."""
 
@@ -218,6 +253,7 @@ class EstimatorSettings:
     stuck: StuckSettings = field(default_factory=StuckSettings)
     sensors: SensorsSettings = field(default_factory=SensorsSettings)
     wind_check: WindCheckSettings = field(default_factory=WindCheckSettings)
+    sag: SagSettings = field(default_factory=SagSettings)
     heal: HealSettings = field(default_factory=HealSettings)
     late_join: LateJoinSettings = field(default_factory=LateJoinSettings)
     px4: Px4Settings = field(default_factory=Px4Settings)

@@ -1,0 +1,232 @@
+"""The sag check: an airspeed that falls away from the kinematic model within seconds (README,
+"Physical failures").
+
+A pitot whose ram port blocks with the drain open bleeds toward static pressure: the reading sags
+by metres per second over a few seconds (the time constant of the line), too slowly for the DMAE's
+step onset and too fast for the wind triangle (:mod:`.drift`), which needs tens of seconds. The
+check watches the airspeed's residual against the model's open-loop prediction lagged like the
+sensor, ``r = y − ℓ`` (:mod:`uavfdd.estimator.sensors`), smoothed over ``smooth`` readings. Its drop
+over a window of ``W`` seconds, ``D_W = r̄_now − r̄_{now−W}``, is what the IMU cannot explain.
+
+**The bar is measured on the vehicle, not assumed.** The turbulence the IMU does not see and the
+model's own errors move ``r`` in ways no white-noise or random-walk model describes (on a real
+Citation II the residual moves up to 7σ of such a model over seconds, in simulated turbulence the
+short-lag random walk under-predicts the drop over 4 s by half): so the spread of ``D_W`` is
+measured from the flight itself, :func:`drop_scale`, the robust σ of every ``W``-second drop of
+the readings that could teach (no alert on the airspeed, not frozen) over the last
+``history_s``. A sag is a drop ``D_W ≤ −max(k σ_W, floor)`` in any window, once ``min_history_s`` of
+readings are in.
+
+**Named by its shape.** A drop whose 10–90 % rise is no longer than a step's through the smoothing
+and the sensor's lag (``step_rise_s + 2.2 τ``) is a step (``bias``); one spread over longer is a
+``blockage``.
+
+**Held while the reading stays down.** From the detection on, the finding is the displacement
+since the level before the drop, held while it is nearer the drop than none (as an onset,
+:func:`~uavfdd.estimator.onset.persists`), for at most ``hold_s``: the model's open-loop prediction
+drifts over tens of seconds (metres per second in 40 s on a simulated vehicle without vanes);
+past that only while the wind triangle holds an offset of the same sign (``confirms``). When the reading comes back, a new airspeed bias that
+undoes the sag it held (:meth:`SagCheck.ends_offset`) is the sensor returning, not a new fault.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from collections.abc import Callable
+
+import numpy as np
+
+from .findings import Finding
+from .onset import persists
+from .sensors import MAD_TO_SIGMA
+from .settings import SagSettings
+
+RETURN_MEMORY_S = 10.0
+"""s: after the reading let go of a sag, a new bias that undoes it is still its end this long."""
+
+
+def drop_scale(t: np.ndarray, r: np.ndarray, lag: int, window_s: float) -> float:
+    """Robust σ (``median|D| / 0.6745``) of the drops ``D_k = r_k − r_{k−lag}`` of a smoothed residual
+    ``r`` at times ``t`` (s), over the pairs no more than ``1.5 window_s`` apart (a gap in the readings
+    is no drop); NaN with fewer than 20 pairs."""
+    if r.size <= lag:
+        return math.nan
+    d = r[lag:] - r[:-lag]
+    ok = (t[lag:] - t[:-lag]) <= 1.5 * window_s
+    d = d[ok & np.isfinite(d)]
+    if d.size < 20:
+        return math.nan
+    return float(np.median(np.abs(d)) * MAD_TO_SIGMA)
+
+
+class SagCheck:
+    """One vehicle's airspeed residual history, the drop scales measured from it, and a sag it holds."""
+
+    def __init__(self, settings: SagSettings) -> None:
+        self.settings = settings
+        s = settings
+        self._raw: deque[float] = deque(maxlen=s.smooth)
+        self._recent: deque[tuple[float, float]] = deque()
+        """(t, r̄) of every reading of the last windows, for the test."""
+        self._hist: deque[tuple[float, float]] = deque()
+        """(t, r̄) of the readings that may teach, over ``history_s``, for the scales."""
+        self.scales: dict[float, tuple[int, float]] = {}
+        """Per window (s): the readings it spans and the robust σ of its drops (m/s)."""
+        self._t_fit = -math.inf
+        self._t_busy = -math.inf
+        """When the airspeed last had an alert or candidacy the sag check did not make."""
+        self._held: tuple[float, float, float, str, float] | None = None
+        """(t of the level before, the level, the drop found, kind, its 10–90 % rise in s) of the sag
+        held, from its detection at ``_t_found``."""
+        self._t_found = math.nan
+        self._released: tuple[float, float, float] | None = None
+        """(when, the offset, its σ) of the sag the reading last let go of."""
+
+    def restart(self) -> None:
+        """The estimator restarted: the model's prediction starts anew (the scales stay)."""
+        self._raw.clear()
+        self._recent.clear()
+        self._held = None
+        self._t_busy = -math.inf
+
+    def note(self, t: float, r: float, use: bool) -> None:
+        """A new airspeed reading's residual ``r`` (m/s) at ``t``; ``use``: it may teach the scales."""
+        s = self.settings
+        self._raw.append(r)
+        if len(self._raw) < s.smooth:
+            return
+        rb = sum(self._raw) / s.smooth
+        rec = self._recent
+        rec.append((t, rb))
+        horizon = max(s.windows_s) * 1.5
+        while t - rec[0][0] > horizon:
+            rec.popleft()
+        if use:
+            h = self._hist
+            h.append((t, rb))
+            while t - h[0][0] > s.history_s:
+                h.popleft()
+        if t - self._t_fit >= s.refit_s:
+            self._t_fit = t
+            self._fit()
+
+    def _fit(self) -> None:
+        h = self._hist
+        if not h or h[-1][0] - h[0][0] < self.settings.min_history_s:
+            self.scales = {}
+            return
+        t = np.fromiter((p[0] for p in h), float, len(h))
+        r = np.fromiter((p[1] for p in h), float, len(h))
+        dt = float(np.median(np.diff(t)))
+        out: dict[float, tuple[int, float]] = {}
+        for w in self.settings.windows_s:
+            lag = max(int(round(w / dt)), 1)
+            sc = drop_scale(t, r, lag, w)
+            if math.isfinite(sc):
+                out[w] = (lag, sc)
+        self.scales = out
+
+    @property
+    def ready(self) -> bool:
+        """Enough history to judge by."""
+        return bool(self.scales)
+
+    def _drop(self, lag: int, window_s: float) -> tuple[float, float] | None:
+        """(the drop over ``lag`` readings, the level before it), if those readings span the window."""
+        rec = self._recent
+        if len(rec) <= lag:
+            return None
+        (t0, r0), (t1, r1) = rec[-1 - lag], rec[-1]
+        if t1 - t0 > 1.5 * window_s:
+            return None
+        return r1 - r0, r0
+
+    def finding(self, t: float, lag_s: float = 0.0, idle: bool = True,
+                confirms: Callable[[float], bool] | None = None) -> Finding | None:
+        """A sag finding on the airspeed now, or None (``lag_s``: the sensor's lag used, s; ``idle``: no
+        other alert or candidacy on the airspeed; ``confirms(f)``: an independent reference holds an
+        offset like ``f``, which keeps a sag past ``hold_s``). Only drops that begin after the
+        airspeed was last busy are judged: the end of a fault read high is a drop, and it is that
+        fault's end."""
+        if self._held is not None:
+            return self._holding(t, confirms)
+        if not idle:
+            self._t_busy = t
+            return None
+        if not self.ready or not self._recent:
+            return None
+        s = self.settings
+        best: tuple[float, float, float, float, float] | None = None  # (margin, drop, level, σ, window)
+        for w, (lag, sc) in self.scales.items():
+            got = self._drop(lag, w)
+            if got is None or self._recent[-1 - lag][0] < self._t_busy:
+                continue
+            d, level = got
+            bar = max(s.k * sc, s.floor)
+            if d <= -bar and (best is None or -d / bar > best[0]):
+                best = (-d / bar, d, level, sc, w)
+        if best is None:
+            return None
+        _, d, level, sc, w = best
+        rise = self.rise_s(self._recent[-1][0] - w, level, d)
+        kind = "bias" if rise <= s.step_rise_s + 2.2 * lag_s else "blockage"
+        self._held = (self._recent[-1][0] - w, level, d, kind, rise)
+        self._t_found = t
+        return self._finding(d, sc, rise, kind)
+
+    def rise_s(self, t0: float, level: float, d: float) -> float:
+        """s from the last reading (since ``t0``) within 10 % of a drop ``d`` below ``level`` to the first
+        reading past 90 % of it."""
+        pts = [(tk, rk - level) for tk, rk in self._recent if tk >= t0]
+        t90 = next((tk for tk, x in pts if x <= 0.9 * d), pts[-1][0])
+        t10 = max((tk for tk, x in pts if tk <= t90 and x > 0.1 * d), default=t0)
+        return t90 - t10
+
+    def _holding(self, t: float, confirms: Callable[[float], bool] | None) -> Finding | None:
+        assert self._held is not None
+        _, level, d0, kind, rise = self._held
+        d = self._recent[-1][1] - level
+        sc = self.scales[max(self.scales)][1] if self.scales else math.nan
+        if persists(d, d0) and (t - self._t_found <= self.settings.hold_s or (confirms is not None and confirms(d0))):
+            return self._finding(d, sc, rise, kind)
+        self._held = None
+        self._released = (t, d0, sc)
+        self._t_busy = self._recent[-1][0]  # the drop it held is spent
+        return None
+
+    def _finding(self, d: float, sc: float, rise_s: float, kind: str) -> Finding:
+        return Finding(0, kind, d, sc, {"drop": round(d, 3), "over_s": round(rise_s, 2),
+                                        "drop_sigma": round(sc, 3), "k": self.settings.k})
+
+    @property
+    def holding(self) -> bool:
+        return self._held is not None
+
+    def ends_offset(self, t: float, f: float, sf: float) -> bool:
+        """Is a new airspeed bias ``f ± sf`` (m/s) the reading returning from the sag held (or let
+        go of within :data:`RETURN_MEMORY_S`)? Opposite in sign and within ``2 √(sf² + σ²)`` of undoing it."""
+        if self._held is not None and self._recent:
+            off, sc = self._recent[-1][1] - self._held[1], (self.scales[max(self.scales)][1] if self.scales else 0.0)
+        elif self._released is not None and t - self._released[0] <= RETURN_MEMORY_S:
+            _, off, sc = self._released
+        else:
+            return False
+        if not (math.isfinite(f) and math.isfinite(sf)):
+            return False
+        sc = sc if math.isfinite(sc) else 0.0
+        return f * off < 0.0 and abs(f + off) <= 2.0 * math.sqrt(sf * sf + sc * sc)
+
+    def forget_return(self) -> None:
+        """The return (or a missed fault's end) was seen: it is no sag, and a later bias is judged on
+        its own; only drops that begin after now are judged."""
+        self._released = None
+        self._held = None
+        if self._recent:
+            self._t_busy = self._recent[-1][0]
+
+    def payload(self) -> dict[str, object]:
+        """The ``sag`` entry of an estimate: the scales (m/s per window) and whether a sag is held."""
+        return {"ready": self.ready, "holding": self.holding,
+                "drop_sigma": {f"{w:g}s": round(sc, 4) for w, (_, sc) in sorted(self.scales.items())}}
+
