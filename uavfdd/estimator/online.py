@@ -465,7 +465,7 @@ class VehicleEstimator:
             if self.onset is not None:
                 self.onset.note(t, y - bank.ell[0])
             if self.sag is not None:
-                self.sag.note(t, y - bank.ell[0], use=self.alerts.idle(0))
+                self.sag.note(t, y - bank.ell[0], self.alerts.idle(0), y)
         if not self.learn:
             value = y
         if t - self._t_noise >= self.settings.sensors.every_s:

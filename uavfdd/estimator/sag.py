@@ -15,7 +15,10 @@ short-lag random walk under-predicts the drop over 4 s by half): so the spread o
 measured from the flight itself, :func:`drop_scale`, the robust σ of every ``W``-second drop of
 the readings that could teach (no alert on the airspeed, not frozen) over the last
 ``history_s``. A sag is a drop ``D_W ≤ −max(k σ_W, floor)`` in any window, once ``min_history_s`` of
-readings are in.
+readings are in, **of the reading itself as well**: a blocked pitot reads low while the aircraft
+flies on; where the reading holds and only the model moves (a manoeuvre the model gets wrong: 3.4 m/s
+in 3 s on a simulated vehicle without vanes, against a measured σ of 0.44 m/s), the fault, if any,
+is the model's.
 
 **Named by its shape.** A drop whose 10–90 % rise is no longer than a step's through the smoothing
 and the sensor's lag (``step_rise_s + 2.2 τ``) is a step (``bias``); one spread over longer is a
@@ -42,9 +45,6 @@ from .onset import persists
 from .sensors import MAD_TO_SIGMA
 from .settings import SagSettings
 
-RETURN_MEMORY_S = 10.0
-"""s: after the reading let go of a sag, a new bias that undoes it is still its end this long."""
-
 
 def drop_scale(t: np.ndarray, r: np.ndarray, lag: int, window_s: float) -> float:
     """Robust σ (``median|D| / 0.6745``) of the drops ``D_k = r_k − r_{k−lag}`` of a smoothed residual
@@ -66,9 +66,9 @@ class SagCheck:
     def __init__(self, settings: SagSettings) -> None:
         self.settings = settings
         s = settings
-        self._raw: deque[float] = deque(maxlen=s.smooth)
-        self._recent: deque[tuple[float, float]] = deque()
-        """(t, r̄) of every reading of the last windows, for the test."""
+        self._raw: deque[tuple[float, float]] = deque(maxlen=s.smooth)
+        self._recent: deque[tuple[float, float, float]] = deque()
+        """(t, r̄, ȳ) of every reading of the last windows, for the test (ȳ: the reading smoothed alike)."""
         self._hist: deque[tuple[float, float]] = deque()
         """(t, r̄) of the readings that may teach, over ``history_s``, for the scales."""
         self.scales: dict[float, tuple[int, float]] = {}
@@ -90,15 +90,17 @@ class SagCheck:
         self._held = None
         self._t_busy = -math.inf
 
-    def note(self, t: float, r: float, use: bool) -> None:
-        """A new airspeed reading's residual ``r`` (m/s) at ``t``; ``use``: it may teach the scales."""
+    def note(self, t: float, r: float, use: bool, y: float | None = None) -> None:
+        """A new airspeed reading ``y`` (m/s; ``r`` where not given) and its residual ``r`` (m/s) at
+        ``t``; ``use``: it may teach the scales."""
         s = self.settings
-        self._raw.append(r)
+        self._raw.append((r, r if y is None else y))
         if len(self._raw) < s.smooth:
             return
-        rb = sum(self._raw) / s.smooth
+        rb = sum(v[0] for v in self._raw) / s.smooth
+        yb = sum(v[1] for v in self._raw) / s.smooth
         rec = self._recent
-        rec.append((t, rb))
+        rec.append((t, rb, yb))
         horizon = max(s.windows_s) * 1.5
         while t - rec[0][0] > horizon:
             rec.popleft()
@@ -132,15 +134,16 @@ class SagCheck:
         """Enough history to judge by."""
         return bool(self.scales)
 
-    def _drop(self, lag: int, window_s: float) -> tuple[float, float] | None:
-        """(the drop over ``lag`` readings, the level before it), if those readings span the window."""
+    def _drop(self, lag: int, window_s: float) -> tuple[float, float, float] | None:
+        """(the residual's drop over ``lag`` readings, its level before it, the reading's own drop), if
+        those readings span the window."""
         rec = self._recent
         if len(rec) <= lag:
             return None
-        (t0, r0), (t1, r1) = rec[-1 - lag], rec[-1]
+        (t0, r0, y0), (t1, r1, y1) = rec[-1 - lag], rec[-1]
         if t1 - t0 > 1.5 * window_s:
             return None
-        return r1 - r0, r0
+        return r1 - r0, r0, y1 - y0
 
     def finding(self, t: float, lag_s: float = 0.0, idle: bool = True,
                 confirms: Callable[[float], bool] | None = None) -> Finding | None:
@@ -162,9 +165,9 @@ class SagCheck:
             got = self._drop(lag, w)
             if got is None or self._recent[-1 - lag][0] < self._t_busy:
                 continue
-            d, level = got
+            d, level, dy = got
             bar = max(s.k * sc, s.floor)
-            if d <= -bar and (best is None or -d / bar > best[0]):
+            if d <= -bar and dy <= -bar and (best is None or -d / bar > best[0]):
                 best = (-d / bar, d, level, sc, w)
         if best is None:
             return None
@@ -178,7 +181,7 @@ class SagCheck:
     def rise_s(self, t0: float, level: float, d: float) -> float:
         """s from the last reading (since ``t0``) within 10 % of a drop ``d`` below ``level`` to the first
         reading past 90 % of it."""
-        pts = [(tk, rk - level) for tk, rk in self._recent if tk >= t0]
+        pts = [(tk, rk - level) for tk, rk, _ in self._recent if tk >= t0]
         t90 = next((tk for tk, x in pts if x <= 0.9 * d), pts[-1][0])
         t10 = max((tk for tk, x in pts if tk <= t90 and x > 0.1 * d), default=t0)
         return t90 - t10
@@ -205,10 +208,10 @@ class SagCheck:
 
     def ends_offset(self, t: float, f: float, sf: float) -> bool:
         """Is a new airspeed bias ``f ± sf`` (m/s) the reading returning from the sag held (or let
-        go of within :data:`RETURN_MEMORY_S`)? Opposite in sign and within ``2 √(sf² + σ²)`` of undoing it."""
+        go of within ``return_memory_s``)? Opposite in sign and within ``2 √(sf² + σ²)`` of undoing it."""
         if self._held is not None and self._recent:
             off, sc = self._recent[-1][1] - self._held[1], (self.scales[max(self.scales)][1] if self.scales else 0.0)
-        elif self._released is not None and t - self._released[0] <= RETURN_MEMORY_S:
+        elif self._released is not None and t - self._released[0] <= self.settings.return_memory_s:
             _, off, sc = self._released
         else:
             return False

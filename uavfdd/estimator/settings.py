@@ -171,13 +171,16 @@ class SagSettings:
     """s of vehicle time between refits of the scales."""
     hold_s: float = 10.0
     """s: the longest a sag is held from the level before it (the open-loop model drifts)."""
+    return_memory_s: float = 300.0
+    """s: after a sag is let go of, a new airspeed bias that undoes it is still the sensor's return
+    this long (a blockage outlasts the hold; its end is then a step back up)."""
     step_rise_s: float = 0.5
     """s: a drop whose 10–90 % rise takes no longer than this (plus 2.2 × the sensor's lag) is named a
     step (``bias``), else a ``blockage``."""
 
     def __post_init__(self) -> None:
         checks.finite(self, "estimator.sag")
-        checks.positive(self, "estimator.sag", "k", "history_s", "refit_s", "smooth", "hold_s")
+        checks.positive(self, "estimator.sag", "k", "history_s", "refit_s", "smooth", "hold_s", "return_memory_s")
         if not self.windows_s or any(not (math.isfinite(w) and w > 0) for w in self.windows_s):
             raise ValueError(f"[estimator.sag].windows_s must be positive seconds, got {self.windows_s!r}")
         if self.floor < 0 or self.min_history_s < 0 or self.step_rise_s < 0:
