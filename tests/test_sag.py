@@ -148,3 +148,35 @@ def test_settings_are_validated():
         SagSettings(k=0)
     with pytest.raises(ValueError):
         SagSettings(min_history_s=400.0, history_s=300.0)
+
+
+def _full_blockage_run(cut_s: float | None = None):
+    """The evaluation's full blockage (light turbulence, vanes) through the estimator; with ``cut_s``
+    the samples end there with a heartbeat that says disarmed."""
+    from uavfdd.evaluate import default_scenarios, run_estimator, simulate_samples
+    from uavfdd.samples import Heartbeat
+
+    sc = next(s for s in default_scenarios() if s.id == "light/airspeed_blocked")
+    flight, samples, _ = simulate_samples(sc)
+    if cut_s is not None:
+        samples = [s for s in samples if getattr(s, "t", 0.0) < cut_s]
+        samples.append(Heartbeat(cut_s, samples[0].sysid, 1, 3, False))
+    f = sc.faults[0]
+    boot = flight.settings.boot_offset_s  # the fault on the vehicle clock
+    return (f.t_on + boot, f.t_off + boot), run_estimator(samples, "dmae-uav")
+
+
+def test_an_airspeed_alert_stands_while_its_reading_is_below_the_floor():
+    """A ram port bleeding toward zero takes the reading under ``airspeed_floor``: the estimator idles,
+    but the airspeed alert raised before stays until the reading is back (within the 2 s grace)."""
+    (t_on, t_off), run = _full_blockage_run()
+    ev = [(a["t_boot"], a["state"]) for a in run.alerts if a["sensor"] == "airspeed"]
+    assert ev[0][1] == "raised" and 0.0 < ev[0][0] - t_on <= 4.5
+    assert ev[1][1] == "cleared" and 0.0 <= ev[1][0] - t_off <= 2.0
+    assert run.counters.get("airspeed_alert_kept", 0) >= 1
+
+
+def test_a_kept_airspeed_alert_ends_when_the_vehicle_disarms():
+    _, run = _full_blockage_run(cut_s=120.0)
+    cleared = [a for a in run.alerts if a["sensor"] == "airspeed" and a["state"] == "cleared"]
+    assert len(cleared) == 1 and cleared[0]["t_boot"] == 120.0 and "disarmed" in cleared[0]["message"]

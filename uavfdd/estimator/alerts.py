@@ -127,12 +127,16 @@ class AlertTracker:
         """Sensor ``i`` has an active alert."""
         return self._tracks[i].active
 
-    def reset(self, t: float) -> list[dict]:
-        """Estimator restarted: clear every active alert (reported, not silently dropped)."""
+    def reset(self, t: float, keep: Sequence[int] = (), note: str = " (estimator reset)") -> list[dict]:
+        """Estimator restarted: clear every active alert (reported, not silently dropped) but those of
+        the sensors ``keep``, which stay raised (a candidacy is dropped)."""
         out = []
         for i, tr in enumerate(self._tracks):
+            if tr.active and i in keep:
+                tr.since = math.nan
+                continue
             if tr.active:
-                out.append(self._event(i, "cleared", t, tr, p_fault=math.nan, note=" (estimator reset)"))
+                out.append(self._event(i, "cleared", t, tr, p_fault=math.nan, note=note))
             self._tracks[i] = _Track()
         return out
 

@@ -54,6 +54,12 @@ from .settings import EstimatorSettings
 from .stuck import StuckDetector
 from .vehicle_file import VehicleSettings
 
+AIRSPEED_KEPT = ("airspeed below the floor with its alert raised: estimator idle, the airspeed alert stands "
+                 "until the reading is back")
+"""The status message of an estimator idled by the very reading it alerts on."""
+KEPT_RESTART = 1.5
+"""With an airspeed alert kept, the estimator restarts once the reading is above this × ``airspeed_floor``."""
+
 Output = tuple[str, dict[str, Any]]
 """A payload the estimator produced: ``("estimate" | "alert" | "status", payload)``."""
 
@@ -242,15 +248,27 @@ class VehicleEstimator:
         return airborne(None if v is None else v[1], self.armed, self.settings)
 
     def _gate(self, out: list[Output], t: float) -> None:
-        if self.parts is not None and not self._airborne():
-            self._stop(out, t, GROUNDED, state="grounded")
+        if self.parts is None:
+            if self.armed is False:  # a kept airspeed alert ends with the flight
+                out.extend(("alert", a) for a in self.alerts.reset(t, note=" (disarmed)"))
+            return
+        if not self._airborne():
+            if self.alerts.raised(0) and self.armed is not False:
+                # the reading that says "landed" is the one alerted as faulty (a blocked pitot bleeding
+                # toward zero): idle, but the airspeed alert stands until the reading is back
+                self.counters.extra.add("airspeed_alert_kept")
+                self._stop(out, t, AIRSPEED_KEPT, state="grounded", keep=(0,))
+            else:
+                self._stop(out, t, GROUNDED, state="grounded")
 
-    def _stop(self, out: list[Output], t: float, message: str, state: str = "waiting") -> None:
+    def _stop(self, out: list[Output], t: float, message: str, state: str = "waiting",
+              keep: tuple[int, ...] = ()) -> None:
+        """Idle the estimator; every alert is cleared (reported) but those of the channels ``keep``."""
         if self.parts is not None:
             if self.epochs.pending:
                 self._decide(out)
             self.counters.resets += 1
-        for a in self.alerts.reset(t):
+        for a in self.alerts.reset(t, keep):
             out.append(("alert", a))
         self.parts = None
         self.epochs.cancel()
@@ -267,6 +285,8 @@ class VehicleEstimator:
             return
         if t - self.t_first < self.settings.startup_s:
             return
+        if self.alerts.raised(0) and not self.latest[0][1] > KEPT_RESTART * self.settings.airspeed_floor:
+            return  # a kept airspeed alert: the reading must be back at flight speed, not flicker at the floor
         if not self._airborne():
             if self.state != "grounded":
                 self.state = "grounded"
@@ -278,6 +298,8 @@ class VehicleEstimator:
             return
         absent = self.absent()
         self.fault_channels = tuple(c for c in (0, 1, 2) if c in self.seen_channels and c not in absent)
+        for a in self.alerts.reset(t, note=" (the reading is back above the airspeed floor)"):
+            out.append(("alert", a))  # an airspeed alert kept while the estimator idled
         p = self.parts = self._build(self.fault_channels)
         x0 = np.array([self.latest[c][1] if c in self.latest and c not in absent else 0.0 for c in range(6)])
         p.main.dmae.reset(x0, t)
