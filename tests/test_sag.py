@@ -43,6 +43,8 @@ def feed(check: SagCheck, r: np.ndarray, t0: float = 0.0, idle: bool = True, lag
     for k, rk in enumerate(r):
         t = t0 + k / RATE_HZ
         check.note(t, float(rk), use=True)
+        if check.due is not None:  # the coordinator refits between epochs
+            check.refit()
         fd = check.finding(t, lag_s, idle)
         if fd is not None:
             return fd, t

@@ -178,14 +178,15 @@ class VehicleEstimator:
 
     def _housekeeping(self, out: list[Output]) -> None:
         """The periodic work that decides nothing — a sensor refit (one channel per call, a few ms
-        each) and the status — in a call between epochs (none open, none decided in it), so that it
+        each), the sag check's refit (about 2 ms) and the status — in a call between epochs (none open, none decided in it), so that it
         never delays an estimate: an open epoch's last input may be the very next sample (unless it
         has waited :data:`HOUSEKEEPING_WAIT_S` of vehicle time for such a call)."""
         t = self.t_last
         bank = self.sensors
         refit = bank is not None and bank.refits_due
+        sag = self.sag if self.sag is not None and self.sag.due is not None else None
         late = t - self.t_last_status - self.settings.status_period_s
-        if not refit and late < 0:
+        if not refit and sag is None and late < 0:
             return
         decided = self.epochs.pending or any(kind == "estimate" for kind, _ in out)
         if refit:
@@ -193,6 +194,9 @@ class VehicleEstimator:
             due = min((ln.due for ln in bank.learners if ln.due is not None), default=t)
             if (not decided or t - due >= HOUSEKEEPING_WAIT_S) and bank.refit_one() is not None:
                 self._use_noise(t)
+                decided = True  # one refit per call
+        if sag is not None and sag.due is not None and (not decided or t - sag.due >= HOUSEKEEPING_WAIT_S):
+            sag.refit()
         if late >= 0 and (not decided or late >= HOUSEKEEPING_WAIT_S):
             out.append(("status", self.status()))
 

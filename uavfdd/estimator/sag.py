@@ -74,6 +74,9 @@ class SagCheck:
         self.scales: dict[float, tuple[int, float]] = {}
         """Per window (s): the readings it spans and the robust σ of its drops (m/s)."""
         self._t_fit = -math.inf
+        self.due: float | None = None
+        """Since when a refit of the scales is due (None: none is)."""
+        self._payload: dict[str, object] | None = None
         self._t_busy = -math.inf
         """When the airspeed last had an alert or candidacy the sag check did not make."""
         self._held: tuple[float, float, float, str, float] | None = None
@@ -111,9 +114,13 @@ class SagCheck:
                 h.popleft()
         if t - self._t_fit >= s.refit_s:
             self._t_fit = t
-            self._fit()
+            self.due = t
 
-    def _fit(self) -> None:
+    def refit(self) -> None:
+        """Measure the drop scales from the history now (about 2 ms: the coordinator calls it between
+        epochs once :attr:`due`)."""
+        self.due = None
+        self._payload = None
         h = self._hist
         if not h or h[-1][0] - h[0][0] < self.settings.min_history_s:
             self.scales = {}
@@ -230,6 +237,7 @@ class SagCheck:
 
     def payload(self) -> dict[str, object]:
         """The ``sag`` entry of an estimate: the scales (m/s per window) and whether a sag is held."""
-        return {"ready": self.ready, "holding": self.holding,
-                "drop_sigma": {f"{w:g}s": round(sc, 4) for w, (_, sc) in sorted(self.scales.items())}}
+        if self._payload is None:
+            self._payload = {"drop_sigma": {f"{w:g}s": round(sc, 4) for w, (_, sc) in sorted(self.scales.items())}}
+        return {"ready": self.ready, "holding": self.holding, **self._payload}
 

@@ -103,8 +103,8 @@ SAMPLE_TYPES = (Position, *READING_KINDS)
 
 
 def alert_level(payload: dict[str, Any]) -> LogLevel:
-    """``foxglove.Log`` level of an alert: a sensor raised as biased or stuck is reading wrong now
-    (ERROR); a slow drift seen by the wind triangle is a warning (WARNING); cleared is INFO."""
+    """``foxglove.Log`` level of an alert: a sensor raised as biased, stuck or blocked is reading wrong
+    now (ERROR); a slow drift seen by the wind triangle is a warning (WARNING); cleared is INFO."""
     if payload.get("state") != "raised":
         return LogLevel.Info
     return LogLevel.Warning if payload.get("kind") == "drift" else LogLevel.Error
