@@ -53,15 +53,23 @@ class Cadence:
     def __init__(self) -> None:
         self.times: list[float] = []
         self._period: float | None = None
+        self._intervals: list[float] = []
+        """The intervals between consecutive :attr:`times` (kept with them: :meth:`blocks` runs at
+        every check of an epoch, a note once per sample)."""
 
     def note(self, t: float) -> None:
         if self.times and t < self.times[-1]:
             self.times = []  # time went back (a reboot): learn the cadence again
             self._period = None
+            self._intervals = []
         if not self.times or t > self.times[-1]:
-            self.times.append(t)
-            del self.times[:-self.KEEP]
-            r = rate_hz(self.times)
+            ts = self.times
+            if ts:
+                self._intervals.append(t - ts[-1])
+                del self._intervals[: -(self.KEEP - 1)]
+            ts.append(t)
+            del ts[:-self.KEEP]
+            r = rate_hz(ts)
             self._period = None if r is None else 1.0 / r
 
     def period(self) -> float | None:
@@ -85,7 +93,10 @@ class Cadence:
         # due if any recent interval leads from its latest time to ``t``: a schedule need not be regular
         # (AoA on 2 of every 5 IMU ticks comes 40 and 60 ms apart, and at every airspeed time stamp)
         tol = max(self.TOLERANCE * period, self.MIN_TOLERANCE_S)
-        return any(abs(b - a - gap) <= tol for a, b in zip(self.times, self.times[1:], strict=False))
+        for d in self._intervals:
+            if abs(d - gap) <= tol:
+                return True
+        return False
 
 
 class EpochClock:
