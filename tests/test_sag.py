@@ -38,14 +38,16 @@ def test_drop_scale_skips_pairs_across_a_gap():
     assert drop_scale(t, r, 10, 1.0) == pytest.approx(math.sqrt(2) * 0.1, rel=0.15)
 
 
-def feed(check: SagCheck, r: np.ndarray, t0: float = 0.0, idle: bool = True, lag_s: float = 0.0):
-    """Feed residuals at 10 Hz from ``t0``; the first finding and when it came (or None, None)."""
+def feed(check: SagCheck, r: np.ndarray, t0: float = 0.0, idle: bool = True, lag_s: float = 0.0,
+         y: np.ndarray | None = None, confirms=None):
+    """Feed residuals at 10 Hz from ``t0`` (the readings ``y``: the residuals where not given); the
+    first finding and when it came (or None, None)."""
     for k, rk in enumerate(r):
         t = t0 + k / RATE_HZ
-        check.note(t, float(rk), use=True)
+        check.note(t, float(rk), True, None if y is None else float(y[k]))
         if check.due is not None:  # the coordinator refits between epochs
             check.refit()
-        fd = check.finding(t, lag_s, idle)
+        fd = check.finding(t, lag_s, idle, confirms)
         if fd is not None:
             return fd, t
     return None, None
@@ -182,3 +184,107 @@ def test_a_kept_airspeed_alert_ends_when_the_vehicle_disarms():
     _, run = _full_blockage_run(cut_s=120.0)
     cleared = [a for a in run.alerts if a["sensor"] == "airspeed" and a["state"] == "cleared"]
     assert len(cleared) == 1 and cleared[0]["t_boot"] == 120.0 and "disarmed" in cleared[0]["message"]
+
+
+def test_no_sag_where_only_the_model_moves():
+    """The residual drops 4 m/s but the reading holds: the model got a manoeuvre wrong, no blockage."""
+    n0 = 1200
+    r = healthy(n0 + 100, seed=10)
+    y = 22.0 + r.copy()
+    r[n0:] -= 4.0 * (1.0 - np.exp(-np.arange(100) / RATE_HZ / 1.0))
+    assert feed(SagCheck(SagSettings()), r, y=y)[0] is None
+    assert feed(SagCheck(SagSettings()), r, y=22.0 + r)[0] is not None  # control: the reading falls too
+
+
+def _held_check(seed: int, **kw):
+    check = SagCheck(SagSettings(**kw))
+    n0 = 1200
+    r = healthy(n0 + 20, seed=seed)
+    r[n0:] -= 4.0
+    fd, t = feed(check, r)
+    assert fd is not None and check.holding
+    return check, r, t
+
+
+def _run_on(check: SagCheck, values, t0: float, confirms=None):
+    """Readings at 10 Hz from ``t0``: whether each decision found a sag."""
+    out = []
+    for k, v in enumerate(values):
+        t = t0 + k / RATE_HZ
+        check.note(t, float(v), False)
+        out.append((t, check.finding(t, 0.0, True, confirms) is not None))
+    return out
+
+
+def test_a_sag_whose_reading_came_back_is_remembered_briefly():
+    check, r, t = _held_check(11)
+    level = float(np.mean(r[1100:1190]))
+    _run_on(check, [level] * 10, t + 0.1)  # the reading is back: let go
+    assert not check.holding
+    t_back = t + 1.1
+    assert check.ends_offset(t_back + 1.0, +4.0, 0.5)  # the step the models see next is the return
+    assert not check.ends_offset(t_back + 30.0, +4.0, 0.5)  # later, a new fault is judged on its own
+
+
+def test_a_sag_held_too_long_is_remembered_for_its_return():
+    check, r, t = _held_check(12, hold_s=2.0)
+    down = float(np.mean(r[-5:]))
+    held = _run_on(check, [down] * 40, t + 0.1)
+    assert not check.holding and held[10][1] and not held[-1][1]
+    assert check.ends_offset(t + 200.0, +4.0, 0.5)  # within return_memory_s
+    assert not check.ends_offset(t + 400.0, +4.0, 0.5)
+
+
+def test_the_wind_triangle_keeps_a_sag_past_hold_s():
+    check, r, t = _held_check(13, hold_s=2.0)
+    down = float(np.mean(r[-5:]))
+    held = _run_on(check, [down] * 60, t + 0.1, confirms=lambda f: f < 0)
+    assert all(h for _, h in held)
+
+
+def test_a_sag_on_stale_readings_is_let_go():
+    check, _, t = _held_check(14)
+    assert check.finding(t + 0.5) is not None
+    assert check.finding(t + 3.0, 0.0, True, lambda f: True) is None
+
+
+def test_ends_offset_compares_with_the_drop_held():
+    check, r, t = _held_check(15)  # found two readings into a −4 m/s step (the smoothing: −2.7)
+    level = float(np.mean(r[1100:1190]))
+    _run_on(check, r[-1] + np.zeros(5), t + 0.1)  # deepens to the step
+    check.note(t + 0.6, level - 2.0, False)  # on its way back: the displacement shrinks, the drop held does not
+    assert check.ends_offset(t + 0.6, +4.0, 0.3)
+
+
+def test_a_restart_drops_a_held_sag_and_a_reboot_the_history():
+    check, r, t = _held_check(16)
+    check.restart()
+    assert not check.holding and not check.ends_offset(t, +4.0, 0.5)
+    assert check.ready  # the scales stay
+    n = len(check._hist)
+    check.note(1.0, 0.0, True)  # boot time went back
+    assert n > 100 and len(check._hist) == 0 and check._t_fit == -math.inf
+
+
+def test_a_kept_airspeed_alert_is_cleared_after_kept_max_s(monkeypatch):
+    """No heartbeat says the flight ended, the reading never comes back: cleared after KEPT_MAX_S."""
+    from uavfdd.estimator import online
+
+    monkeypatch.setattr(online, "KEPT_MAX_S", 20.0)
+    (t_on, _), run = _full_blockage_run()
+    ev = [a for a in run.alerts if a["sensor"] == "airspeed"]
+    assert ev[0]["state"] == "raised" and ev[1]["state"] == "cleared" and "kept 20 s" in ev[1]["message"]
+    assert ev[1]["t_boot"] - t_on < 30.0
+
+
+def test_alert_tracker_keeps_the_alerts_asked_for():
+    from uavfdd.estimator.alerts import AlertTracker
+    from uavfdd.estimator.findings import Finding
+
+    tr = AlertTracker()
+    for k in range(5):
+        tr.update(0.1 * k, {0: Finding(0, "blockage", -3.0, 0.5), 1: Finding(1, "bias", 0.05, 0.01)}, [1.0] * 3)
+    assert tr.raised(0) and tr.raised(1) and tr.mean_bias(0) == pytest.approx(-3.0)
+    out = tr.reset(1.0, keep=(0,))
+    assert [e["sensor"] for e in out] == ["aoa"] and tr.raised(0) and not tr.raised(1)
+    assert math.isnan(tr.mean_bias(1))

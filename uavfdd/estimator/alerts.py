@@ -127,6 +127,11 @@ class AlertTracker:
         """Sensor ``i`` has an active alert."""
         return self._tracks[i].active
 
+    def mean_bias(self, i: int) -> float:
+        """The mean bias of sensor ``i``'s active alert (NaN without one)."""
+        tr = self._tracks[i]
+        return tr.sum_f / tr.n if tr.active and tr.n else math.nan
+
     def reset(self, t: float, keep: Sequence[int] = (), note: str = " (estimator reset)") -> list[dict]:
         """Estimator restarted: clear every active alert (reported, not silently dropped) but those of
         the sensors ``keep``, which stay raised (a candidacy is dropped)."""

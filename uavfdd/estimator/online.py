@@ -59,6 +59,8 @@ AIRSPEED_KEPT = ("airspeed below the floor with its alert raised: estimator idle
 """The status message of an estimator idled by the very reading it alerts on."""
 KEPT_RESTART = 1.5
 """With an airspeed alert kept, the estimator restarts once the reading is above this × ``airspeed_floor``."""
+KEPT_MAX_S = 120.0
+"""s: the longest an airspeed alert is kept with the estimator idle (then it is cleared, with a note)."""
 
 Output = tuple[str, dict[str, Any]]
 """A payload the estimator produced: ``("estimate" | "alert" | "status", payload)``."""
@@ -129,6 +131,8 @@ class VehicleEstimator:
         self.innovation_var = [math.nan, math.nan, math.nan]
         """The main model's last no-fault innovation variance per air-data channel (m²/s², rad²)."""
         self.t_last_status = -math.inf
+        self._t_kept = math.nan
+        """When the estimator went idle keeping the airspeed alert (NaN: it has not)."""
 
     # ---- public -------------------------------------------------------------------------------
     def feed(self, sample: Any) -> list[Output]:
@@ -257,10 +261,11 @@ class VehicleEstimator:
                 out.extend(("alert", a) for a in self.alerts.reset(t, note=" (disarmed)"))
             return
         if not self._airborne():
-            if self.alerts.raised(0) and self.armed is not False:
-                # the reading that says "landed" is the one alerted as faulty (a blocked pitot bleeding
-                # toward zero): idle, but the airspeed alert stands until the reading is back
+            if self.alerts.mean_bias(0) < 0.0 and self.armed is not False:
+                # the reading that says "landed" is the one alerted as reading low (a blocked pitot
+                # bleeding toward zero): idle, but the airspeed alert stands until the reading is back
                 self.counters.extra.add("airspeed_alert_kept")
+                self._t_kept = t
                 self._stop(out, t, AIRSPEED_KEPT, state="grounded", keep=(0,))
             else:
                 self._stop(out, t, GROUNDED, state="grounded")
@@ -290,6 +295,8 @@ class VehicleEstimator:
         if t - self.t_first < self.settings.startup_s:
             return
         if self.alerts.raised(0) and not self.latest[0][1] > KEPT_RESTART * self.settings.airspeed_floor:
+            if t - self._t_kept > KEPT_MAX_S:  # never back: a landing without a heartbeat, or a lost pitot
+                out.extend(("alert", a) for a in self.alerts.reset(t, note=f" (kept {KEPT_MAX_S:g} s below the floor)"))
             return  # a kept airspeed alert: the reading must be back at flight speed, not flicker at the floor
         if not self._airborne():
             if self.state != "grounded":

@@ -60,6 +60,13 @@ def drop_scale(t: np.ndarray, r: np.ndarray, lag: int, window_s: float) -> float
     return float(np.median(np.abs(d)) * MAD_TO_SIGMA)
 
 
+STALE_S = 1.0
+"""s: a sag is let go of when its latest reading is older than this (the reading stopped coming)."""
+RETURNING_S = 5.0
+"""s: a sag let go of because its reading came back: a new bias that undoes it this soon is that return
+(the models see the step a few decisions after the smoothed reading does)."""
+
+
 class SagCheck:
     """One vehicle's airspeed residual history, the drop scales measured from it, and a sag it holds."""
 
@@ -80,23 +87,28 @@ class SagCheck:
         self._t_busy = -math.inf
         """When the airspeed last had an alert or candidacy the sag check did not make."""
         self._held: tuple[float, float, float, str, float] | None = None
-        """(t of the level before, the level, the drop found, kind, its 10–90 % rise in s) of the sag
-        held, from its detection at ``_t_found``."""
+        """(t of the level before, the level, the deepest drop in the longest window after it was found,
+        kind, its 10–90 % rise in s) of the sag held, from its detection at ``_t_found``."""
         self._t_found = math.nan
-        self._released: tuple[float, float, float] | None = None
-        """(when, the offset, its σ) of the sag the reading last let go of."""
+        self._released: tuple[float, float, float, float] | None = None
+        """(when, the drop, its σ, how long it is remembered) of the sag last let go of."""
 
     def restart(self) -> None:
         """The estimator restarted: the model's prediction starts anew (the scales stay)."""
         self._raw.clear()
         self._recent.clear()
         self._held = None
+        self._released = None
         self._t_busy = -math.inf
 
     def note(self, t: float, r: float, use: bool, y: float | None = None) -> None:
         """A new airspeed reading ``y`` (m/s; ``r`` where not given) and its residual ``r`` (m/s) at
         ``t``; ``use``: it may teach the scales."""
         s = self.settings
+        if self._hist and t < self._hist[-1][0]:  # time went back (a reboot): a new history, refit anew
+            self._hist.clear()
+            self._recent.clear()
+            self._t_fit = -math.inf
         self._raw.append((r, r if y is None else y))
         if len(self._raw) < s.smooth:
             return
@@ -122,7 +134,7 @@ class SagCheck:
         self.due = None
         self._payload = None
         h = self._hist
-        if not h or h[-1][0] - h[0][0] < self.settings.min_history_s:
+        if len(h) < 2 or h[-1][0] - h[0][0] < self.settings.min_history_s:
             self.scales = {}
             return
         t = np.fromiter((p[0] for p in h), float, len(h))
@@ -196,13 +208,21 @@ class SagCheck:
     def _holding(self, t: float, confirms: Callable[[float], bool] | None) -> Finding | None:
         assert self._held is not None
         _, level, d0, kind, rise = self._held
-        d = self._recent[-1][1] - level
+        t_last, r_last, _ = self._recent[-1]
+        d = r_last - level
+        if d * d0 > 0.0 and abs(d) > abs(d0) and t - self._t_found <= max(self.settings.windows_s):
+            # deeper soon after it was found (a decay going on, a smoothed step); later the open-loop
+            # model's drift would move it
+            d0 = d
+            self._held = (self._held[0], level, d0, kind, rise)
         sc = self.scales[max(self.scales)][1] if self.scales else math.nan
-        if persists(d, d0) and (t - self._t_found <= self.settings.hold_s or (confirms is not None and confirms(d0))):
+        down = persists(d, d0) and t - t_last <= STALE_S
+        if down and (t - self._t_found <= self.settings.hold_s or (confirms is not None and confirms(d0))):
             return self._finding(d, sc, rise, kind)
+        # let go: still down (held too long) — its return may come any time; back up — it comes now
         self._held = None
-        self._released = (t, d0, sc)
-        self._t_busy = self._recent[-1][0]  # the drop it held is spent
+        self._released = (t, d0, sc, self.settings.return_memory_s if down else RETURNING_S)
+        self._t_busy = t_last  # the drop it held is spent
         return None
 
     def _finding(self, d: float, sc: float, rise_s: float, kind: str) -> Finding:
@@ -214,12 +234,13 @@ class SagCheck:
         return self._held is not None
 
     def ends_offset(self, t: float, f: float, sf: float) -> bool:
-        """Is a new airspeed bias ``f ± sf`` (m/s) the reading returning from the sag held (or let
-        go of within ``return_memory_s``)? Opposite in sign and within ``2 √(sf² + σ²)`` of undoing it."""
-        if self._held is not None and self._recent:
-            off, sc = self._recent[-1][1] - self._held[1], (self.scales[max(self.scales)][1] if self.scales else 0.0)
-        elif self._released is not None and t - self._released[0] <= self.settings.return_memory_s:
-            _, off, sc = self._released
+        """Is a new airspeed bias ``f ± sf`` (m/s) the reading returning from the sag held (its deepest drop), or let go of
+        (within ``return_memory_s`` of letting go of one still down; within :data:`RETURNING_S` of one
+        whose reading came back)? Opposite in sign to its drop and within ``2 √(sf² + σ²)`` of undoing it."""
+        if self._held is not None:
+            off, sc = self._held[2], (self.scales[max(self.scales)][1] if self.scales else 0.0)
+        elif self._released is not None and t - self._released[0] <= self._released[3]:
+            _, off, sc, _ = self._released
         else:
             return False
         if not (math.isfinite(f) and math.isfinite(sf)):

@@ -160,7 +160,7 @@ class SagSettings:
     k: float = 6.0
     """A drop must exceed this many of its window's measured robust σ ..."""
     floor: float = 2.5
-    """m/s: ... and this."""
+    """m/s: ... and this (> 0: a sensor that never moves has no spread to judge by)."""
     smooth: int = 3
     """Readings averaged before the drops are taken."""
     history_s: float = 300.0
@@ -183,8 +183,8 @@ class SagSettings:
         checks.positive(self, "estimator.sag", "k", "history_s", "refit_s", "smooth", "hold_s", "return_memory_s")
         if not self.windows_s or any(not (math.isfinite(w) and w > 0) for w in self.windows_s):
             raise ValueError(f"[estimator.sag].windows_s must be positive seconds, got {self.windows_s!r}")
-        if self.floor < 0 or self.min_history_s < 0 or self.step_rise_s < 0:
-            raise ValueError("[estimator.sag]: need floor >= 0, min_history_s >= 0, step_rise_s >= 0")
+        if not self.floor > 0 or not self.min_history_s > 0 or self.step_rise_s < 0:
+            raise ValueError("[estimator.sag]: need floor > 0, min_history_s > 0, step_rise_s >= 0")
         if self.min_history_s > self.history_s:
             raise ValueError("[estimator.sag].min_history_s must not exceed history_s")
 
