@@ -10,8 +10,8 @@ over a window of ``W`` seconds, ``D_W = r̄_now − r̄_{now−W}``, is what the
 
 **The bar is measured on the vehicle, not assumed.** The turbulence the IMU does not see and the
 model's own errors move ``r`` in ways no white-noise or random-walk model describes (on a real
-Citation II the residual moves up to 7σ of such a model over seconds, in simulated turbulence the
-short-lag random walk under-predicts the drop over 4 s by half): so the spread of ``D_W`` is
+Citation II and in simulated light turbulence the learner's short-lag random walk predicts a 4 s
+drop σ of 0.11 and 0.32 m/s where the drops have 0.18 and 0.52 m/s): so the spread of ``D_W`` is
 measured from the flight itself, :func:`drop_scale`, the robust σ of every ``W``-second drop of
 the readings that could teach (no alert on the airspeed, not frozen) over the last
 ``history_s``. A sag is a drop ``D_W ≤ −max(k σ_W, floor)`` in any window, once ``min_history_s`` of
