@@ -182,15 +182,15 @@ class VehicleEstimator:
 
     def _housekeeping(self, out: list[Output]) -> None:
         """The periodic work that decides nothing — a sensor refit (one channel per call, a few ms
-        each), the sag check's refit (about 2 ms) and the status — in a call between epochs (none open, none decided in it), so that it
-        never delays an estimate: an open epoch's last input may be the very next sample (unless it
+        each), the sag check's refit (about 2 ms) and the status — in a call between epochs (none
+        open, none decided in it), so that it never delays an estimate: an open epoch's last input may be the very next sample (unless it
         has waited :data:`HOUSEKEEPING_WAIT_S` of vehicle time for such a call)."""
         t = self.t_last
         bank = self.sensors
         refit = bank is not None and bank.refits_due
-        sag = self.sag if self.sag is not None and self.sag.due is not None else None
+        sag_due = self.sag.due if self.sag is not None else None  # since when the sag check's refit is due
         late = t - self.t_last_status - self.settings.status_period_s
-        if not refit and sag is None and late < 0:
+        if not refit and sag_due is None and late < 0:
             return
         decided = self.epochs.pending or any(kind == "estimate" for kind, _ in out)
         if refit:
@@ -199,8 +199,9 @@ class VehicleEstimator:
             if (not decided or t - due >= HOUSEKEEPING_WAIT_S) and bank.refit_one() is not None:
                 self._use_noise(t)
                 decided = True  # one refit per call
-        if sag is not None and sag.due is not None and (not decided or t - sag.due >= HOUSEKEEPING_WAIT_S):
-            sag.refit()
+        if sag_due is not None and (not decided or t - sag_due >= HOUSEKEEPING_WAIT_S):
+            assert self.sag is not None
+            self.sag.refit()
         if late >= 0 and (not decided or late >= HOUSEKEEPING_WAIT_S):
             out.append(("status", self.status()))
 
@@ -495,10 +496,11 @@ class VehicleEstimator:
         frozen = self.stuck is not None and self.stuck.observe(c, t, y, bank.m[c], sensor, others_idle)
         copy, value = bank.reading(c, t, y, use=not frozen and self.alerts.idle(c))
         if c == 0 and not copy and not frozen:
+            r = y - bank.ell[0]  # the reading against the model lagged like the sensor
             if self.onset is not None:
-                self.onset.note(t, y - bank.ell[0])
+                self.onset.note(t, r)
             if self.sag is not None:
-                self.sag.note(t, y - bank.ell[0], self.alerts.idle(0), y)
+                self.sag.note(t, r, self.alerts.idle(0), y)
         if not self.learn:
             value = y
         if t - self._t_noise >= self.settings.sensors.every_s:
@@ -575,9 +577,9 @@ class VehicleEstimator:
         if p.late is not None:
             f_alert = p.late.admit(t, m.fault, f_alert, fs, mdf, idle)
         if self.sag is not None and 0 in self.fault_channels:
-            sg = self.sag.finding(t, self.sensors.lag(0) if self.sensors is not None else 0.0, self.alerts.idle(0),
+            sg = self.sag.finding(t, self.sensors.lag(0) if self.sensors is not None else 0.0, idle(0),
                                   p.drift.agrees if p.drift is not None else None)
-            if sg is not None and self.alerts.idle(0) and self._ends_offset(t, sg):
+            if sg is not None and idle(0) and self._ends_offset(t, sg):
                 self.sag.forget_return()  # the drop undoes an offset held elsewhere: a missed fault's end
                 self.counters.extra.add("sag_ends")
             elif sg is not None:

@@ -215,7 +215,7 @@ class SagCheck:
             # model's drift would move it
             d0 = d
             self._held = (self._held[0], level, d0, kind, rise)
-        sc = self.scales[max(self.scales)][1] if self.scales else math.nan
+        sc = self._long_scale()
         down = persists(d, d0) and t - t_last <= STALE_S
         if down and (t - self._t_found <= self.settings.hold_s or (confirms is not None and confirms(d0))):
             return self._finding(d, sc, rise, kind)
@@ -224,6 +224,10 @@ class SagCheck:
         self._released = (t, d0, sc, self.settings.return_memory_s if down else RETURNING_S)
         self._t_busy = t_last  # the drop it held is spent
         return None
+
+    def _long_scale(self) -> float:
+        """The robust σ of the longest window's drops (m/s; NaN before the scales are measured)."""
+        return self.scales[max(self.scales)][1] if self.scales else math.nan
 
     def _finding(self, d: float, sc: float, rise_s: float, kind: str) -> Finding:
         return Finding(0, kind, d, sc, {"drop": round(d, 3), "over_s": round(rise_s, 2),
@@ -234,11 +238,11 @@ class SagCheck:
         return self._held is not None
 
     def ends_offset(self, t: float, f: float, sf: float) -> bool:
-        """Is a new airspeed bias ``f ± sf`` (m/s) the reading returning from the sag held (its deepest drop), or let go of
-        (within ``return_memory_s`` of letting go of one still down; within :data:`RETURNING_S` of one
+        """Is a new airspeed bias ``f ± sf`` (m/s) the reading returning from the sag held (its deepest
+        drop), or let go of (within ``return_memory_s`` of letting go of one still down; within :data:`RETURNING_S` of one
         whose reading came back)? Opposite in sign to its drop and within ``2 √(sf² + σ²)`` of undoing it."""
         if self._held is not None:
-            off, sc = self._held[2], (self.scales[max(self.scales)][1] if self.scales else 0.0)
+            off, sc = self._held[2], self._long_scale()
         elif self._released is not None and t - self._released[0] <= self._released[3]:
             _, off, sc, _ = self._released
         else:
