@@ -31,9 +31,22 @@ def median_interval(times: list[float]) -> float:
     """The median of the intervals between consecutive ``times`` (at least two), as ``np.median`` of
     ``np.diff`` gives it, in plain Python: the lists are a few times long and this runs at every
     check of an epoch (numpy's call overhead was a third of the estimator's time)."""
-    d = sorted(b - a for a, b in zip(times, times[1:], strict=False))
+    return median([b - a for a, b in zip(times, times[1:], strict=False)])
+
+
+def median(values: list[float]) -> float:
+    """The median of ``values`` (at least one), as ``np.median`` gives it."""
+    d = sorted(values)
     n = len(d)
     return d[n // 2] if n % 2 else (d[n // 2 - 1] + d[n // 2]) / 2.0
+
+
+def period_of(intervals: list[float]) -> float | None:
+    """s: the period :func:`rate_hz` says of the times with these consecutive ``intervals``."""
+    if len(intervals) < 2:
+        return None
+    d = median(intervals)
+    return 1.0 / (1.0 / d) if d > 1e-3 else None
 
 
 class Cadence:
@@ -69,8 +82,7 @@ class Cadence:
                 del self._intervals[: -(self.KEEP - 1)]
             ts.append(t)
             del ts[:-self.KEEP]
-            r = rate_hz(ts)
-            self._period = None if r is None else 1.0 / r
+            self._period = period_of(self._intervals)
 
     def period(self) -> float | None:
         """s: the median interval of the recent times (None while unknown)."""
