@@ -26,6 +26,7 @@ COMMANDS = (
     "bench",
     "keys",
     "layout",
+    "inject",
 )
 
 
