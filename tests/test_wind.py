@@ -202,3 +202,75 @@ def test_bias_sigma_is_calibrated_on_fault_free_flights(sigma_w: float) -> None:
     assert 0.5 <= float(np.std(z)) <= 1.1
     assert w.turbulence == pytest.approx(sigma_w, rel=0.2)  # 0.56 and 1.50 measured
     assert float(np.max(np.abs(z))) < WindCheckSettings().level(w.turbulence)
+
+
+def _circle(n: int, rng: np.random.Generator, w: np.ndarray, b: float, sigma: float, turns: float = 1.0):
+    psi = np.linspace(0.0, 2.0 * math.pi * turns, n)
+    d = np.array([air_direction_ned(0.0, 0.03, p, 0.03, 0.0) for p in psi])
+    return w - b * d + rng.normal(0.0, sigma, (n, 3)), d
+
+
+def test_wind_fit_is_the_least_squares_solution_and_its_condition_tells_a_circle_from_a_line() -> None:
+    from uavfdd.estimator.wind import residual_ms, wind_fit
+
+    rng = np.random.default_rng(7)
+    w, b = np.array([0.5, 6.0, 0.0]), 0.7
+    z, d = _circle(600, rng, w, b, 0.5)
+    x, A_inv, ms, cond = wind_fit(z, d)
+    H = np.vstack([np.hstack([np.eye(3), -dk.reshape(3, 1)]) for dk in d])
+    np.testing.assert_allclose(x, np.linalg.lstsq(H, z.reshape(-1), rcond=None)[0], atol=1e-9)
+    np.testing.assert_allclose(A_inv, np.linalg.inv(H.T @ H), rtol=1e-9, atol=1e-12)
+    assert ms == pytest.approx(residual_ms(z, d, x)) and ms == pytest.approx(0.25, rel=0.1)
+    # σ of b from (HᵀH)⁻¹ σ²: the error is within 4 of them (fixed seed)
+    assert abs(x[3] - b) < 4.0 * math.sqrt(A_inv[3, 3] * 0.25)
+    assert cond < 1.5
+    z_line, d_line = _circle(600, rng, w, b, 0.5, turns=0.02)  # 7° of heading: wind and bias not separable
+    assert wind_fit(z_line, d_line)[3] > 20.0
+
+
+def test_a_filter_whose_wind_converged_wrong_is_re_seeded_and_a_consistent_one_is_not() -> None:
+    """A takeoff roll cannot crab: the filter's wind converges on the wrong air direction and, with its
+    residual inflating ``R``, stays wrong through a loiter. The fit over one circle re-seeds it."""
+    rng = np.random.default_rng(11)
+    w_true, b = np.array([0.0, 6.0, 0.0]), 0.3
+    for start_right in (False, True):
+        tri = WindTriangle()
+        tri.update(0.0, np.zeros(3), 0.0, np.array([1.0, 0.0, 0.0]))
+        tri.x[:3] = w_true if start_right else np.array([0.5, 0.2, 0.0])
+        tri.P = np.diag([0.03, 0.03, 0.03, 0.5])  # as confident as after a straight climb
+        z, d = _circle(1200, rng, w_true, b, 0.6, turns=4.0)  # 120 s of loiter at 10 Hz
+        V = 22.0
+        for k in range(z.shape[0]):
+            tri.update(0.1 * (k + 1), z[k] + V * d[k], V, d[k])
+        if start_right:
+            assert tri.reseeds == 0
+        else:
+            assert tri.reseeds >= 1
+        np.testing.assert_allclose(tri.x[:3], w_true, atol=0.5)
+        assert tri.residual_rms == pytest.approx(0.6, rel=0.25)
+
+
+def test_the_return_from_a_drift_is_judged_from_home_and_from_the_offset_now() -> None:
+    """The triangle's offset is measured from its home (the median of its bias over the last 10 min),
+    and a lagging filter is helped by the offset of the last seconds."""
+    from uavfdd.estimator.drift import HOME_MIN_S, DriftCheck
+
+    dc = DriftCheck(WindCheckSettings(), 3.0, 0.5)
+    w = dc.triangle
+    w.n = w.min_samples  # ready
+    w.initialised = True
+    for k in range(int(HOME_MIN_S) + 30):  # a healthy +1.7 m/s calibration offset, then the wind filter's bias
+        dc._hist.append((float(k), 1.7, 1.7))
+    dc._now.clear()
+    dc._home_now = dc.home = 1.7
+    w.x[3], w.P[3, 3] = -4.3, 1.2**2  # lagging a −10 m/s drift: 6 m/s from home
+    assert not dc.ends_offset(-3.0, 0.1)  # a step away from home is no return
+    assert dc.ends_offset(6.0, 0.1)  # undoes the filter's offset
+    assert not dc.ends_offset(10.0, 0.1)  # overshoots the filter's offset ...
+    dc._now.extend([(100.0, -8.3), (100.5, -8.3)])
+    assert dc.offset_now() == pytest.approx(-10.0)
+    assert dc.ends_offset(10.0, 0.1)  # ... but undoes the offset of the last seconds
+    w.x[3] = 1.0  # the filter near home: no offset to return from, whatever the last seconds say
+    assert not dc.ends_offset(10.0, 0.1)
+    dc.shift(10.0, 0.01)
+    assert w.x[3] == pytest.approx(11.0) and w.P[3, 3] == pytest.approx(1.2**2 + 0.01)

@@ -127,6 +127,11 @@ class AlertTracker:
         """Sensor ``i`` has an active alert."""
         return self._tracks[i].active
 
+    def kind(self, i: int) -> str | None:
+        """The kind of sensor ``i``'s active alert (None without one)."""
+        tr = self._tracks[i]
+        return tr.kind if tr.active else None
+
     def mean_bias(self, i: int) -> float:
         """The mean bias of sensor ``i``'s active alert (NaN without one)."""
         tr = self._tracks[i]

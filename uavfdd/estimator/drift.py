@@ -10,12 +10,17 @@ bias does not keep a healed pitot's alert up as a "drift".
 
 It is also the independent reference that tells which side of a step is healthy: a fault whose
 onset the DMAE missed has moved the triangle's bias by then, so a new airspeed bias that undoes it
-is the sensor returning (:meth:`DriftCheck.ends_offset`), not a new fault.
+is the sensor returning (:meth:`DriftCheck.ends_offset`), not a new fault. The offset is measured
+from the triangle's own **home**, the median of its bias over the last ``HOME_S``: a real pitot and
+GNSS rarely agree to zero (on a real Citation II the healthy triangle holds +1.7 m/s), and a missed
+fault of a minute or two barely moves a median of ten.
 """
 
 from __future__ import annotations
 
 import math
+import statistics
+from collections import deque
 
 import numpy as np
 
@@ -23,6 +28,15 @@ from ..payloads import finite
 from .findings import Finding, significant
 from .settings import WindCheckSettings
 from .wind import WindTriangle, air_direction_ned
+
+HOME_S = 600.0
+"""s of the triangle's bias history whose median is its home (:attr:`DriftCheck.home`)."""
+HOME_MIN_S = 60.0
+"""s of history before the home is the median (before: 0)."""
+HOME_EVERY_S = 1.0
+"""s between the bias samples of the history."""
+NOW_S = 5.0
+"""s of instantaneous triangle biases whose median is the offset now (:meth:`DriftCheck.offset_now`)."""
 
 
 class DriftCheck:
@@ -37,12 +51,47 @@ class DriftCheck:
         self._held = math.nan  # the airspeed bias the main model holds, where it calls the airspeed
         self.level = settings.k_max
         """The drift level in σ at the last decision."""
+        self._hist: deque[tuple[float, float, float]] = deque()  # (t, b̂, b_now) once per HOME_EVERY_S
+        self._now: deque[tuple[float, float]] = deque()  # (t, b) instantaneous, over NOW_S
+        self.home = 0.0
+        """m/s: the median of the triangle's bias over the last ``HOME_S`` (0 until ``HOME_MIN_S``)."""
+        self._home_now = math.nan  # the same of the instantaneous biases
 
     def update(self, t: float, v_ground: np.ndarray, airspeed: float, phi: float, theta: float, psi: float,
                alpha: float, beta: float) -> None:
         """One GNSS ground velocity (NED, m/s) with the measured airspeed, the attitude and the
         estimator's α, β (rad) at its time."""
-        self.triangle.update(t, v_ground, airspeed, air_direction_ned(phi, theta, psi, alpha, beta))
+        w = self.triangle
+        d = air_direction_ned(phi, theta, psi, alpha, beta)
+        if w.ready:  # the bias this sample alone says, against the wind before it: b = V_m − d·(v_g − ŵ)
+            b_now = float(airspeed - d @ (v_ground - w.x[:3]))
+            if math.isfinite(b_now):
+                self._now.append((t, b_now))
+            while t - self._now[0][0] > NOW_S:
+                self._now.popleft()
+        w.update(t, v_ground, airspeed, d)
+        h = self._hist
+        if w.ready and self._now and (not h or t - h[-1][0] >= HOME_EVERY_S):
+            h.append((t, float(w.x[3]), statistics.median(b for _, b in self._now)))
+            while t - h[0][0] > HOME_S:
+                h.popleft()
+            if h[-1][0] - h[0][0] >= HOME_MIN_S:
+                self.home = statistics.median(e[1] for e in h)
+                self._home_now = statistics.median(e[2] for e in h)
+
+    def offset_now(self) -> float:
+        """m/s: the median of the last ``NOW_S`` of instantaneous triangle biases, from their home: the
+        offset the reading has now, without the filter's lag behind a drift (NaN before a home)."""
+        if not self._now or not math.isfinite(self._home_now):
+            return math.nan
+        return statistics.median(b for _, b in self._now) - self._home_now
+
+    def shift(self, f: float, var: float) -> None:
+        """The reading stepped by ``f`` (m/s) where a faster detector saw it (a held fault ending): the
+        triangle's bias moves with it, its variance widened by ``var`` (m²/s²)."""
+        w = self.triangle
+        w.x[3] += f
+        w.release_bias(var)
 
     def release(self, var: float) -> None:
         """A model that calls the airspeed let go of a bias (m²/s² of its square)."""
@@ -62,20 +111,28 @@ class DriftCheck:
 
     def ends_offset(self, f: float, sf: float) -> bool:
         """Is a new airspeed bias ``f ± sf`` (m/s) the sensor returning from an offset the triangle holds?
-        Its bias ``b̂ ± σ_b`` must be at least ``end_z σ_b`` from zero, of the opposite sign, and undone
-        by ``f`` within ``end_k √(sf² + σ_b²)``."""
+        Its offset from home ``o = b̂ − home`` (σ ``σ_b``) must be at least ``end_z σ_b``, of the sign
+        opposite to ``f``, and ``f`` must bring it nearer home than half of it or within
+        ``end_k √(sf² + σ_b²)``; or, as the filter lags a drift by metres per second, bring the offset
+        of the last seconds (:meth:`offset_now`) nearer home than half of it."""
         w, s = self.triangle, self.settings
         b, sb = w.bias
         if not (w.ready and math.isfinite(b) and math.isfinite(f) and math.isfinite(sf)):
             return False
-        return (abs(b) >= s.end_z * sb and b * f < 0.0
-                and abs(f + b) <= s.end_k * math.sqrt(sf * sf + sb * sb))
+        o = b - self.home
+        if not (abs(o) >= s.end_z * sb and o * f < 0.0):
+            return False
+        if abs(f + o) <= max(s.end_k * math.sqrt(sf * sf + sb * sb), 0.5 * abs(o)):
+            return True
+        o_now = self.offset_now()
+        return o_now * f < 0.0 and abs(f + o_now) <= 0.5 * abs(o_now)
 
     def agrees(self, f: float) -> bool:
-        """The triangle holds an airspeed offset of the sign of ``f``, at least ``end_z σ_b`` from zero."""
+        """The triangle holds an airspeed offset from home of the sign of ``f``, at least ``end_z σ_b``."""
         w = self.triangle
         b, sb = w.bias
-        return w.ready and math.isfinite(b) and b * f > 0.0 and abs(b) >= self.settings.end_z * sb
+        o = b - self.home
+        return w.ready and math.isfinite(b) and o * f > 0.0 and abs(o) >= self.settings.end_z * sb
 
     def finding(self) -> Finding | None:
         """A drift finding on the airspeed, or None; sets :attr:`level` for this decision."""
@@ -92,4 +149,5 @@ class DriftCheck:
         b, sb = w.bias
         return {"ready": w.ready, "airspeed_bias": finite(b), "sigma": finite(sb),
                 "residual_rms": finite(w.residual_rms), "turbulence": finite(w.turbulence),
-                "alert_k": self.level, "wind_ned": [finite(v) for v in w.x[:3]]}
+                "alert_k": self.level, "wind_ned": [finite(v) for v in w.x[:3]], "home": finite(self.home),
+                "refits": w.reseeds}

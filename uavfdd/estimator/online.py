@@ -559,7 +559,7 @@ class VehicleEstimator:
                 p.drift.release(a.release)
             if self.onset is not None:
                 self.onset.follow(p.airspeed.winning)
-            if a.finding is not None and self._sag_returns(t, a.finding):
+            if a.finding is not None and (self._sag_returns(t, a.finding) or self._drift_returns(a.finding)):
                 p.airspeed.rearm(*p.airspeed.dmae.on_measurement({0: (a.finding.bias, a.finding.sigma)}), None)
             elif a.finding is not None:
                 if a.finding.kind == "bias" and not self.alerts.raised(0) and not self.onset_stands(a.finding.bias):
@@ -589,7 +589,8 @@ class VehicleEstimator:
             if d is not None:
                 others.setdefault(0, d)
         findings = isolate(m.fault, f_alert, fs, p.main.z, p.main.floors)
-        if p.airspeed is None and 0 in findings and self._sag_returns(t, findings[0]):
+        if p.airspeed is None and 0 in findings and (self._sag_returns(t, findings[0])
+                                                     or self._drift_returns(findings[0])):
             del findings[0]  # the main model calls the airspeed: back to no-fault with the return
             p.main.dmae.rearm(*p.main.dmae.on_measurement({0: (f[0], fs[0])}))
         for c, fd in others.items():
@@ -619,6 +620,21 @@ class VehicleEstimator:
             return False
         self.sag.forget_return()
         self.counters.extra.add("sag_returns")
+        return True
+
+    def _drift_returns(self, fd: Finding) -> bool:
+        """A new airspeed bias undoes the drift alert raised on the airspeed: the wind triangle's offset
+        from home (:meth:`~.drift.DriftCheck.ends_offset`). The reading returns, the triangle's bias
+        moves with the step (:meth:`~.drift.DriftCheck.shift`) and the drift alert clears as it lets go
+        (counted ``drift_returns``). Before, the model held the return as a new bias while the triangle
+        took tens of seconds to follow: the alert stood long past the fault's end."""
+        p = self.parts
+        assert p is not None
+        if (p.drift is None or fd.kind != "bias" or self.alerts.kind(0) != "drift"
+                or not p.drift.ends_offset(fd.bias, fd.sigma)):
+            return False
+        p.drift.shift(fd.bias, fd.sigma**2)
+        self.counters.extra.add("drift_returns")
         return True
 
     def onset_stands(self, f: float) -> bool:

@@ -17,6 +17,7 @@ windowed residual variance times ``2τ/Δt`` — otherwise it would be confident
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
@@ -59,6 +60,38 @@ def kf_step(x: np.ndarray, P: np.ndarray, z: np.ndarray, d: np.ndarray, R: float
 _EYE3 = np.eye(3)
 
 
+def wind_fit(z: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, np.ndarray, float, float]:
+    """Least-squares ``[w (3), b]`` of ``z_k = w − b d_k + n_k`` over a window: the apparent winds
+    ``z`` ``(n, 3)`` (m/s) and air-velocity directions ``d`` ``(n, 3)`` (unit). The normal equations
+    ``HᵀH x = Hᵀz`` with ``HᵀH = [[n I, −Σd], [−Σdᵀ, Σ|d|²]]`` and ``Hᵀz = [Σz, −Σ d·z]``.
+
+    Returns ``x``, ``(HᵀH)⁻¹`` (the covariance per unit noise variance), the residual mean square per
+    axis ``Σ|z − H x|² / 3n`` (m²/s²) and the condition number of ``H`` (``√(λmax/λmin)`` of ``HᵀH``):
+    near 1 when the heading went round, large when it held (wind and bias not separable)."""
+    n = z.shape[0]
+    sd = d.sum(axis=0)
+    A = np.empty((4, 4))
+    A[:3, :3] = n * _EYE3
+    A[:3, 3] = A[3, :3] = -sd
+    A[3, 3] = float(np.einsum("ij,ij->", d, d))
+    rhs = np.empty(4)
+    rhs[:3] = z.sum(axis=0)
+    rhs[3] = -float(np.einsum("ij,ij->", d, z))
+    lam = np.linalg.eigvalsh(A)
+    cond = math.sqrt(lam[-1] / lam[0]) if lam[0] > 0.0 else math.inf
+    if not math.isfinite(cond):
+        return np.full(4, math.nan), np.full((4, 4), math.nan), math.nan, cond
+    x = np.linalg.solve(A, rhs)
+    r = z - (x[:3] - d * x[3])
+    return x, np.linalg.inv(A), float(np.einsum("ij,ij->", r, r)) / (3 * n), cond
+
+
+def residual_ms(z: np.ndarray, d: np.ndarray, x: np.ndarray) -> float:
+    """Mean square per axis (m²/s²) of ``z − (w − b d)`` for the state ``x = [w, b]`` over a window."""
+    r = z - (x[:3] - d * x[3])
+    return float(np.einsum("ij,ij->", r, r)) / (3 * z.shape[0])
+
+
 @dataclass
 class WindTriangle:
     """Online wind-triangle filter of one vehicle (the state of :class:`~uavfdd.estimator.drift.DriftCheck`)."""
@@ -75,6 +108,17 @@ class WindTriangle:
     rms_tau_s: float = 180.0
     """Time constant of the slow residual RMS (:attr:`turbulence`): a running mean from the moment
     the filter is ready until ``rms_tau_s``, then an exponential one."""
+    fit_window_s: float = 60.0
+    """The window of the least-squares check of the filter (:func:`wind_fit`), s."""
+    fit_every_s: float = 10.0
+    """How often it runs, s."""
+    fit_cond_max: float = 3.0
+    """It judges only a window whose heading went round enough: ``H``'s condition number at most this."""
+    fit_ratio: float = 3.0
+    """The filter is re-seeded from the fit when its residuals over the window (each sample's before
+    it was taken in) had this many times the fit's RMS ..."""
+    fit_wind_diff: float = 1.0
+    """... and the two winds differ by at least this (m/s)."""
 
     def __post_init__(self) -> None:
         self._q = np.array([self.q_wind] * 3 + [self.q_bias])
@@ -90,6 +134,11 @@ class WindTriangle:
         self._mean_sq = math.nan  # windowed residual variance (m²/s²)
         self._slow = math.nan  # its slow mean
         self._t_slow = math.nan  # when it started
+        self._window: deque[tuple[float, np.ndarray, np.ndarray, float]] = deque()
+        """(t, z, d, the filter's residual mean square before the sample) over the fit window."""
+        self._t_fit = math.nan
+        self.reseeds = 0
+        """Times the filter was re-seeded from the least-squares fit (:meth:`_check_fit`)."""
 
     def update(self, t: float, v_g: np.ndarray, V_m: float, d: np.ndarray) -> None:
         z = v_g - V_m * d
@@ -114,11 +163,50 @@ class WindTriangle:
         R = var * 2.0 * self.tau_s / dt  # coloured noise: one sample is worth dt/(2τ) of an independent one
         self.x, self.P, _ = kf_step(self.x, self.P, z, d, R, self._q, dt)
         self.n += 1
+        self._window.append((t, z, d, self._res[-1]))
+        while t - self._window[0][0] > self.fit_window_s:
+            self._window.popleft()
+        if not t - self._t_fit < self.fit_every_s:
+            self._t_fit = t
+            self._check_fit(t)
         if self.n >= self.min_samples:
             if math.isnan(self._slow):
                 self._slow, self._t_slow = mean_sq, t
             else:
                 self._slow += dt / min(self.rms_tau_s, max(t - self._t_slow, dt)) * (mean_sq - self._slow)
+
+    def _check_fit(self, t: float) -> None:
+        """Re-seed the filter from a least-squares fit of the last ``fit_window_s`` where the fit explains
+        the window far better (``fit_ratio``) and the heading went round (``fit_cond_max``).
+
+        A random-walk filter whose wind converged on wrong data stays wrong: on a takeoff roll the
+        aircraft cannot crab, so the air direction from heading and sideslip is not the air's, and
+        after it the residual that the wrong wind leaves inflates ``R`` and slows any correction (in a
+        SITL loiter in a 6 m/s wind the filter's residual stayed at 3 m/s RMS for minutes, against
+        0.6 m/s for a fit over one circle). The test is on the filter's own residuals as it went (each
+        before its sample was taken in), so a filter that followed a bias step is not judged on the
+        step; and the winds must differ, as a wrong wind is what it mends. On a consistent filter the
+        fit changes nothing."""
+        w = self._window
+        if len(w) < 20 or w[-1][0] - w[0][0] < 0.8 * self.fit_window_s:
+            return
+        z = np.array([e[1] for e in w])
+        d = np.array([e[2] for e in w])
+        x, A_inv, ms, cond = wind_fit(z, d)
+        if not (cond <= self.fit_cond_max and ms >= 0.0):
+            return
+        own = sum(e[3] for e in w) / len(w)
+        if own <= self.fit_ratio**2 * max(ms, 0.05) or np.linalg.norm(x[:3] - self.x[:3]) < self.fit_wind_diff:
+            return
+        dt = (w[-1][0] - w[0][0]) / (len(w) - 1)
+        self.x = x
+        self.P = A_inv * (max(ms, 0.05) * 2.0 * self.tau_s / dt)
+        r = z - (x[:3] - d * x[3])
+        self._res = [float(v) / 3.0 for v in np.einsum("ij,ij->i", r, r)[-self.window:]]
+        self._mean_sq = sum(self._res) / len(self._res)
+        if self.n >= self.min_samples:
+            self._slow, self._t_slow = ms, t
+        self.reseeds += 1
 
     def release_bias(self, var: float) -> None:
         """A step in the airspeed bias seen by a faster detector (a fault ending): widen the bias
