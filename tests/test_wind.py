@@ -274,3 +274,31 @@ def test_the_return_from_a_drift_is_judged_from_home_and_from_the_offset_now() -
     assert not dc.ends_offset(10.0, 0.1)
     dc.shift(10.0, 0.01)
     assert w.x[3] == pytest.approx(11.0) and w.P[3, 3] == pytest.approx(1.2**2 + 0.01)
+
+
+def test_the_home_learns_only_without_an_airspeed_alert_and_only_from_a_long_history() -> None:
+    from uavfdd.estimator.drift import HOME_EVERY_S, HOME_MIN_S, DriftCheck
+
+    dc = DriftCheck(WindCheckSettings(), 3.0, 0.5)
+    rng = np.random.default_rng(5)
+    v_g = np.array([22.0, 0.0, 0.0])
+    t = 0.0
+    while not dc.triangle.ready:  # straight and level, a +1 m/s reading
+        t += 0.1
+        dc.update(t, v_g + rng.normal(0, 0.3, 3), 23.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    for _ in range(100):
+        t += 0.1
+        dc.update(t, v_g, 23.0, 0.0, 0.0, 0.0, 0.0, 0.0, teach=False)
+    assert not dc._hist  # an alert on the airspeed: nothing learnt
+    n = int((HOME_MIN_S - 10.0) / 0.1)
+    for _ in range(n):
+        t += 0.1
+        dc.update(t, v_g, 23.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    assert n * 0.1 / (HOME_EVERY_S + 0.1) <= len(dc._hist) <= n * 0.1 / HOME_EVERY_S  # one per second
+    assert dc.home == 0.0  # not yet HOME_MIN_S of history
+    for _ in range(200):
+        t += 0.1
+        dc.update(t, v_g, 23.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    import statistics
+
+    assert dc.home != 0.0 and dc.home == statistics.median(e[1] for e in dc._hist)

@@ -64,7 +64,7 @@ def flight_row(tlog: Path) -> dict[str, Any]:
     held = sum(1 for d in res["detected"] if d.get("held"))
     raised = [a for a in run.alerts if a.get("state") == "raised"]
     return {"flight": tlog.stem, "hours": hours, "alerts": len(raised),
-            "false_alarms": res["false_alarms"] + res["end_alerts"] + held,
+            "false_alarms": res["false_alarms"] + held,  # end alerts are among false_alarms
             "faults": len(faults), "detected": sum(1 for d in res["detected"] if d["detected"]),
             "delays_s": [d["delay_s"] for d in res["detected"]], "grace_s": GRACE_S, "errors": run.errors}
 

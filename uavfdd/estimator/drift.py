@@ -11,7 +11,7 @@ bias does not keep a healed pitot's alert up as a "drift".
 It is also the independent reference that tells which side of a step is healthy: a fault whose
 onset the DMAE missed has moved the triangle's bias by then, so a new airspeed bias that undoes it
 is the sensor returning (:meth:`DriftCheck.ends_offset`), not a new fault. The offset is measured
-from the triangle's own **home**, the median of its bias over the last ``HOME_S``: a real pitot and
+from the triangle's own **home**, the median of its bias over the last ``HOME_S`` without an airspeed alert: a real pitot and
 GNSS rarely agree to zero (on a real Citation II the healthy triangle holds +1.7 m/s), and a missed
 fault of a minute or two barely moves a median of ten.
 """
@@ -31,8 +31,9 @@ from .wind import WindTriangle, air_direction_ned
 
 HOME_S = 600.0
 """s of the triangle's bias history whose median is its home (:attr:`DriftCheck.home`)."""
-HOME_MIN_S = 60.0
-"""s of history before the home is the median (before: 0)."""
+HOME_MIN_S = 300.0
+"""s of history before the home is the median (before: 0): a fault can hold a good part of a
+short history (a 40 s step in the first 100 s of a flight moved the median by 2.5 m/s)."""
 HOME_EVERY_S = 1.0
 """s between the bias samples of the history."""
 NOW_S = 5.0
@@ -55,12 +56,13 @@ class DriftCheck:
         self._now: deque[tuple[float, float]] = deque()  # (t, b) instantaneous, over NOW_S
         self.home = 0.0
         """m/s: the median of the triangle's bias over the last ``HOME_S`` (0 until ``HOME_MIN_S``)."""
-        self._home_now = math.nan  # the same of the instantaneous biases
+        self._home_now = 0.0  # the same of the instantaneous biases
 
     def update(self, t: float, v_ground: np.ndarray, airspeed: float, phi: float, theta: float, psi: float,
-               alpha: float, beta: float) -> None:
+               alpha: float, beta: float, teach: bool = True) -> None:
         """One GNSS ground velocity (NED, m/s) with the measured airspeed, the attitude and the
-        estimator's α, β (rad) at its time."""
+        estimator's α, β (rad) at its time. ``teach``: the airspeed has no alert, so the sample may
+        go into the home's history."""
         w = self.triangle
         d = air_direction_ned(phi, theta, psi, alpha, beta)
         if w.ready:  # the bias this sample alone says, against the wind before it: b = V_m − d·(v_g − ŵ)
@@ -71,7 +73,7 @@ class DriftCheck:
                 self._now.popleft()
         w.update(t, v_ground, airspeed, d)
         h = self._hist
-        if w.ready and self._now and (not h or t - h[-1][0] >= HOME_EVERY_S):
+        if teach and w.ready and self._now and (not h or t - h[-1][0] >= HOME_EVERY_S):
             h.append((t, float(w.x[3]), statistics.median(b for _, b in self._now)))
             while t - h[0][0] > HOME_S:
                 h.popleft()
@@ -80,9 +82,10 @@ class DriftCheck:
                 self._home_now = statistics.median(e[2] for e in h)
 
     def offset_now(self) -> float:
-        """m/s: the median of the last ``NOW_S`` of instantaneous triangle biases, from their home: the
-        offset the reading has now, without the filter's lag behind a drift (NaN before a home)."""
-        if not self._now or not math.isfinite(self._home_now):
+        """m/s: the median of the last ``NOW_S`` of instantaneous triangle biases, from their home (0
+        before there is one): the offset the reading has now, without the filter's lag behind a drift
+        (NaN before the triangle is ready)."""
+        if not self._now:
             return math.nan
         return statistics.median(b for _, b in self._now) - self._home_now
 

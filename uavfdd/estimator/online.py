@@ -536,7 +536,7 @@ class VehicleEstimator:
         if not (math.isfinite(s.vn) and math.isfinite(s.ve)):
             return
         p.drift.update(s.t, np.array((s.vn, s.ve, vd)), air[1], self.latest[3][1], self.latest[4][1], att[1],
-                       p.main.dmae.nf_x(1), p.main.dmae.nf_x(2))
+                       p.main.dmae.nf_x(1), p.main.dmae.nf_x(2), not self.alerts.raised(0))
 
     # ---- decisions ----------------------------------------------------------------------------
     def _decide(self, out: list[Output]) -> None:
