@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import math
+import struct
 import subprocess
 import sys
 from pathlib import Path
@@ -137,3 +138,42 @@ def test_cli_writes_the_log_and_a_truth_the_scoring_reads(flight: Path, tmp_path
     bad = subprocess.run([sys.executable, "-m", "uavfdd", "inject", str(flight), "--fault", "airspeed:nope:1:2:3",
                           "--out", str(tmp_path / "y.tlog")], capture_output=True, text=True)
     assert bad.returncode == 2 and "unknown fault kind" in bad.stderr
+
+
+def _synthetic_tlog(path: Path, boots: tuple[float, ...] = (0.0,), diff_hpa: float = 0.0) -> None:
+    """A small ArduPilot-like log: ATTITUDE, VFR_HUD (20 m/s), SCALED_PRESSURE (``diff_hpa``) and a
+    radian NAMED_VALUE_FLOAT "AOA" at 10 Hz for 30 s per boot (``boots``: host start times)."""
+    from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+    mav = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+    out = bytearray()
+    for host0 in boots:
+        for k in range(300):
+            tb = 1000 + 100 * k
+            for m in (mavlink.MAVLink_attitude_message(tb, 0.0, 0.05, 0.0, 0.0, 0.0, 0.0),
+                      mavlink.MAVLink_vfr_hud_message(20.0, 20.0, 0, 50, 100.0, 0.0),
+                      mavlink.MAVLink_scaled_pressure_message(tb, 1000.0, diff_hpa, 1500),
+                      mavlink.MAVLink_named_value_float_message(tb, b"AOA", 0.05)):
+                out += struct.pack(">Q", int((host0 + tb * 1e-3) * 1e6)) + m.pack(mav)
+                mav.seq = (mav.seq + 1) % 256
+    path.write_bytes(bytes(out))
+
+
+def test_a_zero_press_diff_is_no_airspeed_source_and_radian_vanes_stay_radians(tmp_path: Path) -> None:
+    src, out = tmp_path / "syn.tlog", tmp_path / "syn_bias.tlog"
+    _synthetic_tlog(src)
+    rep = inject_tlog(src, out, [parse_fault("airspeed:bias:10:20:3"), parse_fault("aoa:bias:10:20:2")],
+                      named_value_degrees=False)
+    assert rep.rewritten["VFR_HUD"] == 100 and "SCALED_PRESSURE" not in rep.rewritten  # the ingest reads VFR_HUD
+    nv = [f.msg for f in _frames(out) if f.msg.get_type() == "NAMED_VALUE_FLOAT"]
+    on = [m.value for m in nv if 10000 <= m.time_boot_ms < 20000]
+    np.testing.assert_allclose(on, 0.05 + math.radians(2.0), atol=1e-6)  # radians in, radians out
+    hud = [f.msg.airspeed for f in _frames(out) if f.msg.get_type() == "VFR_HUD"]
+    assert max(hud) == pytest.approx(20.0 + 3.0 * math.sqrt(atm.density(100000.0, 288.15) / atm.RHO0), abs=1e-3)
+
+
+def test_a_log_with_a_reboot_is_refused(tmp_path: Path) -> None:
+    src = tmp_path / "two_boots.tlog"
+    _synthetic_tlog(src, boots=(0.0, 100.0), diff_hpa=2.5)
+    with pytest.raises(InjectError, match="rebooted"):
+        inject_tlog(src, tmp_path / "x.tlog", [parse_fault("airspeed:bias:10:20:3")])

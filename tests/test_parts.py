@@ -251,14 +251,18 @@ def test_the_drift_check_lets_go_of_what_the_caller_held_or_healed() -> None:
 
 
 def test_the_wind_triangle_says_when_a_step_ends_an_offset_it_holds() -> None:
-    """A new bias ``f ± σ_f`` ends the triangle's ``b̂ ± σ_b`` when ``|b̂| ≥ 2 σ_b``, the signs differ and
-    ``|f + b̂| ≤ 2 √(σ_f² + σ_b²)`` (the default ``end_z``, ``end_k``)."""
+    """A new bias ``f ± σ_f`` ends the triangle's ``b̂ ± σ_b`` (home 0 on a short flight) when
+    ``|b̂| ≥ 2 σ_b``, the signs differ and ``|f + b̂| ≤ max(2 √(σ_f² + σ_b²), |b̂|/2)`` (the default
+    ``end_z``, ``end_k``; no instantaneous biases yet)."""
     check = DriftCheck(WindCheckSettings(), 3.0, 1.0)
     assert not check.ends_offset(3.0, 0.3)  # not ready
-    _ready(check, -3.0, 0.5)
+    _ready(check, -2.0, 0.5)  # 4 σ_b, its half (1.0) inside the σ bound
     lim = 2.0 * math.hypot(0.3, 0.5)
-    assert check.ends_offset(3.0, 0.3) and check.ends_offset(3.0 + lim - 1e-9, 0.3)
-    assert not check.ends_offset(3.0 + lim + 1e-6, 0.3) and not check.ends_offset(3.0 - lim - 1e-6, 0.3)
+    assert check.ends_offset(2.0, 0.3) and check.ends_offset(2.0 + lim - 1e-9, 0.3)
+    assert not check.ends_offset(2.0 + lim + 1e-6, 0.3) and not check.ends_offset(2.0 - lim - 1e-6, 0.3)
+    _ready(check, -6.0, 0.5)  # a larger offset: within half of it
+    assert check.ends_offset(6.0 + 3.0 - 1e-9, 0.3) and not check.ends_offset(6.0 + 3.0 + 1e-6, 0.3)
+    _ready(check, -3.0, 0.5)
     assert not check.ends_offset(-3.0, 0.3)  # the same sign: a second offset, not the end of one
     assert not check.ends_offset(math.nan, 0.3)
     _ready(check, -0.99, 0.5)  # under 2 σ_b: no offset held

@@ -272,33 +272,37 @@ def test_the_return_from_a_drift_is_judged_from_home_and_from_the_offset_now() -
     assert dc.ends_offset(10.0, 0.1)  # ... but undoes the offset of the last seconds
     w.x[3] = 1.0  # the filter near home: no offset to return from, whatever the last seconds say
     assert not dc.ends_offset(10.0, 0.1)
-    dc.shift(10.0, 0.01)
-    assert w.x[3] == pytest.approx(11.0) and w.P[3, 3] == pytest.approx(1.2**2 + 0.01)
+    w.x[3] = -4.3
+    dc.returned()  # back home, the variance widened by the offset held
+    assert w.x[3] == pytest.approx(1.7) and w.P[3, 3] == pytest.approx(1.2**2 + 6.0**2)
 
 
 def test_the_home_learns_only_without_an_airspeed_alert_and_only_from_a_long_history() -> None:
+    """Circling at 22 m/s in a 5 m/s wind with a pitot that reads 1 m/s high: the home is the
+    triangle's +1 m/s, learnt from ``HOME_MIN_S`` of alert-free samples (an alert's span between
+    them does not count)."""
     from uavfdd.estimator.drift import HOME_EVERY_S, HOME_MIN_S, DriftCheck
 
     dc = DriftCheck(WindCheckSettings(), 3.0, 0.5)
     rng = np.random.default_rng(5)
-    v_g = np.array([22.0, 0.0, 0.0])
+    wind = np.array([0.0, 5.0, 0.0])
     t = 0.0
-    while not dc.triangle.ready:  # straight and level, a +1 m/s reading
-        t += 0.1
-        dc.update(t, v_g + rng.normal(0, 0.3, 3), 23.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-    for _ in range(100):
-        t += 0.1
-        dc.update(t, v_g, 23.0, 0.0, 0.0, 0.0, 0.0, 0.0, teach=False)
-    assert not dc._hist  # an alert on the airspeed: nothing learnt
-    n = int((HOME_MIN_S - 10.0) / 0.1)
-    for _ in range(n):
-        t += 0.1
-        dc.update(t, v_g, 23.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-    assert n * 0.1 / (HOME_EVERY_S + 0.1) <= len(dc._hist) <= n * 0.1 / HOME_EVERY_S  # one per second
-    assert dc.home == 0.0  # not yet HOME_MIN_S of history
-    for _ in range(200):
-        t += 0.1
-        dc.update(t, v_g, 23.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-    import statistics
 
-    assert dc.home != 0.0 and dc.home == statistics.median(e[1] for e in dc._hist)
+    def fly(seconds: float, teach: bool) -> None:
+        nonlocal t
+        for _ in range(int(round(seconds / 0.1))):
+            t += 0.1
+            psi = 2.0 * math.pi * t / 30.0
+            d = air_direction_ned(0.0, 0.0, psi, 0.0, 0.0)
+            dc.update(t, 22.0 * d + wind + rng.normal(0.0, 0.3, 3), 23.0, 0.0, 0.0, psi, 0.0, 0.0, teach)
+
+    fly(60.0, True)
+    assert dc.triangle.ready and dc.home == 0.0
+    n0 = len(dc._hist)
+    fly(400.0, False)  # an airspeed alert all along: nothing learnt, however long
+    assert len(dc._hist) == n0 and dc.home == 0.0
+    fly(HOME_MIN_S - 90.0, True)
+    assert n0 < len(dc._hist) < HOME_MIN_S / HOME_EVERY_S and dc.home == 0.0
+    fly(120.0, True)
+    assert dc.home == pytest.approx(1.0, abs=0.3)
+    assert dc.offset_now() == pytest.approx(0.0, abs=0.5)

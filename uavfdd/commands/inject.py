@@ -42,7 +42,11 @@ def run(args: argparse.Namespace) -> int:
     except FaultSpecError as exc:
         print(f"uavfdd inject: {exc}", file=sys.stderr)
         return 2
-    kw = {} if args.pitot_ratio is None else {"pitot_ratio": args.pitot_ratio}
+    from ..ingest import IngestSettings
+
+    st = IngestSettings()  # the ingest's own reading of NAMED_VALUE_FLOAT vanes
+    kw = {"names": (st.aoa_name, st.sideslip_name), "named_value_degrees": st.named_value_degrees}
+    kw["pitot_ratio"] = st.pitot_ratio if args.pitot_ratio is None else args.pitot_ratio
     if args.pitot_ratio is not None and not args.pitot_ratio > 0:
         print("uavfdd inject: --pitot-ratio must be > 0", file=sys.stderr)
         return 2

@@ -19,12 +19,12 @@ fault of a minute or two barely moves a median of ten.
 from __future__ import annotations
 
 import math
-import statistics
 from collections import deque
 
 import numpy as np
 
 from ..payloads import finite
+from .epochs import median
 from .findings import Finding, significant
 from .settings import WindCheckSettings
 from .wind import WindTriangle, air_direction_ned
@@ -32,8 +32,12 @@ from .wind import WindTriangle, air_direction_ned
 HOME_S = 600.0
 """s of the triangle's bias history whose median is its home (:attr:`DriftCheck.home`)."""
 HOME_MIN_S = 300.0
-"""s of history before the home is the median (before: 0): a fault can hold a good part of a
-short history (a 40 s step in the first 100 s of a flight moved the median by 2.5 m/s)."""
+"""s of alert-free history (counted in samples, not as a span) before the home is the median (before:
+0): a fault can hold a good part of a short history (a 40 s step in the first 100 s of a flight
+moved the median by 2.5 m/s)."""
+HOME_REFIT_N = 10
+"""The home is recomputed every this many history samples (a 600-sample median each second cost 3 %
+of the estimator's time on a 28-minute flight)."""
 HOME_EVERY_S = 1.0
 """s between the bias samples of the history."""
 NOW_S = 5.0
@@ -65,21 +69,22 @@ class DriftCheck:
         go into the home's history."""
         w = self.triangle
         d = air_direction_ned(phi, theta, psi, alpha, beta)
+        now = self._now
         if w.ready:  # the bias this sample alone says, against the wind before it: b = V_m − d·(v_g − ŵ)
             b_now = float(airspeed - d @ (v_ground - w.x[:3]))
             if math.isfinite(b_now):
-                self._now.append((t, b_now))
-            while t - self._now[0][0] > NOW_S:
-                self._now.popleft()
+                now.append((t, b_now))
+                while t - now[0][0] > NOW_S:
+                    now.popleft()
         w.update(t, v_ground, airspeed, d)
         h = self._hist
-        if teach and w.ready and self._now and (not h or t - h[-1][0] >= HOME_EVERY_S):
-            h.append((t, float(w.x[3]), statistics.median(b for _, b in self._now)))
+        if teach and w.ready and now and (not h or t - h[-1][0] >= HOME_EVERY_S):
+            h.append((t, float(w.x[3]), median([b for _, b in now])))
             while t - h[0][0] > HOME_S:
                 h.popleft()
-            if h[-1][0] - h[0][0] >= HOME_MIN_S:
-                self.home = statistics.median(e[1] for e in h)
-                self._home_now = statistics.median(e[2] for e in h)
+            if len(h) >= HOME_MIN_S / HOME_EVERY_S and len(h) % HOME_REFIT_N == 0:
+                self.home = median([e[1] for e in h])
+                self._home_now = median([e[2] for e in h])
 
     def offset_now(self) -> float:
         """m/s: the median of the last ``NOW_S`` of instantaneous triangle biases, from their home (0
@@ -87,14 +92,17 @@ class DriftCheck:
         (NaN before the triangle is ready)."""
         if not self._now:
             return math.nan
-        return statistics.median(b for _, b in self._now) - self._home_now
+        return median([b for _, b in self._now]) - self._home_now
 
-    def shift(self, f: float, var: float) -> None:
-        """The reading stepped by ``f`` (m/s) where a faster detector saw it (a held fault ending): the
-        triangle's bias moves with it, its variance widened by ``var`` (m²/s²)."""
+    def returned(self) -> None:
+        """The reading returned from a fault (a faster detector saw the step that undid it): the
+        triangle's bias goes back to its home, its variance widened by the offset it held. Moving it by
+        the step instead overshoots where the filter lagged the fault (−9 m/s held against −17 at the
+        end of a blockage on a real Citation II, and a +22 m/s return)."""
         w = self.triangle
-        w.x[3] += f
-        w.release_bias(var)
+        o = float(w.x[3]) - self.home
+        w.x[3] = self.home
+        w.release_bias(o * o)
 
     def release(self, var: float) -> None:
         """A model that calls the airspeed let go of a bias (m²/s² of its square)."""
@@ -138,7 +146,9 @@ class DriftCheck:
         return w.ready and math.isfinite(b) and o * f > 0.0 and abs(o) >= self.settings.end_z * sb
 
     def finding(self) -> Finding | None:
-        """A drift finding on the airspeed, or None; sets :attr:`level` for this decision."""
+        """A drift finding on the airspeed, or None; sets :attr:`level` for this decision. The bias is
+        judged from zero, not from home: the home is learned from the flight itself, so a pitot off
+        from takeoff (a calibration or a fault older than the log) would be home and never raised."""
         w = self.triangle
         self.level = self.settings.level(w.turbulence)
         b, sb = w.bias

@@ -57,6 +57,8 @@ from .vehicle_file import VehicleSettings
 AIRSPEED_KEPT = ("airspeed below the floor with its alert raised: estimator idle, the airspeed alert stands "
                  "until the reading is back")
 """The status message of an estimator idled by the very reading it alerts on."""
+RETURNABLE = ("drift", "stuck")
+"""Airspeed alert kinds a return seen against the wind triangle ends (:meth:`VehicleEstimator._drift_returns`)."""
 KEPT_RESTART = 1.5
 """With an airspeed alert kept, the estimator restarts once the reading is above this × ``airspeed_floor``."""
 KEPT_MAX_S = 120.0
@@ -623,18 +625,21 @@ class VehicleEstimator:
         return True
 
     def _drift_returns(self, fd: Finding) -> bool:
-        """A new airspeed bias undoes the drift alert raised on the airspeed: the wind triangle's offset
-        from home (:meth:`~.drift.DriftCheck.ends_offset`). The reading returns, the triangle's bias
-        moves with the step (:meth:`~.drift.DriftCheck.shift`) and the drift alert clears as it lets go
-        (counted ``drift_returns``). Before, the model held the return as a new bias while the triangle
-        took tens of seconds to follow: the alert stood long past the fault's end."""
+        """A new airspeed bias undoes the airspeed alert raised (a drift or a stuck one, of the other
+        sign; the sag check has its own return, a bias alert its model's), as the wind
+        triangle's offset from home says (:meth:`~.drift.DriftCheck.ends_offset`): the reading returns,
+        the triangle's bias goes back home (:meth:`~.drift.DriftCheck.returned`) and the alert clears
+        as it lets go (counted ``alert_returns``). Before, the model that calls the airspeed, which had
+        not fused the reading while the alert stood, held the return as a new bias of the other sign
+        and kept the alert up long past the fault's end (a drift alert, or a blockage that had become
+        stuck)."""
         p = self.parts
         assert p is not None
-        if (p.drift is None or fd.kind != "bias" or self.alerts.kind(0) != "drift"
-                or not p.drift.ends_offset(fd.bias, fd.sigma)):
+        if (p.drift is None or fd.kind != "bias" or self.alerts.kind(0) not in RETURNABLE
+                or not self.alerts.mean_bias(0) * fd.bias < 0.0 or not p.drift.ends_offset(fd.bias, fd.sigma)):
             return False
-        p.drift.shift(fd.bias, fd.sigma**2)
-        self.counters.extra.add("drift_returns")
+        p.drift.returned()
+        self.counters.extra.add("alert_returns")
         return True
 
     def onset_stands(self, f: float) -> bool:

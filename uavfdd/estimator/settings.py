@@ -134,9 +134,10 @@ class WindCheckSettings:
     """m/s: the smallest bias a drift alert is raised for."""
     end_z: float = 2.0
     """A new airspeed bias ``f`` is the end of a fault the triangle already holds (and no new fault)
-    when its bias ``b̂`` is at least ``end_z σ_b`` from zero ..."""
+    when its bias ``b̂`` is at least ``end_z σ_b`` from its home (:attr:`~.drift.DriftCheck.home`) ..."""
     end_k: float = 2.0
-    """... of the opposite sign, and ``|f + b̂| ≤ end_k √(σ_f² + σ_b²)``."""
+    """... of the opposite sign, and ``f`` brings it within ``end_k √(σ_f² + σ_b²)`` of home, or nearer
+    home than half of it (:meth:`~.drift.DriftCheck.ends_offset`)."""
 
     def __post_init__(self) -> None:
         checks.finite(self, "estimator.wind_check")

@@ -163,17 +163,17 @@ class WindTriangle:
         R = var * 2.0 * self.tau_s / dt  # coloured noise: one sample is worth dt/(2τ) of an independent one
         self.x, self.P, _ = kf_step(self.x, self.P, z, d, R, self._q, dt)
         self.n += 1
+        if self.n >= self.min_samples:
+            if math.isnan(self._slow):
+                self._slow, self._t_slow = mean_sq, t
+            else:
+                self._slow += dt / min(self.rms_tau_s, max(t - self._t_slow, dt)) * (mean_sq - self._slow)
         self._window.append((t, z, d, self._res[-1]))
         while t - self._window[0][0] > self.fit_window_s:
             self._window.popleft()
         if not t - self._t_fit < self.fit_every_s:
             self._t_fit = t
             self._check_fit(t)
-        if self.n >= self.min_samples:
-            if math.isnan(self._slow):
-                self._slow, self._t_slow = mean_sq, t
-            else:
-                self._slow += dt / min(self.rms_tau_s, max(t - self._t_slow, dt)) * (mean_sq - self._slow)
 
     def _check_fit(self, t: float) -> None:
         """Re-seed the filter from a least-squares fit of the last ``fit_window_s`` where the fit explains
@@ -198,11 +198,16 @@ class WindTriangle:
         own = sum(e[3] for e in w) / len(w)
         if own <= self.fit_ratio**2 * max(ms, 0.05) or np.linalg.norm(x[:3] - self.x[:3]) < self.fit_wind_diff:
             return
-        dt = (w[-1][0] - w[0][0]) / (len(w) - 1)
+        span = w[-1][0] - w[0][0]
+        dt = span / (len(w) - 1)
         self.x = x
-        self.P = A_inv * (max(ms, 0.05) * 2.0 * self.tau_s / dt)
+        # the fit is of the window's mean; the random walks move the state over half the window since
+        self.P = A_inv * (max(ms, 0.05) * 2.0 * self.tau_s / dt) + np.diag(self._q * (0.5 * span))
         r = z - (x[:3] - d * x[3])
-        self._res = [float(v) / 3.0 for v in np.einsum("ij,ij->i", r, r)[-self.window:]]
+        res = np.einsum("ij,ij->i", r, r) / 3.0
+        for k, e in enumerate(w):  # the window's residuals are now the fit's (no second re-seed on the old ones)
+            w[k] = (e[0], e[1], e[2], float(res[k]))
+        self._res = [float(v) for v in res[-self.window:]]
         self._mean_sq = sum(self._res) / len(self._res)
         if self.n >= self.min_samples:
             self._slow, self._t_slow = ms, t

@@ -39,7 +39,7 @@ import numpy as np
 
 from .. import atmosphere as atm
 from ..channels import DEG_TO_RAD
-from .failures import PRESSURE_KINDS, sensed_pressures
+from .failures import PRESSURE_KINDS, sensed_pressures, tas_from_sensed
 from .faults import Fault, FaultSpecError, apply_channel, schedule_to_json
 
 AIRSPEED_FIELDS = {"AIRSPEED": "airspeed", "SCALED_PRESSURE": "press_diff", "VFR_HUD": "airspeed"}
@@ -87,24 +87,37 @@ def _read(path: Path) -> tuple[list[Any], int]:
     return frames, bad
 
 
+REBOOT_S = 1.0
+"""s: ``time_boot_ms`` going back by more than this on one component is a reboot (refused)."""
+
+
 def _boot_times(frames: Sequence[Any]) -> list[float]:
-    """Each frame's vehicle boot time (s): its own ``time_boot_ms``, else its system's last one (NaN before any)."""
-    last: dict[int, float] = {}
+    """Each frame's vehicle boot time (s): its own ``time_boot_ms``, else the last one of the same
+    system and component (NaN before any; a ``time_boot_ms`` of 0 is no time). Raises
+    :class:`InjectError` on a reboot: the fault times would be ambiguous."""
+    last: dict[tuple[int, int], float] = {}
     out = []
     for fr in frames:
         msg = fr.msg
-        sysid = msg.get_srcSystem()
+        key = (msg.get_srcSystem(), msg.get_srcComponent())
         tb = getattr(msg, "time_boot_ms", None)
-        if isinstance(tb, int):
-            last[sysid] = tb * 1e-3
-        out.append(last.get(sysid, math.nan))
+        if isinstance(tb, int) and tb > 0:
+            t = tb * 1e-3
+            if t < last.get(key, -math.inf) - REBOOT_S:
+                raise InjectError(f"system {key[0]} component {key[1]} rebooted (its clock went from "
+                                  f"{last[key]:.1f} s back to {t:.1f} s): split the log at the reboot")
+            last[key] = t
+        out.append(last.get(key, math.nan))
     return out
 
 
 def _interp(t: np.ndarray, ts: list[float], vs: list[float]) -> np.ndarray | None:
+    """``vs`` at times ``ts`` interpolated at ``t`` (None without any)."""
     if not ts:
         return None
-    return np.interp(t, np.asarray(ts), np.asarray(vs))
+    x, y = np.asarray(ts), np.asarray(vs)
+    order = np.argsort(x, kind="stable")
+    return np.interp(t, x[order], y[order])
 
 
 def _faulty_eas(t: np.ndarray, eas: np.ndarray, p_s: np.ndarray, rho: np.ndarray, faults: Sequence[Fault],
@@ -114,7 +127,7 @@ def _faulty_eas(t: np.ndarray, eas: np.ndarray, p_s: np.ndarray, rho: np.ndarray
     additive = [f for f in faults if f.kind not in PRESSURE_KINDS]
     rho0 = np.full_like(eas, atm.RHO0)
     dp, ps_out = sensed_pressures(t, np.abs(eas), p_s, rho0, pressure, rng)
-    sensed = np.sign(dp) * np.sqrt(2.0 * np.abs(dp) / atm.RHO0) * np.where(eas < 0, -1.0, 1.0)
+    sensed = tas_from_sensed(dp, rho0) * np.where(eas < 0, -1.0, 1.0)  # the EAS the pressure stands for
     scale = np.sqrt(rho / atm.RHO0)  # EAS per TAS
     faulty = apply_channel(t, sensed / scale, "airspeed", additive, rng) * scale
     on = np.zeros(t.shape, dtype=bool)
@@ -126,13 +139,15 @@ def _faulty_eas(t: np.ndarray, eas: np.ndarray, p_s: np.ndarray, rho: np.ndarray
 
 
 def inject_tlog(src: str | Path, out: str | Path, faults: Sequence[Fault], seed: int = 0,
-                pitot_ratio: float = 2.0 / atm.RHO0, sysid: int | None = None) -> InjectReport:
+                pitot_ratio: float = 2.0 / atm.RHO0, sysid: int | None = None,
+                names: tuple[str, str] = ("AOA", "SSA"), named_value_degrees: bool = True) -> InjectReport:
     """Write ``out``: the tlog ``src`` with ``faults`` (SI, times in vehicle boot seconds) injected into
     the air data of vehicle ``sysid`` (None: every vehicle that sends air data).
 
-    ``pitot_ratio`` maps ``SCALED_PRESSURE.press_diff`` to EAS (``EAS = √(ratio · Δp)``), as the ingest
-    does. Raises :class:`InjectError` when a fault's sensor is not in the log or its window misses the
-    flight. Returns what was rewritten."""
+    ``pitot_ratio`` maps ``SCALED_PRESSURE.press_diff`` to EAS (``EAS = √(ratio · Δp)``), and
+    ``names`` / ``named_value_degrees`` are the ``NAMED_VALUE_FLOAT`` vanes, as the ingest's settings
+    say. Raises :class:`InjectError` when a fault's sensor is not in the log, its window misses the
+    flight or the log holds a reboot. Returns what was rewritten."""
     src, out = Path(src), Path(out)
     if src.resolve() == out.resolve():
         raise InjectError("the output must not overwrite the input log")
@@ -150,47 +165,59 @@ def inject_tlog(src: str | Path, out: str | Path, faults: Sequence[Fault], seed:
             raise InjectError(f"fault {f.to_spec()} lies outside the log's boot clock "
                               f"{rep.span_s[0]:.1f}–{rep.span_s[1]:.1f} s")
     rng = np.random.default_rng(seed)
-    # per vehicle: airspeed sources, static pressure and temperature, altitude, angle sources
-    air: dict[tuple[int, str], _Series] = defaultdict(_Series)
-    ang: dict[tuple[int, str, str], _Series] = defaultdict(_Series)
+    vane_scale = DEG_TO_RAD if named_value_degrees else 1.0
+    vane_names = dict(zip(("aoa", "sideslip"), names, strict=True))
+    # per vehicle: airspeed sources (per component and instance), static pressure and temperature,
+    # altitude, angle sources
+    air: dict[tuple[int, int, str, int], _Series] = defaultdict(_Series)
+    ang: dict[tuple[int, int, str, str], _Series] = defaultdict(_Series)
     ps: dict[int, _Series] = defaultdict(_Series)
     temp: dict[int, _Series] = defaultdict(_Series)
     alt: dict[int, _Series] = defaultdict(_Series)
+    diff_seen: set[tuple[int, int]] = set()  # SCALED_PRESSURE with a non-zero press_diff (the ingest's rule)
     for i, (fr, t) in enumerate(zip(frames, times, strict=True)):
         msg = fr.msg
-        sid = msg.get_srcSystem()
+        sid, cid = msg.get_srcSystem(), msg.get_srcComponent()
         if not math.isfinite(t) or (sysid is not None and sid != sysid):
             continue
         name = msg.get_type()
         if name in AIRSPEED_FIELDS:
             v = float(getattr(msg, AIRSPEED_FIELDS[name]))
             if name == "SCALED_PRESSURE":
-                ps[sid].t.append(t), ps[sid].v.append(float(msg.press_abs) * 100.0), ps[sid].idx.append(i)
-                temp[sid].t.append(t), temp[sid].v.append(float(msg.temperature) * 0.01 + 273.15)
+                p_abs, t_k = float(msg.press_abs) * 100.0, float(msg.temperature) * 0.01 + 273.15
+                if math.isfinite(p_abs) and 1000.0 <= p_abs <= 120000.0:  # what the ingest takes
+                    ps[sid].t.append(t), ps[sid].v.append(p_abs), ps[sid].idx.append(i)
+                    temp[sid].t.append(t), temp[sid].v.append(t_k)
+                if v != 0.0 and math.isfinite(v):
+                    diff_seen.add((sid, cid))
                 v = math.copysign(math.sqrt(pitot_ratio * abs(v) * 100.0), v)
             if name == "VFR_HUD":
                 alt[sid].t.append(t), alt[sid].v.append(float(msg.alt))
             if math.isfinite(v):
-                s = air[(sid, name)]
+                s = air[(sid, cid, name, int(getattr(msg, "id", 0) or 0))]
                 s.t.append(t), s.v.append(v), s.idx.append(i)
+        elif name == "GLOBAL_POSITION_INT" and sid not in alt:
+            alt[sid].t.append(t), alt[sid].v.append(msg.alt * 1e-3)
         elif name == "AOA_SSA":
             for sensor, fld in ANGLE_NAMES.items():
-                s = ang[(sid, name, sensor)]
+                s = ang[(sid, cid, name, sensor)]
                 s.t.append(t), s.v.append(float(getattr(msg, fld)) * DEG_TO_RAD), s.idx.append(i)
         elif name == "NAMED_VALUE_FLOAT":
             nm = msg.name if isinstance(msg.name, str) else bytes(msg.name).decode("ascii", "replace")
-            for sensor, fld in ANGLE_NAMES.items():
+            for sensor, fld in vane_names.items():
                 if nm.rstrip("\x00") == fld:
-                    s = ang[(sid, name, sensor)]
-                    s.t.append(t), s.v.append(float(msg.value) * DEG_TO_RAD), s.idx.append(i)
+                    s = ang[(sid, cid, name, sensor)]
+                    s.t.append(t), s.v.append(float(msg.value) * vane_scale), s.idx.append(i)
+    for key in [k for k in air if k[2] == "SCALED_PRESSURE" and k[:2] not in diff_seen]:
+        del air[key]  # a press_diff of 0 all along: no airspeed source (the ingest would not read it)
     for f in faults:
-        have = air if f.sensor == "airspeed" else {k: s for k, s in ang.items() if k[2] == f.sensor}
+        have = air if f.sensor == "airspeed" else {k: s for k, s in ang.items() if k[3] == f.sensor}
         if not have:
             raise InjectError(f"fault {f.to_spec()}: the log has no {f.sensor} channel to inject it into")
     new: dict[int, dict[str, float]] = defaultdict(dict)
     air_faults = [f for f in faults if f.sensor == "airspeed"]
     if air_faults:
-        for (sid, name), s in air.items():
+        for (sid, _cid, name, _inst), s in air.items():
             t = np.asarray(s.t)
             eas = np.asarray(s.v)
             p = _interp(t, ps[sid].t, ps[sid].v)
@@ -198,8 +225,8 @@ def inject_tlog(src: str | Path, out: str | Path, faults: Sequence[Fault], seed:
                 h = _interp(t, alt[sid].t, alt[sid].v)
                 p = np.asarray(atm.isa_pressure(atm.geopotential_altitude(h if h is not None else np.zeros_like(t))))
             tk = _interp(t, temp[sid].t, temp[sid].v)
-            if tk is None or not np.all((tk > 150.0) & (tk < 350.0)):
-                tk = np.asarray(atm.isa_temperature(atm.pressure_altitude(p)))
+            isa_t = np.asarray(atm.isa_temperature(atm.pressure_altitude(p)), dtype=float)
+            tk = isa_t if tk is None else np.where((tk > 150.0) & (tk < 350.0), tk, isa_t)
             bad_eas, ps_out = _faulty_eas(t, eas, p, np.asarray(atm.density(p, tk)), air_faults, rng)
             for k, i in enumerate(s.idx):
                 if bad_eas[k] == eas[k]:
@@ -215,7 +242,7 @@ def inject_tlog(src: str | Path, out: str | Path, faults: Sequence[Fault], seed:
                 for k, i in enumerate(s.idx):
                     if ps_out[k] != p[k]:
                         new[i]["press_abs"] = float(ps_out[k]) / 100.0
-    for (_sid, name, sensor), s in ang.items():
+    for (_sid, _cid, name, sensor), s in ang.items():
         mine = [f for f in faults if f.sensor == sensor]
         if not mine:
             continue
@@ -223,7 +250,8 @@ def inject_tlog(src: str | Path, out: str | Path, faults: Sequence[Fault], seed:
         bad_v = apply_channel(t, v, sensor, mine, rng)
         for k, i in enumerate(s.idx):
             if bad_v[k] != v[k]:
-                new[i][ANGLE_NAMES[sensor] if name == "AOA_SSA" else "value"] = float(bad_v[k] / DEG_TO_RAD)
+                new[i][ANGLE_NAMES[sensor] if name == "AOA_SSA" else "value"] = float(
+                    bad_v[k] / (DEG_TO_RAD if name == "AOA_SSA" else vane_scale))
     _write(out, frames, new, rep)
     return rep
 
