@@ -306,3 +306,17 @@ def test_the_home_learns_only_without_an_airspeed_alert_and_only_from_a_long_his
     fly(120.0, True)
     assert dc.home == pytest.approx(1.0, abs=0.3)
     assert dc.offset_now() == pytest.approx(0.0, abs=0.5)
+
+
+@pytest.mark.parametrize("scenario", ["light/airspeed_ramp_-0.1", "light/airspeed_icing"])
+def test_a_drift_alert_clears_when_the_reading_returns(scenario: str) -> None:
+    """The evaluation's light-turbulence ramp and icing (vanes): raised as drift by the wind triangle,
+    and cleared when the reading returns (a new bias that undoes the triangle's offset from home);
+    before, the model held the return as a new bias and the alert stood past the fault's end."""
+    from uavfdd.evaluate import default_scenarios, run_scenario
+
+    sc = next(s for s in default_scenarios() if s.id == scenario)
+    row = run_scenario(sc, ["dmae-uav"])[0]
+    assert row["detected"] == 1 and "drift" in row["per_fault"][0]["alert_kinds"]
+    assert row["false_alarms"] == 0 and row["alerts_held"] == 0
+    assert row["estimator_counters"].get("alert_returns", 0) >= 1
