@@ -29,13 +29,15 @@ CASES = (
     ("sitl_nofault", "airspeed:icing:150:200:0.0045"),
     ("sitl_nofault", "airspeed:blocked:150:200:2:0.65"),
     ("sitl_nofault", "airspeed:blocked:150:200:2:0.81"),
+    ("sitl_nofault", "airspeed:blocked:105:125:2:0.65"),
+    ("sitl_nofault", "airspeed:ramp:100:160:-0.1"),
     ("citation_ref", "airspeed:ramp:2600:2700:-0.1"),
     ("citation_ref", "airspeed:blocked:2800:2860:2:0.65"),
     ("citation_ref", "airspeed:bias:2400:2430:3"),
     ("citation_ref", "aoa:bias:2450:2480:1.5"),
 )
-"""(flight, fault spec): ramps, icing and SITL-like blockages in the SITL loiter; the same and steps on
-the Citation II."""
+"""(flight, fault spec): ramps, icing and SITL-like blockages in the SITL loiter (two of them early in it,
+when sitl_stuck10's pitot stuck); the same and steps on the Citation II."""
 
 
 def case_name(k: int, flight: str) -> str:

@@ -76,7 +76,7 @@ class DriftCheck:
                 now.append((t, b_now))
                 while t - now[0][0] > NOW_S:
                     now.popleft()
-        w.update(t, v_ground, airspeed, d)
+        w.update(t, v_ground, airspeed, d, teach)
         h = self._hist
         if teach and w.ready and now and (not h or t - h[-1][0] >= HOME_EVERY_S):
             h.append((t, float(w.x[3]), median([b for _, b in now])))

@@ -108,7 +108,7 @@ class WindTriangle:
     rms_tau_s: float = 180.0
     """Time constant of the slow residual RMS (:attr:`turbulence`): a running mean from the moment
     the filter is ready until ``rms_tau_s``, then an exponential one."""
-    fit_window_s: float = 60.0
+    fit_window_s: float = 30.0
     """The window of the least-squares check of the filter (:func:`wind_fit`), s."""
     fit_every_s: float = 10.0
     """How often it runs, s."""
@@ -140,7 +140,8 @@ class WindTriangle:
         self.reseeds = 0
         """Times the filter was re-seeded from the least-squares fit (:meth:`_check_fit`)."""
 
-    def update(self, t: float, v_g: np.ndarray, V_m: float, d: np.ndarray) -> None:
+    def update(self, t: float, v_g: np.ndarray, V_m: float, d: np.ndarray, teach: bool = True) -> None:
+        """One apparent-wind sample; ``teach``: no airspeed alert, so it may go into the fit's window."""
         z = v_g - V_m * d
         if not np.all(np.isfinite(z)):
             return
@@ -168,8 +169,9 @@ class WindTriangle:
                 self._slow, self._t_slow = mean_sq, t
             else:
                 self._slow += dt / min(self.rms_tau_s, max(t - self._t_slow, dt)) * (mean_sq - self._slow)
-        self._window.append((t, z, d, self._res[-1]))
-        while t - self._window[0][0] > self.fit_window_s:
+        if teach:
+            self._window.append((t, z, d, self._res[-1]))
+        while self._window and t - self._window[0][0] > self.fit_window_s:
             self._window.popleft()
         if not t - self._t_fit < self.fit_every_s:
             self._t_fit = t
