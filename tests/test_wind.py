@@ -211,7 +211,7 @@ def _circle(n: int, rng: np.random.Generator, w: np.ndarray, b: float, sigma: fl
 
 
 def test_wind_fit_is_the_least_squares_solution_and_its_condition_tells_a_circle_from_a_line() -> None:
-    from uavfdd.estimator.wind import residual_ms, wind_fit
+    from uavfdd.estimator.wind import residuals, wind_fit
 
     rng = np.random.default_rng(7)
     w, b = np.array([0.5, 6.0, 0.0]), 0.7
@@ -220,7 +220,7 @@ def test_wind_fit_is_the_least_squares_solution_and_its_condition_tells_a_circle
     H = np.vstack([np.hstack([np.eye(3), -dk.reshape(3, 1)]) for dk in d])
     np.testing.assert_allclose(x, np.linalg.lstsq(H, z.reshape(-1), rcond=None)[0], atol=1e-9)
     np.testing.assert_allclose(A_inv, np.linalg.inv(H.T @ H), rtol=1e-9, atol=1e-12)
-    assert ms == pytest.approx(residual_ms(z, d, x)) and ms == pytest.approx(0.25, rel=0.1)
+    assert ms == pytest.approx(np.mean(residuals(z, d, x) ** 2)) and ms == pytest.approx(0.25, rel=0.1)
     # σ of b from (HᵀH)⁻¹ σ²: the error is within 4 of them (fixed seed)
     assert abs(x[3] - b) < 4.0 * math.sqrt(A_inv[3, 3] * 0.25)
     assert cond < 1.5

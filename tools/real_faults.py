@@ -59,17 +59,14 @@ def inject_case(folder: Path, k: int, flight: str, spec: str, out_dir: Path) -> 
 
 def case_row(log: Path, flight: str, spec: str) -> dict[str, Any]:
     """One faulty log replayed with the default method and scored against the truth beside it."""
+    from uavfdd.benchmark import read_samples
     from uavfdd.estimator.methods import DEFAULT_METHOD
     from uavfdd.evaluate import run_estimator
-    from uavfdd.ingest import Ingester, IngestSettings, open_source
-    from uavfdd.samples import RawMessage
     from uavfdd.scoring import faults_on_boot_clock, score
+    from uavfdd.sim.vehicle import truth_file_path
 
-    truth = faults_on_boot_clock(json.loads(log.with_name(log.stem + ".truth.json").read_text()))
-    settings = IngestSettings()
-    with open_source(str(log), settings) as src:
-        samples = [s for s in Ingester(settings).samples(src) if not isinstance(s, RawMessage)]
-    run = run_estimator(samples, DEFAULT_METHOD)
+    truth = faults_on_boot_clock(json.loads(truth_file_path(log).read_text()))
+    run = run_estimator(read_samples(log)[0], DEFAULT_METHOD)
     res = score(truth, run.alerts, run.t, run.fault)
     d = res["detected"][0]
     raised = [(round(a["t_boot"], 2), a["sensor"], a.get("kind"), round(float(a.get("bias") or 0.0), 3))

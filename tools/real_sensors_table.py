@@ -46,18 +46,14 @@ def write_simulated(out: Path, minutes: float, seed: int) -> None:
 
 def flight_row(tlog: Path) -> dict[str, Any]:
     """One flight replayed with the default method and scored against its truth."""
+    from uavfdd.benchmark import read_samples
     from uavfdd.estimator.methods import DEFAULT_METHOD
     from uavfdd.evaluate import run_estimator
-    from uavfdd.ingest import Ingester, IngestSettings, open_source
-    from uavfdd.samples import RawMessage
     from uavfdd.scoring import GRACE_S, faults_on_boot_clock, score
 
     truth = json.loads(tlog.with_suffix(".truth.json").read_text())
     faults = faults_on_boot_clock(truth)
-    settings = IngestSettings()
-    with open_source(str(tlog), settings) as src:
-        samples = [s for s in Ingester(settings).samples(src) if not isinstance(s, RawMessage)]
-    run = run_estimator(samples, DEFAULT_METHOD)
+    run = run_estimator(read_samples(tlog)[0], DEFAULT_METHOD)
     res = score(faults, run.alerts, run.t, run.fault)
     t = run.t[run.t == run.t]
     hours = float(t[-1] - t[0]) / 3600.0 if t.size > 1 else math.nan

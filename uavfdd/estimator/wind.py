@@ -82,14 +82,13 @@ def wind_fit(z: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, np.ndarray, floa
     if not math.isfinite(cond):
         return np.full(4, math.nan), np.full((4, 4), math.nan), math.nan, cond
     x = np.linalg.solve(A, rhs)
-    r = z - (x[:3] - d * x[3])
+    r = residuals(z, d, x)
     return x, np.linalg.inv(A), float(np.einsum("ij,ij->", r, r)) / (3 * n), cond
 
 
-def residual_ms(z: np.ndarray, d: np.ndarray, x: np.ndarray) -> float:
-    """Mean square per axis (m²/s²) of ``z − (w − b d)`` for the state ``x = [w, b]`` over a window."""
-    r = z - (x[:3] - d * x[3])
-    return float(np.einsum("ij,ij->", r, r)) / (3 * z.shape[0])
+def residuals(z: np.ndarray, d: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """The apparent-wind residuals ``z − (w − b d)`` ``(n, 3)`` (m/s) of the state ``x = [w, b]``."""
+    return z - (x[:3] - d * x[3])
 
 
 @dataclass
@@ -205,7 +204,7 @@ class WindTriangle:
         self.x = x
         # the fit is of the window's mean; the random walks move the state over half the window since
         self.P = A_inv * (max(ms, 0.05) * 2.0 * self.tau_s / dt) + np.diag(self._q * (0.5 * span))
-        r = z - (x[:3] - d * x[3])
+        r = residuals(z, d, x)
         res = np.einsum("ij,ij->i", r, r) / 3.0
         for k, e in enumerate(w):  # the window's residuals are now the fit's (no second re-seed on the old ones)
             w[k] = (e[0], e[1], e[2], float(res[k]))
