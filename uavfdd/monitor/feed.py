@@ -132,6 +132,14 @@ class DropOldestQueue:
             self._cond.notify_all()
         return True
 
+    def count_dropped(self, items: int, raw: int = 0) -> None:
+        """Items dropped before they reached this queue (a child process's own queue), ``raw`` of them
+        raw records: counted with this queue's."""
+        if items or raw:
+            with self._cond:
+                self.dropped += items
+                self.dropped_raw += raw
+
     def get_batch(self, max_items: int, timeout: float) -> list[Any]:
         """Up to ``max_items`` items; waits up to ``timeout`` for the first one ([] on timeout or end)."""
         with self._cond:

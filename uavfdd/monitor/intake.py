@@ -10,7 +10,10 @@ The worker reads either as a :class:`~uavfdd.monitor.feed.Feed`.
 
 A live link is opened (bound, listening) at once and read from then on; the ingest thread then waits
 for the vehicle's heartbeat for as long as it takes (or ``wait_timeout_s``), saying so, and keeps
-what arrives meanwhile.
+what arrives meanwhile. A live link named by its connection string is read and decoded in a child
+process (:class:`~uavfdd.monitor.link_process.LinkProcess`, ``[monitor] link_process``): the ingest
+thread then only moves the child's batches onto the queue, so that decoding and estimating run on
+two cores.
 """
 
 from __future__ import annotations
@@ -37,7 +40,10 @@ from ..ingest.process import ProcessFeed, source_events
 from ..samples import RawMessage
 from .feed import DropOldestQueue, Feed
 from .link import LinkWatch
-from .notices import ERROR, Notice, NoticeBoard
+from .link_process import END, HEARD, ITEMS, TIMEOUT, WAITING, ChildLink, LinkProcess
+from .link_process import ERROR as CHILD_ERROR
+from .notices import ERROR as ERROR_LEVEL
+from .notices import Notice, NoticeBoard
 from .options import MonitorOptions
 
 LOG_SUFFIXES = (".tlog", ".mavlink", ".bin", ".ulg")
@@ -106,6 +112,8 @@ class Intake:
         self.ingester = Ingester(settings)
         self.process: ProcessFeed | None = None
         """The child process decoding a log, if this replay has one."""
+        self.link_process: LinkProcess | None = None
+        """The child process reading a live link, if this run has one."""
         self.queue: DropOldestQueue | None = None
         """The ingest thread's queue, if there is an ingest thread."""
         self._progress = math.nan
@@ -132,9 +140,23 @@ class Intake:
         return self._target is not None and is_log(self._target)
 
     def launch(self) -> None:
-        """Start the child process for a ``fast`` replay of a log file (unless ``ingest_process`` is off);
-        returns at once. If no child can be started, the ingest thread reads the log instead."""
-        if self._target is None or not (self._opts.fast and self._opts.ingest_process and self._is_log):
+        """Start the child process for a ``fast`` replay of a log file (unless ``ingest_process`` is off),
+        or for a live link (unless ``link_process`` is off); returns at once. If no child can be
+        started, the ingest thread reads the source instead."""
+        if self._target is None:
+            return
+        if not self._is_log:
+            if self._opts.link_process:
+                drop = self._opts.drop_when_full
+                lp = LinkProcess(self._target, self.settings, wait_timeout_s=self._opts.wait_timeout_s,
+                                 queue_size=self._opts.queue_size, drop=True if drop is None else drop)
+                try:
+                    lp.launch()
+                    self.link_process = lp
+                except IngestError as exc:
+                    self._errors.append(f"{exc}; reading the link on a thread instead")
+            return
+        if not (self._opts.fast and self._opts.ingest_process):
             return
         process = ProcessFeed(self._target, self.settings, on_stats=self._set_ingest_stats,
                               queue_size=self._opts.queue_size)
@@ -151,6 +173,9 @@ class Intake:
         if self.process is not None:
             self.process.wait_opened()  # an unreadable log raises IngestError here, before any sink exists
             return
+        if self.link_process is not None:
+            self.link_process.wait_opened()  # a port in use raises IngestError here
+            self.source = ChildLink(self.link_process)
         if self.source is None:
             assert self._target is not None
             self.source = open_link(self._target, self.settings, stop=self._stop)
@@ -160,7 +185,8 @@ class Intake:
     def start(self) -> None:
         """Start the ingest thread (a child process is running already)."""
         if self.process is None:
-            self._thread = threading.Thread(target=self._run, name="uavfdd-ingest", daemon=True)
+            run = self._run if self.link_process is None else self._run_child
+            self._thread = threading.Thread(target=run, name="uavfdd-ingest", daemon=True)
             self._thread.start()
 
     def abandon(self) -> None:
@@ -171,6 +197,9 @@ class Intake:
         if self.process is not None:
             self.process.close()
             self.process.join(self._opts.join_timeout_s)
+        if self.link_process is not None:
+            self.link_process.stop()
+            self.link_process.join(self._opts.join_timeout_s)
 
     def stop(self, timeout: float) -> None:
         """Stop reading: close the source, wait up to ``timeout`` s for the ingest thread, and tell
@@ -195,6 +224,8 @@ class Intake:
         """Wait up to ``timeout`` s for the child process to exit (after :meth:`stop`)."""
         if self.process is not None:
             self.process.join(timeout)
+        if self.link_process is not None:
+            self.link_process.join(timeout)
 
     def drained(self) -> None:
         """The worker has read :attr:`feed` to its end: take what the child process reported."""
@@ -229,7 +260,7 @@ class Intake:
         except IngestTimeout as exc:
             self._on_end("no heartbeat")
             self._on_fail(2, str(exc))
-            notices.post(Notice("waiting", str(exc), ERROR))
+            notices.post(Notice("waiting", str(exc), ERROR_LEVEL))
             return False
         except IngestError:
             if self._stop.is_set():  # stopped while waiting: a clean stop
@@ -247,6 +278,22 @@ class Intake:
     def _set_progress(self, p: float) -> None:
         self._progress = p
 
+    def _put_items(self, items: list[Any], now: float, pace: Pace | None = None) -> bool:
+        """Items → the queue; on a live link a vehicle's telemetry gap that just ended goes first, with
+        ``now`` its host arrival time (s). False if the run stops meanwhile."""
+        q, live, arrived = self.queue, self.live, self._link.arrived
+        assert q is not None
+        for item in items:
+            if live and type(item) is not RawMessage:
+                gap = arrived(item.sysid, now)
+                if gap is not None and not q.put(gap):
+                    return False
+            if pace is not None and type(item) is not RawMessage and not pace.wait(item.t):
+                return False
+            if not q.put(item):
+                return False
+        return True
+
     def _run(self) -> None:
         """The ingest thread: source events → samples and raw records → the queue, paced for a replay
         that is not ``fast``."""
@@ -262,27 +309,73 @@ class Intake:
                     return
                 self.heard = True
             live = self.live
-            arrived = self._link.arrived
             for ev in source_events(src, stop, self._set_progress):
                 if stop.is_set():
                     break
                 if isinstance(ev, LinkEvent):
                     self._link.note(ev)
-                now = time.monotonic() if live else 0.0
-                for item in process(ev):
-                    if live and not isinstance(item, RawMessage):
-                        gap = arrived(item.sysid, now)
-                        if gap is not None and not q.put(gap):
-                            return
-                    if pace is not None and not isinstance(item, RawMessage) and not pace.wait(item.t):
-                        break
-                    if not q.put(item):
-                        return
+                if not self._put_items(process(ev), time.monotonic() if live else 0.0, pace):
+                    break
         except Exception as exc:  # noqa: BLE001 - report, then end cleanly
-            self._errors.append(f"ingest: {type(exc).__name__}: {exc}")
-            self._on_end("ingest failed")
-            self._on_fail(1, f"ingest: {type(exc).__name__}: {exc}")
+            self._failed(f"ingest: {type(exc).__name__}: {exc}")
         finally:
             if not stop.is_set():
+                self._on_end("end of log")
+            q.close()
+
+    def _failed(self, text: str) -> None:
+        self._errors.append(text)
+        self._on_end("ingest failed")
+        self._on_fail(1, text)
+
+    def _run_child(self) -> None:
+        """The ingest thread when a child process reads the link: its messages → notices, link events,
+        statistics, and its items → the queue (its own drops are added to the queue's)."""
+        lp, q = self.link_process, self.queue
+        assert lp is not None and q is not None
+        where, notices = lp.connection, self._notices
+        child_dropped = [0, 0]
+        ended = False
+        try:
+            for msg in lp.messages():
+                kind = msg[0]
+                if kind == ITEMS or kind == END:
+                    stats, dropped, dropped_raw = msg[-3:]
+                    if stats is not None:
+                        self.ingester.stats = stats
+                    q.count_dropped(dropped - child_dropped[0], dropped_raw - child_dropped[1])
+                    child_dropped[:] = [dropped, dropped_raw]
+                    if kind == END:
+                        ended = True
+                        break
+                    events = [ev for ev in msg[1] if type(ev) is LinkEvent]
+                    for ev in events:
+                        self._link.note(ev)
+                    items = [it for it in msg[1] if type(it) is not LinkEvent] if events else msg[1]
+                    if not self._put_items(items, time.monotonic()):
+                        break
+                elif kind == WAITING:
+                    notices.post(Notice("waiting", f"waiting for a heartbeat on {where}, {msg[1]:.0f} s",
+                                        ongoing=True))
+                elif kind == HEARD:
+                    self.heard = True
+                    notices.post(Notice("waiting", f"heartbeat from sys{msg[1].get('sysid', '?')} on {where} "
+                                        f"after {msg[2]:.1f} s"))
+                elif kind == TIMEOUT:
+                    self._on_end("no heartbeat")
+                    self._on_fail(2, msg[1])
+                    notices.post(Notice("waiting", msg[1], ERROR_LEVEL))
+                    ended = True
+                    break
+                elif kind == CHILD_ERROR:
+                    self._failed(msg[1])
+                    ended = True
+                    break
+            if not ended and not self._stop.is_set():
+                self._failed("the link process ended unexpectedly" + lp.exit_detail())
+        except Exception as exc:  # noqa: BLE001 - report, then end cleanly
+            self._failed(f"ingest: {type(exc).__name__}: {exc}")
+        finally:
+            if not self._stop.is_set():
                 self._on_end("end of log")
             q.close()

@@ -44,6 +44,10 @@ class MonitorOptions:
     ingest_process: bool = True
     """``fast`` replays of a log file decode it in a child process (:class:`~uavfdd.ingest.process.ProcessFeed`),
     so decoding and estimation overlap on two cores; False keeps the ingest thread."""
+    link_process: bool = True
+    """A live link named by its connection string is read and decoded in a child process
+    (:class:`~uavfdd.monitor.link_process.LinkProcess`), so decoding and estimating run on two cores;
+    False reads it on the ingest thread."""
     wait_timeout_s: float | None = None
     warm_up_queue_size: int = 1_000_000
 
