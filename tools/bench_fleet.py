@@ -14,9 +14,11 @@ Reported per fleet size:
 
 - ``lost``: frames the monitor never read, from the MAVLink sequence gaps per sender as its end summary
   counts them (a full socket buffer drops datagrams in the kernel, before any counter of the monitor);
-- ``dropped``: telemetry the monitor read but let go from its bounded queue (drop-oldest);
+- ``dropped``: telemetry the monitor read but let go (drop-oldest) from a bounded queue: the child
+  process's that reads the link, when the monitor falls behind it, or the monitor's own;
 - ``estimates``: received at the subscriber against the epochs the vehicles' air data makes
   (20 per second per vehicle);
+- ``monitor … cores``: CPU seconds of the monitor and its link process per second of the run;
 - ``epoch latency``: from the datagram whose time an estimate carries (the last one sent with that time, for
   that vehicle) to the estimate's arrival, p50 / p99 (the first ``--skip`` seconds left out).
 """
@@ -70,6 +72,19 @@ def fleet_frames(n: int, seconds: float) -> list[tuple[float, int, float | None,
     return list(heapq.merge(*streams, key=lambda r: r[0]))
 
 
+def cpu_s(pid: int) -> float:
+    """CPU seconds (user + system) of process ``pid`` and its children that still run (0 if it is gone)."""
+    total = 0.0
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+        total = (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+        for child in Path(f"/proc/{pid}/task/{pid}/children").read_text().split():
+            total += cpu_s(int(child))
+    except (OSError, ValueError, IndexError):
+        pass
+    return total
+
+
 def run_fleet(n: int, seconds: float, skip_s: float, mcap: bool) -> dict[str, Any]:
     frames = fleet_frames(n, seconds)
     udp = free_port(socket.SOCK_DGRAM)
@@ -103,6 +118,7 @@ def run_fleet(n: int, seconds: float, skip_s: float, mcap: bool) -> dict[str, An
         time.sleep(0.5)
         latest: dict[int, float] = {}
         t0 = frames[0][0]
+        cpu0 = cpu_s(monitor.pid)
         wall0 = time.perf_counter()
         for t, sysid, mt, data in frames:
             if mt is not None:
@@ -114,6 +130,7 @@ def run_fleet(n: int, seconds: float, skip_s: float, mcap: bool) -> dict[str, An
             if sysid in latest:
                 last_send[(f"sys{sysid}", round(latest[sysid] * 1000))] = time.perf_counter()
         lag_s = time.perf_counter() - wall0 - (frames[-1][0] - t0)
+        monitor_cores = (cpu_s(monitor.pid) - cpu0) / (time.perf_counter() - wall0)
         time.sleep(2.0)
         sub.undeclare()
     finally:
@@ -146,6 +163,7 @@ def run_fleet(n: int, seconds: float, skip_s: float, mcap: bool) -> dict[str, An
         "frames_sent": len(frames),
         "frames_per_s": len(frames) / seconds,
         "sender_behind_s": lag_s,
+        "monitor_cores": monitor_cores,
         "packets_read": packets,
         "lost": lost,
         "lost_pct": 100.0 * lost / max(1, packets + lost),
@@ -178,6 +196,7 @@ def main() -> int:
                   f"lost {r['lost']:,} ({r['lost_pct']:.1f} %), dropped {r['dropped']}, "
                   f"estimates {r['estimates']:,} of ~{r['epochs_expected']:,} ({r['vehicles_estimated']} vehicles), "
                   f"epoch latency p50 {lat['p50']:.1f} ms, p99 {lat['p99']:.1f} ms; "
+                  f"monitor and its link process {r['monitor_cores']:.2f} cores; "
                   f"sender {r['sender_behind_s']:.2f} s behind at the end", flush=True)
     if args.json:
         print(json.dumps(results, indent=2))

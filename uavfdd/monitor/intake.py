@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import contextlib
 import math
+import pickle
 import threading
 import time
 from collections.abc import Callable
@@ -129,6 +130,11 @@ class Intake:
     @property
     def live(self) -> bool:
         return bool(getattr(self.source, "live", False))
+
+    @property
+    def pending(self) -> int:
+        """Items read but not on :attr:`feed` yet: those waiting in the link process's queue."""
+        return self.link_process.depth if self.link_process is not None else 0
 
     @property
     def progress(self) -> float:
@@ -278,21 +284,22 @@ class Intake:
     def _set_progress(self, p: float) -> None:
         self._progress = p
 
-    def _put_items(self, items: list[Any], now: float, pace: Pace | None = None) -> bool:
+    def _put_items(self, items: list[Any], now: float, pace: Pace | None = None) -> int:
         """Items → the queue; on a live link a vehicle's telemetry gap that just ended goes first, with
-        ``now`` its host arrival time (s). False if the run stops meanwhile."""
+        ``now`` its host arrival time (s). Returns how many were put: fewer than all if the run stops
+        meanwhile."""
         q, live, arrived = self.queue, self.live, self._link.arrived
         assert q is not None
-        for item in items:
+        for k, item in enumerate(items):
             if live and type(item) is not RawMessage:
                 gap = arrived(item.sysid, now)
                 if gap is not None and not q.put(gap):
-                    return False
+                    return k
             if pace is not None and type(item) is not RawMessage and not pace.wait(item.t):
-                return False
+                return k
             if not q.put(item):
-                return False
-        return True
+                return k
+        return len(items)
 
     def _run(self) -> None:
         """The ingest thread: source events → samples and raw records → the queue, paced for a replay
@@ -314,7 +321,8 @@ class Intake:
                     break
                 if isinstance(ev, LinkEvent):
                     self._link.note(ev)
-                if not self._put_items(process(ev), time.monotonic() if live else 0.0, pace):
+                items = process(ev)
+                if self._put_items(items, time.monotonic() if live else 0.0, pace) < len(items):
                     break
         except Exception as exc:  # noqa: BLE001 - report, then end cleanly
             self._failed(f"ingest: {type(exc).__name__}: {exc}")
@@ -330,29 +338,30 @@ class Intake:
 
     def _run_child(self) -> None:
         """The ingest thread when a child process reads the link: its messages → notices, link events,
-        statistics, and its items → the queue (its own drops are added to the queue's)."""
+        statistics, and its items → the queue (its own drops are added to the queue's). Once the queue
+        refuses items (the run stops), the rest are counted as dropped until the child's end."""
         lp, q = self.link_process, self.queue
         assert lp is not None and q is not None
         where, notices = lp.connection, self._notices
         child_dropped = [0, 0]
-        ended = False
+        ended = refused = False
         try:
             for msg in lp.messages():
                 kind = msg[0]
                 if kind == ITEMS or kind == END:
-                    stats, dropped, dropped_raw = msg[-3:]
+                    items, events, stats, lp.depth, dropped, dropped_raw = msg[1:]
                     if stats is not None:
-                        self.ingester.stats = stats
+                        self.ingester.stats = pickle.loads(stats)
                     q.count_dropped(dropped - child_dropped[0], dropped_raw - child_dropped[1])
                     child_dropped[:] = [dropped, dropped_raw]
-                    if kind == END:
-                        ended = True
-                        break
-                    events = [ev for ev in msg[1] if type(ev) is LinkEvent]
                     for ev in events:
                         self._link.note(ev)
-                    items = [it for it in msg[1] if type(it) is not LinkEvent] if events else msg[1]
-                    if not self._put_items(items, time.monotonic()):
+                    put = 0 if refused else self._put_items(items, time.monotonic())
+                    if put < len(items):
+                        refused, rest = True, items[put:]
+                        q.count_dropped(len(rest), sum(1 for it in rest if type(it) is RawMessage))
+                    if kind == END:
+                        ended = True
                         break
                 elif kind == WAITING:
                     notices.post(Notice("waiting", f"waiting for a heartbeat on {where}, {msg[1]:.0f} s",

@@ -18,6 +18,7 @@ Commands travel to the child pickled on its stdin; its end of stdin stops it.
 
 from __future__ import annotations
 
+import collections
 import contextlib
 import os
 import pickle
@@ -47,15 +48,16 @@ ERROR = "error"  # (ERROR, text): the link could not be opened ("open: …"), or
 WAITING = "waiting"  # (WAITING, seconds waited for the heartbeat so far)
 HEARD = "heard"  # (HEARD, heartbeat info dict, seconds waited)
 TIMEOUT = "timeout"  # (TIMEOUT, text): no heartbeat within the wait
-ITEMS = "items"  # (ITEMS, items, stats or None, dropped, dropped raw)
-END = "end"  # (END, stats, dropped, dropped raw)
+ITEMS = "items"  # (ITEMS, items, link events, pickled stats or None, depth, dropped, dropped raw)
+END = "end"  # (END, items, link events, pickled stats, 0, dropped, dropped raw)
 
 
 # ------------------------------------------------------------------------------------ child side
 def _child_main() -> None:
     """``python -m uavfdd.monitor.link_process FD``: the job ``(connection, settings, wait_timeout_s,
     queue_size, drop)`` arrives pickled on stdin, then commands; messages go out on the inherited pipe FD."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's: it stops us
+    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):  # the parent's to handle: it stops us
+        signal.signal(sig, signal.SIG_IGN)
     conn = Connection(int(sys.argv[1]), readable=False)
     connection, settings, wait_timeout_s, queue_size, drop = pickle.load(sys.stdin.buffer)
     _Child(conn, connection, settings, wait_timeout_s, queue_size, drop).run(sys.stdin.buffer)
@@ -75,6 +77,10 @@ class _Child:
         self.ingester = Ingester(settings)
         self.source: Any = None
         self._send_lock = threading.Lock()
+        self._events: collections.deque[LinkEvent] = collections.deque()
+        """Link events for the parent: never dropped, unlike the items."""
+        self._stats: bytes | None = None
+        """The latest statistics, pickled on the reader thread (which alone changes them)."""
 
     def send(self, msg: tuple) -> bool:
         """Send one message; False once the parent has gone (then everything stops)."""
@@ -83,8 +89,16 @@ class _Child:
                 self.conn.send(msg)
             return True
         except (BrokenPipeError, EOFError, OSError):
-            self.stop.set()
+            self._halt()
             return False
+
+    def _halt(self) -> None:
+        """Stop reading: the parent has gone or asked. A reader waiting for room in the queue gives up."""
+        self.stop.set()
+        self.queue.abort()
+        if self.source is not None:
+            with contextlib.suppress(Exception):
+                self.source.close()
 
     def run(self, commands: Any) -> None:
         try:
@@ -109,8 +123,10 @@ class _Child:
             finally:
                 self.queue.close()
             sender.join()
-            q = self.queue
-            self.send((END, self.ingester.stats, q.dropped, q.dropped_raw))
+            if not self._sender_failed:
+                q = self.queue
+                self.send((END, [], self._take_events(), pickle.dumps(self.ingester.stats), 0, q.dropped,
+                           q.dropped_raw))
         finally:
             if self.source is not None:
                 with contextlib.suppress(Exception):
@@ -143,28 +159,43 @@ class _Child:
         ing, q, stop = self.ingester, self.queue, self.stop
         ing.attach(self.source)
         process, put = ing.process, q.put
+        next_stats = 0.0
         for ev in source_events(self.source, stop, lambda p: None):
             if stop.is_set():
                 break
             if isinstance(ev, LinkEvent):
-                put(ev)
+                self._events.append(ev)
             for item in process(ev):
-                put(item)
+                if not put(item):
+                    return
+            now = time.monotonic()
+            if now >= next_stats:
+                self._stats, next_stats = pickle.dumps(ing.stats), now + STATS_EVERY_S
+
+    def _take_events(self) -> list[LinkEvent]:
+        events = self._events
+        return [events.popleft() for _ in range(len(events))]
+
+    _sender_failed = False
 
     def _sender(self) -> None:
-        """The queue's contents → the parent, as they come; the statistics every :data:`STATS_EVERY_S`."""
-        q, ing = self.queue, self.ingester
-        next_stats = 0.0
-        while True:
-            items = q.get_batch(SEND_BATCH, POLL_S)
-            now = time.monotonic()
-            stats = None
-            if now >= next_stats:
-                stats, next_stats = ing.stats, now + STATS_EVERY_S
-            if (items or stats is not None) and not self.send((ITEMS, items, stats, q.dropped, q.dropped_raw)):
-                return
-            if not items and q.finished:
-                return
+        """The queue's contents and the link events → the parent, as they come, with the latest statistics.
+        Should sending fail for another reason than the parent's going, the parent is told and reading stops."""
+        q = self.queue
+        try:
+            while True:
+                items = q.get_batch(SEND_BATCH, POLL_S)
+                events = self._take_events()
+                stats, self._stats = self._stats, None
+                if (items or events or stats is not None) and not self.send(
+                        (ITEMS, items, events, stats, q.depth, q.dropped, q.dropped_raw)):
+                    return
+                if not items and q.finished:
+                    return
+        except Exception as exc:  # noqa: BLE001 - reported; the queue's items are then lost, and said so
+            self._sender_failed = True
+            self._halt()
+            self.send((ERROR, f"link process: sending to the monitor failed: {type(exc).__name__}: {exc}"))
 
     def _commands(self, stream: Any) -> None:
         """The parent's commands: ``("statustext", severity, text)``, ``("stop",)``; stdin's end stops."""
@@ -176,8 +207,7 @@ class _Child:
             if cmd[0] == "statustext":
                 self.source.send_statustext(cmd[1], cmd[2])
             elif cmd[0] == "stop":
-                self.stop.set()
-                self.source.close()
+                self._halt()  # what the queue holds is still sent; a reader waiting for room gives up
                 return
 
 
@@ -200,13 +230,16 @@ class LinkProcess:
         self._conn: Connection | None = None
         self._lock = threading.Lock()
         self._stopping = False
+        self.depth = 0
+        """Items waiting in the child's queue when it last sent."""
 
     def launch(self) -> None:
         """Start the child (a fresh interpreter running this module); returns at once."""
         r, w = os.pipe()
         try:
             self._proc = subprocess.Popen([sys.executable, "-m", "uavfdd.monitor.link_process", str(w)],
-                                          stdin=subprocess.PIPE, pass_fds=(w,), env=child_env())
+                                          stdin=subprocess.PIPE, pass_fds=(w,), env=child_env(),
+                                          start_new_session=True)  # a terminal's signals are the parent's
         except OSError as exc:
             os.close(r)
             raise IngestError(f"{self.connection}: cannot start the link process: {exc}") from exc
@@ -291,9 +324,13 @@ class LinkProcess:
                 self._conn.close()
 
     def exit_detail(self) -> str:
-        """Why the child ended, if it did ('' while it runs)."""
+        """Why the child ended (its pipe closes just before it can be reaped: waits up to 1 s)."""
         p = self._proc
-        code = None if p is None else p.poll()
+        if p is None:
+            return ""
+        with contextlib.suppress(subprocess.TimeoutExpired):
+            p.wait(1.0)
+        code = p.poll()
         return "" if code is None else f" (exit code {code})"
 
 

@@ -134,7 +134,7 @@ class Monitor:
                                  None if signer is None else signer.provenance())
         self._worker = Worker(feed, self.fleet, self.sinks, self.link, status, self.summary_data,
                               batch=s.monitor.batch, live=intake.live, notices=self.notices, ready=ready,
-                              on_ready=self._warmed_up, t0=time.monotonic())
+                              on_ready=self._warmed_up, t0=time.monotonic(), stopping=self.stop_event.is_set)
         self._started = True
         self._t0 = time.monotonic()
         if self.warm_up is not None:
@@ -162,10 +162,10 @@ class Monitor:
 
     @property
     def caught_up(self) -> bool:
-        """The estimator is ready and the queue is empty (everything received so far is estimated)."""
+        """The estimator is ready and the queues are empty (everything received so far is estimated)."""
         feed = self.intake.feed
         ready = self.warm_up is None or self.warm_up.ready.is_set()
-        return ready and (feed is None or feed.depth == 0)
+        return ready and (feed is None or feed.depth == 0) and self.intake.pending == 0
 
     @property
     def progress(self) -> float:

@@ -41,13 +41,14 @@ class Worker:
     ``batch``: items taken from the feed at a time. ``live``: watch each vehicle's telemetry in host time.
     ``notices``: the run's notice board. ``ready``: set once the estimator may run (None: at once);
     ``on_ready()`` is called then, before the first item. ``t0``: host time the run started (s), for
-    the summary's time to the first estimate.
+    the summary's time to the first estimate. ``stopping()``: True once the run is being stopped; the
+    silence while the link closes is then no telemetry gap.
     """
 
     def __init__(self, feed: Feed, fleet: Fleet, sinks: SinkSet, link: LinkWatch, status: StatusDecorator,
                  summary: Summary, *, batch: int, live: bool, notices: NoticeBoard | None = None,
                  ready: threading.Event | None = None, on_ready: Callable[[], None] | None = None,
-                 t0: float | None = None) -> None:
+                 t0: float | None = None, stopping: Callable[[], bool] | None = None) -> None:
         self._feed = feed
         self.fleet = fleet
         self._sinks = sinks
@@ -60,6 +61,7 @@ class Worker:
         self._ready = ready
         self._on_ready = on_ready
         self._t0 = time.monotonic() if t0 is None else t0
+        self._stopping = stopping or (lambda: False)
         self._error_texts = 0  # how many of the fleet's error texts the summary has
         self._gap_noted: dict[int, float] = {}  # system id → host time of its last gap notice
 
@@ -115,7 +117,7 @@ class Worker:
                     emit_raw(raws)
             if link.has_news:
                 self._link_news()
-            if live and q.depth == 0:  # a gap only counts once the feed holds nothing more
+            if live and q.depth == 0 and not self._stopping():  # a gap counts once the feed holds nothing more
                 self._watch_telemetry(time.monotonic())
             self.pass_notices()
             if not batch and q.finished:
