@@ -250,6 +250,39 @@ def test_a_filter_whose_wind_converged_wrong_is_re_seeded_and_a_consistent_one_i
         assert tri.residual_rms == pytest.approx(0.6, rel=0.25)
 
 
+def test_the_triangle_circles_only_while_the_heading_goes_round_and_doubts_only_then() -> None:
+    """``circling``: a fit window in the last two whose heading went round (condition ≤ 3); a straight
+    leg after it ends it once the fit windows hold too little of the circle. ``doubts``: an offset from home of at least
+    ``end_z σ_b`` while circling, not on the straight leg."""
+    from uavfdd.estimator.drift import DriftCheck
+
+    rng = np.random.default_rng(5)
+    w_true, V = np.array([0.0, 6.0, 0.0]), 22.0
+    dc = DriftCheck(WindCheckSettings(), 3.0, 0.5)
+    tri = dc.triangle
+    z, d = _circle(600, rng, w_true, 0.0, 0.5, turns=2.0)  # 60 s of loiter at 10 Hz
+    line_z, line_d = _circle(600, rng, w_true, 0.0, 0.5, turns=0.01)  # then 60 s straight
+    t = 0.0
+    for k in range(z.shape[0]):
+        t += 0.1
+        tri.update(t, z[k] + V * d[k], V, d[k])
+    assert tri.circling and math.isfinite(tri.circled_t)
+    b, sb = tri.bias
+    tri.x[3] = dc.home + 2.5 * sb  # an offset of 2.5 σ_b from home
+    assert dc.holds_offset() and dc.doubts()
+    tri.x[3] = dc.home + 1.5 * sb
+    assert dc.holds_offset() is False and not dc.doubts()
+    tri.x[3] = b
+    t_turned = t
+    for k in range(line_z.shape[0]):
+        t += 0.1
+        tri.update(t, line_z[k] + V * line_d[k], V, line_d[k])
+    assert tri.circled_t <= t_turned + tri.fit_window_s  # the last window that still holds some of the circle
+    assert not tri.circling
+    tri.x[3] = dc.home + 2.5 * tri.bias[1]
+    assert dc.holds_offset() and not dc.doubts()  # on a straight leg the offset is the filter's memory
+
+
 def test_the_return_from_a_drift_is_judged_from_home_and_from_the_offset_now() -> None:
     """The triangle's offset is measured from its home (the median of its bias over the last 10 min),
     and a lagging filter is helped by the offset of the last seconds."""
@@ -320,3 +353,32 @@ def test_a_drift_alert_clears_when_the_reading_returns(scenario: str) -> None:
     assert row["detected"] == 1 and "drift" in row["per_fault"][0]["alert_kinds"]
     assert row["false_alarms"] == 0 and row["alerts_held"] == 0
     assert row["estimator_counters"].get("alert_returns", 0) >= 1
+
+
+def test_a_new_vane_bias_waits_while_the_airspeed_is_in_doubt() -> None:
+    """While the GNSS triangle doubts the airspeed (or its alert is up), the main model's new bias on a
+    vane is held back (``vane_doubts``): a pitot that is off, not yet called so, moves the modelled
+    angles too. A stuck vane, and a vane alert already raised, go on; without doubt nothing is held."""
+    from uavfdd.estimator.findings import Finding
+
+    est = VehicleEstimator(1, EstimatorSettings())
+    for s in _samples(30.0):
+        est.feed(s)
+    p = est.parts
+    assert p is not None and p.drift is not None
+    tri = p.drift.triangle
+
+    def held(findings: dict[int, Finding], circling: bool, offset_z: float) -> dict[int, Finding]:
+        tri.circled_t = tri.t if circling else -math.inf
+        tri.n = max(tri.n, tri.min_samples)
+        tri.x[3] = p.drift.home + offset_z * tri.bias[1]
+        out = dict(findings)
+        est._vanes_in_doubt(out)
+        return out
+
+    aoa, beta_stuck = Finding(1, "bias", 0.05, 0.005), Finding(2, "stuck", 0.0, 0.001)
+    before = est.counters.extra.get("vane_doubts", 0)
+    assert held({1: aoa, 2: beta_stuck}, True, 3.0) == {2: beta_stuck}
+    assert est.counters.extra.get("vane_doubts", 0) == before + 1
+    assert held({1: aoa}, False, 3.0) == {1: aoa}  # a straight leg: the offset is the filter's memory
+    assert held({1: aoa}, True, 1.0) == {1: aoa}  # circling, but no offset

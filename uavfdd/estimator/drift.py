@@ -140,10 +140,19 @@ class DriftCheck:
 
     def agrees(self, f: float) -> bool:
         """The triangle holds an airspeed offset from home of the sign of ``f``, at least ``end_z σ_b``."""
+        return self.holds_offset() and (self.triangle.bias[0] - self.home) * f > 0.0
+
+    def holds_offset(self) -> bool:
+        """The triangle holds an airspeed offset from home, of either sign, of at least ``end_z σ_b``."""
         w = self.triangle
         b, sb = w.bias
-        o = b - self.home
-        return w.ready and math.isfinite(b) and o * f > 0.0 and abs(o) >= self.settings.end_z * sb
+        return w.ready and math.isfinite(b) and abs(b - self.home) >= self.settings.end_z * sb
+
+    def doubts(self) -> bool:
+        """By the GNSS the airspeed reading is in doubt now: the triangle holds an offset from home
+        (:meth:`holds_offset`) while the aircraft circles (:attr:`~.wind.WindTriangle.circling`), so
+        that the data, not the filter's memory of a straight leg, says so."""
+        return self.triangle.circling and self.holds_offset()
 
     def finding(self) -> Finding | None:
         """A drift finding on the airspeed, or None; sets :attr:`level` for this decision. The bias is

@@ -595,6 +595,8 @@ class VehicleEstimator:
                                                      or self._drift_returns(findings[0])):
             del findings[0]  # the main model calls the airspeed: back to no-fault with the return
             p.main.dmae.rearm(*p.main.dmae.on_measurement({0: (f[0], fs[0])}))
+        if p.drift is not None:
+            self._vanes_in_doubt(findings)
         for c, fd in others.items():
             findings.setdefault(c, fd)
         alerts = self.alerts.update(t, findings, prob, self._confirm_extra())
@@ -604,6 +606,31 @@ class VehicleEstimator:
         for a in alerts:
             self.counters.alerts += 1
             out.append(("alert", a))
+
+    def _vanes_in_doubt(self, findings: dict[int, Finding]) -> None:
+        """While the GNSS wind triangle doubts the airspeed (it holds an offset from home while the
+        aircraft circles, :meth:`~.drift.DriftCheck.doubts`) and no airspeed ``bias`` alert is up, the
+        main model's new bias on a vane is not raised (counted ``vane_doubts``, in decisions): a pitot
+        that is off, and not called so by the models, moves the kinematic model's angles of attack and
+        sideslip too, and the main model then takes the pitot's fault for a vane's (on a real SITL
+        loiter a partly blocked pitot raised a healthy AoA at +3.1°, an early ramp a healthy sideslip
+        at −0.8°, and a drift alert on the airspeed did not stop it). Once the airspeed hypothesis
+        calls a bias, the main model has let its bias go (it serves the vanes) and a vane fault is
+        raised as before; during a drift, blockage or stuck airspeed alert in a loiter it waits. A vane alert already raised goes on; a stuck vane is its own
+        evidence and is never held back."""
+        p = self.parts
+        assert p is not None and p.drift is not None
+        doubt = None
+        for c in (1, 2):
+            fd = findings.get(c)
+            if fd is None or fd.kind != "bias" or self.alerts.raised(c):
+                continue
+            if doubt is None:
+                called = self.alerts.raised(0) and self.alerts.kind(0) == "bias"
+                doubt = not called and p.drift.doubts()
+            if doubt:
+                del findings[c]
+                self.counters.extra.add("vane_doubts")
 
     def _ends_offset(self, t: float, fd: Finding) -> bool:
         """A new sag undoes an offset another part holds: the wind triangle's bias

@@ -136,6 +136,8 @@ class WindTriangle:
         self._window: deque[tuple[float, np.ndarray, np.ndarray, float]] = deque()
         """(t, z, d, the filter's residual mean square before the sample) over the fit window."""
         self._t_fit = math.nan
+        self.circled_t = -math.inf
+        """s: when the last fit window's heading went round (``H``'s condition number ≤ ``fit_cond_max``)."""
         self.reseeds = 0
         """Times the filter was re-seeded from the least-squares fit (:meth:`_check_fit`)."""
 
@@ -196,6 +198,7 @@ class WindTriangle:
         x, A_inv, ms, cond = wind_fit(z, d)
         if not (cond <= self.fit_cond_max and ms >= 0.0):
             return
+        self.circled_t = t
         own = sum(e[3] for e in w) / len(w)
         if own <= self.fit_ratio**2 * max(ms, 0.05) or np.linalg.norm(x[:3] - self.x[:3]) < self.fit_wind_diff:
             return
@@ -213,6 +216,13 @@ class WindTriangle:
         if self.n >= self.min_samples:
             self._slow, self._t_slow = ms, t
         self.reseeds += 1
+
+    @property
+    def circling(self) -> bool:
+        """The heading went round in one of the last two fit windows: wind and airspeed bias are told
+        apart by the data now, not only by the filter's memory (on straight legs they are not: a
+        filter's bias can then sit for minutes metres per second from home with nothing to mend it)."""
+        return self.t - self.circled_t <= 2.0 * self.fit_every_s
 
     def release_bias(self, var: float) -> None:
         """A step in the airspeed bias seen by a faster detector (a fault ending): widen the bias
