@@ -252,3 +252,38 @@ def test_raw_records_cross_the_pipe_as_they_are(free_udp_port: int) -> None:
         return r.name, r.sysid, repr(r.t), r.values()  # repr: a record before the clock is set has t = NaN
 
     assert [key(r) for r in raws] == [key(r) for r in here]
+
+
+def test_put_many_drops_the_oldest_as_put_does_under_one_lock() -> None:
+    from uavfdd.monitor.feed import DropOldestQueue
+
+    items = [RawMessage(float(k), 1, "X") if k % 3 == 0 else ("sample", k) for k in range(20)]
+    one, many = DropOldestQueue(7), DropOldestQueue(7)
+    for it in items:
+        one.put(it)
+    assert many.put_many(items[:4]) == 4 and many.put_many(items[4:]) == 16
+    for q in (one, many):
+        assert (q.dropped, q.dropped_raw, q.max_depth, q.put_count) == (13, 5, 7, 20)  # raw: k = 0, 3, …, 12
+    assert many.get_batch(100, 0.0) == one.get_batch(100, 0.0) == items[13:]
+    many.abort()
+    assert many.put_many(items) == 0
+
+
+def test_a_udp_link_reads_a_burst_of_datagrams_in_one_call(free_udp_port: int) -> None:
+    """Datagrams waiting are read together (up to ``UDP_BURST``), in order, as one byte string."""
+    from uavfdd.ingest.links import UDP_BURST, UdpTransport
+
+    rx = UdpTransport("127.0.0.1", free_udp_port, listen=True)
+    tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        frames = [data for _, data in _frames(1.0)][: UDP_BURST + 10]
+        for data in frames:
+            tx.sendto(data, ("127.0.0.1", free_udp_port))
+        time.sleep(0.2)
+        first, second = rx.read(1.0), rx.read(1.0)
+        assert first == b"".join(frames[:UDP_BURST]) and second == b"".join(frames[UDP_BURST:])
+        assert list(rx.peers) == [("127.0.0.1", tx.getsockname()[1])]
+        assert rx.read(0.05) == b""
+    finally:
+        tx.close()
+        rx.close()

@@ -50,6 +50,8 @@ STATUSTEXT_LEN = 50
 """Bytes of text in one STATUSTEXT."""
 POLL_S = 0.1
 """s: longest wait for bytes before the periodic duties (heartbeat, link-loss check) run."""
+UDP_BURST = 64
+"""Datagrams a UDP link reads at most per call once one has arrived."""
 UDP_RCVBUF = 4 << 20
 """Bytes of receive buffer asked for on UDP links (the kernel caps it at net.core.rmem_max): a few
 seconds of telemetry, so that a moment when the ingest thread is held up loses no datagram."""
@@ -116,6 +118,8 @@ class UdpTransport(_Transport):
         self.description = f"udp{'in' if listen else 'out'}:{host}:{port}"
 
     def read(self, timeout: float) -> bytes | None:
+        """The datagrams waiting (up to :data:`UDP_BURST`, as one byte string: MAVLink frames carry
+        their own boundaries), or b"" after ``timeout`` s without one."""
         try:
             r, _, _ = select.select([self.sock], [], [], timeout)
             if not r:
@@ -127,9 +131,20 @@ class UdpTransport(_Transport):
             if exc.errno in (errno.EBADF, errno.ENOTSOCK):
                 return b""
             raise
+        now = time.monotonic()
         if self.listen:
-            self.peers[addr] = time.monotonic()
-        return data
+            self.peers[addr] = now
+        chunks = [data]
+        recv = self.sock.recvfrom
+        for _ in range(UDP_BURST - 1):  # one select and one parse per burst, not per datagram
+            try:
+                more, addr = recv(65535)
+            except OSError:
+                break
+            chunks.append(more)
+            if self.listen:
+                self.peers[addr] = now
+        return data if len(chunks) == 1 else b"".join(chunks)
 
     def write(self, data: bytes) -> None:
         try:

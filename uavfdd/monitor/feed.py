@@ -132,6 +132,31 @@ class DropOldestQueue:
             self._cond.notify_all()
         return True
 
+    def put_many(self, items: list[Any]) -> int:
+        """:meth:`put` each of ``items`` in order, under one lock; returns how many were put (fewer
+        than all only if the queue is aborted meanwhile)."""
+        if not self.drop:
+            for k, item in enumerate(items):
+                if not self.put(item):
+                    return k
+            return len(items)
+        with self._cond:
+            if self._aborted:
+                return 0
+            queue, bound = self._items, self._bound
+            for item in items:
+                if len(queue) >= bound:
+                    old = queue.popleft()
+                    self.dropped += 1
+                    if isinstance(old, RawMessage):
+                        self.dropped_raw += 1
+                queue.append(item)
+            self.put_count += len(items)
+            if len(queue) > self.max_depth:  # the depth only grows within the batch
+                self.max_depth = len(queue)
+            self._cond.notify_all()
+        return len(items)
+
     def count_dropped(self, items: int, raw: int = 0) -> None:
         """Items dropped before they reached this queue (a child process's own queue), ``raw`` of them
         raw records: counted with this queue's."""

@@ -40,7 +40,7 @@ from ..ingest import (
 from ..ingest.process import ProcessFeed, source_events
 from ..samples import RawMessage
 from .feed import DropOldestQueue, Feed
-from .link import LinkWatch
+from .link import LinkWatch, TelemetryGap
 from .link_process import END, HEARD, ITEMS, TIMEOUT, WAITING, ChildLink, LinkProcess
 from .link_process import ERROR as CHILD_ERROR
 from .notices import ERROR as ERROR_LEVEL
@@ -301,6 +301,32 @@ class Intake:
                 return k
         return len(items)
 
+    def _put_batch(self, items: list[Any], now: float) -> int:
+        """A batch from the link process → the queue, ``now`` its host arrival time (s): the first item
+        of each vehicle in it notes the arrival, after a telemetry gap that ended with it. Returns how
+        many items were put (fewer than all if the run stops meanwhile)."""
+        q, arrived = self.queue, self._link.arrived
+        assert q is not None
+        seen: set[int] = set()
+        gaps: list[tuple[int, Any]] = []
+        for k, item in enumerate(items):
+            sysid = item.sysid
+            if sysid not in seen and type(item) is not RawMessage:
+                seen.add(sysid)
+                gap = arrived(sysid, now)
+                if gap is not None:
+                    gaps.append((k, gap))
+        if not gaps:
+            return q.put_many(items)
+        out, start = [], 0
+        for k, gap in gaps:
+            out += items[start:k]
+            out.append(gap)
+            start = k
+        out += items[start:]
+        put = q.put_many(out)
+        return len(items) if put == len(out) else sum(1 for x in out[:put] if type(x) is not TelemetryGap)
+
     def _run(self) -> None:
         """The ingest thread: source events → samples and raw records → the queue, paced for a replay
         that is not ``fast``."""
@@ -356,7 +382,7 @@ class Intake:
                     child_dropped[:] = [dropped, dropped_raw]
                     for ev in events:
                         self._link.note(ev)
-                    put = 0 if refused else self._put_items(items, time.monotonic())
+                    put = 0 if refused else self._put_batch(items, time.monotonic())
                     if put < len(items):
                         refused, rest = True, items[put:]
                         q.count_dropped(len(rest), sum(1 for it in rest if type(it) is RawMessage))
