@@ -187,10 +187,12 @@ class Intake:
             self.source = open_link(self._target, self.settings, stop=self._stop)
         drop = self._opts.drop_when_full if self._opts.drop_when_full is not None else self.live
         self.queue = DropOldestQueue(self._opts.queue_size, drop=drop)
+        if self.link_process is not None:
+            self.start()  # the link process reads already: take its batches while the sinks open
 
     def start(self) -> None:
         """Start the ingest thread (a child process is running already)."""
-        if self.process is None:
+        if self.process is None and self._thread is None:
             run = self._run if self.link_process is None else self._run_child
             self._thread = threading.Thread(target=run, name="uavfdd-ingest", daemon=True)
             self._thread.start()
