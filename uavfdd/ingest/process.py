@@ -172,7 +172,40 @@ def _child(path: str, settings: IngestSettings, conn: Connection, batch: int, st
             conn.close()
 
 
-class ProcessFeed:
+class ChildHandle:
+    """The parent's hold on a child ``uavfdd`` process (``_proc``, a :class:`subprocess.Popen`)."""
+
+    _proc: Any = None
+
+    def terminate(self) -> None:
+        p = self._proc
+        if p is not None and p.poll() is None:
+            p.terminate()
+
+    def join(self, timeout: float) -> None:
+        """Wait up to ``timeout`` s for the child to exit, then kill it."""
+        p = self._proc
+        if p is None:
+            return
+        try:
+            p.wait(timeout)
+        except subprocess.TimeoutExpired:
+            p.kill()
+            with contextlib.suppress(subprocess.TimeoutExpired):
+                p.wait(1.0)
+
+    def exit_detail(self) -> str:
+        """Why the child ended, as " (exit code N)" ('' while it runs). Its pipe closes just before it
+        can be reaped, so this waits up to 1 s."""
+        p = self._proc
+        if p is None:
+            return ""
+        with contextlib.suppress(subprocess.TimeoutExpired):
+            p.wait(1.0)
+        return f" (exit code {p.returncode})" if p.returncode is not None else ""
+
+
+class ProcessFeed(ChildHandle):
     """Ingest a log in a child process; the worker reads it like a queue (a :class:`~uavfdd.monitor.feed.Feed`).
 
     ``on_stats(stats)`` receives the child's :class:`~uavfdd.ingest.IngestStats` as they arrive
@@ -281,7 +314,7 @@ class ProcessFeed:
             kind, items, progress, stats, text = conn.recv()
         except (EOFError, OSError):
             if not self._closed:
-                self.errors.append("ingest process ended unexpectedly" + self._exit_detail())
+                self.errors.append("ingest process ended unexpectedly" + self.exit_detail())
             self._finish()
             return []
         self.progress = progress
@@ -321,29 +354,6 @@ class ProcessFeed:
 
     abort = close
 
-    def terminate(self) -> None:
-        p = self._proc
-        if p is not None and p.poll() is None:
-            p.terminate()
-
-    def join(self, timeout: float) -> None:
-        p = self._proc
-        if p is None:
-            return
-        try:
-            p.wait(timeout)
-        except subprocess.TimeoutExpired:
-            p.kill()
-            with contextlib.suppress(subprocess.TimeoutExpired):
-                p.wait(1.0)
-
-    def _exit_detail(self) -> str:
-        p = self._proc
-        if p is None:
-            return ""
-        with contextlib.suppress(subprocess.TimeoutExpired):
-            p.wait(1.0)
-        return f" (exit code {p.returncode})" if p.returncode is not None else ""
 
     def _finish(self) -> None:
         self._done = True

@@ -32,7 +32,7 @@ from multiprocessing.connection import Connection
 from typing import Any
 
 from ..ingest import Ingester, IngestError, IngestSettings, IngestTimeout, LinkEvent, Source, open_link
-from ..ingest.process import child_env
+from ..ingest.process import ChildHandle, child_env
 from .feed import DropOldestQueue
 
 STATS_EVERY_S = 0.5
@@ -212,7 +212,7 @@ class _Child:
 
 
 # ------------------------------------------------------------------------------------ parent side
-class LinkProcess:
+class LinkProcess(ChildHandle):
     """The parent's handle on the child that reads a live link: :meth:`launch`, :meth:`wait_opened`,
     :meth:`messages` (on one thread), :meth:`send_statustext` (any thread), :meth:`stop`, :meth:`join`.
 
@@ -304,34 +304,12 @@ class LinkProcess:
                 if self._proc is not None and self._proc.stdin is not None:
                     self._proc.stdin.close()
 
-    def terminate(self) -> None:
-        p = self._proc
-        if p is not None and p.poll() is None:
-            p.terminate()
-
     def join(self, timeout: float) -> None:
-        """Wait up to ``timeout`` s for the child to exit, then end it."""
-        p = self._proc
-        if p is None:
-            return
-        try:
-            p.wait(timeout)
-        except subprocess.TimeoutExpired:
-            p.kill()
-            p.wait()
+        """Wait up to ``timeout`` s for the child to exit, then kill it; close the pipe."""
+        super().join(timeout)
         if self._conn is not None:
             with contextlib.suppress(OSError):
                 self._conn.close()
-
-    def exit_detail(self) -> str:
-        """Why the child ended (its pipe closes just before it can be reaped: waits up to 1 s)."""
-        p = self._proc
-        if p is None:
-            return ""
-        with contextlib.suppress(subprocess.TimeoutExpired):
-            p.wait(1.0)
-        code = p.poll()
-        return "" if code is None else f" (exit code {code})"
 
 
 class ChildLink(Source):
