@@ -37,6 +37,14 @@ def _in_process(frames: list[tuple[float, bytes]], settings: IngestSettings) -> 
     return out
 
 
+def _opened(port: int, settings: IngestSettings, queue_size: int) -> LinkProcess:
+    """A link process listening on loopback UDP ``port`` (waits up to 60 s for the heartbeat)."""
+    lp = LinkProcess(f"udpin:127.0.0.1:{port}", settings, wait_timeout_s=60.0, queue_size=queue_size)
+    lp.launch()
+    lp.wait_opened()
+    return lp
+
+
 def _heard(messages: Any) -> bool:
     """Read the child's messages up to the heartbeat's, past its ``waiting`` notes and its statistics
     (no items come before the heartbeat)."""
@@ -82,9 +90,7 @@ def test_a_full_pipe_drops_the_oldest_in_the_child_and_counts_every_one(free_udp
     the frames, exactly (the socket lost nothing: the sequence numbers say so)."""
     frames = _frames(30.0)
     settings = SETTINGS
-    lp = LinkProcess(f"udpin:127.0.0.1:{free_udp_port}", settings, wait_timeout_s=60.0, queue_size=64)
-    lp.launch()
-    lp.wait_opened()
+    lp = _opened(free_udp_port, settings, 64)
     tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     tally = _Tally(lp.messages())
     try:
@@ -193,9 +199,7 @@ def test_statustext_goes_out_through_the_child(free_udp_port: int) -> None:
     from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
     frames = _frames(2.0)
-    lp = LinkProcess(f"udpin:127.0.0.1:{free_udp_port}", SETTINGS, wait_timeout_s=60.0, queue_size=64)
-    lp.launch()
-    lp.wait_opened()
+    lp = _opened(free_udp_port, SETTINGS, 64)
     vehicle = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     vehicle.bind(("127.0.0.1", 0))
     vehicle.settimeout(0.2)
@@ -227,9 +231,7 @@ def test_raw_records_cross_the_pipe_as_they_are(free_udp_port: int) -> None:
     """With raw records kept (MCAP), each frame's record reaches the parent with its bytes unchanged."""
     frames = _frames(3.0)
     settings = IngestSettings(request_rates=False, keep_raw=True)
-    lp = LinkProcess(f"udpin:127.0.0.1:{free_udp_port}", settings, wait_timeout_s=60.0, queue_size=100_000)
-    lp.launch()
-    lp.wait_opened()
+    lp = _opened(free_udp_port, settings, 100_000)
     tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     tally = _Tally(lp.messages())
     try:

@@ -616,8 +616,8 @@ class VehicleEstimator:
         loiter a partly blocked pitot raised a healthy AoA at +3.1°, an early ramp a healthy sideslip
         at −0.8°, and a drift alert on the airspeed did not stop it). Once the airspeed hypothesis
         calls a bias, the main model has let its bias go (it serves the vanes) and a vane fault is
-        raised as before; during a drift, blockage or stuck airspeed alert in a loiter it waits. A vane alert already raised goes on; a stuck vane is its own
-        evidence and is never held back."""
+        raised as before; during a drift, blockage or stuck airspeed alert in a loiter it waits. A vane
+        alert already raised goes on; a stuck vane is its own evidence and is never held back."""
         p = self.parts
         assert p is not None and p.drift is not None
         doubt = None

@@ -115,10 +115,7 @@ class DropOldestQueue:
                 return False
             if len(self._items) >= self._bound:
                 if self.drop:
-                    old = self._items.popleft()
-                    self.dropped += 1
-                    if isinstance(old, RawMessage):
-                        self.dropped_raw += 1
+                    self._drop_oldest()
                 else:
                     while len(self._items) >= self._bound and not self._aborted:
                         self._cond.wait(0.1)
@@ -146,16 +143,19 @@ class DropOldestQueue:
             queue, bound = self._items, self._bound
             for item in items:
                 if len(queue) >= bound:
-                    old = queue.popleft()
-                    self.dropped += 1
-                    if isinstance(old, RawMessage):
-                        self.dropped_raw += 1
+                    self._drop_oldest()
                 queue.append(item)
             self.put_count += len(items)
             if len(queue) > self.max_depth:  # the depth only grows within the batch
                 self.max_depth = len(queue)
             self._cond.notify_all()
         return len(items)
+
+    def _drop_oldest(self) -> None:
+        """Drop the oldest item and count it (the lock held)."""
+        if isinstance(self._items.popleft(), RawMessage):
+            self.dropped_raw += 1
+        self.dropped += 1
 
     def count_dropped(self, items: int, raw: int = 0) -> None:
         """Items dropped before they reached this queue (a child process's own queue), ``raw`` of them

@@ -257,28 +257,32 @@ class Intake:
     def _wait_heartbeat(self, src: LiveSource) -> bool:
         """Wait for the vehicle's heartbeat, saying so; False if stopped or timed out meanwhile."""
         where = src.connection
-        notices = self._notices
         t0 = time.monotonic()
-
-        def waiting(elapsed: float) -> None:
-            notices.post(Notice("waiting", f"waiting for a heartbeat on {where}, {elapsed:.0f} s", ongoing=True))
-
         try:
-            src.wait_heartbeat(self._opts.wait_timeout_s, waiting)
+            src.wait_heartbeat(self._opts.wait_timeout_s, lambda elapsed: self._waiting(where, elapsed))
         except IngestTimeout as exc:
-            self._on_end("no heartbeat")
-            self._on_fail(2, str(exc))
-            notices.post(Notice("waiting", str(exc), ERROR_LEVEL))
+            self._no_heartbeat(str(exc))
             return False
         except IngestError:
             if self._stop.is_set():  # stopped while waiting: a clean stop
                 return False
             raise
-        hb = src.info.get("heartbeat") or {}
-        self.heard = True
-        notices.post(Notice("waiting", f"heartbeat from sys{hb.get('sysid', '?')} on {where} after "
-                            f"{time.monotonic() - t0:.1f} s"))
+        self._heard(where, src.info.get("heartbeat") or {}, time.monotonic() - t0)
         return True
+
+    # what the operator is told while the link (on this thread or in the link process) waits
+    def _waiting(self, where: str, elapsed: float) -> None:
+        self._notices.post(Notice("waiting", f"waiting for a heartbeat on {where}, {elapsed:.0f} s", ongoing=True))
+
+    def _heard(self, where: str, heartbeat: dict[str, Any], elapsed: float) -> None:
+        self.heard = True
+        self._notices.post(Notice("waiting", f"heartbeat from sys{heartbeat.get('sysid', '?')} on {where} after "
+                                  f"{elapsed:.1f} s"))
+
+    def _no_heartbeat(self, text: str) -> None:
+        self._on_end("no heartbeat")
+        self._on_fail(2, text)
+        self._notices.post(Notice("waiting", text, ERROR_LEVEL))
 
     def _set_ingest_stats(self, stats: Any) -> None:
         self.ingester.stats = stats
@@ -310,22 +314,14 @@ class Intake:
         q, arrived = self.queue, self._link.arrived
         assert q is not None
         seen: set[int] = set()
-        gaps: list[tuple[int, Any]] = []
-        for k, item in enumerate(items):
-            sysid = item.sysid
-            if sysid not in seen and type(item) is not RawMessage:
-                seen.add(sysid)
-                gap = arrived(sysid, now)
+        out: list[Any] = []
+        for item in items:
+            if type(item) is not RawMessage and item.sysid not in seen:
+                seen.add(item.sysid)
+                gap = arrived(item.sysid, now)
                 if gap is not None:
-                    gaps.append((k, gap))
-        if not gaps:
-            return q.put_many(items)
-        out, start = [], 0
-        for k, gap in gaps:
-            out += items[start:k]
-            out.append(gap)
-            start = k
-        out += items[start:]
+                    out.append(gap)
+            out.append(item)
         put = q.put_many(out)
         return len(items) if put == len(out) else sum(1 for x in out[:put] if type(x) is not TelemetryGap)
 
@@ -370,8 +366,8 @@ class Intake:
         refuses items (the run stops), the rest are counted as dropped until the child's end."""
         lp, q = self.link_process, self.queue
         assert lp is not None and q is not None
-        where, notices = lp.connection, self._notices
-        child_dropped = [0, 0]
+        where = lp.connection
+        child_dropped = child_dropped_raw = 0  # the child's counts so far
         ended = refused = False
         try:
             for msg in lp.messages():
@@ -380,8 +376,8 @@ class Intake:
                     items, events, stats, lp.depth, dropped, dropped_raw = msg[1:]
                     if stats is not None:
                         self.ingester.stats = pickle.loads(stats)
-                    q.count_dropped(dropped - child_dropped[0], dropped_raw - child_dropped[1])
-                    child_dropped[:] = [dropped, dropped_raw]
+                    q.count_dropped(dropped - child_dropped, dropped_raw - child_dropped_raw)
+                    child_dropped, child_dropped_raw = dropped, dropped_raw
                     for ev in events:
                         self._link.note(ev)
                     put = 0 if refused else self._put_batch(items, time.monotonic())
@@ -392,16 +388,11 @@ class Intake:
                         ended = True
                         break
                 elif kind == WAITING:
-                    notices.post(Notice("waiting", f"waiting for a heartbeat on {where}, {msg[1]:.0f} s",
-                                        ongoing=True))
+                    self._waiting(where, msg[1])
                 elif kind == HEARD:
-                    self.heard = True
-                    notices.post(Notice("waiting", f"heartbeat from sys{msg[1].get('sysid', '?')} on {where} "
-                                        f"after {msg[2]:.1f} s"))
+                    self._heard(where, msg[1], msg[2])
                 elif kind == TIMEOUT:
-                    self._on_end("no heartbeat")
-                    self._on_fail(2, msg[1])
-                    notices.post(Notice("waiting", msg[1], ERROR_LEVEL))
+                    self._no_heartbeat(msg[1])
                     ended = True
                     break
                 elif kind == CHILD_ERROR:

@@ -32,7 +32,7 @@ from multiprocessing.connection import Connection
 from typing import Any
 
 from ..ingest import Ingester, IngestError, IngestSettings, IngestTimeout, LinkEvent, Source, open_link
-from ..ingest.process import ChildHandle, child_env
+from ..ingest.process import ChildHandle, child_env, source_events
 from .feed import DropOldestQueue
 
 STATS_EVERY_S = 0.5
@@ -112,18 +112,18 @@ class _Child:
                              daemon=True).start()
             sender = threading.Thread(target=self._sender, name="uavfdd-link-sender", daemon=True)
             sender.start()
+            failure = ""
             try:
                 if self._heard():
                     self._read()
             except Exception as exc:  # noqa: BLE001 - reported to the parent after what was read
-                self.queue.close()
-                sender.join()
-                self.send((ERROR, f"ingest: {type(exc).__name__}: {exc}"))
-                return
+                failure = f"ingest: {type(exc).__name__}: {exc}"
             finally:
                 self.queue.close()
             sender.join()
-            if not self._sender_failed:
+            if failure:
+                self.send((ERROR, failure))
+            elif not self._sender_failed:
                 q = self.queue
                 self.send((END, [], self._take_events(), pickle.dumps(self.ingester.stats), 0, q.dropped,
                            q.dropped_raw))
@@ -153,9 +153,8 @@ class _Child:
         return True
 
     def _read(self) -> None:
-        """Link events → samples and raw records → the queue (link events themselves too, for the parent)."""
-        from ..ingest.process import source_events
-
+        """Link events → samples and raw records → the queue; the link events themselves, and every
+        :data:`STATS_EVERY_S` the statistics, to the sender."""
         ing, q, stop = self.ingester, self.queue, self.stop
         ing.attach(self.source)
         process, put = ing.process, q.put
