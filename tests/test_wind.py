@@ -10,7 +10,7 @@ import pytest
 
 from uavfdd.estimator.online import VehicleEstimator
 from uavfdd.estimator.settings import EstimatorSettings, WindCheckSettings
-from uavfdd.estimator.wind import WindTriangle, air_direction_ned, kf_step
+from uavfdd.estimator.wind import WindTriangle, air_direction_ned, kf_step, noise_sq, path_alpha
 from uavfdd.samples import Airspeed, AngleOfAttack, Attitude, GroundVelocity, Heartbeat, Imu, Sideslip
 from uavfdd.sim.truth import PROFILES, generate_truth, measure
 
@@ -26,6 +26,93 @@ def test_air_direction_closed_forms() -> None:
     assert air_direction_ned(0, 0, 0, 0, 0.1)[1] == pytest.approx(math.sin(0.1))
     for args in np.random.default_rng(1).normal(0, 0.5, (20, 5)):
         assert np.linalg.norm(air_direction_ned(*args)) == pytest.approx(1.0)
+
+
+def test_path_alpha_inverts_the_air_direction() -> None:
+    """With β = 0 and no vertical wind, the air velocity's down component is ``V d_z`` of
+    ``air_direction_ned(φ, θ, ψ, α, 0)``: :func:`path_alpha` gives back α from it, at any bank
+    (wings level: α = θ − γ)."""
+    rng = np.random.default_rng(4)
+    for _ in range(200):
+        phi, theta = rng.uniform(-1.0, 1.0), rng.uniform(-0.4, 0.4)
+        alpha, psi, V = rng.uniform(-0.1, 0.3), rng.uniform(-3.0, 3.0), rng.uniform(12.0, 60.0)
+        d = air_direction_ned(phi, theta, psi, alpha, 0.0)
+        assert path_alpha(phi, theta, V * d[2], V) == pytest.approx(alpha, abs=1e-9)
+    assert path_alpha(0.0, 0.1, -22.0 * math.sin(0.04), 22.0) == pytest.approx(0.06)  # θ 0.1, climbing at γ 0.04
+
+
+def test_noise_is_measured_along_the_air_direction_where_it_has_no_gust_angles() -> None:
+    """A gust ``g`` (isotropic, σ per axis) on an aircraft whose inertial path does not feel it:
+    vanes see the air velocity ``V d − g`` and the apparent wind holds all of ``g`` (``|r|²/3`` is
+    σ²); a direction from the flight path (``d``) leaves only ``(g·d) d`` in it, so ``(r·d)²`` is σ²
+    where ``|r|²/3`` would be σ²/3. The triangle's noise (``residual_rms``) is σ both ways."""
+    rng = np.random.default_rng(8)
+    sigma, V, w = 1.2, 22.0, np.array([2.0, -3.0, 0.0])
+    rms = {}
+    for vanes in (True, False):
+        tri = WindTriangle(gust_angles=vanes, window=4000)
+        loose = []
+        for k in range(3000):
+            d = air_direction_ned(0.3, 0.05, 0.02 * k, 0.03, 0.0)
+            g = rng.normal(0.0, sigma, 3)
+            air = V * d - g  # the air-relative velocity
+            v_g = V * d + w
+            V_m = float(np.linalg.norm(air))
+            d_used = air / V_m if vanes else d
+            tri.update(0.1 * k, v_g, V_m, d_used)
+            r = (v_g - V_m * d_used) - w
+            loose.append(noise_sq(r, d_used, True))
+        rms[vanes] = tri.residual_rms
+        if not vanes:
+            assert math.sqrt(np.mean(loose)) == pytest.approx(sigma / math.sqrt(3.0), rel=0.1)
+    assert rms[True] == pytest.approx(sigma, rel=0.1) and rms[False] == pytest.approx(sigma, rel=0.1)
+    r, d = np.array([[0.0, 2.0, 0.0], [3.0, 0.0, 0.0]]), np.array([[1.0, 0.0, 0.0], [1.0, 0.0, 0.0]])
+    np.testing.assert_allclose(noise_sq(r, d, False), [0.0, 9.0])
+    np.testing.assert_allclose(noise_sq(r, d, True), [4.0 / 3.0, 3.0])
+
+
+def test_without_vanes_the_model_alpha_follows_the_flight_path() -> None:
+    """An airspeed-only vehicle: nothing measures α or β, so the main model's α is pinned to the flight
+    path's and β to 0; over 120 s of light turbulence and manoeuvres α stays within 3° RMS of the
+    truth and β at 0 (integrated freely, as before, α wandered 10–30° on such flights)."""
+    truth: list = []
+    samples = _samples(150.0, vanes=False, truth=truth)
+    tr = truth[0]
+    est = VehicleEstimator(1, EstimatorSettings())
+    err, betas = [], []
+    k = 0
+    for s in samples:
+        est.feed(s)
+        if isinstance(s, GroundVelocity) and est.parts is not None and s.t >= 130.0:
+            while k + 1 < len(tr.t) and 100.0 + tr.t[k] < s.t - 1e-9:
+                k += 1
+            err.append(est.parts.main.dmae.nf_x(1) - tr.x[k, 1])
+            betas.append(est.parts.main.dmae.nf_x(2))
+    assert est.fault_channels == (0,) and len(err) > 500
+    assert math.degrees(math.sqrt(np.mean(np.square(err)))) < 3.0
+    assert max(abs(b) for b in betas) < math.radians(1.0)
+
+
+def test_a_sideslip_no_vane_observes_is_set_back_when_it_runs_off() -> None:
+    """With an AoA vane but no sideslip vane the model keeps its own β, until it leaves the envelope
+    (``BETA_FREE_MAX``): a β of 60° is back at 0 after the next time update, and counted. (On this
+    light-turbulence flight the model's own β ran off 4 times in its first 30 s.)"""
+    from uavfdd.estimator.online import BETA_FREE_MAX
+
+    est = VehicleEstimator(1, EstimatorSettings())
+    samples = _samples(60.0, sideslip=False)
+    for s in samples[: len(samples) // 2]:
+        est.feed(s)
+    assert est.fault_channels == (0, 1)
+    dm = est.parts.main.dmae
+    assert abs(dm.nf_x(2)) <= BETA_FREE_MAX
+    pins = est.counters.extra.get("beta_pins", 0)
+    dm.pin_angles(dm.nf_x(1), math.radians(60.0))
+    for s in samples[len(samples) // 2:]:
+        est.feed(s)
+        if isinstance(s, Imu):
+            break
+    assert abs(dm.nf_x(2)) < math.radians(1.0) and est.counters.extra.get("beta_pins") == pins + 1
 
 
 def test_kf_without_process_noise_is_weighted_least_squares() -> None:
@@ -47,9 +134,13 @@ def test_kf_without_process_noise_is_weighted_least_squares() -> None:
 
 
 def _samples(duration: float, ramp: float = 0.0, t_ramp: float = 30.0, seed: int = 0,
-             step: tuple[float, float, float] | None = None, vanes: bool = True):
+             step: tuple[float, float, float] | None = None, vanes: bool = True, sideslip: bool = True,
+             truth: list | None = None):
+    """A simulated flight's samples (light turbulence, manoeuvres); ``truth`` gets its :class:`Truth`."""
     prof = PROFILES["uav"]
     tr = generate_truth(prof, duration, turbulence=(200.0, 0.5), seed=seed)
+    if truth is not None:
+        truth.append(tr)
     um, y = measure(tr, prof, np.random.default_rng(seed + 1))
     out = [Heartbeat(100.0, 1, 1, 3, True)]
     for k, t in enumerate(tr.t):
@@ -59,7 +150,9 @@ def _samples(duration: float, ramp: float = 0.0, t_ramp: float = 30.0, seed: int
             b = (ramp * (t - t_ramp) if t > t_ramp else 0.0) + (step[2] if step and step[0] <= t < step[1] else 0.0)
             out.append(Airspeed(tb, 1, y[k, 0] + b))
             if vanes:
-                out += [AngleOfAttack(tb, 1, y[k, 1]), Sideslip(tb, 1, y[k, 2])]
+                out.append(AngleOfAttack(tb, 1, y[k, 1]))
+                if sideslip:
+                    out.append(Sideslip(tb, 1, y[k, 2]))
         if k % 10 == 0:
             out.append(GroundVelocity(tb, 1, *tr.vel_ned[k]))
     return out

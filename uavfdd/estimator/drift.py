@@ -27,7 +27,7 @@ from ..payloads import finite
 from .epochs import median
 from .findings import Finding, significant
 from .settings import WindCheckSettings
-from .wind import WindTriangle, air_direction_ned
+from .wind import WindTriangle, air_direction_ned, path_alpha
 
 HOME_S = 600.0
 """s of the triangle's bias history whose median is its home (:attr:`DriftCheck.home`)."""
@@ -47,10 +47,17 @@ NOW_S = 5.0
 class DriftCheck:
     """One vehicle's wind triangle and its drift finding (made at each estimator start)."""
 
-    def __init__(self, settings: WindCheckSettings, z: float, floor: float) -> None:
-        """``z``, ``floor``: the isolation bar of the main model's airspeed estimate (for :meth:`follow`)."""
+    def __init__(self, settings: WindCheckSettings, z: float, floor: float,
+                 vanes: tuple[bool, bool] = (True, True)) -> None:
+        """``z``, ``floor``: the isolation bar of the main model's airspeed estimate (for :meth:`follow`).
+        ``vanes``: the vehicle's AoA and sideslip vanes are fused. Without the AoA vane the air
+        direction takes α from the flight path (:func:`~.wind.path_alpha`) and, without the sideslip
+        vane too, β = 0 (coordinated flight); the triangle then measures its noise along that
+        direction. A vehicle with an AoA vane keeps the model's β (see ``_pin_absent_angles`` of
+        the estimator)."""
         self.settings = settings
-        self.triangle = WindTriangle(q_wind=0.01**2, q_bias=0.2**2)
+        self.vanes = (bool(vanes[0]), bool(vanes[1]))
+        self.triangle = WindTriangle(q_wind=0.01**2, q_bias=0.2**2, gust_angles=self.vanes[0])
         self.z = z
         self.floor = floor
         self._held = math.nan  # the airspeed bias the main model holds, where it calls the airspeed
@@ -65,9 +72,13 @@ class DriftCheck:
     def update(self, t: float, v_ground: np.ndarray, airspeed: float, phi: float, theta: float, psi: float,
                alpha: float, beta: float, teach: bool = True) -> None:
         """One GNSS ground velocity (NED, m/s) with the measured airspeed, the attitude and the
-        estimator's α, β (rad) at its time. ``teach``: the airspeed has no alert, so the sample may
-        go into the home's history."""
+        estimator's α, β (rad) at its time (the ones of an absent vane are not used). ``teach``: the
+        airspeed has no alert, so the sample may go into the home's history."""
         w = self.triangle
+        if not self.vanes[0]:
+            alpha = path_alpha(phi, theta, float(v_ground[2]), airspeed)
+            if not self.vanes[1]:
+                beta = 0.0
         d = air_direction_ned(phi, theta, psi, alpha, beta)
         now = self._now
         if w.ready:  # the bias this sample alone says, against the wind before it: b = V_m − d·(v_g − ŵ)

@@ -53,6 +53,7 @@ from .sensors import UNKNOWN, SensorBank
 from .settings import EstimatorSettings
 from .stuck import StuckDetector
 from .vehicle_file import VehicleSettings
+from .wind import path_alpha
 
 AIRSPEED_KEPT = ("airspeed below the floor with its alert raised: estimator idle, the airspeed alert stands "
                  "until the reading is back")
@@ -63,6 +64,10 @@ KEPT_RESTART = 1.5
 """With an airspeed alert kept, the estimator restarts once the reading is above this × ``airspeed_floor``."""
 KEPT_MAX_S = 120.0
 """s: the longest an airspeed alert is kept with the estimator idle (then it is cleared, with a note)."""
+PATH_VD_S = 2.0
+"""s: how old a GNSS vertical velocity may be to set the flight path of :meth:`VehicleEstimator._pin_absent_angles`."""
+BETA_FREE_MAX = math.radians(20.0)
+"""rad: the largest sideslip a fixed wing flies; beyond it a β no vane observes has run off (:meth:`VehicleEstimator._pin_absent_angles`)."""
 
 Output = tuple[str, dict[str, Any]]
 """A payload the estimator produced: ``("estimate" | "alert" | "status", payload)``."""
@@ -130,6 +135,8 @@ class VehicleEstimator:
         self.u_last: np.ndarray | None = None
         self.latest: dict[int, tuple[float, float]] = {}  # row -> (t, value): init, gating, the parts
         self.seen_channels: set[int] = set()
+        self.v_down = (-math.inf, 0.0)
+        """``(t, v_d)``: the latest GNSS vertical velocity (m/s, down), for :meth:`_pin_absent_angles`."""
         self.innovation_var = [math.nan, math.nan, math.nan]
         """The main model's last no-fault innovation variance per air-data channel (m²/s², rad²)."""
         self.t_last_status = -math.inf
@@ -353,7 +360,7 @@ class VehicleEstimator:
         main = MainModel(s.dmae_params(chans, self.epochs.rate()), z, floors,
                          HealMemory(s.heal) if s.has("heal") else None, calls_airspeed=airspeed is None,
                          absorb_airspeed=airspeed is not None and s.has("main_vanes_only"), tally=tally)
-        drift = DriftCheck(s.wind_check, z, floors[0]) if s.has("wind_check") else None
+        drift = DriftCheck(s.wind_check, z, floors[0], (1 in chans, 2 in chans)) if s.has("wind_check") else None
         if drift is not None and 0 in chans:  # the wind triangle tells which side of a step is healthy
             (airspeed if airspeed is not None else main).reference = drift.ends_offset
         return Parts(main, airspeed, drift, LateJoin(s.late_join, chans, z, floors) if s.has("late_join") else None)
@@ -369,6 +376,7 @@ class VehicleEstimator:
             self._decide(out)
             if self.parts is None:
                 return
+        self._pin_absent_angles(t)
         bank = self.sensors
         if bank is not None:
             bank.before_predict(p.main.dmae.air_x())
@@ -382,6 +390,31 @@ class VehicleEstimator:
             self._stop(out, t, "numerical failure (covariance not positive definite): restarting")
             return
         self.t_filter = t
+
+    def _pin_absent_angles(self, t: float) -> None:
+        """Angles no vane observes, before each time update of the main model. Without an AoA vane α
+        is pinned to the flight path's (:func:`~.wind.path_alpha`; GNSS vertical velocity within
+        ``PATH_VD_S``, else level flight) and, without a sideslip vane too, β to 0 (coordinated
+        flight): integrated freely, α wandered 10–30° on simulated airspeed-only flights, which put
+        the airspeed's prediction and the stuck test off. With an AoA vane but none for sideslip, β
+        is left to the model while it stays within ``BETA_FREE_MAX`` (a real Citation II's stayed
+        within 7°), and set back to 0 when it leaves: on simulated flights it passed −90° within
+        seconds and took α with it."""
+        chans = self.fault_channels
+        if 1 in chans and 2 in chans:
+            return
+        dm = self.parts.main.dmae if self.parts is not None else None
+        if dm is None or 3 not in self.latest or 4 not in self.latest:
+            return
+        V, alpha, beta = dm.air_x()
+        if 1 in chans:
+            if abs(beta) > BETA_FREE_MAX:
+                dm.pin_angles(alpha, 0.0)
+                self.counters.extra.add("beta_pins")
+            return
+        tv, vd = self.v_down
+        alpha = path_alpha(self.latest[3][1], self.latest[4][1], vd if t - tv <= PATH_VD_S else 0.0, V)
+        dm.pin_angles(alpha, beta if 2 in chans else 0.0)
 
     def _on_imu(self, s: Imu, out: list[Output]) -> None:
         isf = math.isfinite
@@ -527,7 +560,9 @@ class VehicleEstimator:
 
     def _on_ground_velocity(self, s: GroundVelocity) -> None:
         """Feed the drift check with GNSS velocity, the latest airspeed reading and attitude, and the
-        main model's α, β."""
+        main model's α, β (which it uses where their vanes are fused)."""
+        if math.isfinite(s.vd):
+            self.v_down = (s.t, s.vd)
         p = self.parts
         if p is None or p.drift is None:
             return

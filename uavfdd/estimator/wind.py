@@ -19,6 +19,7 @@ from __future__ import annotations
 import math
 from collections import deque
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -34,6 +35,35 @@ def air_direction_ned(phi: float, theta: float, psi: float, alpha: float, beta: 
         [-st, sf * ct, cf * ct],
     ])
     return R @ b
+
+
+def path_alpha(phi: float, theta: float, v_down: float, V: float) -> float:
+    """Angle of attack (rad) from attitude and the flight path, for a vehicle without an AoA vane.
+
+    With no sideslip and no vertical wind the air velocity's climb angle is ``γ = asin(−v_d / V)``
+    (GNSS vertical velocity ``v_d``, m/s down; airspeed ``V``, m/s), and the NED vertical component
+    of ``R_nb [cos α, 0, sin α]`` gives ``sin γ = sin θ cos α − cos θ cos φ sin α``, so
+    ``α = atan2(A, B) − asin(sin γ / √(A² + B²))`` with ``A = sin θ``, ``B = cos θ cos φ``
+    (``α = θ − γ`` wings level). The estimator's own α is no substitute there: with no vane to
+    correct it, the kinematic model's α random-walks (10–30° on simulated airspeed-only flights)."""
+    A, B = math.sin(theta), math.cos(theta) * math.cos(phi)
+    h = math.hypot(A, B)
+    sin_gamma = -v_down / max(V, 1.0)
+    return math.atan2(A, B) - math.asin(max(-1.0, min(1.0, sin_gamma / h)))
+
+
+def noise_sq(r: np.ndarray, d: np.ndarray, gust_angles: bool) -> Any:
+    """Per-sample estimate of the apparent-wind noise variance (m²/s²) from residuals ``r`` (``(3,)``
+    or ``(n, 3)``) along air directions ``d``. Where ``d`` carries the gust angles (vanes measured
+    α and β), every gust component stays in ``r`` and ``|r|²/3`` is the per-axis variance. Where it
+    does not (a direction from attitude and flight path), the gust's cross components cancel out of
+    the apparent wind and only ``(r·d)²``, the component that looks like an airspeed bias, measures
+    it; ``|r|²/3`` would be a third of it, and the filter three times too sure."""
+    if r.ndim == 1:
+        return float(r @ r) / 3.0 if gust_angles else float(r @ d) ** 2
+    if gust_angles:
+        return np.einsum("ij,ij->i", r, r) / 3.0
+    return np.einsum("ij,ij->i", r, d) ** 2
 
 
 def kf_step(x: np.ndarray, P: np.ndarray, z: np.ndarray, d: np.ndarray, R: float, q: np.ndarray,
@@ -118,6 +148,11 @@ class WindTriangle:
     it was taken in) had this many times the fit's RMS ..."""
     fit_wind_diff: float = 1.0
     """... and the two winds differ by at least this (m/s)."""
+    gust_angles: bool = True
+    """The air directions come from measured α and β, so they carry the gust angles (false: from the
+    attitude and flight path, :func:`path_alpha`; the noise that sets ``R`` is then measured along
+    them, :func:`noise_sq`, while the re-seed test of :meth:`_check_fit` compares all three axes, as
+    a fit absorbs the along-``d`` part of a long gust into its bias)."""
 
     def __post_init__(self) -> None:
         self._q = np.array([self.q_wind] * 3 + [self.q_bias])
@@ -157,7 +192,7 @@ class WindTriangle:
         self.t = t
         # windowed residual variance of the apparent wind about the current estimate
         r = z - (self.x[:3] - self.x[3] * d)
-        self._res.append(float(r @ r) / 3.0)
+        self._res.append(float(noise_sq(r, d, self.gust_angles)))
         if len(self._res) > self.window:
             del self._res[0]
         self._mean_sq = mean_sq = sum(self._res) / len(self._res)
@@ -171,7 +206,7 @@ class WindTriangle:
             else:
                 self._slow += dt / min(self.rms_tau_s, max(t - self._t_slow, dt)) * (mean_sq - self._slow)
         if teach:
-            self._window.append((t, z, d, self._res[-1]))
+            self._window.append((t, z, d, float(r @ r) / 3.0))
         while self._window and t - self._window[0][0] > self.fit_window_s:
             self._window.popleft()
         if not t - self._t_fit < self.fit_every_s:
@@ -205,12 +240,15 @@ class WindTriangle:
         span = w[-1][0] - w[0][0]
         dt = span / (len(w) - 1)
         self.x = x
-        # the fit is of the window's mean; the random walks move the state over half the window since
-        self.P = A_inv * (max(ms, 0.05) * 2.0 * self.tau_s / dt) + np.diag(self._q * (0.5 * span))
         r = residuals(z, d, x)
         res = np.einsum("ij,ij->i", r, r) / 3.0
         for k, e in enumerate(w):  # the window's residuals are now the fit's (no second re-seed on the old ones)
             w[k] = (e[0], e[1], e[2], float(res[k]))
+        if not self.gust_angles:  # the noise that sets R is measured along d (the test above is on all three axes)
+            res = noise_sq(r, d, False)
+            ms = float(np.mean(res))
+        # the fit is of the window's mean; the random walks move the state over half the window since
+        self.P = A_inv * (max(ms, 0.05) * 2.0 * self.tau_s / dt) + np.diag(self._q * (0.5 * span))
         self._res = [float(v) for v in res[-self.window:]]
         self._mean_sq = sum(self._res) / len(self._res)
         if self.n >= self.min_samples:
