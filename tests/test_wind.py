@@ -72,9 +72,11 @@ def test_noise_is_measured_along_the_air_direction_where_it_has_no_gust_angles()
 
 
 def test_without_vanes_the_model_alpha_follows_the_flight_path() -> None:
-    """An airspeed-only vehicle: nothing measures α or β, so the main model's α is pinned to the flight
-    path's and β to 0; over 120 s of light turbulence and manoeuvres α stays within 3° RMS of the
-    truth and β at 0 (integrated freely, as before, α wandered 10–30° on such flights)."""
+    """An airspeed-only vehicle: nothing measures α or β, so the main model's α is drawn to the flight
+    path's and β to 0 (time constant ``PATH_TAU_S``); over the last 20 s of 150 s of light
+    turbulence and manoeuvres α stays within 3° RMS of the truth (the simulated aircraft flies
+    without sideslip) and β within 3° of 0 (integrated freely, as before, α wandered 10–30° on
+    such flights)."""
     truth: list = []
     samples = _samples(150.0, vanes=False, truth=truth)
     tr = truth[0]
@@ -90,7 +92,7 @@ def test_without_vanes_the_model_alpha_follows_the_flight_path() -> None:
             betas.append(est.parts.main.dmae.nf_x(2))
     assert est.fault_channels == (0,) and len(err) > 500
     assert math.degrees(math.sqrt(np.mean(np.square(err)))) < 3.0
-    assert max(abs(b) for b in betas) < math.radians(1.0)
+    assert max(abs(b) for b in betas) < math.radians(3.0)
 
 
 def test_a_sideslip_no_vane_observes_is_set_back_when_it_runs_off() -> None:

@@ -66,6 +66,8 @@ KEPT_MAX_S = 120.0
 """s: the longest an airspeed alert is kept with the estimator idle (then it is cleared, with a note)."""
 PATH_VD_S = 2.0
 """s: how old a GNSS vertical velocity may be to set the flight path of :meth:`VehicleEstimator._pin_absent_angles`."""
+PATH_TAU_S = 3.0
+"""s: the time constant with which angles no vane observes are drawn to the flight path's (:meth:`VehicleEstimator._pin_absent_angles`)."""
 BETA_FREE_MAX = math.radians(20.0)
 """rad: the largest sideslip a fixed wing flies; beyond it a β no vane observes has run off (:meth:`VehicleEstimator._pin_absent_angles`)."""
 
@@ -393,10 +395,13 @@ class VehicleEstimator:
 
     def _pin_absent_angles(self, t: float) -> None:
         """Angles no vane observes, before each time update of the main model. Without an AoA vane α
-        is pinned to the flight path's (:func:`~.wind.path_alpha`; GNSS vertical velocity within
+        is drawn to the flight path's (:func:`~.wind.path_alpha`; GNSS vertical velocity within
         ``PATH_VD_S``, else level flight) and, without a sideslip vane too, β to 0 (coordinated
-        flight): integrated freely, α wandered 10–30° on simulated airspeed-only flights, which put
-        the airspeed's prediction and the stuck test off. With an AoA vane but none for sideslip, β
+        flight), with the time constant ``PATH_TAU_S``: the model's own integration of the IMU keeps
+        the fast changes, the flight path the slow ones (pinned outright, a pushover on a real SITL
+        flight, the pitch falling 8° in a second ahead of the GNSS climb rate, raised a healthy
+        airspeed at +1.2 m/s). Integrated freely, α wandered 10–30° on simulated airspeed-only
+        flights, which put the airspeed's prediction and the stuck test off. With an AoA vane but none for sideslip, β
         is left to the model while it stays within ``BETA_FREE_MAX`` (a real Citation II's stayed
         within 7°), and set back to 0 when it leaves: on simulated flights it passed −90° within
         seconds and took α with it."""
@@ -413,8 +418,9 @@ class VehicleEstimator:
                 self.counters.extra.add("beta_pins")
             return
         tv, vd = self.v_down
-        alpha = path_alpha(self.latest[3][1], self.latest[4][1], vd if t - tv <= PATH_VD_S else 0.0, V)
-        dm.pin_angles(alpha, beta if 2 in chans else 0.0)
+        a_path = path_alpha(self.latest[3][1], self.latest[4][1], vd if t - tv <= PATH_VD_S else 0.0, V)
+        k = min(1.0, (t - self.t_filter) / PATH_TAU_S)
+        dm.pin_angles(alpha + k * (a_path - alpha), beta if 2 in chans else beta - k * beta)
 
     def _on_imu(self, s: Imu, out: list[Output]) -> None:
         isf = math.isfinite
