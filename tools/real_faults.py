@@ -13,6 +13,9 @@ Before against after: write the faulty logs once, score them with each version a
     python tools/real_faults.py /work/shared/flights --keep /tmp/real-faults --json after.json
     PYTHONPATH=/path/to/before python tools/real_faults.py --injected /tmp/real-faults --json before.json
     python tools/real_faults.py --injected /tmp/real-faults --json after.json --before before.json
+
+``--without-vanes`` replays each case without its AoA and sideslip frames, as an airspeed-only
+vehicle (README, "Vehicles without vanes"); ``--only sitl_nofault`` keeps one flight's cases.
 """
 
 from __future__ import annotations
@@ -55,6 +58,33 @@ def inject_case(folder: Path, k: int, flight: str, spec: str, out_dir: Path) -> 
     inject_tlog(folder / f"{flight}.tlog", out, faults)
     truth_file_path(out).write_text(json.dumps(truth_document(folder / f"{flight}.tlog", faults, 0), indent=1))
     return out
+
+
+VANE_MESSAGES = ("AOA_SSA",)
+VANE_NAMES = ("AOA", "SSA")
+"""What ``--without-vanes`` drops: the vane messages, and NAMED_VALUE_FLOAT of these names."""
+
+
+def without_vanes(log: Path, out: Path) -> int:
+    """Copy tlog ``log`` to ``out`` without its vane frames (an airspeed-only vehicle): every other
+    frame keeps its bytes and its host timestamp; frames that do not decode are dropped. Returns
+    the number of vane frames dropped."""
+    import struct
+
+    from pymavlink import mavutil
+
+    src = mavutil.mavlink_connection(str(log), dialect="ardupilotmega")
+    dropped = 0
+    with out.open("wb") as f:
+        while (m := src.recv_match()) is not None:
+            kind = m.get_type()
+            if kind == "BAD_DATA":
+                continue
+            if kind in VANE_MESSAGES or (kind == "NAMED_VALUE_FLOAT" and m.name.strip("\x00") in VANE_NAMES):
+                dropped += 1
+                continue
+            f.write(struct.pack(">Q", int(round(m._timestamp * 1e6))) + m.get_msgbuf())
+    return dropped
 
 
 def case_row(log: Path, flight: str, spec: str) -> dict[str, Any]:
@@ -100,6 +130,9 @@ def main(argv: list[str] | None = None) -> int:
                    help="replay the faulty logs --keep wrote (a version without `uavfdd inject` can score them)")
     p.add_argument("--json", type=Path, help="write the rows here")
     p.add_argument("--before", type=Path, help="rows of the version before (its --json) for the table")
+    p.add_argument("--without-vanes", action="store_true",
+                   help="replay each faulty log without its AoA/sideslip frames (an airspeed-only vehicle)")
+    p.add_argument("--only", metavar="FLIGHT", action="append", help="only the cases of this flight (repeatable)")
     a = p.parse_args(argv)
     if (a.folder is None) == (a.injected is None):
         p.error("give the folder of real flights or --injected DIR")
@@ -108,6 +141,8 @@ def main(argv: list[str] | None = None) -> int:
         out_dir = a.injected or a.keep or Path(tmp)
         out_dir.mkdir(parents=True, exist_ok=True)
         for k, (flight, spec) in enumerate(CASES):
+            if a.only and flight not in a.only:
+                continue
             if a.injected is not None:
                 log = a.injected / f"{case_name(k, flight)}.tlog"
             elif (a.folder / f"{flight}.tlog").is_file():
@@ -115,6 +150,13 @@ def main(argv: list[str] | None = None) -> int:
             else:
                 print(f"skipped {flight}: not in {a.folder}", file=sys.stderr)
                 continue
+            if a.without_vanes:
+                from uavfdd.sim.vehicle import truth_file_path
+
+                bare = Path(tmp) / f"{log.stem}.novanes.tlog"
+                without_vanes(log, bare)
+                truth_file_path(bare).write_bytes(truth_file_path(log).read_bytes())
+                log = bare
             rows.append(case_row(log, flight, spec))
             print(json.dumps(rows[-1]), file=sys.stderr, flush=True)
     if a.json is not None:
