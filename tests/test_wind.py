@@ -39,6 +39,27 @@ def test_path_alpha_inverts_the_air_direction() -> None:
         d = air_direction_ned(phi, theta, psi, alpha, 0.0)
         assert path_alpha(phi, theta, V * d[2], V) == pytest.approx(alpha, abs=1e-9)
     assert path_alpha(0.0, 0.1, -22.0 * math.sin(0.04), 22.0) == pytest.approx(0.06)  # θ 0.1, climbing at γ 0.04
+    for phi in (math.pi, -2.5, 2.0):  # inverted: the solution nearer 0 is the flight's
+        d = air_direction_ned(phi, 0.1, 0.3, 0.05, 0.0)
+        assert path_alpha(phi, 0.1, 22.0 * d[2], 22.0) == pytest.approx(0.05, abs=1e-9)
+
+
+def test_draw_angles_moves_each_filter_from_its_own_value() -> None:
+    """``Dmae.draw_angles``: each filter's α, β the fraction ``k`` of the way to the target (None
+    leaves one), the covariances untouched."""
+    from uavfdd.estimator import kernel as K
+    from uavfdd.estimator.core import Dmae
+
+    dm = Dmae()
+    dm.reset(np.array([22.0, 0.0, 0.0, 0.0, 0.05, 0.0]))
+    dm.S[K.XNF + 1], dm.S[K.XAF + 1], dm.S[K.XNF + 2], dm.S[K.XAF + 2] = 0.2, 0.4, 0.1, -0.1
+    P = dm.P_nf.copy()
+    dm.draw_angles(0.0, None, 0.25)
+    assert (dm.S[K.XNF + 1], dm.S[K.XAF + 1]) == pytest.approx((0.15, 0.3))
+    assert (dm.S[K.XNF + 2], dm.S[K.XAF + 2]) == pytest.approx((0.1, -0.1))
+    dm.draw_angles(None, 0.0, 1.0)
+    assert (dm.S[K.XNF + 2], dm.S[K.XAF + 2]) == (0.0, 0.0)
+    np.testing.assert_array_equal(dm.P_nf, P)
 
 
 def test_noise_is_measured_along_the_air_direction_where_it_has_no_gust_angles() -> None:

@@ -136,6 +136,9 @@ def main(argv: list[str] | None = None) -> int:
     a = p.parse_args(argv)
     if (a.folder is None) == (a.injected is None):
         p.error("give the folder of real flights or --injected DIR")
+    unknown = sorted(set(a.only or ()) - {flight for flight, _ in CASES})
+    if unknown:
+        p.error(f"--only: no cases for {unknown}; the flights are {sorted({f for f, _ in CASES})}")
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         out_dir = a.injected or a.keep or Path(tmp)

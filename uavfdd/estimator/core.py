@@ -171,6 +171,16 @@ class Dmae:
         S[K.XNF + 1] = S[K.XAF + 1] = alpha
         S[K.XNF + 2] = S[K.XAF + 2] = beta
 
+    def draw_angles(self, alpha: float | None, beta: float | None, k: float) -> None:
+        """Move each filter's α and β (rad) the fraction ``k`` (0–1) of the way to these values
+        (None: leave it), their covariances untouched: angles that no vane observes, drawn to a
+        value from elsewhere (each filter from its own value, so the fault filter keeps its own)."""
+        S = self.S
+        for i, v in ((1, alpha), (2, beta)):
+            if v is not None:
+                S[K.XNF + i] += k * (v - S[K.XNF + i])
+                S[K.XAF + i] += k * (v - S[K.XAF + i])
+
     # ---- views -------------------------------------------------------------------------------
     def air_x(self) -> tuple[float, float, float]:
         """The no-fault filter's ``V, α, β`` now (for the model's running prediction)."""

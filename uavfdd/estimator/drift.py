@@ -75,8 +75,9 @@ class DriftCheck:
         estimator's α, β (rad) at its time (the ones of an absent vane are not used). ``teach``: the
         airspeed has no alert, so the sample may go into the home's history."""
         w = self.triangle
-        if not self.vanes[0]:
-            alpha = path_alpha(phi, theta, float(v_ground[2]), airspeed)
+        if not self.vanes[0]:  # the climb angle against the triangle's airspeed, not the reading it judges
+            V = float(np.linalg.norm(v_ground - w.x[:3])) if w.ready else airspeed
+            alpha = path_alpha(phi, theta, float(v_ground[2]), V)
             if not self.vanes[1]:
                 beta = 0.0
         d = air_direction_ned(phi, theta, psi, alpha, beta)

@@ -158,6 +158,7 @@ class VehicleEstimator:
             self.t_imu = math.nan
             self.t_first = math.nan
             self.latest.clear()
+            self.v_down = (-math.inf, 0.0)
             return out
         if isinstance(sample, Heartbeat):
             if self.armed is not sample.armed:
@@ -397,7 +398,8 @@ class VehicleEstimator:
         """Angles no vane observes, before each time update of the main model. Without an AoA vane α
         is drawn to the flight path's (:func:`~.wind.path_alpha`; GNSS vertical velocity within
         ``PATH_VD_S``, else level flight) and, without a sideslip vane too, β to 0 (coordinated
-        flight), with the time constant ``PATH_TAU_S``: the model's own integration of the IMU keeps
+        flight), each filter from its own value, with the time constant ``PATH_TAU_S``: the
+        model's own integration of the IMU keeps
         the fast changes, the flight path the slow ones (pinned outright, a pushover on a real SITL
         flight, the pitch falling 8° in a second ahead of the GNSS climb rate, raised a healthy
         airspeed at +1.2 m/s). Integrated freely, α wandered 10–30° on simulated airspeed-only
@@ -414,13 +416,14 @@ class VehicleEstimator:
         V, alpha, beta = dm.air_x()
         if 1 in chans:
             if abs(beta) > BETA_FREE_MAX:
-                dm.pin_angles(alpha, 0.0)
+                dm.draw_angles(None, 0.0, 1.0)
                 self.counters.extra.add("beta_pins")
             return
+        phi, theta = self.latest[3][1], self.latest[4][1]
         tv, vd = self.v_down
-        a_path = path_alpha(self.latest[3][1], self.latest[4][1], vd if t - tv <= PATH_VD_S else 0.0, V)
+        a_path = path_alpha(phi, theta, vd if 0.0 <= t - tv <= PATH_VD_S else 0.0, V)
         k = min(1.0, (t - self.t_filter) / PATH_TAU_S)
-        dm.pin_angles(alpha + k * (a_path - alpha), beta if 2 in chans else beta - k * beta)
+        dm.draw_angles(a_path, None if 2 in chans else 0.0, k)
 
     def _on_imu(self, s: Imu, out: list[Output]) -> None:
         isf = math.isfinite

@@ -44,12 +44,23 @@ def path_alpha(phi: float, theta: float, v_down: float, V: float) -> float:
     (GNSS vertical velocity ``v_d``, m/s down; airspeed ``V``, m/s), and the NED vertical component
     of ``R_nb [cos α, 0, sin α]`` gives ``sin γ = sin θ cos α − cos θ cos φ sin α``, so
     ``α = atan2(A, B) − asin(sin γ / √(A² + B²))`` with ``A = sin θ``, ``B = cos θ cos φ``
-    (``α = θ − γ`` wings level). The estimator's own α is no substitute there: with no vane to
-    correct it, the kinematic model's α random-walks (10–30° on simulated airspeed-only flights)."""
+    (``α = θ − γ`` wings level). Of the equation's two solutions the one nearer 0 (inverted, with
+    ``|φ| > 90°``, the other is the flight's). The estimator's own α is no substitute there: with
+    no vane to correct it, the kinematic model's α random-walks (10–30° on simulated airspeed-only
+    flights). An error in γ grows by ``1/√(A² + B²)`` in the α it gives: 2× at 60° of bank and
+    level pitch. (Lengthening the time constant by ``A² + B²`` in banks, which that suggests, raised
+    a healthy airspeed in the real SITL loiter without vanes; not adopted.)"""
     A, B = math.sin(theta), math.cos(theta) * math.cos(phi)
     h = math.hypot(A, B)
     sin_gamma = -v_down / max(V, 1.0)
-    return math.atan2(A, B) - math.asin(max(-1.0, min(1.0, sin_gamma / h)))
+    delta, e = math.atan2(A, B), math.asin(max(-1.0, min(1.0, sin_gamma / h)))
+    a1, a2 = _wrap(delta - e), _wrap(delta - math.pi + e)
+    return a1 if abs(a1) <= abs(a2) else a2
+
+
+def _wrap(a: float) -> float:
+    """``a`` (rad) in [−π, π)."""
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
 def noise_sq(r: np.ndarray, d: np.ndarray, gust_angles: bool) -> Any:
@@ -245,7 +256,10 @@ class WindTriangle:
         for k, e in enumerate(w):  # the window's residuals are now the fit's (no second re-seed on the old ones)
             w[k] = (e[0], e[1], e[2], float(res[k]))
         if not self.gust_angles:  # the noise that sets R is measured along d (the test above is on all three axes)
-            res = noise_sq(r, d, False)
+            # The four parameters are fitted to this one component, of span/(2τ) independent looks,
+            # so its mean square is short by the degrees of freedom they took: E = σ²(1 − 4/n_eff).
+            n_eff = span / (2.0 * self.tau_s)
+            res = noise_sq(r, d, False) * (n_eff / max(n_eff - 4.0, 1.0))
             ms = float(np.mean(res))
         # the fit is of the window's mean; the random walks move the state over half the window since
         self.P = A_inv * (max(ms, 0.05) * 2.0 * self.tau_s / dt) + np.diag(self._q * (0.5 * span))
