@@ -8,6 +8,7 @@ import math
 import numpy as np
 import pytest
 
+from uavfdd.estimator import kernel as K
 from uavfdd.estimator.online import VehicleEstimator
 from uavfdd.estimator.settings import EstimatorSettings, WindCheckSettings
 from uavfdd.estimator.wind import WindTriangle, air_direction_ned, kf_step, noise_sq, path_alpha
@@ -47,7 +48,6 @@ def test_path_alpha_inverts_the_air_direction() -> None:
 def test_draw_angles_moves_each_filter_from_its_own_value() -> None:
     """``Dmae.draw_angles``: each filter's α, β the fraction ``k`` of the way to the target (None
     leaves one), the covariances untouched."""
-    from uavfdd.estimator import kernel as K
     from uavfdd.estimator.core import Dmae
 
     dm = Dmae()
@@ -114,6 +114,39 @@ def test_without_vanes_the_model_alpha_follows_the_flight_path() -> None:
     assert est.fault_channels == (0,) and len(err) > 500
     assert math.degrees(math.sqrt(np.mean(np.square(err)))) < 3.0
     assert max(abs(b) for b in betas) < math.radians(3.0)
+
+
+def test_without_vanes_a_bias_the_reading_let_go_of_is_not_raised() -> None:
+    """The main model calls the airspeed of a vehicle without vanes: its new airspeed bias must stay
+    in the reading (:mod:`uavfdd.estimator.onset`). A reading back at its level from before the onset
+    drops the finding (``onset_gusts``); let go for ``rearm_s``, the model returns to no-fault
+    (``onset_rearms``); a reading that holds the bias keeps it."""
+    from uavfdd.estimator.findings import Finding
+
+    est = VehicleEstimator(1, EstimatorSettings())
+    for s in _samples(60.0, vanes=False):
+        est.feed(s)
+    assert est.parts.airspeed is None and est.onset is not None
+    rearm_s = est.settings.airspeed_hypothesis.rearm_s
+    t = est.t_filter
+    est.onset.restart()
+    est.onset.note(t - 0.5, 0.1)
+    est.onset.note(t - 0.2, 0.0)
+    est.onset.note(t, 2.0)  # the reading moved +2 m/s since the onset ...
+    est.onset.follow(True)
+    found = {0: Finding(0, "bias", 2.0, 0.3)}
+    est._main_onset(t, True, found)
+    assert 0 in found  # ... and holds it: the bias stands
+    est.onset.note(t + 0.1, 0.1)  # the reading let go of it: a gust
+    found = {0: Finding(0, "bias", 2.0, 0.3)}
+    est._main_onset(t + 0.1, True, found)
+    assert found == {} and est.counters.extra.get("onset_gusts") == 1
+    dm = est.parts.main.dmae
+    dm.S[K.LOGP], dm.S[K.LOGP + 1] = math.log(0.001), math.log(0.999)  # its fault hypothesis won
+    found = {0: Finding(0, "bias", 2.0, 0.3)}
+    est._main_onset(t + 0.1 + rearm_s, True, found)
+    assert found == {} and est.counters.extra.get("onset_rearms") == 1
+    assert dm.probabilities[0] > 0.5  # back to no-fault
 
 
 def test_a_sideslip_no_vane_observes_is_set_back_when_it_runs_off() -> None:

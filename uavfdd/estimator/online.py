@@ -639,6 +639,8 @@ class VehicleEstimator:
                                                      or self._drift_returns(findings[0])):
             del findings[0]  # the main model calls the airspeed: back to no-fault with the return
             p.main.dmae.rearm(*p.main.dmae.on_measurement({0: (f[0], fs[0])}))
+        if p.airspeed is None and 0 in self.fault_channels:
+            self._main_onset(t, m.fault, findings)
         if p.drift is not None:
             self._vanes_in_doubt(findings)
         for c, fd in others.items():
@@ -650,6 +652,28 @@ class VehicleEstimator:
         for a in alerts:
             self.counters.alerts += 1
             out.append(("alert", a))
+
+    def _main_onset(self, t: float, won: bool, findings: dict[int, Finding]) -> None:
+        """Where the main model calls the airspeed (a vehicle without vanes), a new airspeed bias it
+        finds must stay in the reading, as the airspeed hypothesis's must (:mod:`.onset`): without
+        vanes its fault filter cannot tell the airspeed from its bias either, and a gust it took for
+        an onset was held as a bias for minutes (+1.8 m/s for 304 s on a simulated fault-free flight
+        in severe turbulence). A bias the reading let go of is not raised (``onset_gusts``); let go
+        for ``rearm_s``, the model returns to no-fault (``onset_rearms``)."""
+        if self.onset is None:
+            return
+        self.onset.follow(won)
+        fd = findings.get(0)
+        if fd is None or fd.kind != "bias" or self.alerts.raised(0) or self.onset_stands(fd.bias):
+            return
+        del findings[0]
+        self.counters.extra.add("onset_gusts")
+        if self.onset.let_go_for(t) >= self.settings.airspeed_hypothesis.rearm_s:
+            dm = self.parts.main.dmae if self.parts is not None else None
+            if dm is not None:
+                dm.rearm(*dm.nf_state())
+            self.onset.follow(False)
+            self.counters.extra.add("onset_rearms")
 
     def _vanes_in_doubt(self, findings: dict[int, Finding]) -> None:
         """While the GNSS wind triangle doubts the airspeed (it holds an offset from home while the
