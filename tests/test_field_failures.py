@@ -103,6 +103,38 @@ def test_a_live_monitor_warns_as_soon_as_the_disk_is_full(small_disk: Path, free
     assert _messages(mcap) > 0 and "FAILED" in out
 
 
+def test_a_disk_that_fills_at_any_point_leaves_an_mcap_that_reads(small_disk: Path, payload_factory) -> None:
+    """The disk fills at 24 different points of an MCAP being written (a filler file takes the rest
+    of the tmpfs first), chunks flushed every few messages: each time the write fails once, the sink
+    says so on close, and the file it leaves reads to its end with the standard reader (CRCs
+    checked), holding a prefix of what was written. (Cut at the offset of its last flush, a file
+    once ended inside a chunk whose header the writer had not patched yet, and did not read.)"""
+    from uavfdd.sinks.mcap_sink import McapSettings, McapSink, McapWriteError
+
+    ticks = iter(range(10**9))
+    for k in range(24):
+        filler = small_disk / "filler"
+        filler.write_bytes(b"\0" * (150_000 + 3_000 * k))
+        path = small_disk / f"fill{k}.mcap"
+        sink = McapSink(McapSettings(path=str(path), flush_interval_s=3.0, chunk_size=4096),
+                        clock=lambda: float(next(ticks)))
+        failed = 0
+        for i in range(20_000):
+            try:
+                sink.on_estimate(payload_factory["estimate"](t_boot=i * 0.1))
+            except McapWriteError:
+                failed += 1
+                break
+        with pytest.raises(McapWriteError, match="ended early"):
+            sink.close()
+        assert failed == 1
+        with path.open("rb") as fh:
+            times = [m.log_time for _, _, m in make_reader(fh, validate_crcs=True).iter_messages(log_time_order=False)]
+        assert times and times == sorted(times) and times[0] == 0
+        path.unlink()
+        filler.unlink()
+
+
 # ------------------------------------------------------------------------------------------ not MAVLink
 @pytest.mark.parametrize("name, content, says", [
     ("empty.tlog", b"", "is empty"),

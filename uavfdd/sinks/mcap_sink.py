@@ -19,10 +19,10 @@ and safe to call from a signal handler (a close that interrupts a write is defer
 returns).
 
 A write that fails (a full disk, an I/O error) raises :class:`McapWriteError` once, so the pipeline
-reports it, and recording stops. On close the file is cut back to its last flush that succeeded (a
-record boundary: every chunk before it whole) and ended there (data end and footer, no summary), so it
-opens as a finished MCAP holding everything up to that point; should even that fail, the cut file is a
-clean prefix for :func:`recover`. A file that cannot be written at all (``/dev/full``) fails at once.
+reports it, and recording stops. On close the file is cut back to where a CRC-checked read of it says
+its whole records end, and ended there (data end and footer, no summary), so it opens as a finished
+MCAP holding everything up to that point; if that does not read back, it is replaced by the copy
+:func:`recover` writes; should even that fail, the cut file is a clean prefix for :func:`recover`. A file that cannot be written at all (``/dev/full``) fails at once.
 
 Recovering a file after SIGKILL or power loss (no summary/footer)::
 
@@ -38,6 +38,7 @@ from __future__ import annotations
 
 import contextlib
 import io
+import math
 import os
 import struct
 import time
@@ -49,6 +50,7 @@ import foxglove
 from foxglove.mcap import MCAPCompression, MCAPWriteOptions
 from mcap.data_stream import RecordBuilder
 from mcap.exceptions import McapError
+from mcap.reader import make_reader
 from mcap.records import Channel, DataEnd, Footer, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 from mcap.writer import MCAP0_MAGIC, CompressionType, Writer
@@ -92,14 +94,12 @@ class McapWriteError(OSError):
 
 class _File(io.RawIOBase):
     """The file the SDK's writer writes through: a plain binary file that keeps the first write error
-    (``error``) instead of letting the writer swallow it, and the offset of the last flush that
-    succeeded (``flushed``: the file is complete up to there)."""
+    (``error``) instead of letting the writer swallow it."""
 
     def __init__(self, path: str) -> None:
         super().__init__()
         self.fh = open(path, "wb")  # noqa: SIM115 - closed in close()
         self.error: OSError | None = None
-        self.flushed = 0
 
     def write(self, b: Any) -> int:
         try:
@@ -124,8 +124,6 @@ class _File(io.RawIOBase):
         except OSError as exc:
             self.error = self.error or exc
             raise
-        if self.error is None:
-            self.flushed = self.fh.tell()
 
     def fileno(self) -> int:
         return self.fh.fileno()
@@ -284,22 +282,26 @@ class McapSink(BaseSink):
             self._write_errors += 1
             if self.failure is None:
                 self.failure = f"{type(self._fh.error).__name__}: {self._fh.error}"
-            if _end_at(self.path, max(self._fh.flushed, _whole_records(self.path))):
+            # Cut where a CRC-checked read of the file itself says its whole records end, not at the
+            # offset of the last flush: the writer patches a chunk's header after writing it, so a
+            # failure inside a chunk can leave the file past that offset with a header of zeros
+            # before it (a cut there once left a file whose reader met an "opcode 0" record).
+            if (_cut_and_end(self.path) and _readable(self.path)) or _rewrite(self.path):
                 raise McapWriteError(f"{self.path} ended early ({self.failure}): it holds what was flushed "
                                      "before the failure")
             raise McapWriteError(f"{self.path} ended early ({self.failure}) and could not be finished: "
                                  "python tools/recover_mcap.py reads what it holds")
 
 
-def _whole_records(path: str) -> int:
-    """Bytes at the start of the MCAP file ``path`` that are whole records (CRCs checked): where a file
-    whose writing failed can be cut (0 if not even its magic is whole)."""
+def _whole_records(path: str, limit: float = math.inf) -> int:
+    """Bytes at the start of the MCAP file ``path`` that are whole records (CRCs checked), at most
+    ``limit``: where a file whose writing failed can be cut (0 if not even its magic is whole)."""
     good = 0
     try:
         with open(path, "rb") as fh:
             reader = StreamReader(fh, validate_crcs=True)
             for record in reader.records:
-                if isinstance(record, (DataEnd, Footer)):
+                if isinstance(record, (DataEnd, Footer)) or reader._stream.count > limit:
                     break
                 good = reader._stream.count  # past the last record read (a chunk: all of it)
     except Exception:  # noqa: BLE001 - a truncated or damaged record (zstd errors too): stop there
@@ -307,17 +309,61 @@ def _whole_records(path: str) -> int:
     return good
 
 
-def _end_at(path: str, size: int) -> bool:
-    """Cut the file at ``path`` back to ``size`` bytes (a record boundary) and end it there: data end and
-    a footer without a summary, which a reader reads in order. True if the end was written."""
+def _rewrite(path: str) -> bool:
+    """Replace the MCAP file ``path`` by the copy :func:`recover` writes (a cut that did not read back);
+    True if the copy reads."""
+    tmp = path + ".recovered"
+    try:
+        recover(path, tmp)
+        if not _readable(tmp):
+            return False
+        os.replace(tmp, path)
+        return True
+    except Exception:  # noqa: BLE001 - a full disk again, or worse: the caller says it could not finish
+        with contextlib.suppress(OSError):
+            os.remove(tmp)
+        return False
+
+
+def _readable(path: str) -> bool:
+    """The MCAP file ``path`` reads to its end with the standard reader (every message, CRCs checked)."""
+    try:
+        with open(path, "rb") as fh:
+            for _ in make_reader(fh, validate_crcs=True).iter_messages():
+                pass
+    except Exception:  # noqa: BLE001 - any reader error: not readable
+        return False
+    return True
+
+
+def _end_tail() -> bytes:
+    """Data end, a footer without a summary, and the closing magic: what ends a cut file."""
     end = RecordBuilder()
     DataEnd(0).write(end)
     Footer(0, 0, 0).write(end)
+    return end.end() + MCAP0_MAGIC
+
+
+def _cut_and_end(path: str) -> bool:
+    """Cut the file at ``path`` back to its last whole record and end it there (:func:`_end_at`). The
+    end must fit in the bytes the file already has: on a full disk nothing more can be written (a
+    cut at the last record, 27 bytes short of the file's end, left no room for the 50-byte end and
+    the file without one). True if the end was written."""
+    try:
+        size = os.path.getsize(path)
+    except OSError:
+        return False
+    return _end_at(path, _whole_records(path, size - len(_end_tail())))
+
+
+def _end_at(path: str, size: int) -> bool:
+    """Cut the file at ``path`` back to ``size`` bytes (a record boundary) and end it there: data end and
+    a footer without a summary, which a reader reads in order. True if the end was written."""
     try:
         with open(path, "r+b", buffering=0) as fh:
             fh.truncate(size)
             fh.seek(size)
-            tail = end.end() + MCAP0_MAGIC
+            tail = _end_tail()
             return fh.write(tail) == len(tail)
     except OSError:
         return False
