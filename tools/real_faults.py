@@ -66,25 +66,16 @@ VANE_NAMES = ("AOA", "SSA")
 
 
 def without_vanes(log: Path, out: Path) -> int:
-    """Copy tlog ``log`` to ``out`` without its vane frames (an airspeed-only vehicle): every other
-    frame keeps its bytes and its host timestamp; frames that do not decode are dropped. Returns
-    the number of vane frames dropped."""
-    import struct
+    """Copy tlog ``log`` to ``out`` without its vane frames (an airspeed-only vehicle), through the
+    tlog reader and writer of ``uavfdd inject``: every other frame keeps its bytes and its host
+    timestamp; records that do not decode are dropped. Returns the number of vane frames dropped."""
+    from uavfdd.sim.inject import InjectReport, _read, _write
 
-    from pymavlink import mavutil
-
-    src = mavutil.mavlink_connection(str(log), dialect="ardupilotmega")
-    dropped = 0
-    with out.open("wb") as f:
-        while (m := src.recv_match()) is not None:
-            kind = m.get_type()
-            if kind == "BAD_DATA":
-                continue
-            if kind in VANE_MESSAGES or (kind == "NAMED_VALUE_FLOAT" and m.name.strip("\x00") in VANE_NAMES):
-                dropped += 1
-                continue
-            f.write(struct.pack(">Q", int(round(m._timestamp * 1e6))) + m.get_msgbuf())
-    return dropped
+    frames, _ = _read(log)
+    kept = [fr for fr in frames if not (fr.msg.get_type() in VANE_MESSAGES or (
+        fr.msg.get_type() == "NAMED_VALUE_FLOAT" and fr.msg.name.strip("\x00") in VANE_NAMES))]
+    _write(out, kept, {}, InjectReport())
+    return len(frames) - len(kept)
 
 
 def case_row(log: Path, flight: str, spec: str) -> dict[str, Any]:

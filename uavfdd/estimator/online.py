@@ -29,6 +29,7 @@ The module never imports pymavlink, zenoh or mcap: it sees :mod:`uavfdd.samples`
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -398,22 +399,22 @@ class VehicleEstimator:
         """Angles no vane observes, before each time update of the main model. Without an AoA vane α
         is drawn to the flight path's (:func:`~.wind.path_alpha`; GNSS vertical velocity within
         ``PATH_VD_S``, else level flight) and, without a sideslip vane too, β to 0 (coordinated
-        flight), each filter from its own value, with the time constant ``PATH_TAU_S``: the
-        model's own integration of the IMU keeps
-        the fast changes, the flight path the slow ones (pinned outright, a pushover on a real SITL
-        flight, the pitch falling 8° in a second ahead of the GNSS climb rate, raised a healthy
-        airspeed at +1.2 m/s). Integrated freely, α wandered 10–30° on simulated airspeed-only
-        flights, which put the airspeed's prediction and the stuck test off. With an AoA vane but none for sideslip, β
-        is left to the model while it stays within ``BETA_FREE_MAX`` (a real Citation II's stayed
-        within 7°), and set back to 0 when it leaves: on simulated flights it passed −90° within
-        seconds and took α with it."""
+        flight), each filter from its own value, with the time constant ``PATH_TAU_S``: the model's
+        own integration of the IMU keeps the fast changes, the flight path the slow ones (pinned
+        outright, a pushover on a real SITL flight, the pitch falling 8° in a second ahead of the
+        GNSS climb rate, raised a healthy airspeed at +1.2 m/s). Integrated freely, α wandered
+        10–30° on simulated airspeed-only flights, which put the airspeed's prediction and the
+        stuck test off. With an AoA vane but none for sideslip, β is left to the model while it
+        stays within ``BETA_FREE_MAX`` (a real Citation II's stayed within 7°), and set back to 0
+        when it leaves: on simulated flights it passed −90° within seconds and took α with it."""
         chans = self.fault_channels
         if 1 in chans and 2 in chans:
             return
-        dm = self.parts.main.dmae if self.parts is not None else None
-        if dm is None or 3 not in self.latest or 4 not in self.latest:
+        assert self.parts is not None
+        if 3 not in self.latest or 4 not in self.latest:
             return
-        V, alpha, beta = dm.air_x()
+        dm = self.parts.main.dmae
+        V, _, beta = dm.air_x()
         if 1 in chans:
             if abs(beta) > BETA_FREE_MAX:
                 dm.draw_angles(None, 0.0, 1.0)
@@ -607,15 +608,9 @@ class VehicleEstimator:
                 self.onset.follow(p.airspeed.winning)
             if a.finding is not None and (self._sag_returns(t, a.finding) or self._drift_returns(a.finding)):
                 p.airspeed.rearm(*p.airspeed.dmae.on_measurement({0: (a.finding.bias, a.finding.sigma)}), None)
-            elif a.finding is not None:
-                if a.finding.kind == "bias" and not self.alerts.raised(0) and not self.onset_stands(a.finding.bias):
-                    self.counters.extra.add("onset_gusts")  # the reading let go of it: a gust
-                    if self.onset is not None and self.onset.let_go_for(t) >= self.settings.airspeed_hypothesis.rearm_s:
-                        p.airspeed.rearm(*p.main.nf_state())
-                        self.onset.follow(False)
-                        self.counters.extra.add("onset_rearms")
-                else:
-                    others.setdefault(0, a.finding)
+            elif a.finding is not None and not self._onset_gust(t, a.finding,
+                                                                lambda: p.airspeed.rearm(*p.main.nf_state())):
+                others.setdefault(0, a.finding)
             # the airspeed is the airspeed hypothesis's to call, and what is published for it is its own
             f_alert = [math.nan, f[1], f[2]]
             x[0], f[0], fs[0], prob[0] = a.x, a.f, a.f_sigma, a.p_fault
@@ -663,17 +658,25 @@ class VehicleEstimator:
         if self.onset is None:
             return
         self.onset.follow(won)
+        assert self.parts is not None
+        dm = self.parts.main.dmae
         fd = findings.get(0)
-        if fd is None or fd.kind != "bias" or self.alerts.raised(0) or self.onset_stands(fd.bias):
-            return
-        del findings[0]
+        if fd is not None and self._onset_gust(t, fd, lambda: dm.rearm(*dm.nf_state())):
+            del findings[0]
+
+    def _onset_gust(self, t: float, fd: Finding, rearm: Callable[[], None]) -> bool:
+        """Is the new airspeed bias ``fd`` one the reading has let go of (:meth:`onset_stands`): a gust,
+        not raised (counted ``onset_gusts``)? Let go for ``rearm_s``, ``rearm`` returns the model that
+        found it to no-fault (``onset_rearms``)."""
+        if fd.kind != "bias" or self.alerts.raised(0) or self.onset_stands(fd.bias):
+            return False
         self.counters.extra.add("onset_gusts")
+        assert self.onset is not None  # without one every bias stands
         if self.onset.let_go_for(t) >= self.settings.airspeed_hypothesis.rearm_s:
-            dm = self.parts.main.dmae if self.parts is not None else None
-            if dm is not None:
-                dm.rearm(*dm.nf_state())
+            rearm()
             self.onset.follow(False)
             self.counters.extra.add("onset_rearms")
+        return True
 
     def _vanes_in_doubt(self, findings: dict[int, Finding]) -> None:
         """While the GNSS wind triangle doubts the airspeed (it holds an offset from home while the

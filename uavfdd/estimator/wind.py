@@ -203,7 +203,7 @@ class WindTriangle:
         self.t = t
         # windowed residual variance of the apparent wind about the current estimate
         r = z - (self.x[:3] - self.x[3] * d)
-        self._res.append(float(noise_sq(r, d, self.gust_angles)))
+        self._res.append(noise_sq(r, d, self.gust_angles))
         if len(self._res) > self.window:
             del self._res[0]
         self._mean_sq = mean_sq = sum(self._res) / len(self._res)

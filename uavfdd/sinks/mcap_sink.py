@@ -19,10 +19,12 @@ and safe to call from a signal handler (a close that interrupts a write is defer
 returns).
 
 A write that fails (a full disk, an I/O error) raises :class:`McapWriteError` once, so the pipeline
-reports it, and recording stops. On close the file is cut back to where a CRC-checked read of it says
-its whole records end, and ended there (data end and footer, no summary), so it opens as a finished
-MCAP holding everything up to that point; if that does not read back, it is replaced by the copy
-:func:`recover` writes; should even that fail, the cut file is a clean prefix for :func:`recover`. A file that cannot be written at all (``/dev/full``) fails at once.
+reports it, and recording stops. On close the file is cut back to the last whole record (by a
+CRC-checked read of it) that leaves room for the end in the bytes the file already has, and ended
+there (data end and footer, no summary), so it opens as a finished MCAP holding everything up to that
+point; if that does not read back, it is replaced by the copy :func:`recover` writes; should even that
+fail, the cut file is a clean prefix for :func:`recover`. A file that cannot be written at all
+(``/dev/full``) fails at once.
 
 Recovering a file after SIGKILL or power loss (no summary/footer)::
 
@@ -282,10 +284,9 @@ class McapSink(BaseSink):
             self._write_errors += 1
             if self.failure is None:
                 self.failure = f"{type(self._fh.error).__name__}: {self._fh.error}"
-            # Cut where a CRC-checked read of the file itself says its whole records end, not at the
-            # offset of the last flush: the writer patches a chunk's header after writing it, so a
-            # failure inside a chunk can leave the file past that offset with a header of zeros
-            # before it (a cut there once left a file whose reader met an "opcode 0" record).
+            # Cut where a CRC-checked read of the file itself says its whole records end (the offset
+            # of the last flush is not proven to be a record boundary), early enough for the end to
+            # fit on the full disk (:func:`_cut_and_end`).
             if (_cut_and_end(self.path) and _readable(self.path)) or _rewrite(self.path):
                 raise McapWriteError(f"{self.path} ended early ({self.failure}): it holds what was flushed "
                                      "before the failure")
