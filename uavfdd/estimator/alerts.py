@@ -84,8 +84,13 @@ def _message(sensor: str, state: str, kind: str, bias: float, sigma: float,
             return f"{sensor} drift against the GNSS wind triangle: reads {format_value(sensor, bias)} ± {sigma:.2f}"
         return f"{sensor} drift cleared (mean {format_value(sensor, bias)})"
     if kind == "blockage":
+        ev = evidence or {}
+        if state == "raised" and "port" in ev:  # the altimeter check (uavfdd/estimator/altimeter.py)
+            port = "static port" if ev["port"] == "static" else "pitot line (ram port and drain)"
+            return (f"{sensor} blockage: the reading follows the height like an altimeter, a blocked {port};"
+                    f" reads {format_value(sensor, bias)} after {ev['climbed_m']:+.1f} m climbed in"
+                    f" {ev['since_s']:.0f} s")
         if state == "raised":
-            ev = evidence or {}
             over = f" over {ev['over_s']:.1f} s" if "over_s" in ev else ""
             return (f"{sensor} blockage: the reading fell {format_value(sensor, bias)}{over} while the motion"
                     f" says it held (a blocked pitot)")

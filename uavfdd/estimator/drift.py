@@ -68,6 +68,9 @@ class DriftCheck:
         self.home = 0.0
         """m/s: the median of the triangle's bias over the last ``HOME_S`` (0 until ``HOME_MIN_S``)."""
         self._home_now = 0.0  # the same of the instantaneous biases
+        self.last = (np.full(3, math.nan), np.full(3, math.nan))
+        """The last sample's air direction ``d`` (NED unit vector) and the triangle's wind before it (m/s;
+        NaN before it is ready), for the altimeter check (:mod:`.altimeter`)."""
 
     def update(self, t: float, v_ground: np.ndarray, airspeed: float, phi: float, theta: float, psi: float,
                alpha: float, beta: float, teach: bool = True) -> None:
@@ -82,6 +85,7 @@ class DriftCheck:
                 beta = 0.0
         d = air_direction_ned(phi, theta, psi, alpha, beta)
         now = self._now
+        self.last = (d, w.x[:3].copy() if w.ready else np.full(3, math.nan))
         if w.ready:  # the bias this sample alone says, against the wind before it: b = V_m − d·(v_g − ŵ)
             b_now = float(airspeed - d @ (v_ground - w.x[:3]))
             if math.isfinite(b_now):
@@ -97,6 +101,11 @@ class DriftCheck:
             if len(h) >= HOME_MIN_S / HOME_EVERY_S and len(h) % HOME_REFIT_N == 0:
                 self.home = median([e[1] for e in h])
                 self._home_now = median([e[2] for e in h])
+
+    @property
+    def home_now(self) -> float:
+        """m/s: the home of the single-sample biases (0 before there is one)."""
+        return self._home_now
 
     def offset_now(self) -> float:
         """m/s: the median of the last ``NOW_S`` of instantaneous triangle biases, from their home (0

@@ -20,6 +20,8 @@ part                   what it does (module)
 ``wind_check``         the GNSS wind triangle checks the airspeed for slow drifts (:mod:`.drift`)
 ``sag_check``          an airspeed falling away from the model within seconds, against the spread of
                        such drops measured on the flight: a blocked pitot (:mod:`.sag`)
+``altimeter_check``    an airspeed whose error follows the height climbed, as a blocked static port or a
+                       sealed pitot line makes it: a GLR against the wind triangle (:mod:`.altimeter`)
 =====================  ==============================================================================
 
 A method also says which per-vehicle estimator it builds (:attr:`Method.estimator`): the DMAE
@@ -43,7 +45,7 @@ if TYPE_CHECKING:
     from .vehicle_file import VehicleSettings
 
 PARTS = ("vane_epochs", "airspeed_hypothesis", "main_vanes_only", "heal", "late_join", "stuck", "sensors", "wind_check",
-         "sag_check")
+         "sag_check", "altimeter_check")
 """Every part a method can have."""
 
 

@@ -40,6 +40,7 @@ from ..payloads import finite, vehicle_name
 from ..samples import Airspeed, AngleOfAttack, Attitude, GroundVelocity, Heartbeat, Imu, Reboot, Sideslip
 from .airspeed import AirspeedHypothesis
 from .alerts import AlertSettings, AlertTracker
+from .altimeter import AltimeterCheck
 from .counters import Counters
 from .drift import DriftCheck
 from .epochs import EpochClock
@@ -119,6 +120,7 @@ class VehicleEstimator:
         self.onset = OnsetAnchor(s.airspeed_hypothesis.onset_window_s) if self.learn else None
         """The airspeed's residual against the model before an onset the airspeed hypothesis confirms."""
         self.sag = SagCheck(s.sag) if self.learn and s.has("sag_check") else None
+        self.altimeter = AltimeterCheck(s.altimeter) if s.has("altimeter_check") and s.has("wind_check") else None
         """The airspeed's drops against the model, and the spread of them measured on this flight."""
         self.first_value: dict[int, float] = {}
         self.moved: set[int] = set()
@@ -195,15 +197,17 @@ class VehicleEstimator:
 
     def _housekeeping(self, out: list[Output]) -> None:
         """The periodic work that decides nothing — a sensor refit (one channel per call, a few ms
-        each), the sag check's refit (about 2 ms) and the status — in a call between epochs (none
+        each), the sag check's refit (about 2 ms), the altimeter check's look (about 0.6 ms) and the
+        status — in a call between epochs (none
         open, none decided in it), so that it never delays an estimate: an open epoch's last input may be the very next sample (unless it
         has waited :data:`HOUSEKEEPING_WAIT_S` of vehicle time for such a call)."""
         t = self.t_last
         bank = self.sensors
         refit = bank is not None and bank.refits_due
         sag_due = self.sag.due if self.sag is not None else None  # since when the sag check's refit is due
+        alt_due = self.altimeter.due if self.altimeter is not None else None  # and the altimeter check's look
         late = t - self.t_last_status - self.settings.status_period_s
-        if not refit and sag_due is None and late < 0:
+        if not refit and sag_due is None and alt_due is None and late < 0:
             return
         decided = self.epochs.pending or any(kind == "estimate" for kind, _ in out)
         if refit:
@@ -215,6 +219,13 @@ class VehicleEstimator:
         if sag_due is not None and (not decided or t - sag_due >= HOUSEKEEPING_WAIT_S):
             assert self.sag is not None
             self.sag.refit()
+        if alt_due is not None and (not decided or t - alt_due >= HOUSEKEEPING_WAIT_S):
+            assert self.altimeter is not None
+            drift = self.parts.drift if self.parts is not None else None
+            if drift is not None:
+                self.altimeter.look(drift.triangle.turbulence, drift.home_now)
+            else:
+                self.altimeter.due = None
         if late >= 0 and (not decided or late >= HOUSEKEEPING_WAIT_S):
             out.append(("status", self.status()))
 
@@ -345,6 +356,8 @@ class VehicleEstimator:
             self.onset.restart()
         if self.sag is not None:
             self.sag.restart()
+        if self.altimeter is not None:
+            self.altimeter.restart()
         self.t_filter = t
         self.epochs.cancel()
         self.state = "active"
@@ -584,6 +597,9 @@ class VehicleEstimator:
             return
         p.drift.update(s.t, np.array((s.vn, s.ve, vd)), air[1], self.latest[3][1], self.latest[4][1], att[1],
                        p.main.dmae.nf_x(1), p.main.dmae.nf_x(2), not self.alerts.raised(0))
+        if self.altimeter is not None:
+            self.altimeter.note(s.t, air[1], p.drift.last[0], np.array((s.vn, s.ve, vd)), p.drift.last[1], vd,
+                                p.drift.triangle.reseeds)
 
     # ---- decisions ----------------------------------------------------------------------------
     def _decide(self, out: list[Output]) -> None:
@@ -606,7 +622,8 @@ class VehicleEstimator:
                 p.drift.release(a.release)
             if self.onset is not None:
                 self.onset.follow(p.airspeed.winning)
-            if a.finding is not None and (self._sag_returns(t, a.finding) or self._drift_returns(a.finding)):
+            if a.finding is not None and (self._sag_returns(t, a.finding) or self._altimeter_returns(a.finding)
+                                          or self._drift_returns(a.finding)):
                 p.airspeed.rearm(*p.airspeed.dmae.on_measurement({0: (a.finding.bias, a.finding.sigma)}), None)
             elif a.finding is not None and not self._onset_gust(t, a.finding,
                                                                 lambda: p.airspeed.rearm(*p.main.nf_state())):
@@ -625,12 +642,17 @@ class VehicleEstimator:
                 self.counters.extra.add("sag_ends")
             elif sg is not None:
                 others.setdefault(0, sg)
+        if self.altimeter is not None and 0 in self.fault_channels:
+            al = self.altimeter.finding()
+            if al is not None:
+                others.setdefault(0, al)
         if p.drift is not None:
             d = p.drift.finding()
             if d is not None:
                 others.setdefault(0, d)
         findings = isolate(m.fault, f_alert, fs, p.main.z, p.main.floors)
         if p.airspeed is None and 0 in findings and (self._sag_returns(t, findings[0])
+                                                     or self._altimeter_returns(findings[0])
                                                      or self._drift_returns(findings[0])):
             del findings[0]  # the main model calls the airspeed: back to no-fault with the return
             p.main.dmae.rearm(*p.main.dmae.on_measurement({0: (f[0], fs[0])}))
@@ -720,6 +742,17 @@ class VehicleEstimator:
             return False
         self.sag.forget_return()
         self.counters.extra.add("sag_returns")
+        return True
+
+    def _altimeter_returns(self, fd: Finding) -> bool:
+        """A new airspeed bias is the reading returning from the blocked port the altimeter check found and
+        the airspeed's ``blockage`` alert stands for (:meth:`~.altimeter.AltimeterCheck.ends_offset`): no new
+        fault (counted ``altimeter_returns``). The return from another part's alert is that part's (a
+        drift alert's return puts the triangle's bias back home)."""
+        if (self.altimeter is None or fd.kind != "bias" or self.alerts.kind(0) != "blockage"
+                or not self.altimeter.ends_offset(fd.bias, fd.sigma)):
+            return False
+        self.counters.extra.add("altimeter_returns")
         return True
 
     def _drift_returns(self, fd: Finding) -> bool:

@@ -153,6 +153,23 @@ class WindCheckSettings:
 
 
 @dataclass(frozen=True)
+class AltimeterSettings:
+    """``[estimator.altimeter]``: the altimeter check of the airspeed (:mod:`uavfdd.estimator.altimeter`)."""
+
+    lam: float = 20.0
+    """The log-likelihood ratio a blockage needs (nats; eq. A3 of :mod:`~uavfdd.estimator.altimeter`:
+    12.5 is a 5σ test of one look, the rest pays for the 30 onsets and the two ports searched)."""
+    floor: float = 2.0
+    """m/s: the smallest error the blocked port must predict."""
+    tau_s: float = 3.0
+    """s: the correlation time of the wind triangle's noise (its own, ``WindTriangle.tau_s``)."""
+
+    def __post_init__(self) -> None:
+        checks.finite(self, "estimator.altimeter")
+        checks.positive(self, "estimator.altimeter", "lam", "floor", "tau_s")
+
+
+@dataclass(frozen=True)
 class SagSettings:
     """``[estimator.sag]``: the sag check of the airspeed (:mod:`uavfdd.estimator.sag`)."""
 
@@ -258,6 +275,7 @@ class EstimatorSettings:
     sensors: SensorsSettings = field(default_factory=SensorsSettings)
     wind_check: WindCheckSettings = field(default_factory=WindCheckSettings)
     sag: SagSettings = field(default_factory=SagSettings)
+    altimeter: AltimeterSettings = field(default_factory=AltimeterSettings)
     heal: HealSettings = field(default_factory=HealSettings)
     late_join: LateJoinSettings = field(default_factory=LateJoinSettings)
     px4: Px4Settings = field(default_factory=Px4Settings)

@@ -1,0 +1,133 @@
+"""The altimeter check (uavfdd/estimator/altimeter.py): closed forms of a blocked port's error, the
+GLR's onset and class on synthetic triangle biases, and no finding on healthy ones."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from uavfdd import atmosphere
+from uavfdd.estimator.altimeter import AltimeterCheck, predicted_error
+from uavfdd.estimator.settings import AltimeterSettings
+from uavfdd.sim import failures
+
+G = 9.81
+RATE = 5.0  # Hz, GNSS
+
+
+def _pressure_reading(kind: str, h: np.ndarray, V: np.ndarray) -> np.ndarray:
+    """The TAS a sensor with a port blocked at the first sample reads, from the simulator's pressures."""
+    st = atmosphere.isa(atmosphere.geopotential_altitude(100.0 + h))
+    rho, p_s = np.asarray(st.density), np.asarray(st.pressure)
+    q = 0.5 * rho * V**2
+    t = np.arange(h.size) / RATE
+    dp = failures.trapped(t, p_s, q, 0.0, 1e9) if kind == "trapped" else failures.static_blocked(t, p_s, q, 0.0, 1e9)
+    return failures.tas_from_sensed(dp, rho)
+
+
+@pytest.mark.parametrize("kind,cls", [("static", "static"), ("trapped", "total")])
+def test_the_error_a_blocked_port_predicts_is_the_pressures_to_first_order(kind, cls):
+    # a 20 m climb at a varying airspeed: (A1)/(A2) against the simulator's exact pressure model
+    n = 100
+    h = np.linspace(0.0, 20.0, n)
+    V = 22.0 + 1.5 * np.sin(np.linspace(0.0, 3.0, n))
+    e_exact = _pressure_reading(kind, h, V) - (V if kind == "static" else V[0])  # (A2): the height's part
+    e = predicted_error(cls, h, 0.0, V, V[0])
+    # (A1)/(A2) leave out the density's change over the climb: 0.2 % of the pressure over 20 m
+    assert np.max(np.abs(e - e_exact)) <= 0.01 * np.max(np.abs(e_exact))
+    assert np.max(np.abs(e_exact)) > 5.0  # 20 m is a large error at 22 m/s: the roots are not linearised
+
+
+def _feed(check: AltimeterCheck, t: np.ndarray, b: np.ndarray, V: np.ndarray, vd: np.ndarray, rho: float):
+    """Fly north into no wind: the triangle's airspeed is the ground speed ``V``, its bias ``b``."""
+    out = []
+    d, w = np.array([1.0, 0.0, 0.0]), np.zeros(3)
+    for k in range(t.size):
+        check.note(float(t[k]), float(V[k] + b[k]), d, np.array([V[k], 0.0, vd[k]]), w, float(vd[k]))
+        if check.due is not None:  # the coordinator looks between epochs
+            check.look(rho)
+        out.append(check.finding())
+    return out
+
+
+def _flight(seconds: float, rng: np.random.Generator, rho: float):
+    """A loiter with a climb of 3 m/s from 40 to 48 s and the descent back from 50 to 58 s; the
+    triangle's single-sample bias as coloured noise of RMS ``rho`` (correlation 3 s)."""
+    t = np.arange(0.0, seconds, 1.0 / RATE)
+    vd = np.where((t % 60 >= 40) & (t % 60 < 48), -3.0, 0.0) + np.where((t % 60 >= 50) & (t % 60 < 58), 3.0, 0.0)
+    a = math.exp(-1.0 / (RATE * 3.0))
+    noise = np.zeros(t.size)
+    for k in range(1, t.size):
+        noise[k] = a * noise[k - 1] + math.sqrt(1 - a * a) * rho * rng.standard_normal()
+    V = 22.0 + 0.5 * np.sin(2 * math.pi * t / 60.0)
+    H = np.concatenate([[0.0], np.cumsum(-0.5 * (vd[1:] + vd[:-1]) / RATE)])
+    return t, vd, V, H, noise
+
+
+@pytest.mark.parametrize("cls", ["static", "total"])
+def test_a_blocked_port_is_found_with_its_class_and_onset(cls):
+    rng = np.random.default_rng(3)
+    t, vd, V, H, noise = _flight(120.0, rng, 0.6)
+    on = t >= 30.0
+    j = int(np.argmax(on))
+    e = np.zeros(t.size)  # the port blocked at 30 s, by the simulator's pressures (a sealed line's too)
+    e[j:] = _pressure_reading("static" if cls == "static" else "trapped", H[j:], V[j:]) - V[j:]
+    found = _feed(AltimeterCheck(AltimeterSettings()), t, e + noise, V, vd, 0.6)
+    first = next(k for k, f in enumerate(found) if f is not None)
+    f = found[first]
+    assert f.kind == "blockage" and f.evidence["port"] == cls
+    # the climb is 40–48 s at a steady 3 m/s: its error is a drift until the rate changes at 48 s
+    assert 48.0 <= t[first] <= 54.0
+    # the onset: before the climb (in level flight a blocked port reads true, so not sooner than that)
+    assert t[first] - f.evidence["since_s"] <= 40.0
+
+
+def test_no_blockage_on_healthy_biases_through_climbs():
+    # 40 minutes of the same climbs and descents, the triangle's noise at its RMS: nothing found
+    rng = np.random.default_rng(11)
+    t, vd, V, H, noise = _flight(2400.0, rng, 0.6)
+    found = _feed(AltimeterCheck(AltimeterSettings()), t, noise, V, vd, 0.6)
+    assert not any(found)
+
+
+def test_a_step_is_no_blockage():
+    # a +4 m/s step during the climbs: a constant offset explains it better than either port
+    rng = np.random.default_rng(5)
+    t, vd, V, H, noise = _flight(120.0, rng, 0.6)
+    found = _feed(AltimeterCheck(AltimeterSettings()), t, noise + np.where(t >= 30.0, 4.0, 0.0), V, vd, 0.6)
+    assert not any(found)
+
+
+def test_settings_are_validated():
+    with pytest.raises(ValueError, match="lam"):
+        AltimeterSettings(lam=0.0)
+    with pytest.raises(ValueError, match="floor"):
+        AltimeterSettings(floor=math.nan)
+
+
+def test_scenario_blocked_static_port_in_light_turbulence():
+    """The evaluation's blocked static port (light turbulence, vanes), through the simulator's MAVLink
+    and the estimator: raised as a ``blockage`` of the static port once the aircraft climbs, the
+    estimate the error that the climb predicts, nothing raised on a healthy sensor or after the end."""
+    from uavfdd.evaluate import default_scenarios, run_estimator, simulate_samples
+
+    sc = next(s for s in default_scenarios() if s.id == "light/airspeed_static")
+    flight, samples, _ = simulate_samples(sc)
+    boot = flight.settings.boot_offset_s
+    f = sc.faults[0]
+    t_on, t_off = f.t_on + boot, f.t_off + boot
+    run = run_estimator(samples, "dmae-uav")
+    raised = [a for a in run.alerts if a["state"] == "raised"]
+    assert raised and all(a["sensor"] == "airspeed" and t_on <= a["t_boot"] < t_off for a in raised)
+    alt = [a for a in raised if a.get("kind") == "blockage" and a.get("evidence", {}).get("port") == "static"]
+    assert alt, raised
+    a = alt[0]
+    # the truth's height change since the onset, and the error (A1) predicts from it
+    tr = flight.truth
+    k_on, k = (int(np.searchsorted(tr.t, x - boot)) for x in (t_on, a["t_boot"]))
+    climbed = float(tr.alt[k] - tr.alt[k_on])
+    assert a["evidence"]["climbed_m"] == pytest.approx(climbed, abs=1.5)
+    V = float(tr.x[k, 0])
+    assert a["bias"] == pytest.approx(math.sqrt(V * V - 2 * G * climbed) - V, abs=1.0)
