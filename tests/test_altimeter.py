@@ -40,15 +40,19 @@ def test_the_error_a_blocked_port_predicts_is_the_pressures_to_first_order(kind,
     assert np.max(np.abs(e_exact)) > 5.0  # 20 m is a large error at 22 m/s: the roots are not linearised
 
 
-def _feed(check: AltimeterCheck, t: np.ndarray, b: np.ndarray, V: np.ndarray, vd: np.ndarray, rho: float):
+TAU_S = 3.0  # s, the triangle's noise correlation (WindTriangle.tau_s)
+
+
+def _feed(check: AltimeterCheck, t: np.ndarray, b: np.ndarray, V: np.ndarray, vd: np.ndarray, rho: float,
+          home: float = 0.0):
     """Fly north into no wind: the triangle's airspeed is the ground speed ``V``, its bias ``b``."""
     out = []
     d, w = np.array([1.0, 0.0, 0.0]), np.zeros(3)
     for k in range(t.size):
         check.note(float(t[k]), float(V[k] + b[k]), d, np.array([V[k], 0.0, vd[k]]), w, float(vd[k]))
         if check.due is not None:  # the coordinator looks between epochs
-            check.look(rho)
-        out.append(check.finding())
+            check.look(rho, TAU_S, home)
+        out.append(check.finding(float(t[k])))
     return out
 
 
@@ -98,6 +102,90 @@ def test_a_step_is_no_blockage():
     t, vd, V, H, noise = _flight(120.0, rng, 0.6)
     found = _feed(AltimeterCheck(AltimeterSettings()), t, noise + np.where(t >= 30.0, 4.0, 0.0), V, vd, 0.6)
     assert not any(found)
+
+
+def _blocked(cls: str, t: np.ndarray, V: np.ndarray, H: np.ndarray, t_on: float, t_off: float = math.inf):
+    """The triangle's bias of a port blocked from ``t_on`` to ``t_off`` (the simulator's pressures)."""
+    e = np.zeros(t.size)
+    on = (t >= t_on) & (t < t_off)
+    e[on] = _pressure_reading("static" if cls == "static" else "trapped", H[on], V[on]) - V[on]
+    return e
+
+
+def test_a_port_that_clears_is_no_blockage_and_its_return_is_known():
+    # a static port blocked at 30 s clears at 53 s, 15 m up (a step back of 8 m/s): the finding goes
+    # within a look or two, and the models' step is the port's return for RETURN_MEMORY_S
+    rng = np.random.default_rng(3)
+    t, vd, V, H, noise = _flight(120.0, rng, 0.6)
+    e = _blocked("static", t, V, H, 30.0, 53.0)
+    check = AltimeterCheck(AltimeterSettings())
+    found = _feed(check, t, e + noise, V, vd, 0.6)
+    k_first = next(k for k, f in enumerate(found) if f is not None)
+    assert t[k_first] < 53.0
+    gone = next(k for k in range(k_first, t.size) if t[k] >= 53.0 and found[k] is None)
+    assert t[gone] <= 53.0 + 2 * 2.0  # two looks
+    # at the clearing the port predicts −p at the height now; a bias undoing it is its return
+    check2 = AltimeterCheck(AltimeterSettings())
+    _feed(check2, t[t < 53.2], (e + noise)[t < 53.2], V[t < 53.2], vd[t < 53.2], 0.6)
+    p_now = e[t < 53.0][-1]
+    assert p_now < -4.0
+    assert check2.ends_offset(53.5, -p_now, 0.4)
+    assert not check2.ends_offset(53.5, p_now, 0.4)  # the same sign is no return
+    assert not check2.ends_offset(53.0 + 11.0, -p_now, 0.4)  # past the memory
+    check2.forget_return()
+    assert not check2.ends_offset(53.5, -p_now, 0.4) and check2.finding(53.5) is None
+
+
+def test_a_drift_during_a_climb_is_no_blockage():
+    # −0.1 m/s per s from 30 s through the climbs: a drift explains it at least as well as a port
+    for seed in range(3):
+        rng = np.random.default_rng(20 + seed)
+        t, vd, V, H, noise = _flight(120.0, rng, 0.6)
+        ramp = np.where(t >= 30.0, -0.1 * (t - 30.0), 0.0)
+        assert not any(_feed(AltimeterCheck(AltimeterSettings()), t, ramp + noise, V, vd, 0.6))
+
+
+def test_the_error_is_judged_from_home():
+    # a healthy pitot that reads 1.7 m/s above the GNSS (the Citation II's triangle home): nothing,
+    # where judged from zero the offset is there all along; and a blocked port on top of it is found
+    rng = np.random.default_rng(7)
+    t, vd, V, H, noise = _flight(120.0, rng, 0.6)
+    assert not any(_feed(AltimeterCheck(AltimeterSettings()), t, noise + 1.7, V, vd, 0.6, home=1.7))
+    e = _blocked("static", t, V, H, 30.0)
+    assert any(_feed(AltimeterCheck(AltimeterSettings()), t, noise + 1.7 + e, V, vd, 0.6, home=1.7))
+
+
+def test_a_finding_goes_stale_when_the_looks_stop():
+    rng = np.random.default_rng(3)
+    t, vd, V, H, noise = _flight(53.0, rng, 0.6)  # ends 15 m up, blocked since 30 s
+    check = AltimeterCheck(AltimeterSettings())
+    found = _feed(check, t, _blocked("static", t, V, H, 30.0) + noise, V, vd, 0.6)
+    assert found[-1] is not None
+    assert check.finding(float(t[-1]) + 1.0) is not None
+    assert check.finding(float(t[-1]) + 10.0) is None  # no GNSS since: no finding
+
+
+def test_odd_input_loses_nothing_else():
+    rng = np.random.default_rng(3)
+    t, vd, V, H, noise = _flight(45.0, rng, 0.6)
+    e = _blocked("static", t, V, H, 30.0) + noise
+    d, w = np.array([1.0, 0.0, 0.0]), np.zeros(3)
+    check = AltimeterCheck(AltimeterSettings())
+    for k in range(t.size):
+        tk = float(t[k])
+        vdk = math.nan if 42.0 <= tk < 42.5 else float(vd[k])  # the vertical velocity lost for 0.5 s
+        check.note(tk, float(V[k] + e[k]), d, np.array([V[k], 0.0, vd[k]]), w, vdk)
+        check.note(tk - 5.0, float(V[k]), d, np.array([V[k], 0.0, 0.0]), w, 0.0)  # time going back: ignored
+        if check.due is not None:
+            check.look(0.6, TAU_S)
+    # the height could not be followed through the gap: the history starts after it, the height finite
+    assert check._hist[0][0] >= 42.5 and math.isfinite(check._H)
+    n = len(check._hist)
+    check.note(50.0, 22.0, d, np.array([-30.0, 0.0, 0.0]), w, 0.0)  # flying backwards: not looked at
+    check.note(51.0, 22.0, d, np.array([22.0, 0.0, 0.0]), np.full(3, math.nan), 0.0)  # no wind yet: neither
+    assert len(check._hist) == n
+    check.restart()
+    assert check._H == 0.0 and not check._hist and check.finding(51.0) is None
 
 
 def test_settings_are_validated():

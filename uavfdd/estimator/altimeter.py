@@ -68,35 +68,48 @@ RECENT_NATS = 1.0
 (a port that clears, or the aircraft back at the height where it blocked, where it reads true)."""
 CLASSES = ("static", "total")
 """The blocked port: the static port (A1), or the ram port with its drain (A2)."""
+MIN_V = 1.0
+"""m/s: a sample whose triangle airspeed is below this (a wrong wind, a hover) is not looked at."""
+FRESH_S = 2.0 * STEP_S
+"""s: a finding older than this is no finding (the looks stopped: no GNSS, no reading, no wind)."""
+RETURN_MEMORY_S = 10.0
+"""s after its last finding a blockage's end is still its return (the models confirm a step after
+the reading shows it, while the last look may already see the port clear)."""
 
 
-def predicted_error(cls: str, H: np.ndarray, H_j: float, V: np.ndarray, V_j: float) -> np.ndarray:
+def signed_root(x: np.ndarray) -> np.ndarray:
+    """``√|x|`` with the sign of ``x`` (a reversed pressure difference reads a negative airspeed)."""
+    return np.sign(x) * np.sqrt(np.abs(x))
+
+
+def predicted_error(cls: str, H: np.ndarray, H_j: float | np.ndarray, V: np.ndarray,
+                    V_j: float | np.ndarray) -> np.ndarray:
     """The reading's error ``y − V`` (m/s) that a port blocked at height ``H_j`` predicts at heights ``H``
     (m climbed) and airspeeds ``V`` (m/s): (A1) for ``static``; for ``total`` the part of (A2) the
     height makes, ``√(V_j² + 2 g ΔH) − V_j`` (``V_j``: the airspeed at the onset). A sealed line does
     not follow the airspeed either, ``−(V − V_j)``, but that part is a stuck reading's (the stuck test
     judges it) and, measured by the triangle, it carries the triangle's wind errors: in a real SITL
-    loiter in a 6 m/s wind it alone made a healthy reading look sealed."""
+    loiter in a 6 m/s wind it alone made a healthy reading look sealed. Arrays broadcast."""
     dH = H - H_j
     if cls == "static":
-        y2 = V * V - 2.0 * G0 * dH
-        return np.sign(y2) * np.sqrt(np.abs(y2)) - V
-    y2 = V_j * V_j + 2.0 * G0 * dH + 0.0 * V
-    return np.sign(y2) * np.sqrt(np.abs(y2)) - V_j
+        return signed_root(V * V - 2.0 * G0 * dH) - V
+    return signed_root(V_j * V_j + 2.0 * G0 * dH) - V_j
 
 
 def glr(t: np.ndarray, b: np.ndarray, H: np.ndarray, V: np.ndarray, rho2: float, tau_s: float,
-        onsets: np.ndarray, home: float = 0.0) -> tuple[float, int, str, np.ndarray]:
+        onsets: np.ndarray, home: float = 0.0) -> tuple[float, int, str, np.ndarray, np.ndarray, float]:
     """The largest (A3) over the candidate ``onsets`` (indices into the samples) and both classes:
-    ``(Λ, onset index, class, e − p after it)``; ``Λ = −inf`` where no class beats the best step or
-    drift (see the module docstring). ``t`` (s), ``H`` (m), and the triangle's bias ``b`` and airspeed ``V``
-    (m/s): the samples, oldest first; ``rho2``: the triangle's noise variance (m²/s²); ``home``: its
-    healthy bias (m/s). All onsets at once, as rows of a mask over the samples."""
-    best: tuple[float, int, str, np.ndarray] = (-math.inf, -1, "", np.zeros(0))
+    ``(Λ, onset index, class, e − p and p after it, V̄_j)``; ``Λ = −inf`` where no class beats the best
+    step or drift (see the module docstring). ``t`` (s), ``H`` (m), and the triangle's bias ``b`` and
+    airspeed ``V`` (m/s): the samples, oldest first; ``rho2``: the triangle's noise variance (m²/s²);
+    ``tau_s``: its correlation time (s); ``home``: its healthy bias (m/s). All onsets at once, as rows
+    of a mask over the samples."""
+    best: tuple[float, int, str, np.ndarray, np.ndarray, float] = (-math.inf, -1, "", np.zeros(0), np.zeros(0),
+                                                                  math.nan)
     onsets = np.asarray(onsets, dtype=int)
     if t.size < 2 or onsets.size == 0:
         return best
-    w = float(np.median(np.diff(t))) / (2.0 * tau_s)
+    wt = float(np.median(np.diff(t))) / (2.0 * tau_s)  # each sample's worth of an independent one
     idx = np.arange(t.size)
     after = idx[None, :] > onsets[:, None]  # (onsets, samples)
     pre = (t[None, :] >= t[onsets, None] - PRE_S) & (idx[None, :] <= onsets[:, None])
@@ -104,16 +117,17 @@ def glr(t: np.ndarray, b: np.ndarray, H: np.ndarray, V: np.ndarray, rho2: float,
     n = after.sum(axis=1)
     ok = n >= 2
     E = np.where(after, b[None, :] - home, 0.0)
-    scale = w / (2.0 * rho2)
-    step = float(np.max(np.where(ok, scale * E.sum(axis=1) ** 2 / np.maximum(n, 1), -math.inf)))  # (A3), p = ē
+    see = (E * E).sum(axis=1)
+    scale = wt / (2.0 * rho2)
+    nn = np.maximum(n, 1)
+    se = E.sum(axis=1)
+    step = float(np.max(np.where(ok, scale * se * se / nn, -math.inf)))  # (A3) with p = ē
     # a drift: p = â + r̂ (t − t_j), least squares after the onset; what it explains of Σ e²
     T = np.where(after, t[None, :] - t[onsets, None], 0.0)
-    nn = np.maximum(n, 1)
-    se, st = E.sum(axis=1), T.sum(axis=1)
+    st = T.sum(axis=1)
     stt = (T * T).sum(axis=1) - st * st / nn
     ste = (E * T).sum(axis=1) - st * se / nn
-    line = se * se / nn + ste * ste / np.maximum(stt, 1e-9)
-    drift = float(np.max(np.where(ok, scale * line, -math.inf)))
+    drift = float(np.max(np.where(ok, scale * (se * se / nn + ste * ste / np.maximum(stt, 1e-9)), -math.inf)))
     rival = max(step, drift)
     recent = t >= t[-1] - RECENT_S
     for cls in CLASSES:
@@ -121,77 +135,84 @@ def glr(t: np.ndarray, b: np.ndarray, H: np.ndarray, V: np.ndarray, rho2: float,
         R = E - P
         gain = E * E - R * R
         now = scale * gain[:, recent].sum(axis=1)
-        lam = np.where(ok & (now >= RECENT_NATS), scale * gain.sum(axis=1), -math.inf)
+        lam = np.where(ok & (now >= RECENT_NATS), scale * (see - (R * R).sum(axis=1)), -math.inf)
         k = int(np.argmax(lam))
         if lam[k] > best[0] and lam[k] > rival:
-            best = (float(lam[k]), int(onsets[k]), cls, R[k, after[k]])
+            best = (float(lam[k]), int(onsets[k]), cls, R[k, after[k]], P[k, after[k]], float(Vj[k]))
     return best
 
 
 class AltimeterCheck:
-    """One vehicle's recent triangle biases and heights, and the blockage they show (a finding)."""
+    """One vehicle's recent triangle biases and heights, and the blocked port they show (a finding)."""
 
     def __init__(self, settings: AltimeterSettings) -> None:
         self.settings = settings
         self._hist: deque[tuple[float, ...]] = deque()
         """(t, H, V_m, V_m − d·v_g, d, ŵ) of every GNSS sample of the last ``WINDOW_S + PRE_S``."""
-        self._H = 0.0
-        self._last: tuple[float, float] | None = None  # (t, v_d) of the previous sample
-        self.held: tuple[str, float, float] | None = None
-        """(class, onset time, the error predicted now) of the blockage found at the last look."""
-        self._t_look = -math.inf
-        self._found: Finding | None = None
-        self._reseeds = 0
-        self.due: float | None = None
-        """Since when a look is due (None: none is): every ``STEP_S`` of GNSS samples."""
+        self.restart()
 
     def restart(self) -> None:
+        """The estimator (re)started: no history, no height, nothing found."""
         self._hist.clear()
-        self._last = None
-        self.held = None
-        self._t_look = -math.inf
-        self._found = None
-        self.due = None
+        self._H = 0.0  # m climbed since the first sample (∫ −v_d dt)
+        self._last: tuple[float, float] | None = None  # (t, v_d) of the previous sample the height used
+        self._t_newest = -math.inf
+        self._reseeds = 0
+        self._t_due = -math.inf  # when the last look was scheduled
+        self._t_looked = -math.inf  # the time of the newest sample at the last look
+        self._found: Finding | None = None
+        self._memory: tuple[str, float, float, float] | None = None
+        """(port, onset height H_j, airspeed V̄_j, when last found) of the last blockage found, for its return."""
+        self.due: float | None = None
+        """Since when a look is due (None: none is): every ``STEP_S`` of GNSS samples."""
 
     def note(self, t: float, V_m: float, d: np.ndarray, v_g: np.ndarray, w: np.ndarray, v_down: float,
              reseeds: int = 0) -> None:
         """A GNSS sample at ``t``: the airspeed reading ``V_m`` (m/s), the air direction ``d`` (NED unit
         vector), the ground velocity ``v_g`` and the triangle's wind ``w`` (NED, m/s; NaN: not ready),
-        and the vertical velocity ``v_down`` (m/s, down); ``reseeds``: the triangle's re-seeds so far (a
-        re-seed says its wind was wrong: the samples before it are forgotten)."""
+        and the vertical velocity ``v_down`` (m/s, down; NaN: the height cannot be followed, and the
+        history starts anew); ``reseeds``: the triangle's re-seeds so far (a re-seed says its wind was
+        wrong: the samples before it are forgotten)."""
+        if not t > self._t_newest:  # time going back (or a repeat): ignored
+            return
+        self._t_newest = t
         if reseeds != self._reseeds:
             self._reseeds = reseeds
             self._hist.clear()
+        if not math.isfinite(v_down):
+            self._hist.clear()
+            self._last = None
+            return
         if self._last is not None:
             t0, vd0 = self._last
-            if not t > t0:
-                return
             self._H -= 0.5 * (vd0 + v_down) * (t - t0)
         self._last = (t, v_down)
         c = V_m - float(d @ v_g)
-        if not (math.isfinite(c) and np.all(np.isfinite(w))):
+        if not (math.isfinite(c) and np.all(np.isfinite(w)) and V_m - c - float(d @ w) >= MIN_V):
             return
         h = self._hist
         h.append((t, self._H, V_m, c, float(d[0]), float(d[1]), float(d[2]), float(w[0]), float(w[1]), float(w[2])))
         while t - h[0][0] > WINDOW_S + PRE_S:
             h.popleft()
-        if t - self._t_look >= STEP_S:
-            self._t_look = t
+        if t - self._t_due >= STEP_S:
+            self._t_due = t
             self.due = t
 
-    def finding(self) -> Finding | None:
-        """The ``blockage`` finding on the airspeed of the last look, or None."""
-        return self._found
+    def finding(self, t: float) -> Finding | None:
+        """The ``blockage`` finding on the airspeed of the last look, or None (also once it is older than
+        ``FRESH_S`` at ``t``, s: the looks stopped)."""
+        return self._found if t - self._t_looked <= FRESH_S else None
 
-    def look(self, rho: float, home: float = 0.0) -> None:
+    def look(self, rho: float, tau_s: float, home: float = 0.0) -> None:
         """Look for a blocked port now (about 0.6 ms: the coordinator calls it between epochs once
-        :attr:`due`); ``rho``: the triangle's noise RMS (m/s; not finite: nothing found); ``home``: its
-        healthy bias (m/s)."""
+        :attr:`due`); ``rho``: the triangle's noise RMS (m/s; not finite: nothing found), ``tau_s`` its
+        correlation time (s), ``home`` its healthy bias (m/s)."""
         self.due = None
-        self._found = self._look(rho, home)
+        if self._hist:
+            self._t_looked = self._hist[-1][0]
+        self._found = self._look(rho, tau_s, home)
 
-    def _look(self, rho: float, home: float) -> Finding | None:
-        self.held = None
+    def _look(self, rho: float, tau_s: float, home: float) -> Finding | None:
         h = self._hist
         if not (math.isfinite(rho) and rho > 0) or len(h) < 10:
             return None
@@ -203,26 +224,26 @@ class AltimeterCheck:
         cand = np.arange(t[0] + PRE_S, t[-1] - MIN_AFTER_S, STEP_S)
         onsets = np.unique(np.searchsorted(t, cand))
         b = c + d @ w[0]  # V_m − d·(v_g − ŵ₀): against the window's first wind
-        V = V_m - b
-        lam, j, cls, r = glr(t, b, H, V, rho * rho, s.tau_s, onsets, home)
-        if j < 0 or lam < s.lam:
-            return None
-        pre = (t >= t[j] - PRE_S) & (t <= t[j])
-        p = predicted_error(cls, H[j + 1:], float(H[j]), V[j + 1:], float(np.mean(V[pre])))
-        if float(np.max(np.abs(p))) < s.floor:
-            return None  # not yet an altimeter: a port blocked in level flight reads true
-        p_now = float(p[-1])
-        self.held = (cls, float(t[j]), p_now)
-        sigma = float(np.sqrt(np.mean(r * r))) if r.size else math.nan
-        return Finding(0, "blockage", p_now, sigma, {
+        lam, j, cls, r, p, V_j = glr(t, b, H, V_m - b, rho * rho, tau_s, onsets, home)
+        if j < 0 or lam < s.lam or float(np.max(np.abs(p))) < s.floor:
+            return None  # (below the floor: not yet an altimeter, a port blocked in level flight reads true)
+        self._memory = (cls, float(H[j]), V_j, float(t[-1]))
+        return Finding(0, "blockage", float(p[-1]), float(np.sqrt(np.mean(r * r))), {
             "port": cls, "since_s": round(float(t[-1] - t[j]), 1), "climbed_m": round(float(H[-1] - H[j]), 1),
-            "per_m": round(G0 / max(float(V[-1]), 1.0), 3), "llr": round(lam, 1)})
+            "llr": round(lam, 1)})
 
-    def ends_offset(self, f: float, sf: float) -> bool:
-        """Is a new airspeed bias ``f ± sf`` (m/s) the reading returning from the blockage found at the
-        last look: opposite in sign to the error it predicts now and within ``2 sf`` or half of it of
-        undoing it."""
-        if self.held is None or not (math.isfinite(f) and math.isfinite(sf)):
+    def ends_offset(self, t: float, f: float, sf: float) -> bool:
+        """Is a new airspeed bias ``f ± sf`` (m/s) at ``t`` the reading returning from the blockage last
+        found (within ``RETURN_MEMORY_S`` of it): opposite in sign to the error that port predicts at
+        the height now, and within ``2 sf`` or half of it of undoing it."""
+        m = self._memory
+        if m is None or t - m[3] > RETURN_MEMORY_S or not (math.isfinite(f) and math.isfinite(sf)):
             return False
-        p = self.held[2]
+        cls, H_j, V_j, _ = m
+        p = float(predicted_error(cls, np.array([self._H]), H_j, np.array([V_j]), V_j)[0])
         return f * p < 0.0 and abs(f + p) <= max(2.0 * sf, 0.5 * abs(p))
+
+    def forget_return(self) -> None:
+        """The blockage's return was seen: it is over, and a later bias is judged on its own."""
+        self._memory = None
+        self._found = None

@@ -120,8 +120,9 @@ class VehicleEstimator:
         self.onset = OnsetAnchor(s.airspeed_hypothesis.onset_window_s) if self.learn else None
         """The airspeed's residual against the model before an onset the airspeed hypothesis confirms."""
         self.sag = SagCheck(s.sag) if self.learn and s.has("sag_check") else None
-        self.altimeter = AltimeterCheck(s.altimeter) if s.has("altimeter_check") and s.has("wind_check") else None
         """The airspeed's drops against the model, and the spread of them measured on this flight."""
+        self.altimeter = AltimeterCheck(s.altimeter) if s.has("altimeter_check") and s.has("wind_check") else None
+        """The airspeed against the height climbed: a blocked port (needs the wind triangle)."""
         self.first_value: dict[int, float] = {}
         self.moved: set[int] = set()
         """Air-data channels whose reading has moved from its first value: the others are absent."""
@@ -198,9 +199,9 @@ class VehicleEstimator:
     def _housekeeping(self, out: list[Output]) -> None:
         """The periodic work that decides nothing — a sensor refit (one channel per call, a few ms
         each), the sag check's refit (about 2 ms), the altimeter check's look (about 0.6 ms) and the
-        status — in a call between epochs (none
-        open, none decided in it), so that it never delays an estimate: an open epoch's last input may be the very next sample (unless it
-        has waited :data:`HOUSEKEEPING_WAIT_S` of vehicle time for such a call)."""
+        status — in a call between epochs (none open, none decided in it), so that it never delays an
+        estimate: an open epoch's last input may be the very next sample (unless it has waited
+        :data:`HOUSEKEEPING_WAIT_S` of vehicle time for such a call)."""
         t = self.t_last
         bank = self.sensors
         refit = bank is not None and bank.refits_due
@@ -223,7 +224,7 @@ class VehicleEstimator:
             assert self.altimeter is not None
             drift = self.parts.drift if self.parts is not None else None
             if drift is not None:
-                self.altimeter.look(drift.triangle.turbulence, drift.home_now)
+                self.altimeter.look(drift.triangle.turbulence, drift.triangle.tau_s, drift.home_now)
             else:
                 self.altimeter.due = None
         if late >= 0 and (not decided or late >= HOUSEKEEPING_WAIT_S):
@@ -598,7 +599,7 @@ class VehicleEstimator:
         p.drift.update(s.t, np.array((s.vn, s.ve, vd)), air[1], self.latest[3][1], self.latest[4][1], att[1],
                        p.main.dmae.nf_x(1), p.main.dmae.nf_x(2), not self.alerts.raised(0))
         if self.altimeter is not None:
-            self.altimeter.note(s.t, air[1], p.drift.last[0], np.array((s.vn, s.ve, vd)), p.drift.last[1], vd,
+            self.altimeter.note(s.t, air[1], p.drift.last[0], np.array((s.vn, s.ve, vd)), p.drift.last[1], s.vd,
                                 p.drift.triangle.reseeds)
 
     # ---- decisions ----------------------------------------------------------------------------
@@ -622,7 +623,7 @@ class VehicleEstimator:
                 p.drift.release(a.release)
             if self.onset is not None:
                 self.onset.follow(p.airspeed.winning)
-            if a.finding is not None and (self._sag_returns(t, a.finding) or self._altimeter_returns(a.finding)
+            if a.finding is not None and (self._sag_returns(t, a.finding) or self._altimeter_returns(t, a.finding)
                                           or self._drift_returns(a.finding)):
                 p.airspeed.rearm(*p.airspeed.dmae.on_measurement({0: (a.finding.bias, a.finding.sigma)}), None)
             elif a.finding is not None and not self._onset_gust(t, a.finding,
@@ -643,7 +644,7 @@ class VehicleEstimator:
             elif sg is not None:
                 others.setdefault(0, sg)
         if self.altimeter is not None and 0 in self.fault_channels:
-            al = self.altimeter.finding()
+            al = self.altimeter.finding(t)
             if al is not None:
                 others.setdefault(0, al)
         if p.drift is not None:
@@ -652,7 +653,7 @@ class VehicleEstimator:
                 others.setdefault(0, d)
         findings = isolate(m.fault, f_alert, fs, p.main.z, p.main.floors)
         if p.airspeed is None and 0 in findings and (self._sag_returns(t, findings[0])
-                                                     or self._altimeter_returns(findings[0])
+                                                     or self._altimeter_returns(t, findings[0])
                                                      or self._drift_returns(findings[0])):
             del findings[0]  # the main model calls the airspeed: back to no-fault with the return
             p.main.dmae.rearm(*p.main.dmae.on_measurement({0: (f[0], fs[0])}))
@@ -744,14 +745,17 @@ class VehicleEstimator:
         self.counters.extra.add("sag_returns")
         return True
 
-    def _altimeter_returns(self, fd: Finding) -> bool:
+    def _altimeter_returns(self, t: float, fd: Finding) -> bool:
         """A new airspeed bias is the reading returning from the blocked port the altimeter check found and
         the airspeed's ``blockage`` alert stands for (:meth:`~.altimeter.AltimeterCheck.ends_offset`): no new
         fault (counted ``altimeter_returns``). The return from another part's alert is that part's (a
         drift alert's return puts the triangle's bias back home)."""
         if (self.altimeter is None or fd.kind != "bias" or self.alerts.kind(0) != "blockage"
-                or not self.altimeter.ends_offset(fd.bias, fd.sigma)):
+                or not self.altimeter.ends_offset(t, fd.bias, fd.sigma)):
             return False
+        self.altimeter.forget_return()
+        if self.parts is not None and self.parts.drift is not None:
+            self.parts.drift.returned()  # the triangle's bias took in the blockage: back home
         self.counters.extra.add("altimeter_returns")
         return True
 

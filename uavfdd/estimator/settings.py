@@ -160,13 +160,11 @@ class AltimeterSettings:
     """The log-likelihood ratio a blockage needs (nats; eq. A3 of :mod:`~uavfdd.estimator.altimeter`:
     12.5 is a 5σ test of one look, the rest pays for the 30 onsets and the two ports searched)."""
     floor: float = 2.0
-    """m/s: the smallest error the blocked port must predict."""
-    tau_s: float = 3.0
-    """s: the correlation time of the wind triangle's noise (its own, ``WindTriangle.tau_s``)."""
+    """m/s: the smallest error the blocked port must predict at some time since its onset."""
 
     def __post_init__(self) -> None:
         checks.finite(self, "estimator.altimeter")
-        checks.positive(self, "estimator.altimeter", "lam", "floor", "tau_s")
+        checks.positive(self, "estimator.altimeter", "lam", "floor")
 
 
 @dataclass(frozen=True)
