@@ -261,9 +261,9 @@ def test_a_restart_drops_a_held_sag_and_a_reboot_the_history():
     check.restart()
     assert not check.holding and not check.ends_offset(t, +4.0, 0.5)
     assert check.ready  # the scales stay
-    n = len(check._hist)
+    n = check.history_n
     check.note(1.0, 0.0, True)  # boot time went back
-    assert n > 100 and len(check._hist) == 0 and check._t_fit == -math.inf
+    assert n > 100 and check.history_n == 0 and check._t_fit == -math.inf
 
 
 def test_a_kept_airspeed_alert_is_cleared_after_kept_max_s(monkeypatch):

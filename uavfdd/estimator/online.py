@@ -198,7 +198,7 @@ class VehicleEstimator:
 
     def _housekeeping(self, out: list[Output]) -> None:
         """The periodic work that decides nothing — a sensor refit (one channel per call, a few ms
-        each), the sag check's refit (about 2 ms), the altimeter check's look (about 0.6 ms) and the
+        each), the sag check's refit (0.2 ms), the altimeter check's look (about 0.6 ms) and the
         status — in a call between epochs (none open, none decided in it), so that it never delays an
         estimate: an open epoch's last input may be the very next sample (unless it has waited
         :data:`HOUSEKEEPING_WAIT_S` of vehicle time for such a call)."""
