@@ -28,7 +28,7 @@ def _pressure_reading(kind: str, h: np.ndarray, V: np.ndarray) -> np.ndarray:
 
 
 @pytest.mark.parametrize("kind,cls", [("static", "static"), ("trapped", "total")])
-def test_the_error_a_blocked_port_predicts_is_the_pressures_to_first_order(kind, cls):
+def test_the_error_a_blocked_port_predicts_is_the_simulators_pressures(kind, cls):
     # a 20 m climb at a varying airspeed: (A1)/(A2) against the simulator's exact pressure model
     n = 100
     h = np.linspace(0.0, 20.0, n)
@@ -70,14 +70,19 @@ def _flight(seconds: float, rng: np.random.Generator, rho: float):
     return t, vd, V, H, noise
 
 
+def _blocked(cls: str, t: np.ndarray, V: np.ndarray, H: np.ndarray, t_on: float, t_off: float = math.inf):
+    """The triangle's bias of a port blocked from ``t_on`` to ``t_off`` (the simulator's pressures)."""
+    e = np.zeros(t.size)
+    on = (t >= t_on) & (t < t_off)
+    e[on] = _pressure_reading("static" if cls == "static" else "trapped", H[on], V[on]) - V[on]
+    return e
+
+
 @pytest.mark.parametrize("cls", ["static", "total"])
 def test_a_blocked_port_is_found_with_its_class_and_onset(cls):
     rng = np.random.default_rng(3)
     t, vd, V, H, noise = _flight(120.0, rng, 0.6)
-    on = t >= 30.0
-    j = int(np.argmax(on))
-    e = np.zeros(t.size)  # the port blocked at 30 s, by the simulator's pressures (a sealed line's too)
-    e[j:] = _pressure_reading("static" if cls == "static" else "trapped", H[j:], V[j:]) - V[j:]
+    e = _blocked(cls, t, V, H, 30.0)  # by the simulator's pressures (a sealed line's speed part too)
     found = _feed(AltimeterCheck(AltimeterSettings()), t, e + noise, V, vd, 0.6)
     first = next(k for k, f in enumerate(found) if f is not None)
     f = found[first]
@@ -102,14 +107,6 @@ def test_a_step_is_no_blockage():
     t, vd, V, H, noise = _flight(120.0, rng, 0.6)
     found = _feed(AltimeterCheck(AltimeterSettings()), t, noise + np.where(t >= 30.0, 4.0, 0.0), V, vd, 0.6)
     assert not any(found)
-
-
-def _blocked(cls: str, t: np.ndarray, V: np.ndarray, H: np.ndarray, t_on: float, t_off: float = math.inf):
-    """The triangle's bias of a port blocked from ``t_on`` to ``t_off`` (the simulator's pressures)."""
-    e = np.zeros(t.size)
-    on = (t >= t_on) & (t < t_off)
-    e[on] = _pressure_reading("static" if cls == "static" else "trapped", H[on], V[on]) - V[on]
-    return e
 
 
 def test_a_port_that_clears_is_no_blockage_and_its_return_is_known():
