@@ -176,7 +176,7 @@ def test_odd_input_loses_nothing_else():
         if check.due is not None:
             check.look(0.6, TAU_S)
     # the height could not be followed through the gap: the history starts after it, the height finite
-    assert check._hist[0][0] >= 42.5 and math.isfinite(check._H)
+    assert check._hist.first(0) >= 42.5 and math.isfinite(check._H)
     n = len(check._hist)
     check.note(50.0, 22.0, d, np.array([-30.0, 0.0, 0.0]), w, 0.0)  # flying backwards: not looked at
     check.note(51.0, 22.0, d, np.array([22.0, 0.0, 0.0]), np.full(3, math.nan), 0.0)  # no wind yet: neither

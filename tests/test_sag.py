@@ -263,7 +263,11 @@ def test_a_restart_drops_a_held_sag_and_a_reboot_the_history():
     assert check.ready  # the scales stay
     n = check.history_n
     check.note(1.0, 0.0, True)  # boot time went back
-    assert n > 100 and check.history_n == 0 and check._t_fit == -math.inf
+    assert n > 100 and check.history_n == 0
+    smooth = check.settings.smooth
+    for k in range(1, smooth):
+        check.note(1.0 + 0.1 * k, 0.0, True)
+    assert check.due == pytest.approx(1.0 + 0.1 * (smooth - 1))  # a refit anew at the first smoothed reading
 
 
 def test_a_kept_airspeed_alert_is_cleared_after_kept_max_s(monkeypatch):

@@ -17,12 +17,18 @@ from uavfdd.estimator.alerts import AlertTracker
 from uavfdd.estimator.findings import Finding
 from uavfdd.estimator.online import VehicleEstimator
 from uavfdd.estimator.sensors import (
+    LAG_WINDOW_S,
+    TAUS,
     SensorLearner,
     fit_lag,
     fit_sensor,
+    lag_costs,
+    lagged,
     merge_copies,
+    moving_sum,
     resolution,
     robust_var,
+    trimmed_ms,
     variogram_fit,
 )
 from uavfdd.estimator.settings import EstimatorSettings
@@ -76,6 +82,18 @@ def test_lag_recovered_from_manoeuvres() -> None:
     fit, _ = fit_lag(np.diff(y), np.diff(x), h)
     assert fit == pytest.approx(tau, rel=0.1)
     assert fit_lag(np.diff(x + RNG.standard_normal(t.size) * 0.05), np.diff(x), h)[0] < 0.05  # no lag
+
+
+def test_all_lags_at_once_give_the_numbers_of_one_lag_at_a_time() -> None:
+    """The compiled pass over every τ (lag_costs) against lagged, moving_sum and trimmed_ms per τ:
+    the same numbers to the last bit, on four sizes and rates (seed fixed)."""
+    r = np.random.default_rng(5)
+    for n, h in ((40, 0.1), (3000, 0.1), (777, 0.05), (1200, 0.02)):
+        dm = r.standard_normal(n) * 0.05
+        dy = np.round(lagged(dm, h, 0.3) + r.standard_normal(n) * 0.1, 2)
+        L = max(1, min(int(round(LAG_WINDOW_S / h)), n // 4))
+        want = [trimmed_ms(moving_sum(dy - lagged(dm, h, t), L)) for t in TAUS]
+        assert np.array_equal(lag_costs(dy, dm, h, TAUS, L), want)
 
 
 def test_copies_are_folded_and_told_from_quantised_repeats() -> None:
@@ -356,3 +374,20 @@ def test_the_sitl_flights_with_default_settings() -> None:
         assert res["false_alarms"] == 0 and res["end_alerts"] == 0 and r.errors == 0, (name, r.alerts)
         for d in res["detected"]:
             assert d["detected"] and d["delay_s"] <= 3.0 and d["held_after_s"] <= GRACE_S, (name, d)
+
+
+def test_the_warm_up_loads_the_sensor_refits_kernel() -> None:
+    """A fresh process: after the monitor's warm-up the refit's compiled kernel is loaded, so the first
+    refit, minutes into a flight, does not compile (numba loads a kernel only on its first call)."""
+    import subprocess
+    import sys
+
+    code = ("from uavfdd.estimator.settings import EstimatorSettings\n"
+            "from uavfdd.estimator import sensors\n"
+            "from uavfdd.monitor.warm_up import warm_up_estimator, kernels_cached\n"
+            "assert not sensors.lag_windows.signatures\n"
+            "warm_up_estimator(EstimatorSettings())\n"
+            "print(len(sensors.lag_windows.signatures), kernels_cached())\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split() == ["1", "True"]

@@ -45,12 +45,13 @@ metre even at 80 m/s, far more than the wind changes with height.
 from __future__ import annotations
 
 import math
-from collections import deque
 
 import numpy as np
 
+from .columns import Columns
 from .findings import Finding
 from .model import G0
+from .periodic import Periodic
 from .settings import AltimeterSettings
 
 WINDOW_S = 60.0
@@ -145,9 +146,11 @@ def glr(t: np.ndarray, b: np.ndarray, H: np.ndarray, V: np.ndarray, rho2: float,
 class AltimeterCheck:
     """One vehicle's recent triangle biases and heights, and the blocked port they show (a finding)."""
 
-    def __init__(self, settings: AltimeterSettings) -> None:
+    def __init__(self, settings: AltimeterSettings, phase: float = 0.0) -> None:
+        """``phase``: the vehicle's share of the period between looks (:func:`.periodic.phase_of`)."""
         self.settings = settings
-        self._hist: deque[tuple[float, ...]] = deque()
+        self._looks = Periodic(STEP_S, phase)
+        self._hist = Columns(10)
         """(t, H, V_m, V_m − d·v_g, d, ŵ) of every GNSS sample of the last ``WINDOW_S + PRE_S``."""
         self.restart()
 
@@ -158,7 +161,7 @@ class AltimeterCheck:
         self._last: tuple[float, float] | None = None  # (t, v_d) of the previous sample the height used
         self._t_newest = -math.inf
         self._reseeds = 0
-        self._t_due = -math.inf  # when the last look was scheduled
+        self._looks.reset()
         self._t_looked = -math.inf  # the time of the newest sample at the last look
         self._found: Finding | None = None
         self._memory: tuple[str, float, float, float] | None = None
@@ -191,11 +194,10 @@ class AltimeterCheck:
         if not (math.isfinite(c) and np.all(np.isfinite(w)) and V_m - c - float(d @ w) >= MIN_V):
             return
         h = self._hist
-        h.append((t, self._H, V_m, c, float(d[0]), float(d[1]), float(d[2]), float(w[0]), float(w[1]), float(w[2])))
-        while t - h[0][0] > WINDOW_S + PRE_S:
-            h.popleft()
-        if t - self._t_due >= STEP_S:
-            self._t_due = t
+        h.append(t, self._H, V_m, c, float(d[0]), float(d[1]), float(d[2]), float(w[0]), float(w[1]), float(w[2]))
+        while t - h.first(0) > WINDOW_S + PRE_S:
+            h.forget(1)
+        if self._looks.tick(t):
             self.due = t
 
     def finding(self, t: float) -> Finding | None:
@@ -204,19 +206,19 @@ class AltimeterCheck:
         return self._found if t - self._t_looked <= FRESH_S else None
 
     def look(self, rho: float, tau_s: float, home: float = 0.0) -> None:
-        """Look for a blocked port now (about 0.6 ms: the coordinator calls it between epochs once
+        """Look for a blocked port now (0.6–0.7 ms: the coordinator calls it between epochs once
         :attr:`due`); ``rho``: the triangle's noise RMS (m/s; not finite: nothing found), ``tau_s`` its
         correlation time (s), ``home`` its healthy bias (m/s)."""
         self.due = None
-        if self._hist:
-            self._t_looked = self._hist[-1][0]
+        if len(self._hist):
+            self._t_looked = self._hist.last(0)
         self._found = self._look(rho, tau_s, home)
 
     def _look(self, rho: float, tau_s: float, home: float) -> Finding | None:
         h = self._hist
         if not (math.isfinite(rho) and rho > 0) or len(h) < 10:
             return None
-        arr = np.array(h)
+        arr = np.column_stack([h.view(i) for i in range(10)])
         t, H, V_m, c, d, w = arr[:, 0], arr[:, 1], arr[:, 2], arr[:, 3], arr[:, 4:7], arr[:, 7:10]
         if t[-1] - t[0] < PRE_S + MIN_AFTER_S:
             return None

@@ -50,6 +50,7 @@ from .heal import HealMemory
 from .late_join import LateJoin
 from .main import MainModel
 from .onset import OnsetAnchor
+from .periodic import phase_of
 from .sag import SagCheck
 from .sensors import UNKNOWN, SensorBank
 from .settings import EstimatorSettings
@@ -111,17 +112,19 @@ class VehicleEstimator:
         self.R0 = self.settings.noise()[1]
         s = self.settings
         self.learn = s.has("sensors")
+        self.phase = phase_of(sysid)
+        """This vehicle's share of each period of its refits and looks (:mod:`.periodic`)."""
         self.stuck = StuckDetector(s.stuck, self.counters.extra) if s.has("stuck") else None
         self.vehicle_file = vehicle_file or VehicleSettings()
         self.vehicle_note = ""
         """Why the vehicle file is not used (empty while it is, or there is none)."""
-        self.sensors = SensorBank(s.sensors, self.vehicle_file.start()) if (self.learn or self.stuck) else None
+        self.sensors = SensorBank(s.sensors, self.vehicle_file.start(), self.phase) if (self.learn or self.stuck) else None
         """The sensors learned from this vehicle's data, and the model's running prediction."""
         self.onset = OnsetAnchor(s.airspeed_hypothesis.onset_window_s) if self.learn else None
         """The airspeed's residual against the model before an onset the airspeed hypothesis confirms."""
-        self.sag = SagCheck(s.sag) if self.learn and s.has("sag_check") else None
+        self.sag = SagCheck(s.sag, self.phase) if self.learn and s.has("sag_check") else None
         """The airspeed's drops against the model, and the spread of them measured on this flight."""
-        self.altimeter = AltimeterCheck(s.altimeter) if s.has("altimeter_check") and s.has("wind_check") else None
+        self.altimeter = AltimeterCheck(s.altimeter, self.phase) if s.has("altimeter_check") and s.has("wind_check") else None
         """The airspeed against the height climbed: a blocked port (needs the wind triangle)."""
         self.first_value: dict[int, float] = {}
         self.moved: set[int] = set()
@@ -197,8 +200,8 @@ class VehicleEstimator:
         return out
 
     def _housekeeping(self, out: list[Output]) -> None:
-        """The periodic work that decides nothing — a sensor refit (one channel per call, a few ms
-        each), the sag check's refit (0.2 ms), the altimeter check's look (about 0.6 ms) and the
+        """The periodic work that decides nothing — a sensor refit (one channel per call, 0.7–1 ms
+        each), the sag check's refit (0.2 ms), the altimeter check's look (0.6–0.7 ms) and the
         status — in a call between epochs (none open, none decided in it), so that it never delays an
         estimate: an open epoch's last input may be the very next sample (unless it has waited
         :data:`HOUSEKEEPING_WAIT_S` of vehicle time for such a call)."""

@@ -35,14 +35,15 @@ undoes the sag it held (:meth:`SagCheck.ends_offset`) is the sensor returning, n
 from __future__ import annotations
 
 import math
-from array import array
 from collections import deque
 from collections.abc import Callable
 
 import numpy as np
 
+from .columns import Columns
 from .findings import Finding
 from .onset import persists
+from .periodic import Periodic
 from .sensors import MAD_TO_SIGMA
 from .settings import SagSettings
 
@@ -71,20 +72,19 @@ RETURNING_S = 5.0
 class SagCheck:
     """One vehicle's airspeed residual history, the drop scales measured from it, and a sag it holds."""
 
-    def __init__(self, settings: SagSettings) -> None:
+    def __init__(self, settings: SagSettings, phase: float = 0.0) -> None:
+        """``phase``: the vehicle's share of a refit period (:func:`.periodic.phase_of`)."""
         self.settings = settings
         s = settings
         self._raw: deque[tuple[float, float]] = deque(maxlen=s.smooth)
         self._recent: deque[tuple[float, float, float]] = deque()
         """(t, r̄, ȳ) of every reading of the last windows, for the test (ȳ: the reading smoothed alike)."""
-        self._hist_t = array("d")
-        self._hist_r = array("d")
-        self._h0 = 0  # the first of them within history_s of the newest
-        """t and r̄ of the readings that may teach, over ``history_s``, for the scales (flat buffers: a
+        self._hist = Columns(2)
+        """(t, r̄) of the readings that may teach, over ``history_s``, for the scales (flat buffers: a
         refit reads them without a copy: 0.46 → 0.19 ms per refit of 3,000 readings)."""
         self.scales: dict[float, tuple[int, float]] = {}
         """Per window (s): the readings it spans and the robust σ of its drops (m/s)."""
-        self._t_fit = -math.inf
+        self._refits = Periodic(s.refit_s, phase)
         self.due: float | None = None
         """Since when a refit of the scales is due (None: none is)."""
         self._payload: dict[str, object] | None = None
@@ -109,11 +109,11 @@ class SagCheck:
         """A new airspeed reading ``y`` (m/s; ``r`` where not given) and its residual ``r`` (m/s) at
         ``t``; ``use``: it may teach the scales."""
         s = self.settings
-        if self._hist_t and t < self._hist_t[-1]:  # time went back (a reboot): a new history, refit anew
-            del self._hist_t[:], self._hist_r[:]
-            self._h0 = 0
+        hist = self._hist
+        if len(hist) and t < hist.last(0):  # time went back (a reboot): a new history, refit anew
+            hist.clear()
             self._recent.clear()
-            self._t_fit = -math.inf
+            self._refits.reset()
         self._raw.append((r, r if y is None else y))
         if len(self._raw) < s.smooth:
             return
@@ -125,18 +125,10 @@ class SagCheck:
         while t - rec[0][0] > horizon:
             rec.popleft()
         if use:
-            ht, hr = self._hist_t, self._hist_r
-            ht.append(t)
-            hr.append(rb)
-            k = self._h0
-            while t - ht[k] > s.history_s:
-                k += 1
-            if k > len(ht) // 2:  # forget the readings older than history_s, now and then
-                del ht[:k], hr[:k]
-                k = 0
-            self._h0 = k
-        if t - self._t_fit >= s.refit_s:
-            self._t_fit = t
+            hist.append(t, rb)
+            while t - hist.first(0) > s.history_s:
+                hist.forget(1)
+        if self._refits.tick(t):
             self.due = t
 
     def refit(self) -> None:
@@ -144,9 +136,7 @@ class SagCheck:
         coordinator calls it between epochs once :attr:`due`)."""
         self.due = None
         self._payload = None
-        k = self._h0
-        t = np.frombuffer(self._hist_t, dtype=float)[k:]
-        r = np.frombuffer(self._hist_r, dtype=float)[k:]
+        t, r = self._hist.view(0), self._hist.view(1)
         if t.size < 2 or t[-1] - t[0] < self.settings.min_history_s:
             self.scales = {}
             return
@@ -162,7 +152,7 @@ class SagCheck:
     @property
     def history_n(self) -> int:
         """Readings in the history the scales are measured from."""
-        return len(self._hist_t) - self._h0
+        return len(self._hist)
 
     @property
     def ready(self) -> bool:

@@ -19,14 +19,20 @@ import threading
 import time
 from typing import Any
 
+import numpy as np
+
 from ..estimator.alerts import AlertSettings
 from ..estimator.fleet import build_estimator
+from ..estimator.sensors import fit_lag
 from ..estimator.settings import EstimatorSettings
 from ..samples import Airspeed, AngleOfAttack, Attitude, Heartbeat, Imu
 from .notices import ERROR, Notice, NoticeBoard
 
 ONLINE_KERNELS = ("init_state", "make_work", "predict1", "update1", "decide_step", "_reinit_af")
 """The kernels the online estimator calls (their callees are compiled, and cached, with them)."""
+SENSOR_KERNELS = ("lag_windows",)
+"""The kernels of :mod:`uavfdd.estimator.sensors`, which a sensor refit calls (minutes into a flight:
+compiled there, they would stall the estimates for a second)."""
 COMPILE_TIMEOUT_S = 1800.0
 """Host seconds the child compiling the kernels may take before it is given up (then they compile here)."""
 
@@ -49,6 +55,7 @@ def warm_up_estimator(settings: EstimatorSettings, alerts: AlertSettings | None 
             est.feed(Airspeed(t, 255, v))
             est.feed(AngleOfAttack(t, 255, 0.0))
     est.flush()
+    fit_lag(np.zeros(64), np.zeros(64), 0.1)  # the sensor refits' kernel (no refit comes in 1.5 s)
     return est.counters.epochs
 
 
@@ -57,9 +64,10 @@ def kernels_cached() -> bool | None:
     this source, False if they must be compiled, None if that cannot be told (numba's cache internals
     changed)."""
     try:
-        from ..estimator import kernel
+        from ..estimator import kernel, sensors
 
-        return all(bool(getattr(kernel, name)._cache._cache_file._load_index()) for name in ONLINE_KERNELS)
+        return all(bool(getattr(mod, name)._cache._cache_file._load_index())
+                   for mod, names in ((kernel, ONLINE_KERNELS), (sensors, SENSOR_KERNELS)) for name in names)
     except Exception:  # noqa: BLE001 - private numba API: unknown is an answer
         return None
 

@@ -1,0 +1,51 @@
+"""The flat-buffer history the refits read (:class:`uavfdd.estimator.columns.Columns`), against a
+deque doing the same by hand."""
+
+from __future__ import annotations
+
+from collections import deque
+
+import numpy as np
+
+from uavfdd.estimator.columns import Columns
+
+
+def test_keep_holds_the_newest_rows_oldest_first() -> None:
+    c = Columns(2, keep=4)
+    for k in range(11):  # past two compactions of the buffers
+        c.append(float(k), -float(k))
+    assert len(c) == 4
+    assert c.view(0).tolist() == [7.0, 8.0, 9.0, 10.0]
+    assert c.view(1).tolist() == [-7.0, -8.0, -9.0, -10.0]
+    assert c.first(0) == 7.0 and c.last(1) == -10.0
+
+
+def test_random_appends_and_forgets_match_a_deque() -> None:
+    """2,000 random operations (seed fixed): every view equals the deque's rows."""
+    rng = np.random.default_rng(3)
+    c, ref = Columns(3, keep=50), deque(maxlen=50)
+    for step in range(2000):
+        if rng.random() < 0.8:
+            row = tuple(rng.standard_normal(3))
+            c.append(*row)
+            ref.append(row)
+        else:
+            n = int(rng.integers(0, 8))
+            c.forget(n)
+            for _ in range(min(n, len(ref))):
+                ref.popleft()
+        assert len(c) == len(ref)
+        if step % 50 == 0 or not ref:
+            for i in range(3):
+                assert c.view(i).tolist() == [r[i] for r in ref]
+    c.clear()
+    assert len(c) == 0 and c.view(0).size == 0
+
+
+def test_a_view_is_the_buffer_itself() -> None:
+    """A refit reads the rows without a copy: the view shares the buffer's memory."""
+    c = Columns(1)
+    for k in range(100):
+        c.append(float(k))
+    v = c.view(0)
+    assert not v.flags.owndata and v.tolist() == [float(k) for k in range(100)]

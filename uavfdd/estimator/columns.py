@@ -1,0 +1,58 @@
+"""Recent rows of a few float columns in flat buffers, which a refit reads as arrays without a copy.
+
+The checks that refit from a history (a sensor's readings, the sag check's residuals, the altimeter
+check's GNSS samples) append one row per sample and read whole columns now and then. A deque of
+Python floats or tuples costs most at the read: 3,000 floats scattered in memory took 0.2–0.7 ms to
+become an array, three of them per sensor refit, where a view of a flat buffer costs nothing.
+"""
+
+from __future__ import annotations
+
+from array import array
+
+import numpy as np
+
+
+class Columns:
+    """Rows of ``width`` floats, oldest first; ``keep``: at most this many rows are kept (None: all
+    until :meth:`forget`)."""
+
+    def __init__(self, width: int, keep: int | None = None) -> None:
+        self.keep = keep
+        self._cols = [array("d") for _ in range(width)]
+        self._k = 0  # the first row kept
+
+    def __len__(self) -> int:
+        return len(self._cols[0]) - self._k
+
+    def append(self, *row: float) -> None:
+        """One row (``width`` values); the oldest goes where more than ``keep`` would be kept."""
+        for c, v in zip(self._cols, row, strict=True):
+            c.append(v)
+        if self.keep is not None and len(self) > self.keep:
+            self.forget(len(self) - self.keep)
+
+    def forget(self, n: int) -> None:
+        """Forget the ``n`` oldest rows (their memory is given back now and then, not at each call)."""
+        self._k += min(max(n, 0), len(self))
+        if self._k > len(self._cols[0]) // 2:
+            for c in self._cols:
+                del c[: self._k]
+            self._k = 0
+
+    def clear(self) -> None:
+        for c in self._cols:
+            del c[:]
+        self._k = 0
+
+    def view(self, i: int) -> np.ndarray:
+        """Column ``i``'s rows, oldest first: a view, to be let go of before the next :meth:`append`."""
+        return np.frombuffer(self._cols[i], dtype=float)[self._k:]
+
+    def first(self, i: int) -> float:
+        """Column ``i`` of the oldest row (the rows must not be empty)."""
+        return self._cols[i][self._k]
+
+    def last(self, i: int) -> float:
+        """Column ``i`` of the newest row (the rows must not be empty)."""
+        return self._cols[i][-1]
