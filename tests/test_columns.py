@@ -6,6 +6,7 @@ from __future__ import annotations
 from collections import deque
 
 import numpy as np
+import pytest
 
 from uavfdd.estimator.columns import Columns
 
@@ -42,10 +43,28 @@ def test_random_appends_and_forgets_match_a_deque() -> None:
     assert len(c) == 0 and c.view(0).size == 0
 
 
-def test_a_view_is_the_buffer_itself() -> None:
-    """A refit reads the rows without a copy: the view shares the buffer's memory."""
-    c = Columns(1)
-    for k in range(100):
-        c.append(float(k))
+def test_a_view_shares_the_buffer_and_stays_a_snapshot_across_appends() -> None:
+    """A refit reads the rows without a copy (the view is the buffer's memory); a view held while rows
+    come (or go) keeps what it saw, and the columns go on together, never raising."""
+    c = Columns(2, keep=60)
+    for k in range(50):
+        c.append(float(k), 2.0 * k)
     v = c.view(0)
-    assert not v.flags.owndata and v.tolist() == [float(k) for k in range(100)]
+    assert np.shares_memory(v, np.frombuffer(c._cols[0], dtype=float))
+    for k in range(50, 200):  # grows past keep: forgets and gives memory back while v is held
+        c.append(float(k), 2.0 * k)
+    assert v.tolist() == [float(k) for k in range(50)]
+    assert c.view(0).tolist() == [float(k) for k in range(140, 200)]
+    assert c.view(1).tolist() == [2.0 * k for k in range(140, 200)]
+    c.clear()
+    assert v[-1] == 49.0 and len(c) == 0
+
+
+def test_a_bad_row_changes_nothing() -> None:
+    c = Columns(3)
+    c.append(1.0, 2.0, 3.0)
+    with pytest.raises(ValueError):
+        c.append(1.0, 2.0)
+    with pytest.raises(TypeError):
+        c.append(4.0, None, 6.0)  # type: ignore[arg-type]
+    assert len(c) == 1 and [c.view(i).tolist() for i in range(3)] == [[1.0], [2.0], [3.0]]

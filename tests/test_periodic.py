@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from uavfdd.estimator.periodic import Periodic, phase_of
+from uavfdd.estimator.periodic import PHASE_SPAN_S, Periodic, phase_of
 
 
 def _due_times(p: Periodic, t: np.ndarray) -> list[float]:
@@ -24,6 +24,31 @@ def test_a_phase_delays_the_first_turn_by_its_share_of_the_period() -> None:
     assert _due_times(p, np.arange(0, 50) * 0.1) == [1.0, 3.0]
     p.reset()  # a restart: a first chance again, at its phase
     assert _due_times(p, 100.0 + np.arange(0, 30) * 0.1) == [101.0]
+
+
+def test_without_a_phase_it_is_the_rule_it_replaced() -> None:
+    """Phase 0 against ``t − t_last ≥ period`` (``t_last = −inf`` at first and after a restart) on
+    2,000 random chances (seed fixed): time going back, repeats, NaN and restarts included."""
+    rng = np.random.default_rng(8)
+    p, last = Periodic(2.0), -np.inf
+    t = 0.0
+    for _ in range(2000):
+        u = rng.random()
+        if u < 0.02:
+            p.reset()
+            last = -np.inf
+            continue
+        t = float("nan") if u < 0.04 else max(0.0, t + rng.normal(0.3, 0.5)) if not np.isnan(t) else 5.0
+        want = t - last >= 2.0
+        if want:
+            last = t
+        assert p.tick(t) == want
+
+
+def test_a_long_period_waits_at_most_its_share_of_the_span() -> None:
+    """A job of a 10¹² s period (one that runs once) is not put off by its period's share."""
+    p = Periodic(1e12, 0.5)
+    assert _due_times(p, np.arange(0, 200) * 0.1) == [round(0.5 * PHASE_SPAN_S, 6)]
 
 
 def test_vehicle_one_has_no_phase_and_any_fleet_is_spread_evenly() -> None:

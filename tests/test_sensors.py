@@ -94,6 +94,13 @@ def test_all_lags_at_once_give_the_numbers_of_one_lag_at_a_time() -> None:
         L = max(1, min(int(round(LAG_WINDOW_S / h)), n // 4))
         want = [trimmed_ms(moving_sum(dy - lagged(dm, h, t), L)) for t in TAUS]
         assert np.array_equal(lag_costs(dy, dm, h, TAUS, L), want)
+    dm[280:290] = [np.inf, -np.inf, np.nan, 0.0, np.inf, 1.0, np.nan, np.inf, -np.inf, 0.0]  # bad data alike
+    dm[1000] = np.inf
+    with np.errstate(invalid="ignore"):  # inf − inf in the sums: NaN, as it should be
+        want = [trimmed_ms(moving_sum(dy - lagged(dm, h, t), L)) for t in TAUS]
+    assert np.array_equal(lag_costs(dy, dm, h, TAUS, L), want, equal_nan=True)
+    with pytest.raises(ValueError):
+        lag_costs(dy[:300], dm[:290], h, TAUS, L)
 
 
 def test_copies_are_folded_and_told_from_quantised_repeats() -> None:

@@ -15,7 +15,11 @@ import numpy as np
 
 class Columns:
     """Rows of ``width`` floats, oldest first; ``keep``: at most this many rows are kept (None: all
-    until :meth:`forget`)."""
+    until :meth:`forget`).
+
+    A :meth:`view` shares the buffer's memory. A buffer that a view still holds cannot grow in
+    place, so the rows then go on in a copy and the view keeps what it saw: a view is a snapshot,
+    never an error, and the columns never part (every change is to all of them or to none)."""
 
     def __init__(self, width: int, keep: int | None = None) -> None:
         self.keep = keep
@@ -27,26 +31,32 @@ class Columns:
 
     def append(self, *row: float) -> None:
         """One row (``width`` values); the oldest goes where more than ``keep`` would be kept."""
-        for c, v in zip(self._cols, row, strict=True):
-            c.append(v)
+        cols = self._cols
+        if len(row) != len(cols):
+            raise ValueError(f"a row of {len(cols)} values expected, got {len(row)}")
+        values = [float(v) for v in row]  # a value that is no number fails here, before any column grows
+        for i, v in enumerate(values):
+            try:
+                cols[i].append(v)
+            except BufferError:  # a view holds this buffer: the rows go on in a copy
+                cols[i] = array("d", cols[i])
+                cols[i].append(v)
         if self.keep is not None and len(self) > self.keep:
             self.forget(len(self) - self.keep)
 
     def forget(self, n: int) -> None:
         """Forget the ``n`` oldest rows (their memory is given back now and then, not at each call)."""
         self._k += min(max(n, 0), len(self))
-        if self._k > len(self._cols[0]) // 2:
-            for c in self._cols:
-                del c[: self._k]
+        if self._k > len(self._cols[0]) // 2:  # new buffers of the rows kept: a view keeps the old ones
+            self._cols = [c[self._k:] for c in self._cols]
             self._k = 0
 
     def clear(self) -> None:
-        for c in self._cols:
-            del c[:]
+        self._cols = [array("d") for _ in self._cols]
         self._k = 0
 
     def view(self, i: int) -> np.ndarray:
-        """Column ``i``'s rows, oldest first: a view, to be let go of before the next :meth:`append`."""
+        """Column ``i``'s rows, oldest first, sharing the buffer's memory (see the class docstring)."""
         return np.frombuffer(self._cols[i], dtype=float)[self._k:]
 
     def first(self, i: int) -> float:

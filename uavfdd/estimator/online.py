@@ -200,7 +200,7 @@ class VehicleEstimator:
         return out
 
     def _housekeeping(self, out: list[Output]) -> None:
-        """The periodic work that decides nothing — a sensor refit (one channel per call, 0.7–1 ms
+        """The periodic work that decides nothing — a sensor refit (one channel per call, 0.8–1.1 ms
         each), the sag check's refit (0.2 ms), the altimeter check's look (0.6–0.7 ms) and the
         status — in a call between epochs (none open, none decided in it), so that it never delays an
         estimate: an open epoch's last input may be the very next sample (unless it has waited

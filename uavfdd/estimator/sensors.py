@@ -152,13 +152,14 @@ def lag_windows(dy: np.ndarray, dm: np.ndarray, a: np.ndarray, L: int) -> np.nda
     for j in range(a.size):
         aj = a[j]
         b = 1.0 - aj
-        y = 0.0
+        z = 0.0  # lfilter's state: z = 0·Δm + a·l (so an infinite Δm leaves NaN behind, as there)
         c[0] = 0.0
         for k in range(n):
             if aj == 0.0:
                 y = dm[k]
             else:
-                y = b * dm[k] + aj * y
+                y = b * dm[k] + z
+                z = 0.0 * dm[k] + aj * y
             c[k + 1] = c[k] + (dy[k] - y)
         for k in range(n - L + 1):
             r = c[k + L] - c[k]
@@ -170,6 +171,8 @@ def lag_costs(dy: np.ndarray, dm: np.ndarray, h: float, taus: Sequence[float], L
               trim: float = 0.02) -> np.ndarray:
     """``J(τ)`` of :func:`fit_lag` for every ``τ`` of ``taus``: :func:`trimmed_ms` of each row of
     :func:`lag_windows` (0.25 ms for 15 lags of 3,000 readings, against 0.9 ms one ``τ`` at a time)."""
+    if len(dy) != len(dm):
+        raise ValueError(f"{len(dy)} reading increments against {len(dm)} of the model")
     a = np.array([float(lag_coefficient(h, t)) for t in taus])
     r2 = np.sort(lag_windows(np.ascontiguousarray(dy, dtype=float), np.ascontiguousarray(dm, dtype=float), a, L),
                  axis=1)
@@ -292,7 +295,7 @@ class SensorLearner:
         """A reading ``y`` at ``t`` with the model's running prediction ``m``; ``use`` False: count
         it but leave it out of the statistics (a frozen or alerting channel's reading). Where a refit
         is due (every ``every_s`` once ``min_n`` new values are in) :attr:`due` says since when;
-        :meth:`refit` does it (0.7–1 ms for 3,000 readings: the caller chooses when)."""
+        :meth:`refit` does it (0.8–1.1 ms for 3,000 readings: the caller chooses when)."""
         self.n_msgs += 1
         if math.isnan(self._t_first):
             self._t_first = t
@@ -304,7 +307,7 @@ class SensorLearner:
         if not (h > 0):
             return
         if not use:
-            if self._rows.keep > 10**6:
+            if self._rows.keep is not None and self._rows.keep > 10**6:
                 self.unused.append(t)
             return
         self.n += int(y != last[1])  # a plain int: it goes into the status payload
@@ -474,7 +477,7 @@ class SensorBank:
         return copy, y + (self.m[c] - self.ell[c])
 
     def refit_one(self) -> int | None:
-        """Refit the first channel whose refit is due (one at a time: each takes up to 1 ms); its index,
+        """Refit the first channel whose refit is due (one at a time: each takes about 1 ms); its index,
         or None if none was due."""
         for c, ln in enumerate(self.learners):
             if ln.refit():
