@@ -60,6 +60,18 @@ def test_a_view_shares_the_buffer_and_stays_a_snapshot_across_appends() -> None:
     assert v[-1] == 49.0 and len(c) == 0
 
 
+def test_forget_older_keeps_the_span_before_a_time() -> None:
+    """Rows whose time (column 0) is more than ``span`` before ``t`` go; one exactly ``span`` before stays."""
+    c = Columns(2)
+    for k in range(100):
+        c.append(float(k), -float(k))
+    c.forget_older(99.0, 10.0)
+    assert c.view(0).tolist() == [float(k) for k in range(89, 100)]
+    assert c.view(1).tolist() == [-float(k) for k in range(89, 100)]
+    c.forget_older(500.0, 10.0)  # all of them older: none left, and no error
+    assert len(c) == 0
+
+
 def test_a_bad_row_changes_nothing() -> None:
     c = Columns(3)
     c.append(1.0, 2.0, 3.0)

@@ -195,8 +195,7 @@ class AltimeterCheck:
             return
         h = self._hist
         h.append(t, self._H, V_m, c, float(d[0]), float(d[1]), float(d[2]), float(w[0]), float(w[1]), float(w[2]))
-        while t - h.first(0) > WINDOW_S + PRE_S:
-            h.forget(1)
+        h.forget_older(t, WINDOW_S + PRE_S)
         if self._looks.tick(t):
             self.due = t
 

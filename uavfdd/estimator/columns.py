@@ -51,6 +51,14 @@ class Columns:
             self._cols = [c[self._k:] for c in self._cols]
             self._k = 0
 
+    def forget_older(self, t: float, span: float) -> None:
+        """Forget the oldest rows while column 0 (a time) is more than ``span`` before ``t``."""
+        c0, k = self._cols[0], self._k
+        n = len(c0)
+        while k < n and t - c0[k] > span:
+            k += 1
+        self.forget(k - self._k)
+
     def clear(self) -> None:
         self._cols = [array("d") for _ in self._cols]
         self._k = 0

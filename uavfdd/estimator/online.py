@@ -626,8 +626,7 @@ class VehicleEstimator:
                 p.drift.release(a.release)
             if self.onset is not None:
                 self.onset.follow(p.airspeed.winning)
-            if a.finding is not None and (self._sag_returns(t, a.finding) or self._altimeter_returns(t, a.finding)
-                                          or self._drift_returns(a.finding)):
+            if a.finding is not None and self._returns(t, a.finding):
                 p.airspeed.rearm(*p.airspeed.dmae.on_measurement({0: (a.finding.bias, a.finding.sigma)}), None)
             elif a.finding is not None and not self._onset_gust(t, a.finding,
                                                                 lambda: p.airspeed.rearm(*p.main.nf_state())):
@@ -655,9 +654,7 @@ class VehicleEstimator:
             if d is not None:
                 others.setdefault(0, d)
         findings = isolate(m.fault, f_alert, fs, p.main.z, p.main.floors)
-        if p.airspeed is None and 0 in findings and (self._sag_returns(t, findings[0])
-                                                     or self._altimeter_returns(t, findings[0])
-                                                     or self._drift_returns(findings[0])):
+        if p.airspeed is None and 0 in findings and self._returns(t, findings[0]):
             del findings[0]  # the main model calls the airspeed: back to no-fault with the return
             p.main.dmae.rearm(*p.main.dmae.on_measurement({0: (f[0], fs[0])}))
         if p.airspeed is None and 0 in self.fault_channels:
@@ -738,6 +735,11 @@ class VehicleEstimator:
             return True
         heal = p.airspeed.heal if p.airspeed is not None else p.main.heal
         return heal is not None and heal.undoes(0, fd.bias, fd.sigma, t)
+
+    def _returns(self, t: float, fd: Finding) -> bool:
+        """A new airspeed bias is the reading returning from what an alert of the sag, altimeter or
+        drift check stands for (each asked in that order; the first that claims it counts it)."""
+        return self._sag_returns(t, fd) or self._altimeter_returns(t, fd) or self._drift_returns(fd)
 
     def _sag_returns(self, t: float, fd: Finding) -> bool:
         """A new airspeed bias is the reading returning from the sag the sag check holds or let go

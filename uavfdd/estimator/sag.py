@@ -126,8 +126,7 @@ class SagCheck:
             rec.popleft()
         if use:
             hist.append(t, rb)
-            while t - hist.first(0) > s.history_s:
-                hist.forget(1)
+            hist.forget_older(t, s.history_s)
         if self._refits.tick(t):
             self.due = t
 
