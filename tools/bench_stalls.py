@@ -3,9 +3,9 @@
     python tools/bench_stalls.py                      # 10 vehicles, 120 s each
     python tools/bench_stalls.py --vehicles 10 30 50 --seconds 120 --json
 
-No link, no sinks, no threads: N simulated small UAVs (the profile of ``tools/bench_fleet.py``, each its
-own system id and seed, light turbulence, vehicle ``k`` shifted by ``(k − 1)/N`` of an IMU period) are
-decoded once, merged on their send times and fed through one :class:`~uavfdd.estimator.fleet.Fleet`, one
+No link, no sinks, no threads: the N simulated small UAVs of ``tools/bench_fleet.py`` (each its own
+system id and seed, light turbulence, vehicle ``k`` shifted by ``(k − 1)/N`` of an IMU period) are
+decoded once, in the order they are sent, and fed through one :class:`~uavfdd.estimator.fleet.Fleet`, one
 sample at a time, each call timed. Reported:
 
 - ``jobs``: the periodic work that decides nothing, per call (mean, p99, max in ms): a sensor refit
@@ -23,7 +23,6 @@ The jobs are timed by wrapping the methods of this process's classes; nothing el
 from __future__ import annotations
 
 import argparse
-import heapq
 import json
 import sys
 import time
@@ -37,15 +36,14 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from bench_fleet import IMU_PERIOD_S, fleet_frames  # noqa: E402  (tools/, beside this script)
+
 from uavfdd.estimator import altimeter, online, sag, sensors, wind  # noqa: E402
 from uavfdd.estimator.fleet import Fleet  # noqa: E402
 from uavfdd.estimator.settings import EstimatorSettings  # noqa: E402
 from uavfdd.ingest import BytesSource, Ingester, IngestSettings  # noqa: E402
 from uavfdd.samples import RawMessage  # noqa: E402
-from uavfdd.sim.vehicle import SimSettings, build_flight, iter_messages  # noqa: E402
 
-IMU_PERIOD_S = 0.02
-"""s: the small-UAV profile's IMU period."""
 SKIP_S = 10.0
 """s of the run left out of the latency (the estimators start)."""
 JOBS = {
@@ -59,16 +57,12 @@ JOBS = {
 
 
 def fleet_samples(n: int, seconds: float) -> list[tuple[float, Any]]:
-    """``(send time, sample)`` of ``n`` simulated vehicles, merged on the send time."""
-    streams = []
-    for sysid in range(1, n + 1):
-        flight = build_flight(SimSettings(profile="uav", duration=seconds, seed=sysid, sysid=sysid,
-                                          turbulence="light"))
-        data = b"".join(m.get_msgbuf() for _, m in iter_messages(flight))
-        phase = (sysid - 1) / n * IMU_PERIOD_S
-        streams.append([(s.t + phase, s) for s in Ingester(IngestSettings()).samples(BytesSource(data, chunk=65536))
-                        if not isinstance(s, RawMessage) and hasattr(s, "t")])
-    return list(heapq.merge(*streams, key=lambda r: r[0]))
+    """``(send time, sample)`` of ``n`` simulated vehicles: ``bench_fleet.py``'s frames, decoded in the
+    order they are sent (a sample's send time is its vehicle time plus its vehicle's shift)."""
+    data = b"".join(frame for _, _, _, frame in fleet_frames(n, seconds))
+    return [(s.t + (s.sysid - 1) / n * IMU_PERIOD_S, s)
+            for s in Ingester(IngestSettings()).samples(BytesSource(data, chunk=65536))
+            if not isinstance(s, RawMessage) and hasattr(s, "t")]
 
 
 def timed_jobs() -> tuple[dict[str, list[float]], Callable[[], None]]:
