@@ -216,3 +216,24 @@ def test_scenario_blocked_static_port_in_light_turbulence():
     assert a["evidence"]["climbed_m"] == pytest.approx(climbed, abs=1.5)
     V = float(tr.x[k, 0])
     assert a["bias"] == pytest.approx(math.sqrt(V * V - 2 * G * climbed) - V, abs=1.0)
+
+
+@pytest.mark.parametrize("sid", ["adc/light/airspeed_step_+3", "linear/as-only/light/airspeed_icing"])
+def test_scenario_an_alert_on_the_triangle_clears_when_the_reading_returns(sid: str):
+    """A drift alert held by the wind triangle's offset. On an air-data computer's lagged reading (a
+    +3 m/s step, light turbulence, vanes) no model takes the return for a step: the sag check's move
+    sends the triangle home (before, it took 6.2 s to let go). Without vanes (icing, light
+    turbulence, the linear airframe) the main model finds the return as a bias of the other sign
+    after the sag check has sent the triangle home: that bias must still count as the return (held
+    to the end of the flight when it did not). Both clear within the scoring's 2 s grace of the
+    fault's end, and nothing is raised after it."""
+    from uavfdd.evaluate import default_scenarios, run_estimator, simulate_samples
+
+    sc = next(s for s in default_scenarios(airframes=("kinematic", "linear")) if s.id == sid)
+    flight, samples, _ = simulate_samples(sc)
+    t_off = sc.faults[0].t_off + flight.settings.boot_offset_s
+    run = run_estimator(samples, "dmae-uav")
+    air = [a for a in run.alerts if a["sensor"] == "airspeed"]
+    assert [a["state"] for a in air] == ["raised", "cleared"] and air[0]["t_boot"] < t_off
+    assert t_off < air[1]["t_boot"] <= t_off + 2.0
+    assert not [a for a in run.alerts if a["state"] == "raised" and a["t_boot"] > t_off]

@@ -235,6 +235,23 @@ def test_drift_finding_needs_the_level_in_sigma_and_the_floor() -> None:
     assert check.payload()["alert_k"] == 3.5 and check.payload()["airspeed_bias"] == -1.9
 
 
+def test_eases_is_a_move_toward_home_that_passes_it_by_no_more_than_the_offset() -> None:
+    """``eases(f, σ_f)``: the triangle holds ``o = b̂ − home`` of at least ``2 σ_b`` (default ``end_z``),
+    ``f`` of the other sign, and ``|f + o| < |o| + 2 √(σ_f² + σ_b²)`` (default ``end_k``): a part of the
+    return (which ``ends_offset`` refuses) passes, so does the whole of it; the same sign, an
+    overshoot past the bound, no offset, or NaN do not."""
+    check = DriftCheck(WindCheckSettings(), 3.0, 1.0)
+    assert not check.eases(2.0, 0.1)  # not ready
+    _ready(check, -4.8, 0.5)
+    assert check.eases(2.0, 0.1) and not check.ends_offset(2.0, 0.1)  # 42 % of the way home
+    assert check.eases(4.8, 0.1)
+    lim = 2.0 * 4.8 + 2.0 * math.hypot(0.1, 0.5)
+    assert check.eases(lim - 1e-6, 0.1) and not check.eases(lim + 1e-6, 0.1)
+    assert not check.eases(-2.0, 0.1) and not check.eases(math.nan, 0.1)
+    _ready(check, -0.9, 0.5)  # under 2 σ_b: no offset held
+    assert not check.eases(0.9, 0.1)
+
+
 def test_the_drift_check_lets_go_of_what_the_caller_held_or_healed() -> None:
     check = DriftCheck(WindCheckSettings(), 3.0, 1.0)
     P = check.triangle.P
@@ -383,6 +400,31 @@ def test_airspeed_hypothesis_heals_a_step_its_reference_calls_the_sensor_returni
             assert hyp.dmae.nf_x(0) == pytest.approx(27.0, abs=0.5)
         else:
             assert after and all(a.finding is not None for a in after) and "reference_heals" not in tally
+
+
+def test_airspeed_hypothesis_forgets_its_held_finding_when_the_coordinator_rearms_it() -> None:
+    """The +5 m/s step found and held between decisions; the coordinator calls it a return and rearms
+    the model on the reading: the verdicts until the model's next decision hold no finding (before,
+    the spent finding was handed on once more and became a candidacy of its own)."""
+    s = EstimatorSettings()
+    hyp = AirspeedHypothesis(s.airspeed_params(10.0), AirspeedHypothesisSettings(), 3.0, None, Tally())
+    hyp.reset(np.array([22.0, 0.0, 0.0, 0.0, 0.0, 0.0]), 0.0)
+    seen: list[tuple[float, object]] = []
+
+    def main_nf() -> tuple[np.ndarray, np.ndarray, float]:
+        return np.array([22.0, 0, 0, 0, 0, 0.0]), np.eye(6) * 0.01, 0.0
+
+    def step(t: float, k: int) -> None:
+        v = 22.0 + (5.0 if t > 15.0 else 0.0)
+        assert hyp.step(t, {0: (t, v), 3: (t, 0.0), 4: (t, 0.0), 5: (t, 0.0)})
+        a = hyp.verdict(t, main_nf, idle=lambda c: True)
+        if a.finding is not None and not seen:
+            hyp.rearm(*hyp.dmae.on_measurement({0: (a.finding.bias, a.finding.sigma)}), None)
+            seen.append((t, hyp.verdict(t, main_nf, idle=lambda c: True).finding))  # no airspeed sample since
+
+    _level(step, lambda dt: hyp.follow(dt, U_LEVEL, U_LEVEL), 1500, 22.0)
+    assert seen and seen[0][0] > 15.0 and seen[0][1] is None
+    assert hyp.dmae.nf_x(0) == pytest.approx(27.0, abs=0.5)
 
 
 # ---- methods and settings ---------------------------------------------------------------------------

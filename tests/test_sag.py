@@ -226,6 +226,67 @@ def test_a_sag_whose_reading_came_back_is_remembered_briefly():
     assert not check.ends_offset(t_back + 30.0, +4.0, 0.5)  # later, a new fault is judged on its own
 
 
+def test_came_back_says_once_that_the_reading_of_a_held_sag_came_back_up():
+    """Letting go of a sag because the reading is back up sets ``came_back`` to its drop for that
+    decision only; letting go of one still down (held too long) does not."""
+    check, r, t = _held_check(16)
+    level = float(np.mean(r[1100:1190]))
+    flags = []
+    for k in range(10):
+        tk = t + 0.1 * (k + 1)
+        check.note(tk, level, False)
+        check.finding(tk, 0.0, True)
+        flags.append(check.came_back)
+    hit = [f for f in flags if f is not None]
+    assert len(hit) == 1 and hit[0] < -2.0 and flags[-1] is None and not check.holding
+    check2, r2, t2 = _held_check(17, hold_s=2.0)
+    down = float(np.mean(r2[-5:]))
+    seen = []
+    for k in range(40):
+        tk = t2 + 0.1 * (k + 1)
+        check2.note(tk, down, False)
+        check2.finding(tk, 0.0, True)
+        seen.append(check2.came_back)
+    assert not check2.holding and all(f is None for f in seen)
+
+
+def test_moved_is_a_move_of_the_reading_beyond_a_sags_bar_in_either_direction():
+    """``moved(±1)`` judges what ``finding`` does not while the airspeed is busy: a +4 m/s rise of the
+    reading and its residual is a move up of about its size (the smoothing's share of it at first), and
+    no move down; healthy readings move neither way; a rise of the residual alone (the model moving)
+    is none."""
+    check = SagCheck(SagSettings())
+    n0 = 1200
+    r = healthy(n0 + 30, seed=18)
+    assert feed(check, r[:n0])[0] is None and check.ready
+    assert check.moved(+1.0) is None and check.moved(-1.0) is None
+    rise = r[n0:] + 4.0
+    ups = []
+    for k, v in enumerate(rise):
+        t = (n0 + k) / RATE_HZ
+        check.note(t, float(v), False)
+        ups.append((check.moved(+1.0), check.moved(-1.0)))
+    assert all(dn is None for _, dn in ups)
+    assert ups[5][0] is not None and 3.0 <= ups[5][0] <= 5.5
+    model_only = SagCheck(SagSettings())
+    feed(model_only, r[:n0])
+    for k, v in enumerate(rise):
+        model_only.note((n0 + k) / RATE_HZ, float(v), False, float(r[n0 + k]))  # the reading held
+    assert model_only.moved(+1.0) is None
+
+
+def test_a_bias_in_the_direction_the_reading_left_an_alert_is_its_return():
+    """After :meth:`left` (the reading moved +3 m/s away from another alert's offset), a new bias of
+    that sign within 5 s is the return, of the other sign or later it is not; a return seen is
+    forgotten."""
+    check = SagCheck(SagSettings())
+    check.left(100.0, +3.0)
+    assert check.ends_offset(104.0, +5.0, 0.5) and not check.ends_offset(104.0, -5.0, 0.5)
+    assert not check.ends_offset(105.5, +5.0, 0.5) and not check.ends_offset(104.0, math.nan, 0.5)
+    check.forget_return()
+    assert not check.ends_offset(101.0, +5.0, 0.5)
+
+
 def test_a_sag_held_too_long_is_remembered_for_its_return():
     check, r, t = _held_check(12, hold_s=2.0)
     down = float(np.mean(r[-5:]))

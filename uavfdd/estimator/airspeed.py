@@ -198,6 +198,7 @@ class AirspeedHypothesis:
             self._dt = 0.0
         self._since = math.nan
         self._won = False
+        self._finding = None  # what it held is spent: the coordinator must not see it again
 
     def mdf(self) -> float:
         """Its minimum detectable airspeed fault (m/s; NaN before its first airspeed update)."""

@@ -159,6 +159,20 @@ class DriftCheck:
         o_now = self.offset_now()
         return o_now * f < 0.0 and abs(f + o_now) <= 0.5 * abs(o_now)
 
+    def eases(self, f: float, sf: float) -> bool:
+        """Does a new airspeed bias ``f ± sf`` (m/s) take the reading back toward home from an offset the
+        triangle holds (at least ``end_z σ_b``, of the sign opposite to ``f``), without passing home by more
+        than that offset: ``|f + o| < |o| + end_k √(sf² + σ_b²)``? The part of a return a lagged sensor shows
+        first (a bias of +2.0 m/s found at the end of a ramp held at −4.8 by an air-data computer's
+        reading, which climbed back over a second). Looser than :meth:`ends_offset`, so only for
+        an alert already raised on the offset."""
+        w, s = self.triangle, self.settings
+        b, sb = w.bias
+        if not (w.ready and math.isfinite(b) and math.isfinite(f) and math.isfinite(sf)):
+            return False
+        o = b - self.home
+        return abs(o) >= s.end_z * sb and o * f < 0.0 and abs(f + o) < abs(o) + s.end_k * math.sqrt(sf * sf + sb * sb)
+
     def agrees(self, f: float) -> bool:
         """The triangle holds an airspeed offset from home of the sign of ``f``, at least ``end_z σ_b``."""
         return self.holds_offset() and (self.triangle.bias[0] - self.home) * f > 0.0

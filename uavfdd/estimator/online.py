@@ -645,6 +645,11 @@ class VehicleEstimator:
                 self.counters.extra.add("sag_ends")
             elif sg is not None:
                 others.setdefault(0, sg)
+            elif self.sag.came_back is not None and p.drift is not None:
+                p.drift.release(self.sag.came_back ** 2)  # the triangle took in the sag too: let it go
+                self.counters.extra.add("sag_releases")
+            elif p.drift is not None:
+                self._sag_leaves(t, p.drift)
         if self.altimeter is not None and 0 in self.fault_channels:
             al = self.altimeter.finding(t)
             if al is not None:
@@ -726,6 +731,25 @@ class VehicleEstimator:
                 del findings[c]
                 self.counters.extra.add("vane_doubts")
 
+    def _sag_leaves(self, t: float, drift: DriftCheck) -> None:
+        """A drift or stuck airspeed alert stands on the wind triangle's offset, and the reading moves
+        back against it, a sag's bar or more within seconds (:meth:`~.sag.SagCheck.moved`), toward
+        home as the triangle says (:meth:`~.drift.DriftCheck.eases`): the fault has ended, the
+        triangle's bias goes back home and the alert clears as it lets go (counted
+        ``sag_alert_returns``); a bias the models find in that direction next is the return
+        (:meth:`~.sag.SagCheck.left`). Without it the triangle's random walk took seconds to let go (a
+        drift alert held 6 s past the end of a +3 m/s step on an air-data computer's lagged reading,
+        whose return no model took for a step)."""
+        if not self.alerts.raised(0) or self.alerts.kind(0) not in RETURNABLE:
+            return
+        assert self.sag is not None
+        mb = self.alerts.mean_bias(0)
+        mv = self.sag.moved(-math.copysign(1.0, mb)) if math.isfinite(mb) and mb != 0.0 else None
+        if mv is not None and drift.eases(mv, self.sag.scale()):
+            drift.returned()
+            self.sag.left(t, mv)
+            self.counters.extra.add("sag_alert_returns")
+
     def _ends_offset(self, t: float, fd: Finding) -> bool:
         """A new sag undoes an offset another part holds: the wind triangle's bias
         (:meth:`~.drift.DriftCheck.ends_offset`) or the near miss of the model that calls the airspeed."""
@@ -747,6 +771,8 @@ class VehicleEstimator:
         if self.sag is None or fd.kind != "bias" or not self.sag.ends_offset(t, fd.bias, fd.sigma):
             return False
         self.sag.forget_return()
+        if self.parts is not None and self.parts.drift is not None:
+            self.parts.drift.release(fd.bias ** 2)  # the triangle took in the sag too: let it go
         self.counters.extra.add("sag_returns")
         return True
 
@@ -767,7 +793,9 @@ class VehicleEstimator:
     def _drift_returns(self, fd: Finding) -> bool:
         """A new airspeed bias undoes the airspeed alert raised (a drift or a stuck one, of the other
         sign; the sag check has its own return, a bias alert its model's), as the wind
-        triangle's offset from home says (:meth:`~.drift.DriftCheck.ends_offset`): the reading returns,
+        triangle's offset from home says (:meth:`~.drift.DriftCheck.ends_offset`, or, the alert being
+        raised already, the looser :meth:`~.drift.DriftCheck.eases`: through a lagged sensor the model
+        finds the first part of the return only): the reading returns,
         the triangle's bias goes back home (:meth:`~.drift.DriftCheck.returned`) and the alert clears
         as it lets go (counted ``alert_returns``). Before, the model that calls the airspeed, which had
         not fused the reading while the alert stood, held the return as a new bias of the other sign
@@ -776,7 +804,8 @@ class VehicleEstimator:
         p = self.parts
         assert p is not None
         if (p.drift is None or fd.kind != "bias" or self.alerts.kind(0) not in RETURNABLE
-                or not self.alerts.mean_bias(0) * fd.bias < 0.0 or not p.drift.ends_offset(fd.bias, fd.sigma)):
+                or not self.alerts.mean_bias(0) * fd.bias < 0.0
+                or not (p.drift.ends_offset(fd.bias, fd.sigma) or p.drift.eases(fd.bias, fd.sigma))):
             return False
         p.drift.returned()
         self.counters.extra.add("alert_returns")

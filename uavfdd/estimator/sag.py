@@ -96,6 +96,11 @@ class SagCheck:
         self._t_found = math.nan
         self._released: tuple[float, float, float, float] | None = None
         """(when, the drop, its σ, how long it is remembered) of the sag last let go of."""
+        self.came_back: float | None = None
+        """m/s: the drop of a sag let go of at the last :meth:`finding` because the reading came back
+        up (None: none did): the fault it stood for has ended, for every check that held it too."""
+        self._left: tuple[float, float] | None = None
+        """(when, the move) of the reading leaving another part's alert offset (:meth:`left`)."""
 
     def restart(self) -> None:
         """The estimator restarted: the model's prediction starts anew (the scales stay)."""
@@ -103,6 +108,8 @@ class SagCheck:
         self._recent.clear()
         self._held = None
         self._released = None
+        self.came_back = None
+        self._left = None
         self._t_busy = -math.inf
 
     def note(self, t: float, r: float, use: bool, y: float | None = None) -> None:
@@ -176,6 +183,7 @@ class SagCheck:
         offset like ``f``, which keeps a sag past ``hold_s``). Only drops that begin after the
         airspeed was last busy are judged: the end of a fault read high is a drop, and it is that
         fault's end."""
+        self.came_back = None
         if self._held is not None:
             return self._holding(t, confirms)
         if not idle:
@@ -202,6 +210,25 @@ class SagCheck:
         self._t_found = t
         return self._finding(d, sc, rise, kind)
 
+    def moved(self, sign: float) -> float | None:
+        """The reading's move now, with its residual, in the direction of ``sign`` (−1 down, +1 up)
+        beyond a sag's bar (``max(k σ_W, floor)``) in some window: its size (m/s; the residual's), or
+        None. While another part's alert holds the airspeed (when :meth:`finding` judges nothing), a
+        move against that alert's offset is the reading leaving it."""
+        if not self.ready or not self._recent:
+            return None
+        s = self.settings
+        best: float | None = None
+        for w, (lag, sc) in self.scales.items():
+            got = self._drop(lag, w)
+            if got is None:
+                continue
+            d, _, dy = got
+            bar = max(s.k * sc, s.floor)
+            if sign * d >= bar and sign * dy >= bar and (best is None or abs(d) > abs(best)):
+                best = d
+        return best
+
     def rise_s(self, t0: float, level: float, d: float) -> float:
         """s from the last reading (since ``t0``) within 10 % of a drop ``d`` below ``level`` to the first
         reading past 90 % of it."""
@@ -227,12 +254,18 @@ class SagCheck:
         # let go: still down (held too long) — its return may come any time; back up — it comes now
         self._held = None
         self._released = (t, d0, sc, self.settings.return_memory_s if down else RETURNING_S)
+        self.came_back = None if down else d0
         self._t_busy = t_last  # the drop it held is spent
         return None
 
     def _long_scale(self) -> float:
         """The robust σ of the longest window's drops (m/s; NaN before the scales are measured)."""
         return self.scales[max(self.scales)][1] if self.scales else math.nan
+
+    def scale(self) -> float:
+        """The robust σ of the longest window's drops (m/s; 0 before the scales are measured)."""
+        sc = self._long_scale()
+        return sc if math.isfinite(sc) else 0.0
 
     def _finding(self, d: float, sc: float, rise_s: float, kind: str) -> Finding:
         return Finding(0, kind, d, sc, {"drop": round(d, 3), "over_s": round(rise_s, 2),
@@ -242,10 +275,20 @@ class SagCheck:
     def holding(self) -> bool:
         return self._held is not None
 
+    def left(self, t: float, move: float) -> None:
+        """The reading left the offset another part's alert stands for, by ``move`` (m/s; :meth:`moved`) at
+        ``t`` (s): the models' new bias in that direction is that return, not a fault (:meth:`ends_offset`)."""
+        self._left = (t, move)
+
     def ends_offset(self, t: float, f: float, sf: float) -> bool:
         """Is a new airspeed bias ``f ± sf`` (m/s) the reading returning from the sag held (its deepest
         drop), or let go of (within ``return_memory_s`` of letting go of one still down; within :data:`RETURNING_S` of one
-        whose reading came back)? Opposite in sign to its drop and within ``2 √(sf² + σ²)`` of undoing it."""
+        whose reading came back)? Opposite in sign to its drop and within ``2 √(sf² + σ²)`` of undoing it.
+        Or, within :data:`RETURNING_S` of the reading leaving another alert's offset (:meth:`left`), of the
+        sign of that move."""
+        lf = self._left
+        if lf is not None and t - lf[0] <= RETURNING_S and math.isfinite(f) and f * lf[1] > 0.0:
+            return True
         if self._held is not None:
             off, sc = self._held[2], self._long_scale()
         elif self._released is not None and t - self._released[0] <= self._released[3]:
@@ -262,6 +305,7 @@ class SagCheck:
         its own; only drops that begin after now are judged."""
         self._released = None
         self._held = None
+        self._left = None
         if self._recent:
             self._t_busy = self._recent[-1][0]
 
