@@ -218,15 +218,18 @@ def test_scenario_blocked_static_port_in_light_turbulence():
     assert a["bias"] == pytest.approx(math.sqrt(V * V - 2 * G * climbed) - V, abs=1.0)
 
 
-@pytest.mark.parametrize("sid", ["adc/light/airspeed_step_+3", "linear/as-only/light/airspeed_icing"])
+@pytest.mark.parametrize("sid", ["adc/light/airspeed_step_+3", "linear/as-only/light/airspeed_icing",
+                                 "adc/light/airspeed_step_-3", "light/airspeed_blocked_sitl"])
 def test_scenario_an_alert_on_the_triangle_clears_when_the_reading_returns(sid: str):
-    """A drift alert held by the wind triangle's offset. On an air-data computer's lagged reading (a
+    """An airspeed alert the wind triangle's offset holds up at the fault's end clears within the
+    scoring's 2 s grace, and nothing is raised after it. On an air-data computer's lagged reading (a
     +3 m/s step, light turbulence, vanes) no model takes the return for a step: the sag check's move
-    sends the triangle home (before, it took 6.2 s to let go). Without vanes (icing, light
-    turbulence, the linear airframe) the main model finds the return as a bias of the other sign
-    after the sag check has sent the triangle home: that bias must still count as the return (held
-    to the end of the flight when it did not). Both clear within the scoring's 2 s grace of the
-    fault's end, and nothing is raised after it."""
+    sends the triangle home (before, it took 6.2 s to let go). Without vanes (icing, light turbulence,
+    the linear airframe) the main model then finds the return as a bias of the other sign, which
+    must count as the return (:meth:`~uavfdd.estimator.sag.SagCheck.left`; without it that bias was
+    held to the end of the flight). A `blockage` the sag check held hands over to the triangle when
+    its reading comes back up (the −3 m/s step, 3.0 s past the end before), or when the airspeed
+    hypothesis's return undoes it (the SITL-like blockage): both release the triangle."""
     from uavfdd.evaluate import default_scenarios, run_estimator, simulate_samples
 
     sc = next(s for s in default_scenarios(airframes=("kinematic", "linear")) if s.id == sid)

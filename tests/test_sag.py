@@ -276,12 +276,13 @@ def test_moved_is_a_move_of_the_reading_beyond_a_sags_bar_in_either_direction():
 
 
 def test_a_bias_in_the_direction_the_reading_left_an_alert_is_its_return():
-    """After :meth:`left` (the reading moved +3 m/s away from another alert's offset), a new bias of
-    that sign within 5 s is the return, of the other sign or later it is not; a return seen is
-    forgotten."""
+    """After :meth:`left` (the reading moved +3 m/s away from another alert's offset of −4 m/s), a new
+    bias of that sign within 5 s is the return, up to ``2 |o| + 2 σ_f`` (no scales measured yet); of
+    the other sign, larger, or later it is not; a return seen is forgotten."""
     check = SagCheck(SagSettings())
-    check.left(100.0, +3.0)
+    check.left(100.0, +3.0, -4.0)
     assert check.ends_offset(104.0, +5.0, 0.5) and not check.ends_offset(104.0, -5.0, 0.5)
+    assert check.ends_offset(104.0, 8.99, 0.5) and not check.ends_offset(104.0, 9.01, 0.5)
     assert not check.ends_offset(105.5, +5.0, 0.5) and not check.ends_offset(104.0, math.nan, 0.5)
     check.forget_return()
     assert not check.ends_offset(101.0, +5.0, 0.5)

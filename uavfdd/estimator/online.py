@@ -746,8 +746,9 @@ class VehicleEstimator:
         mb = self.alerts.mean_bias(0)
         mv = self.sag.moved(-math.copysign(1.0, mb)) if math.isfinite(mb) and mb != 0.0 else None
         if mv is not None and drift.eases(mv, self.sag.scale()):
+            offset = drift.triangle.bias[0] - drift.home
             drift.returned()
-            self.sag.left(t, mv)
+            self.sag.left(t, mv, offset)
             self.counters.extra.add("sag_alert_returns")
 
     def _ends_offset(self, t: float, fd: Finding) -> bool:
@@ -770,8 +771,9 @@ class VehicleEstimator:
         of (:meth:`~.sag.SagCheck.ends_offset`): the return is no new fault (counted ``sag_returns``)."""
         if self.sag is None or fd.kind != "bias" or not self.sag.ends_offset(t, fd.bias, fd.sigma):
             return False
+        held = self.sag.holding  # (one let go of has released the triangle already, and so has one left)
         self.sag.forget_return()
-        if self.parts is not None and self.parts.drift is not None:
+        if held and self.parts is not None and self.parts.drift is not None:
             self.parts.drift.release(fd.bias ** 2)  # the triangle took in the sag too: let it go
         self.counters.extra.add("sag_returns")
         return True

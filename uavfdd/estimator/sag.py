@@ -99,8 +99,8 @@ class SagCheck:
         self.came_back: float | None = None
         """m/s: the drop of a sag let go of at the last :meth:`finding` because the reading came back
         up (None: none did): the fault it stood for has ended, for every check that held it too."""
-        self._left: tuple[float, float] | None = None
-        """(when, the move) of the reading leaving another part's alert offset (:meth:`left`)."""
+        self._left: tuple[float, float, float] | None = None
+        """(when, the move, the offset it left) of the reading leaving another part's alert (:meth:`left`)."""
 
     def restart(self) -> None:
         """The estimator restarted: the model's prediction starts anew (the scales stay)."""
@@ -212,7 +212,7 @@ class SagCheck:
 
     def moved(self, sign: float) -> float | None:
         """The reading's move now, with its residual, in the direction of ``sign`` (−1 down, +1 up)
-        beyond a sag's bar (``max(k σ_W, floor)``) in some window: its size (m/s; the residual's), or
+        beyond a sag's bar (``max(k σ_W, floor)``) in some window: the residual's move (m/s, signed), or
         None. While another part's alert holds the airspeed (when :meth:`finding` judges nothing), a
         move against that alert's offset is the reading leaving it."""
         if not self.ready or not self._recent:
@@ -275,20 +275,24 @@ class SagCheck:
     def holding(self) -> bool:
         return self._held is not None
 
-    def left(self, t: float, move: float) -> None:
-        """The reading left the offset another part's alert stands for, by ``move`` (m/s; :meth:`moved`) at
-        ``t`` (s): the models' new bias in that direction is that return, not a fault (:meth:`ends_offset`)."""
-        self._left = (t, move)
+    def left(self, t: float, move: float, offset: float) -> None:
+        """The reading left the offset another part's alert stands for (``offset``, m/s), by ``move`` (m/s,
+        signed; :meth:`moved`) at ``t`` (s): the models' new bias in that direction, up to the size that
+        takes the reading past home by no more than the offset, is that return (:meth:`ends_offset`)."""
+        self._left = (t, move, offset)
 
     def ends_offset(self, t: float, f: float, sf: float) -> bool:
         """Is a new airspeed bias ``f ± sf`` (m/s) the reading returning from the sag held (its deepest
         drop), or let go of (within ``return_memory_s`` of letting go of one still down; within :data:`RETURNING_S` of one
         whose reading came back)? Opposite in sign to its drop and within ``2 √(sf² + σ²)`` of undoing it.
-        Or, within :data:`RETURNING_S` of the reading leaving another alert's offset (:meth:`left`), of the
-        sign of that move."""
+        Or, within :data:`RETURNING_S` of the reading leaving another alert's offset ``o`` (:meth:`left`), of
+        the sign of that move and ``|f| < 2 |o| + 2 √(sf² + σ²)`` (it passes home by no more than ``o``)."""
         lf = self._left
-        if lf is not None and t - lf[0] <= RETURNING_S and math.isfinite(f) and f * lf[1] > 0.0:
-            return True
+        if lf is not None and t - lf[0] <= RETURNING_S and math.isfinite(f) and math.isfinite(sf) and f * lf[1] > 0.0:
+            sc = self._long_scale()
+            sc = sc if math.isfinite(sc) else 0.0
+            if abs(f) < 2.0 * abs(lf[2]) + 2.0 * math.sqrt(sf * sf + sc * sc):
+                return True
         if self._held is not None:
             off, sc = self._held[2], self._long_scale()
         elif self._released is not None and t - self._released[0] <= self._released[3]:
