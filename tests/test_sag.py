@@ -230,24 +230,23 @@ def test_came_back_says_once_that_the_reading_of_a_held_sag_came_back_up():
     """Letting go of a sag because the reading is back up sets ``came_back`` to its drop for that
     decision only; letting go of one still down (held too long) does not."""
     check, r, t = _held_check(16)
-    level = float(np.mean(r[1100:1190]))
-    flags = []
-    for k in range(10):
-        tk = t + 0.1 * (k + 1)
-        check.note(tk, level, False)
-        check.finding(tk, 0.0, True)
-        flags.append(check.came_back)
+    flags = _came_back_after(check, float(np.mean(r[1100:1190])), t + 0.1, 10)
     hit = [f for f in flags if f is not None]
     assert len(hit) == 1 and hit[0] < -2.0 and flags[-1] is None and not check.holding
     check2, r2, t2 = _held_check(17, hold_s=2.0)
-    down = float(np.mean(r2[-5:]))
-    seen = []
-    for k in range(40):
-        tk = t2 + 0.1 * (k + 1)
-        check2.note(tk, down, False)
-        check2.finding(tk, 0.0, True)
-        seen.append(check2.came_back)
+    seen = _came_back_after(check2, float(np.mean(r2[-5:])), t2 + 0.1, 40)
     assert not check2.holding and all(f is None for f in seen)
+
+
+def _came_back_after(check: SagCheck, value: float, t0: float, n: int) -> list[float | None]:
+    """``n`` readings of ``value`` at 10 Hz from ``t0``: ``came_back`` after each decision."""
+    out = []
+    for k in range(n):
+        t = t0 + k / RATE_HZ
+        check.note(t, value, False)
+        check.finding(t, 0.0, True)
+        out.append(check.came_back)
+    return out
 
 
 def test_moved_is_a_move_of_the_reading_beyond_a_sags_bar_in_either_direction():

@@ -115,15 +115,16 @@ class DriftCheck:
             return math.nan
         return median([b for _, b in self._now]) - self._home_now
 
-    def returned(self) -> None:
+    def returned(self) -> float:
         """The reading returned from a fault (a faster detector saw the step that undid it): the
-        triangle's bias goes back to its home, its variance widened by the offset it held. Moving it by
-        the step instead overshoots where the filter lagged the fault (−9 m/s held against −17 at the
-        end of a blockage on a real Citation II, and a +22 m/s return)."""
+        triangle's bias goes back to its home, its variance widened by the offset it held; returns that
+        offset (m/s). Moving it by the step instead overshoots where the filter lagged the fault (−9 m/s
+        held against −17 at the end of a blockage on a real Citation II, and a +22 m/s return)."""
         w = self.triangle
         o = float(w.x[3]) - self.home
         w.x[3] = self.home
         w.release_bias(o * o)
+        return o
 
     def release(self, var: float) -> None:
         """A model that calls the airspeed let go of a bias (m²/s² of its square)."""
@@ -166,12 +167,11 @@ class DriftCheck:
         first (a bias of +2.0 m/s found at the end of a ramp held at −4.8 by an air-data computer's
         reading, which climbed back over a second). Looser than :meth:`ends_offset`, so only for
         an alert already raised on the offset."""
-        w, s = self.triangle, self.settings
-        b, sb = w.bias
-        if not (w.ready and math.isfinite(b) and math.isfinite(f) and math.isfinite(sf)):
+        if not (self.holds_offset() and math.isfinite(f) and math.isfinite(sf)):
             return False
+        b, sb = self.triangle.bias
         o = b - self.home
-        return abs(o) >= s.end_z * sb and o * f < 0.0 and abs(f + o) < abs(o) + s.end_k * math.sqrt(sf * sf + sb * sb)
+        return o * f < 0.0 and abs(f + o) < abs(o) + self.settings.end_k * math.sqrt(sf * sf + sb * sb)
 
     def agrees(self, f: float) -> bool:
         """The triangle holds an airspeed offset from home of the sign of ``f``, at least ``end_z σ_b``."""

@@ -746,9 +746,7 @@ class VehicleEstimator:
         mb = self.alerts.mean_bias(0)
         mv = self.sag.moved(-math.copysign(1.0, mb)) if math.isfinite(mb) and mb != 0.0 else None
         if mv is not None and drift.eases(mv, self.sag.scale()):
-            offset = drift.triangle.bias[0] - drift.home
-            drift.returned()
-            self.sag.left(t, mv, offset)
+            self.sag.left(t, mv, drift.returned())
             self.counters.extra.add("sag_alert_returns")
 
     def _ends_offset(self, t: float, fd: Finding) -> bool:

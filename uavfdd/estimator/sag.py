@@ -36,7 +36,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 
 import numpy as np
 
@@ -193,14 +193,9 @@ class SagCheck:
             return None
         s = self.settings
         best: tuple[float, float, float, float, float] | None = None  # (margin, drop, level, σ, window)
-        for w, (lag, sc) in self.scales.items():
-            got = self._drop(lag, w)
-            if got is None or self._recent[-1 - lag][0] < self._t_busy:
-                continue
-            d, level, dy = got
-            bar = max(s.k * sc, s.floor)
-            if d <= -bar and dy <= -bar and (best is None or -d / bar > best[0]):
-                best = (-d / bar, d, level, sc, w)
+        for margin, d, level, sc, w in self._beyond_bar(-1.0, self._t_busy):
+            if best is None or margin > best[0]:
+                best = (margin, d, level, sc, w)
         if best is None:
             return None
         _, d, level, sc, w = best
@@ -217,17 +212,25 @@ class SagCheck:
         move against that alert's offset is the reading leaving it."""
         if not self.ready or not self._recent:
             return None
-        s = self.settings
         best: float | None = None
-        for w, (lag, sc) in self.scales.items():
-            got = self._drop(lag, w)
-            if got is None:
-                continue
-            d, _, dy = got
-            bar = max(s.k * sc, s.floor)
-            if sign * d >= bar and sign * dy >= bar and (best is None or abs(d) > abs(best)):
+        for _, d, _, _, _ in self._beyond_bar(sign, -math.inf):
+            if best is None or abs(d) > abs(best):
                 best = d
         return best
+
+    def _beyond_bar(self, sign: float, since: float) -> Iterator[tuple[float, float, float, float, float]]:
+        """Per window (in the order of :attr:`scales`) whose readings begin at or after ``since`` (s), the
+        residual's move and the reading's both at least the bar ``max(k σ_W, floor)`` in the direction of
+        ``sign``: ``(move / bar in that direction, the move, its level before, σ_W, the window in s)``."""
+        s = self.settings
+        for w, (lag, sc) in self.scales.items():
+            got = self._drop(lag, w)
+            if got is None or self._recent[-1 - lag][0] < since:
+                continue
+            d, level, dy = got
+            bar = max(s.k * sc, s.floor)
+            if sign * d >= bar and sign * dy >= bar:
+                yield sign * d / bar, d, level, sc, w
 
     def rise_s(self, t0: float, level: float, d: float) -> float:
         """s from the last reading (since ``t0``) within 10 % of a drop ``d`` below ``level`` to the first
@@ -289,8 +292,7 @@ class SagCheck:
         the sign of that move and ``|f| < 2 |o| + 2 √(sf² + σ²)`` (it passes home by no more than ``o``)."""
         lf = self._left
         if lf is not None and t - lf[0] <= RETURNING_S and math.isfinite(f) and math.isfinite(sf) and f * lf[1] > 0.0:
-            sc = self._long_scale()
-            sc = sc if math.isfinite(sc) else 0.0
+            sc = self.scale()
             if abs(f) < 2.0 * abs(lf[2]) + 2.0 * math.sqrt(sf * sf + sc * sc):
                 return True
         if self._held is not None:
