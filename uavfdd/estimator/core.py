@@ -181,6 +181,13 @@ class Dmae:
                 S[K.XNF + i] += k * (v - S[K.XNF + i])
                 S[K.XAF + i] += k * (v - S[K.XAF + i])
 
+    def add_process_noise(self, var: np.ndarray) -> None:
+        """Add ``var`` (6: V in m²/s², α, β, φ, θ, ψ in rad²) to both filters' kinematic state
+        variances, as process noise of a time update just taken: input the model did not see."""
+        for i in range(6):
+            self.Pn[i, i] += var[i]
+            self.Pa[i, i] += var[i]
+
     # ---- views -------------------------------------------------------------------------------
     def air_x(self) -> tuple[float, float, float]:
         """The no-fault filter's ``V, α, β`` now (for the model's running prediction)."""

@@ -47,6 +47,7 @@ from .epochs import EpochClock
 from .findings import Finding, isolate
 from .gating import GROUNDED, airborne
 from .heal import HealMemory
+from .input_gap import InputGaps
 from .late_join import LateJoin
 from .main import MainModel
 from .onset import OnsetAnchor
@@ -58,6 +59,8 @@ from .stuck import StuckDetector
 from .vehicle_file import VehicleSettings
 from .wind import path_alpha
 
+MEASURED = (Attitude, Airspeed, AngleOfAttack, Sideslip, GroundVelocity)
+"""The samples :meth:`VehicleEstimator.feed` fuses (or hands to the wind triangle) between IMU samples."""
 AIRSPEED_KEPT = ("airspeed below the floor with its alert raised: estimator idle, the airspeed alert stands "
                  "until the reading is back")
 """The status message of an estimator idled by the very reading it alerts on."""
@@ -142,6 +145,12 @@ class VehicleEstimator:
         self.t_first = math.nan
         self.t_imu = math.nan
         self.u_last: np.ndarray | None = None
+        self.gaps = InputGaps()
+        """The IMU's period and input changes, and the stretches of input lost between its samples."""
+        self._held: list[Any] = []
+        """Measured samples that came while IMU samples were missing, fused when the next one comes."""
+        self._bridge: tuple[float, np.ndarray, float, np.ndarray] | None = None
+        """``(t0, u0, t1, u1)``: the IMU samples either side of the gap the held samples are fused in."""
         self.latest: dict[int, tuple[float, float]] = {}  # row -> (t, value): init, gating, the parts
         self.seen_channels: set[int] = set()
         self.v_down = (-math.inf, 0.0)
@@ -159,6 +168,7 @@ class VehicleEstimator:
         self.counters.samples += 1
         t = float(getattr(sample, "t", math.nan))
         if isinstance(sample, Reboot):
+            self._release_held(out)
             self.counters.reboots += 1
             self._stop(out, t, "vehicle rebooted: estimator reset")
             self.t_last = t
@@ -177,27 +187,49 @@ class VehicleEstimator:
             return out
         if isinstance(sample, Imu):
             self._on_imu(sample, out)
+        elif not isinstance(sample, MEASURED):
+            return out
+        elif self._held or (self.parts is not None and self.gaps.overdue(t)):
+            if self.gaps.beyond_hold(t):  # the IMU has stopped, not lost a sample: go on without it
+                self._release_held(out)
+                self._measure(sample, out)
+            else:  # IMU samples are missing: wait for the next one, to fuse this with the input both sides
+                self._held.append(sample)
+                self.counters.extra.add("held_for_imu")
         else:
-            if isinstance(sample, Attitude):
-                self._on_measurement(t, (3, 4, 5), (sample.roll, sample.pitch, sample.yaw), out)
-            elif isinstance(sample, Airspeed):
-                self._on_measurement(t, (0,), (sample.tas,), out)
-            elif isinstance(sample, AngleOfAttack):
-                self._on_measurement(t, (1,), (sample.alpha,), out)
-            elif isinstance(sample, Sideslip):
-                self._on_measurement(t, (2,), (sample.beta,), out)
-            elif isinstance(sample, GroundVelocity):
-                self._on_ground_velocity(sample)
-            else:
-                return out
-            epochs = self.epochs
-            epochs.seen(type(sample).__name__, t)
-            if self.parts is not None and epochs.complete():  # every input due at its time is in
-                self._decide(out)
+            self._measure(sample, out)
         if t > self.t_last:
             self.t_last = t
         self._housekeeping(out)
         return out
+
+    def _measure(self, sample: Any, out: list[Output]) -> None:
+        """Fuse one measured sample (attitude, air data, ground velocity) and decide if its epoch is complete."""
+        t = sample.t
+        if isinstance(sample, Attitude):
+            self._on_measurement(t, (3, 4, 5), (sample.roll, sample.pitch, sample.yaw), out)
+        elif isinstance(sample, Airspeed):
+            self._on_measurement(t, (0,), (sample.tas,), out)
+        elif isinstance(sample, AngleOfAttack):
+            self._on_measurement(t, (1,), (sample.alpha,), out)
+        elif isinstance(sample, Sideslip):
+            self._on_measurement(t, (2,), (sample.beta,), out)
+        else:
+            self._on_ground_velocity(sample)
+        epochs = self.epochs
+        epochs.seen(type(sample).__name__, t)
+        if self.parts is not None and epochs.complete():  # every input due at its time is in
+            self._decide(out)
+
+    def _release_held(self, out: list[Output], until: float = math.inf) -> None:
+        """Fuse the samples held for the IMU, in order, up to time ``until`` (s): with :attr:`_bridge`
+        set, the input between the IMU samples either side is interpolated to each."""
+        held = self._held
+        k = 0
+        while k < len(held) and held[k].t <= until:
+            self._measure(held[k], out)
+            k += 1
+        del held[:k]
 
     def _housekeeping(self, out: list[Output]) -> None:
         """The periodic work that decides nothing — a sensor refit (one channel per call, 0.8–1.1 ms
@@ -236,6 +268,7 @@ class VehicleEstimator:
     def flush(self) -> list[Output]:
         """End of data: take the pending decision and report status."""
         out: list[Output] = []
+        self._release_held(out)
         if self.parts is not None and self.epochs.pending:
             self._decide(out)
         out.append(("status", self.status()))
@@ -411,6 +444,10 @@ class VehicleEstimator:
             self._stop(out, t, "numerical failure (covariance not positive definite): restarting")
             return
         self.t_filter = t
+        lost = self.gaps.variance(t, p.main.dmae.nf_x(0))
+        if lost is not None:  # IMU samples lost on the way here: the model did not see that input
+            p.main.dmae.add_process_noise(lost)
+            self.counters.extra.add("imu_lost_charges")
 
     def _pin_absent_angles(self, t: float) -> None:
         """Angles no vane observes, before each time update of the main model. Without an AoA vane α
@@ -459,21 +496,31 @@ class VehicleEstimator:
                 self.counters.imu_gaps += 1
                 self.t_imu = t
                 self.u_last = u
+                self.gaps.imu(t, u)
                 self._stop(out, t, f"IMU gap > {self.settings.max_imu_gap_s:g} s: estimator restarted")
                 return
         t_prev, u_prev = self.t_imu, self.u_last
         self.t_imu = t
         self.u_last = u
         if self.parts is None:
+            self.gaps.imu(t, u)
             self._try_start(out, t)
             return
         # the input goes linearly between consecutive IMU samples; if a measurement already moved the
         # filter into this interval, start from the input interpolated at the filter time
+        if self._held:  # samples that came while IMU samples were missing: the input is known both sides now
+            self._bridge = (t_prev, u_prev, t, u) if u_prev is not None and math.isfinite(t_prev) else None
+            self._release_held(out, t)
+            self._bridge = None
+            if self.parts is None:
+                self.gaps.imu(t, u)
+                return
         u_start = u_prev if math.isfinite(t_prev) else None
         if u_start is not None and self.t_filter > t_prev:
             w = min((self.t_filter - t_prev) / (t - t_prev), 1.0)
             u_start = u_prev + (u - u_prev) * w
         self._propagate_to(t, u, out, u_start)
+        self.gaps.imu(t, u)
 
     def _on_measurement(self, t: float, rows: tuple[int, ...], values: tuple[float, ...], out: list[Output]) -> None:
         for v in values:
@@ -511,7 +558,14 @@ class VehicleEstimator:
             self.counters.skipped_late += 1
             return
         if t > self.t_filter and self.u_last is not None:
-            self._propagate_to(t, self.u_last, out)
+            bridge = self._bridge
+            if bridge is None:
+                self._propagate_to(t, self.u_last, out)
+            else:  # the input interpolated between the IMU samples either side of a gap
+                t0, u0, t1, u1 = bridge
+                w0 = min(max((self.t_filter - t0) / (t1 - t0), 0.0), 1.0)
+                w1 = min(max((t - t0) / (t1 - t0), 0.0), 1.0)
+                self._propagate_to(t, u0 + (u1 - u0) * w1, out, u0 + (u1 - u0) * w0)
         p = self.parts
         if p is None:
             return
