@@ -12,112 +12,142 @@ from helpers_flight import violent_flight
 from uavfdd.estimator import input_gap as G
 from uavfdd.estimator.online import VehicleEstimator
 from uavfdd.estimator.settings import EstimatorSettings
-from uavfdd.samples import AngleOfAttack, Heartbeat, Imu
+from uavfdd.samples import AngleOfAttack, Attitude, Heartbeat, Imu
 
 T = 0.02
 
 
 # ---- closed forms -------------------------------------------------------------------------------
 def test_missing_input_variance_closed_form():
-    cv = np.array([1.0, 4.0, 9.0, 0.01, 0.04, 0.09])
+    mv = np.array([1.0, 4.0, 9.0, 0.01, 0.04, 0.09])
     v = 20.0
-    got = G.missing_input_variance(cv, T, 2 * T, v)
-    m = G.WHITE_GAIN * T * 2 * T * cv
-    want = [m[0], m[4] + m[2] / v**2, m[5] + m[1] / v**2, m[3], m[4], m[5]]
+    got = G.missing_input_variance(mv, v)
+    want = [mv[0], mv[4] + mv[2] / v**2, mv[5] + mv[1] / v**2, mv[3], mv[4], mv[5]]
     assert got == pytest.approx(want, rel=1e-12)
     # the accelerations' share is capped below V_MIN, and a NaN airspeed is taken as V_MIN
-    slow = G.missing_input_variance(cv, T, T, 1.0)
-    assert slow[1] == pytest.approx(G.WHITE_GAIN * T * T * (cv[4] + cv[2] / G.V_MIN**2))
-    assert G.missing_input_variance(cv, T, T, math.nan)[1] == pytest.approx(slow[1])
+    slow = G.missing_input_variance(mv, 1.0)
+    assert slow[1] == pytest.approx(mv[4] + mv[2] / G.V_MIN**2)
+    assert G.missing_input_variance(mv, math.nan)[1] == pytest.approx(slow[1])
 
 
-def test_white_gain_is_the_miss_of_a_lost_sample_of_a_white_input():
-    """For independent samples the trapezoid's miss across a lost sample ``k`` is ``T (u_k − (u_{k−1} +
-    u_{k+1}) / 2)``, of variance ``0.75 σ_Δ² T²``: 400,000 draws, the ratio within 1 % (its σ is 0.3 %)."""
-    rng = np.random.default_rng(7)
-    u = rng.normal(0.0, 3.0, 400_002)
-    miss = T * (u[1:-1] - 0.5 * (u[:-2] + u[2:]))
-    change_var = np.var(np.diff(u))
-    assert np.var(miss) / (G.WHITE_GAIN * change_var * T * T) == pytest.approx(1.0, abs=0.01)
+def test_interpolation_miss_is_the_trapezoid_difference():
+    rng = np.random.default_rng(2)
+    u = rng.normal(0.0, 1.0, (12, 6))
+    nominal = np.ones(11, dtype=bool)
+    nominal[7] = False  # the interval 7–8 is across a lost sample: no run may span it
+    for k in (1, 2, 3):
+        got = G.interpolation_miss(u, nominal, k, T)
+        want = []
+        for j in range(12 - k - 1):
+            if not nominal[j:j + k + 1].all():
+                continue
+            full = T * (0.5 * u[j] + u[j + 1:j + k + 1].sum(axis=0) + 0.5 * u[j + k + 1])
+            cut = (k + 1) * T * 0.5 * (u[j] + u[j + k + 1])
+            want.append(full - cut)
+        assert np.allclose(got, np.array(want), rtol=1e-12, atol=1e-15)
 
 
-def test_nominal_period_with_lost_samples():
+@pytest.mark.parametrize("k", [1, 2, 3, 5])
+def test_miss_of_a_white_input_is_the_closed_form(k):
+    """Independent samples of variance s² (changes of variance σ_Δ² = 2 s²): the miss across k lost
+    samples has variance ``T² σ_Δ² (k/2 + k²/4)`` (200,000 runs: within 2 %, its σ about 0.5 %)."""
+    rng = np.random.default_rng(7 + k)
+    u = rng.normal(0.0, 3.0, (200_000, 6))
+    m = G.interpolation_miss(u, np.ones(len(u) - 1, dtype=bool), k, T)
+    want = T * T * 2 * 9.0 * (k / 2 + k * k / 4)
+    assert (m * m).mean(axis=0) == pytest.approx(np.full(6, want), rel=0.02)
+
+
+def test_miss_of_a_random_walk_grows_faster_than_a_white_inputs():
+    """An input that walks (each sample the last plus a step of σ): the miss over k lost samples is
+    ``T² σ² (k (k + 1) (k + 2) / 12)``, k³ rather than k²; measured, not assumed (within 3 %)."""
+    rng = np.random.default_rng(3)
+    u = np.cumsum(rng.normal(0.0, 0.5, (200_000, 6)), axis=0)
+    for k in (1, 3, 5):
+        m = G.interpolation_miss(u, np.ones(len(u) - 1, dtype=bool), k, T)
+        want = T * T * 0.25 * k * (k + 1) * (k + 2) / 12
+        assert (m * m).mean(axis=0) == pytest.approx(np.full(6, want), rel=0.03)
+
+
+def test_nominal_period_with_lost_samples_and_jitter():
     rng = np.random.default_rng(1)
     for loss in (0.0, 0.2, 0.4):
         ticks = np.flatnonzero(rng.random(400) >= loss) * T
         iv = list(np.diff(ticks)[-G.INTERVALS:])
         assert G.nominal_period(iv) == pytest.approx(T, rel=1e-9)
+    assert G.nominal_period([0.01, 0.03] * 15) == pytest.approx(T)  # jittered in turn, none lost
     assert G.nominal_period([T, T]) is None
     assert G.nominal_period([1e-4] * 5) is None
 
 
 # ---- InputGaps ----------------------------------------------------------------------------------
-def _gaps(n: int = 200, sigma: float = 2.0, seed: int = 3) -> tuple[G.InputGaps, float]:
+def _gaps(n: int = 200, sigma: float = 2.0, seed: int = 3) -> tuple[G.InputGaps, float, list]:
     rng = np.random.default_rng(seed)
     g = G.InputGaps()
-    t = 0.0
+    t, us = 0.0, []
     for _ in range(n):
         t += T
-        g.imu(t, rng.normal(0.0, sigma, 6))
-    return g, t
-
-
-def test_change_variance_learned_from_nominal_intervals():
-    """White input of σ 2: the change's variance is 2σ² = 8 (the mean over 500 intervals: its σ is
-    about 8 %; 25 % allowed), and what is charged is never less. It is the plain mean of the last 500
-    squared changes; an interval across a lost sample teaches nothing."""
-    rng = np.random.default_rng(3)
-    g, t, us = G.InputGaps(), 0.0, []
-    for _ in range(3000):
-        t += T
-        us.append(rng.normal(0.0, 2.0, 6))
+        us.append(rng.normal(0.0, sigma, 6))
         g.imu(t, us[-1])
+    return g, t, us
+
+
+def test_miss_is_measured_on_the_recent_nominal_runs():
+    g, t, us = _gaps(3000)
     assert g.period == pytest.approx(T)
-    assert g.n == G.LEARN_SAMPLES
-    d = np.diff(np.array(us[-G.LEARN_SAMPLES - 1:]), axis=0)
-    assert g.long_change_var == pytest.approx((d * d).mean(axis=0), rel=1e-12)
-    assert g.long_change_var == pytest.approx(np.full(6, 8.0), rel=0.25)
-    assert np.all(g.change_var >= g.long_change_var)
-    g.imu(t + 3 * T, np.full(6, 100.0))  # after two lost samples: not a nominal change
-    assert g.n == G.LEARN_SAMPLES - 1
-    assert g.long_change_var == pytest.approx((d[1:] * d[1:]).mean(axis=0), rel=1e-12)
+    u = np.array(us[-G.LEARN_SAMPLES - 1:])
+    want = G.miss_variance(u, np.ones(len(u) - 1, dtype=bool), 2, T)
+    assert g.miss_var(2) == pytest.approx(want, rel=1e-12)
+    m = G.interpolation_miss(u, np.ones(len(u) - 1, dtype=bool), 2, T)
+    assert (m * m).mean(axis=0) == pytest.approx(np.full(6, T * T * 8.0 * 2), rel=0.3)  # white: k/2 + k²/4 = 2
+    assert np.all(g.miss_var(2) >= (m * m).mean(axis=0))  # the last runs' mean, where larger
+    g.imu(t + 3 * T, np.full(6, 100.0))  # after two lost samples: no run spans that interval
+    u2 = np.array(us[-G.LEARN_SAMPLES:])
+    assert g.miss_var(2) == pytest.approx(G.miss_variance(u2, np.ones(len(u2) - 1, dtype=bool), 2, T), rel=1e-12)
 
 
-def test_fast_mean_follows_rough_air():
-    g, t = _gaps(1000, sigma=0.1)
-    calm = g.change_var.copy()
+def test_fast_runs_follow_rough_air():
+    g, t, _ = _gaps(1000, sigma=0.1)
+    calm = g.miss_var(1)
     rng = np.random.default_rng(5)
     for _ in range(2 * G.FAST_SAMPLES):
         t += T
         g.imu(t, rng.normal(0.0, 3.0, 6))
-    assert np.all(g.change_var > 50 * calm)  # rough now: 2·9 = 18 against 0.02 in calm air
+    assert np.all(g.miss_var(1) > 100 * calm)  # rough now: 900 times the variance in calm air
 
 
-def test_uncovered_is_charged_once_and_only_past_a_lost_sample():
-    g, t = _gaps()
-    assert not g.overdue(t + 1.4 * T) and g.uncovered(t + 1.4 * T) == 0.0  # jitter, no loss
+def test_lost_samples_are_charged_once_and_only_past_a_lost_sample():
+    g, t, _ = _gaps()
+    assert not g.overdue(t + 1.4 * T) and g.variance(t + 1.4 * T, 20.0) is None  # jitter, no loss
     assert g.overdue(t + 1.6 * T)
     # two samples lost: a measurement in the gap, then the next IMU sample
-    assert g.uncovered(t + 2.25 * T) == pytest.approx(1.25 * T)
-    assert g.uncovered(t + 3 * T) == pytest.approx(0.75 * T)
-    assert g.uncovered(t + 3 * T) == 0.0  # charged already
+    first = g.variance(t + 2.25 * T, 20.0)
+    second = g.variance(t + 3 * T, 20.0)
+    assert g.variance(t + 3 * T, 20.0) is None  # charged already
+    whole = G.missing_input_variance(g.miss_var(2), 20.0)
+    assert first + second == pytest.approx(whole, rel=1e-9)
+    assert first == pytest.approx(G.missing_input_variance(g.miss_var(1) + 0.25 * (g.miss_var(2) - g.miss_var(1)),
+                                                           20.0), rel=1e-9)
     assert g.lost_s == pytest.approx(2 * T)
-    var = g.variance(t + 3 * T, 20.0)
-    assert var is None  # nothing left to charge
     g.imu(t + 3 * T, np.zeros(6))
     assert not g.overdue(t + 4 * T)
     assert g.beyond_hold(t + 3 * T + (G.HOLD_PERIODS + 0.1) * T)
     assert not g.beyond_hold(t + 3 * T + (G.HOLD_PERIODS - 0.1) * T)
+    assert g.beyond_hold(t + 3 * T + 3 * T, max_s=2 * T)
 
 
-def test_variance_of_a_gap_is_the_closed_form():
-    g, t = _gaps()
-    var = g.variance(t + 2 * T, 22.0)
-    assert var == pytest.approx(G.missing_input_variance(g.change_var, T, T, 22.0))
+def test_an_imu_sample_behind_the_filter_opens_no_stretch_again():
+    """The model moved on 0.2 s without the IMU (charged for it); the IMU sample of that stretch then
+    comes: what was charged is not charged again."""
+    g, t, _ = _gaps()
+    assert g.variance(t + 10 * T, 20.0) is not None
+    g.imu(t + 2 * T, np.zeros(6))  # behind the filter
+    assert g.variance(t + 10 * T, 20.0) is None
+    assert g.lost_s == pytest.approx(9 * T)
 
 
 def test_time_going_back_learns_the_period_again():
-    g, t = _gaps()
+    g, t, _ = _gaps()
     g.imu(1.0, np.zeros(6))
     assert g.period is None and not g.overdue(5.0)
 
@@ -193,3 +223,40 @@ def test_alpha_estimate_stays_on_the_truth_across_lost_samples():
         if isinstance(s, AngleOfAttack) and est.parts is not None and s.t > 25.0:
             err.append(abs(est.parts.main.dmae.nf_x(1) - s.alpha))
     assert np.percentile(np.degrees(err), 95) < 1.0
+
+
+def _last_estimate(samples: list) -> tuple[float | None, VehicleEstimator]:
+    est = VehicleEstimator(1, EstimatorSettings())
+    last = None
+    for s in samples:
+        for kind, p in est.feed(s):
+            if kind == "estimate":
+                last = p["t_boot"]
+    return last, est
+
+
+def test_a_restart_while_samples_wait_does_not_stall_the_estimator():
+    """Two IMU frames lost at 20 s, a measurement held for them, then every frame lost for 1.5 s (the
+    estimator restarts on the IMU gap): the held sample goes in as it is and estimates resume."""
+    s = violent_flight(60.0, seed=2)
+    kept = [x for x in s if not (isinstance(x, Imu) and 20.01 < x.t < 20.05) and not (20.045 < x.t < 21.55)]
+    last, est = _last_estimate(kept)
+    assert est.status()["counters"]["held_for_imu"] >= 1 and est.status()["counters"]["imu_gaps"] == 1
+    assert last is not None and last > 59.0 and not est._held and est.state == "active"
+
+
+def test_a_disarm_while_samples_wait_does_not_stall_the_estimator():
+    """A disarming heartbeat comes while a measurement waits for a lost IMU frame, and the vehicle is
+    armed again 1 s later: estimates resume."""
+    out = []
+    for x in violent_flight(60.0, seed=2):
+        if isinstance(x, Imu) and 20.01 < x.t < 20.05:
+            continue
+        out.append(x)
+        if isinstance(x, Attitude) and abs(x.t - 20.04) < 1e-9:
+            out.append(Heartbeat(t=x.t, sysid=1, vehicle_type=1, autopilot=3, armed=False))
+        if isinstance(x, Attitude) and abs(x.t - 21.04) < 1e-9:
+            out.append(Heartbeat(t=x.t, sysid=1, vehicle_type=1, autopilot=3, armed=True))
+    last, est = _last_estimate(out)
+    assert est.status()["counters"]["held_for_imu"] >= 1
+    assert last is not None and last > 59.0 and not est._held

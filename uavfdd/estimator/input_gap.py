@@ -9,8 +9,12 @@ fault, to a model that takes its own prediction as exact. So the model says it d
 stretch not covered by the IMU it adds the variance of the missed integral to the states it drives
 (README, "Lost samples").
 
-:class:`InputGaps` learns the IMU's period and how much its input changes per period from the
-vehicle's own samples; :func:`missing_input_variance` turns an uncovered stretch into state variance.
+The miss is measured, not assumed: :class:`InputGaps` keeps the vehicle's recent IMU samples, and for
+a gap of ``k`` lost samples takes the variance of the miss that interpolating across ``k`` of them
+would have made on those samples (:func:`miss_variance`). For an input whose samples are independent
+that is ``T² σ_Δ² (k/2 + k²/4)`` (``σ_Δ²``: the variance of the change per period ``T``); an input that
+is correlated from sample to sample (the SITL loiter's) misses more over a run of lost samples and
+less over one. :func:`missing_input_variance` turns it into state variance.
 """
 
 from __future__ import annotations
@@ -24,26 +28,27 @@ from .epochs import median
 MISSING_AFTER = 1.5
 """Periods: an interval between IMU samples longer than this has lost at least one sample."""
 HOLD_PERIODS = 10.0
-"""Periods: measurements wait this long at most for the next IMU sample (then the IMU has stopped,
-and the model goes on with its latest input held, as it always did)."""
+"""Periods: measurements wait this long at most for the next IMU sample (and never longer than half
+the estimator's ``max_imu_gap_s``): past it the IMU has stopped, and the model goes on with its
+latest input held, its uncertainty growing with the stretch it has not seen."""
 NOMINAL_WITHIN = 0.25
-"""An interval within this fraction of a period of it is a nominal one, whose change is learned."""
+"""An interval within this fraction of a period of it is a nominal one, whose input teaches the miss."""
 LEARN_SAMPLES = 500
-"""The change's variance is the mean over the last this many IMU intervals (10 s at 50 Hz)..."""
+"""The miss is measured over the last this many IMU samples (10 s at 50 Hz)..."""
 FAST_SAMPLES = 25
-"""...and over the last this many (0.5 s at 50 Hz), the larger of the two taken: when the air turns rough
-(on the SITL flight the accelerometers' change per sample went from 0.08 to 21 m/s² rms within a
-second, 45 s after boot), a lost sample is charged for the input as it is, not as it was."""
-WHITE_GAIN = 0.75
-"""Variance of the integrated miss per lost sample, in units of ``(change per period · period)²``:
-an input whose samples are independent of each other (changes of variance ``σ_Δ²``) misses
-``T · (u_k − (u_{k−1} + u_{k+1}) / 2)`` across a lost sample ``k``, of variance ``0.75 σ_Δ² T²``. On the
-SITL loiter above the measured miss was 0.6–0.8 of this (its input is correlated from sample to
-sample), so the variance is on the safe side."""
+"""...and over the last this many gaps' worth (0.5 s at 50 Hz), the larger of the two taken: when the
+air turns rough (on the SITL flight the accelerometers' change per sample went from 0.08 to 21 m/s²
+rms within a second, 45 s after boot), a lost sample is charged for the input as it is, not as it was."""
+MAX_RUN = 50
+"""Lost samples in a row the miss is measured for; a longer run is charged as this many, scaled up
+with the square of its length (as a white input's miss grows)."""
 INTERVALS = 31
 """Recent IMU intervals the period is measured from."""
 PERIOD_EVERY = 8
 """The period is measured again every this many IMU samples."""
+NOMINAL_SHARE = 0.6
+"""The period is the median of the intervals near the lower quartile only while they are at least this
+share of all: else the intervals are jittered, not lost, and the period is their plain median."""
 V_MIN = 5.0
 """m/s: the airspeed below which the accelerations' effect on the angles is not scaled up further."""
 
@@ -51,33 +56,59 @@ V_MIN = 5.0
 def nominal_period(intervals: list[float]) -> float | None:
     """s: an IMU's period from its recent ``intervals`` (s), lost samples or not: the median of the
     intervals no longer than 1.5 times their lower quartile (an interval across a lost sample is at
-    least two periods; with a third of the samples lost, a plain median is one such at times). None
-    with fewer than 3 intervals or a period under 1 ms."""
+    least two periods; with a third of the samples lost, a plain median is one such at times), while
+    those are at least :data:`NOMINAL_SHARE` of all; else (timestamps jittered, 10 and 30 ms in turn,
+    say) the plain median. None with fewer than 3 intervals or a period under 1 ms."""
     if len(intervals) < 3:
         return None
     d = sorted(intervals)
     q1 = d[len(d) // 4]
-    period = median([x for x in d if x <= 1.5 * q1])
+    near = [x for x in d if x <= 1.5 * q1]
+    period = median(near) if len(near) >= NOMINAL_SHARE * len(d) else median(d)
     return period if period > 1e-3 else None
 
 
-def missing_input_variance(change_var: np.ndarray, period: float, uncovered: float, v: float) -> np.ndarray:
-    """Variance (6: V in m²/s², α, β, φ, θ, ψ in rad²) that ``uncovered`` seconds of input lost between
-    IMU samples add to the kinematic state, for an IMU of ``period`` seconds whose input changes by
-    ``change_var`` per period (6: ``a_x, a_y, a_z`` in m²/s⁴, ``p, q, r`` in rad²/s²) at airspeed ``v``.
+def interpolation_miss(u: np.ndarray, nominal: np.ndarray, k: int, period: float) -> np.ndarray:
+    """The miss (one row per run, 6 columns: m/s for accelerations, rad for rates) of interpolating the
+    input linearly across ``k`` lost samples, on every run of ``k + 2`` consecutive samples of ``u``
+    (``(n, 6)``) whose ``k + 1`` intervals are all ``nominal`` (bool, ``n − 1``): the trapezoid's integral
+    over the run with every sample, less the one with the middle ``k`` left out,
+    ``T (Σ_{i=1..k} u_i − k (u_0 + u_{k+1}) / 2)``."""
+    n = len(u)
+    if n < k + 2:
+        return np.zeros((0, 6))
+    c = np.concatenate((np.zeros((1, 6)), np.cumsum(u, axis=0)))
+    inner = c[k + 1:n] - c[1:n - k]  # Σ u_{j+1..j+k} for each start j
+    ends = u[:n - k - 1] + u[k + 1:]
+    ok_c = np.concatenate(([0], np.cumsum(nominal, dtype=np.int64)))
+    ok = ok_c[k + 1:] - ok_c[:n - k - 1] == k + 1
+    return (period * (inner - 0.5 * k * ends))[ok]
 
-    The integrated miss of each input is ``WHITE_GAIN · change_var · period · uncovered`` (``uncovered``
-    of one period per lost sample), and it reaches the states through the kinematics of eqs. (13)–(18) at
-    small angles: ``V̇ ≈ a_x``, ``α̇ ≈ q + a_z / V``, ``β̇ ≈ −r + a_y / V``, ``φ̇ ≈ p``, ``θ̇ ≈ q``,
-    ``ψ̇ ≈ r``; the two inputs of an angle are taken as independent."""
-    m = WHITE_GAIN * period * uncovered * np.asarray(change_var, dtype=float)
+
+def miss_variance(u: np.ndarray, nominal: np.ndarray, k: int, period: float) -> np.ndarray:
+    """Variance (6) of :func:`interpolation_miss` across ``k`` lost samples: the larger of its mean square
+    over every run and over the last :data:`FAST_SAMPLES` runs (zeros without a run)."""
+    m = interpolation_miss(u, nominal, k, period)
+    if not len(m):
+        return np.zeros(6)
+    m *= m
+    return np.maximum(m.mean(axis=0), m[-FAST_SAMPLES:].mean(axis=0))
+
+
+def missing_input_variance(miss_var: np.ndarray, v: float) -> np.ndarray:
+    """Variance (6: V in m²/s², α, β, φ, θ, ψ in rad²) that a miss of the integrated input of variance
+    ``miss_var`` (6: ``a_x, a_y, a_z`` in m²/s², ``p, q, r`` in rad²) adds to the kinematic state at
+    airspeed ``v`` (m/s), through the kinematics of eqs. (13)–(18) at small angles: ``V̇ ≈ a_x``,
+    ``α̇ ≈ q + a_z / V``, ``β̇ ≈ −r + a_y / V``, ``φ̇ ≈ p``, ``θ̇ ≈ q``, ``ψ̇ ≈ r``; the two inputs of an
+    angle are taken as independent."""
+    m = np.asarray(miss_var, dtype=float)
     v2 = max(abs(v), V_MIN) ** 2 if math.isfinite(v) else V_MIN**2
     return np.array((m[0], m[4] + m[2] / v2, m[5] + m[1] / v2, m[3], m[4], m[5]))
 
 
 class InputGaps:
-    """The IMU's period and the variance of its input's change per period (from the recent nominal
-    intervals), and how much of the time since its latest sample the input has not covered.
+    """The IMU's period and its recent samples (whose nominal intervals teach the miss of a gap), and
+    how much of the time since its latest sample the input has not covered.
 
     The recent samples are kept in a ring written twice (slots ``k`` and ``k + N``), so that the last
     ``N`` are one contiguous block, oldest first, read without a copy: a sample costs two row writes
@@ -95,7 +126,10 @@ class InputGaps:
         self.t_last = math.nan
         """s: the latest IMU sample's time."""
         self._charged = math.nan
-        """s: the stretch after :attr:`t_last` has been charged up to here."""
+        """s: the stretch not covered by the IMU has been charged up to here (it never goes back but with
+        the clock)."""
+        self._miss: dict[int, np.ndarray] = {}
+        """The miss's variance per run of lost samples, measured once per gap."""
         self.lost_s = 0.0
         """s: the time not covered by the IMU charged so far."""
 
@@ -109,6 +143,7 @@ class InputGaps:
         if not t > self.t_last and math.isfinite(self.t_last):  # time went back (a reboot): learn anew
             self._count = 0
             self._period = None
+            self._charged = t
         n = self._size
         k = self._newest = (self._newest + 1) % n
         self._t[k] = self._t[k + n] = t
@@ -120,7 +155,9 @@ class InputGaps:
             self._period = nominal_period(np.diff(times).tolist())
             self._since_period = 0
         self.t_last = t
-        self._charged = t
+        if not self._charged > t:
+            self._charged = t
+        self._miss = {}
 
     def _window(self, m: int) -> tuple[np.ndarray, np.ndarray]:
         """The times (s) and inputs of the last ``m`` samples (at most those kept), oldest first (views)."""
@@ -128,68 +165,69 @@ class InputGaps:
         m = min(m, self._count)
         return self._t[end - m:end], self._u[end - m:end]
 
-    def _squared_changes(self) -> np.ndarray:
-        """The squared change of the input over each recent nominal interval (one row per interval, oldest
-        first): an interval across a lost sample teaches nothing."""
+    def _nominal(self, t: np.ndarray) -> np.ndarray:
         period = self._period
-        t, u = self._window(self._size)
-        if period is None or t.size < 2:
-            return np.zeros((0, 6))
-        d = np.diff(u, axis=0)[np.abs(np.diff(t) - period) <= NOMINAL_WITHIN * period]
-        return d * d
+        assert period is not None
+        return np.abs(np.diff(t) - period) <= NOMINAL_WITHIN * period
 
-    @property
-    def n(self) -> int:
-        """Nominal intervals among the last :data:`LEARN_SAMPLES`."""
-        return len(self._squared_changes())
-
-    @property
-    def long_change_var(self) -> np.ndarray:
-        """The mean squared change over the last :data:`LEARN_SAMPLES` nominal intervals (units of
-        :attr:`change_var`; zeros before the first)."""
-        d2 = self._squared_changes()
-        return d2.mean(axis=0) if len(d2) else np.zeros(6)
-
-    @property
-    def change_var(self) -> np.ndarray:
-        """Variance of the input's change over one period (6: m²/s⁴ for accelerations, rad²/s² for
-        rates): the larger of the mean squared change over the last :data:`LEARN_SAMPLES` and over the
-        last :data:`FAST_SAMPLES` nominal intervals (zeros before the first)."""
-        d2 = self._squared_changes()
-        if not len(d2):
+    def miss_var(self, k: int) -> np.ndarray:
+        """Variance (6) of the integrated input's miss across ``k`` lost samples (:func:`miss_variance`)
+        on the recent samples (zeros while the period is unknown)."""
+        if k <= 0 or self._period is None:
             return np.zeros(6)
-        return np.maximum(d2.mean(axis=0), d2[-FAST_SAMPLES:].mean(axis=0))
+        got = self._miss.get(k)
+        if got is None:
+            t, u = self._window(self._size)
+            run = min(k, MAX_RUN)
+            got = miss_variance(u, self._nominal(t), run, self._period) if t.size >= 2 else np.zeros(6)
+            if k > run:
+                got = got * (k / run) ** 2
+            self._miss[k] = got
+        return got
+
+    def _charge(self, lost: float) -> np.ndarray:
+        """The miss's variance for ``lost`` samples (fractional: linear between whole numbers)."""
+        lo = math.floor(lost)
+        w = lost - lo
+        out = self.miss_var(lo) if lo > 0 else np.zeros(6)
+        return out + w * (self.miss_var(lo + 1) - out) if w > 0.0 else out
 
     def overdue(self, t: float) -> bool:
         """An IMU sample is missing by ``t`` (s): more than :data:`MISSING_AFTER` periods since the latest."""
         period = self._period
         return period is not None and t - self.t_last > MISSING_AFTER * period
 
-    def beyond_hold(self, t: float) -> bool:
-        """More than :data:`HOLD_PERIODS` periods since the latest IMU sample at ``t`` (s)."""
+    def beyond_hold(self, t: float, max_s: float = math.inf) -> bool:
+        """More than :data:`HOLD_PERIODS` periods (or ``max_s`` seconds, if fewer) since the latest IMU
+        sample at ``t`` (s)."""
         period = self._period
-        return period is None or not t - self.t_last <= HOLD_PERIODS * period
+        return period is None or not t - self.t_last <= min(HOLD_PERIODS * period, max_s)
 
-    def uncovered(self, t: float) -> float:
-        """Seconds up to ``t`` that no IMU sample covered and that have not been charged yet: nothing
-        while the interval since the latest sample is within :data:`MISSING_AFTER` periods, then all of
-        it past the first period. Charged once: a later call charges only what came since."""
+    def _lost_by(self, t: float) -> float:
+        """Samples lost by ``t`` (s) since the latest (fractional; 0 within :data:`MISSING_AFTER` periods)."""
         period = self._period
         if period is None or self._count < 2 or not t - self.t_last > MISSING_AFTER * period:
             return 0.0
-        start = max(self.t_last + period, self._charged)
-        self._charged = max(self._charged, t)
-        gap = t - start
-        if gap <= 0.0:
-            return 0.0
-        self.lost_s += gap
-        return gap
+        return (t - self.t_last) / period - 1.0
+
+    def uncovered(self, t: float) -> tuple[float, float]:
+        """Samples lost by ``t`` (s) since the latest IMU sample, as ``(already charged, now)``: the stretch
+        is charged once, whatever the calls that split it, and never again once the model has moved past
+        it (an IMU sample that comes behind the filter does not open it again)."""
+        before = self._lost_by(self._charged)
+        now = self._lost_by(t)
+        if t > self._charged:
+            self._charged = t
+        if now > before:
+            self.lost_s += (now - before) * (self._period or 0.0)
+        return before, now
 
     def variance(self, t: float, v: float) -> np.ndarray | None:
-        """State variance to add for the stretch up to ``t`` not covered yet (None: nothing to add),
-        at airspeed ``v`` (m/s): see :func:`missing_input_variance`."""
-        gap = self.uncovered(t)
-        period = self._period
-        if gap <= 0.0 or period is None:
+        """State variance to add for the samples lost by ``t`` (s) not charged yet (None: nothing to add),
+        at airspeed ``v`` (m/s): the miss's variance for all of them less that for those charged
+        already, through :func:`missing_input_variance`."""
+        before, now = self.uncovered(t)
+        if not now > before:
             return None
-        return missing_input_variance(self.change_var, period, gap, v)
+        d = self._charge(now) - self._charge(before)
+        return missing_input_variance(np.maximum(d, 0.0), v)

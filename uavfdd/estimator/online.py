@@ -189,14 +189,15 @@ class VehicleEstimator:
             self._on_imu(sample, out)
         elif not isinstance(sample, MEASURED):
             return out
-        elif self._held or (self.parts is not None and self.gaps.overdue(t)):
-            if self.gaps.beyond_hold(t):  # the IMU has stopped, not lost a sample: go on without it
-                self._release_held(out)
+        elif self.parts is not None and (self._held or self.gaps.overdue(t)):
+            if self.gaps.beyond_hold(t, 0.5 * self.settings.max_imu_gap_s):  # the IMU has stopped, not lost
+                self._release_held(out)  # a sample: go on without it
                 self._measure(sample, out)
             else:  # IMU samples are missing: wait for the next one, to fuse this with the input both sides
                 self._held.append(sample)
                 self.counters.extra.add("held_for_imu")
-        else:
+        else:  # (samples held when the estimator stopped go in first, as they are)
+            self._release_held(out)
             self._measure(sample, out)
         if t > self.t_last:
             self.t_last = t
@@ -225,11 +226,8 @@ class VehicleEstimator:
         """Fuse the samples held for the IMU, in order, up to time ``until`` (s): with :attr:`_bridge`
         set, the input between the IMU samples either side is interpolated to each."""
         held = self._held
-        k = 0
-        while k < len(held) and held[k].t <= until:
-            self._measure(held[k], out)
-            k += 1
-        del held[:k]
+        while held and held[0].t <= until:
+            self._measure(held.pop(0), out)  # off the list first: a sample that raises is not retried
 
     def _housekeeping(self, out: list[Output]) -> None:
         """The periodic work that decides nothing — a sensor refit (one channel per call, 0.8–1.1 ms
@@ -445,7 +443,7 @@ class VehicleEstimator:
             return
         self.t_filter = t
         lost = self.gaps.variance(t, p.main.dmae.nf_x(0))
-        if lost is not None:  # IMU samples lost on the way here: the model did not see that input
+        if lost is not None:  # IMU samples lost on the way here: the main model did not see that input
             p.main.dmae.add_process_noise(lost)
             self.counters.extra.add("imu_lost_charges")
 
@@ -497,6 +495,7 @@ class VehicleEstimator:
                 self.t_imu = t
                 self.u_last = u
                 self.gaps.imu(t, u)
+                self._release_held(out)
                 self._stop(out, t, f"IMU gap > {self.settings.max_imu_gap_s:g} s: estimator restarted")
                 return
         t_prev, u_prev = self.t_imu, self.u_last
@@ -504,17 +503,21 @@ class VehicleEstimator:
         self.u_last = u
         if self.parts is None:
             self.gaps.imu(t, u)
+            self._release_held(out)
             self._try_start(out, t)
             return
-        # the input goes linearly between consecutive IMU samples; if a measurement already moved the
-        # filter into this interval, start from the input interpolated at the filter time
         if self._held:  # samples that came while IMU samples were missing: the input is known both sides now
             self._bridge = (t_prev, u_prev, t, u) if u_prev is not None and math.isfinite(t_prev) else None
-            self._release_held(out, t)
-            self._bridge = None
-            if self.parts is None:
+            try:
+                self._release_held(out, t)
+            finally:
+                self._bridge = None
+            if self.parts is None:  # a restart on the way: the rest go in as they are
                 self.gaps.imu(t, u)
+                self._release_held(out)
                 return
+        # the input goes linearly between consecutive IMU samples; if a measurement already moved the
+        # filter into this interval, start from the input interpolated at the filter time
         u_start = u_prev if math.isfinite(t_prev) else None
         if u_start is not None and self.t_filter > t_prev:
             w = min((self.t_filter - t_prev) / (t - t_prev), 1.0)
