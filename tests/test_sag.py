@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from uavfdd.estimator.sag import SagCheck, drop_scale
+from uavfdd.estimator.sag import TAIL_Z, SagCheck, drop_scale, tail_scale
 from uavfdd.estimator.settings import SagSettings
 
 RATE_HZ = 10.0
@@ -38,6 +38,26 @@ def test_drop_scale_skips_pairs_across_a_gap():
     assert drop_scale(t, r, 10, 1.0) == pytest.approx(math.sqrt(2) * 0.1, rel=0.15)
 
 
+def test_tail_scale_of_normal_drops_is_the_robust_sigma():
+    """Normal drops: the 99th percentile of |D| is 2.576 σ_D, so the tail scale is √2 σ too (within 4 %)."""
+    rng = np.random.default_rng(1)
+    t = np.arange(20000) / RATE_HZ
+    r = rng.normal(0.0, 0.4, t.size)
+    assert tail_scale(t, r, 10, 1.0) == pytest.approx(math.sqrt(2) * 0.4, rel=0.04)
+
+
+def test_tail_scale_of_heavy_tailed_drops_exceeds_the_robust_sigma():
+    """Drops over one reading of a random walk with Laplace steps of scale b: |D| is exponential, its
+    median b ln 2 and 99th percentile b ln 100, so the robust σ is b ln 2 / 0.6745 and the tail scale
+    b ln 100 / 2.576, 1.74 times it (60,000 pairs: each within 3 %)."""
+    rng = np.random.default_rng(6)
+    b = 0.2
+    t = np.arange(60000) / RATE_HZ
+    r = np.cumsum(rng.laplace(0.0, b, t.size))
+    assert drop_scale(t, r, 1, 0.1) == pytest.approx(b * math.log(2) / 0.6744897501960817, rel=0.03)
+    assert tail_scale(t, r, 1, 0.1) == pytest.approx(b * math.log(100) / TAIL_Z, rel=0.03)
+
+
 def feed(check: SagCheck, r: np.ndarray, t0: float = 0.0, idle: bool = True, lag_s: float = 0.0,
          y: np.ndarray | None = None, confirms=None):
     """Feed residuals at 10 Hz from ``t0`` (the readings ``y``: the residuals where not given); the
@@ -62,6 +82,34 @@ def test_no_sag_in_twenty_minutes_of_healthy_residual():
     check = SagCheck(SagSettings())
     fd, _ = feed(check, healthy(12000, seed=4))
     assert check.ready and fd is None
+
+
+def heavy(n: int, seed: int) -> np.ndarray:
+    """A healthy residual whose drops have heavy tails, like a real SITL loiter's: white noise of 0.1 m/s
+    plus a random walk whose steps are 0.03 m/s, but 0.3 m/s at 3 % of the readings (a gust the IMU
+    misses)."""
+    rng = np.random.default_rng(seed)
+    steps = np.where(rng.random(n) < 0.03, rng.normal(0.0, 0.3, n), rng.normal(0.0, 0.03, n))
+    return rng.normal(0.0, 0.1, n) + np.cumsum(steps)
+
+
+def test_heavy_tailed_healthy_residuals_raise_no_sag():
+    """Eight 20-minute healthy residuals with heavy-tailed drops: in each the largest 1 s drop is more
+    than 6 robust σ (the bar ``max(6 σ, floor)`` against the robust σ alone is passed; so measured, 19 of
+    the 20 flights of seeds 20–39 raised a sag), and the scale the check measures is 1.3 robust σ or
+    more. None raises a sag (1 of those 20 does, at 904 s)."""
+    s = SagSettings(floor=0.5)  # the floor out of the way: the bar is the measured scale's
+    for seed in range(20, 28):
+        r = heavy(12000, seed)
+        t = np.arange(r.size) / RATE_HZ
+        rb = np.convolve(r, np.ones(s.smooth) / s.smooth, mode="valid")  # smoothed like the check's readings
+        tb = t[s.smooth - 1:]
+        robust = drop_scale(tb[-3000:], rb[-3000:], 10, 1.0)  # the last history_s of readings
+        assert -(rb[10:] - rb[:-10]).min() > s.k * robust
+        check = SagCheck(s)
+        fd, _ = feed(check, r)
+        assert check.ready and fd is None, seed
+        assert check.scales[1.0][1] > 1.3 * robust
 
 
 def test_sitl_like_blockage_is_found_as_blockage_within_bound():

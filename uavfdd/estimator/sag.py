@@ -12,9 +12,12 @@ over a window of ``W`` seconds, ``D_W = r̄_now − r̄_{now−W}``, is what the
 model's own errors move ``r`` in ways no white-noise or random-walk model describes (on a real
 Citation II and in simulated light turbulence the learner's short-lag random walk predicts a 4 s
 drop σ of 0.11 and 0.32 m/s where the drops have 0.18 and 0.52 m/s): so the spread of ``D_W`` is
-measured from the flight itself, :func:`drop_scale`, the robust σ of every ``W``-second drop of
-the readings that could teach (no alert on the airspeed, not frozen) over the last
-``history_s``. A sag is a drop ``D_W ≤ −max(k σ_W, floor)`` in any window, once ``min_history_s`` of
+measured from the flight itself over every ``W``-second drop of the readings that could teach (no
+alert on the airspeed, not frozen) over the last ``history_s``: the larger of their robust σ
+(:func:`drop_scale`) and the σ that puts their 99th percentile where a normal distribution has it
+(:func:`tail_scale`). The drops of a real SITL loiter have heavier tails than a normal
+distribution's (the largest healthy drop 5–7 robust σ), and against the robust σ alone a −2.7 m/s
+healthy drop came within 0.13 m/s of the bar; the tails of the simulator's drops are normal. A sag is a drop ``D_W ≤ −max(k σ_W, floor)`` in any window, once ``min_history_s`` of
 readings are in, **of the reading itself as well**: a blocked pitot reads low while the aircraft
 flies on; where the reading holds and only the model moves (a manoeuvre the model gets wrong: 3.4 m/s
 in 3 s on a simulated vehicle without vanes, against a measured σ of 0.44 m/s), the fault, if any,
@@ -62,6 +65,27 @@ def drop_scale(t: np.ndarray, r: np.ndarray, lag: int, window_s: float) -> float
     return float(np.median(np.abs(d)) * MAD_TO_SIGMA)
 
 
+TAIL_Q = 0.99
+"""The drops' quantile :func:`tail_scale` matches; a normal distribution puts it at ``TAIL_Z σ``."""
+TAIL_Z = 2.5758293035489
+"""The standard normal's two-sided 99 % point."""
+
+
+def tail_scale(t: np.ndarray, r: np.ndarray, lag: int, window_s: float) -> float:
+    """The σ of a normal distribution with the same 99th percentile of ``|D|`` as the drops of
+    :func:`drop_scale` (same pairs): ``q₉₉(|D|) / 2.576``. Where the drops are normal it is the robust σ;
+    where their tails are heavier it is larger (on a real SITL loiter 1.3–2.2 times the robust σ, the
+    largest healthy drop 5–7 robust σ). NaN with fewer than 20 pairs."""
+    if r.size <= lag:
+        return math.nan
+    d = r[lag:] - r[:-lag]
+    ok = (t[lag:] - t[:-lag]) <= 1.5 * window_s
+    d = d[ok & np.isfinite(d)]
+    if d.size < 20:
+        return math.nan
+    return float(np.quantile(np.abs(d), TAIL_Q)) / TAIL_Z
+
+
 STALE_S = 1.0
 """s: a sag is let go of when its latest reading is older than this (the reading stopped coming)."""
 RETURNING_S = 5.0
@@ -83,6 +107,8 @@ class SagCheck:
         """(t, r̄) of the readings that may teach, over ``history_s``, for the scales (flat buffers: a
         refit reads them without a copy: 0.46 → 0.19 ms per refit of 3,000 readings)."""
         self.scales: dict[float, tuple[int, float]] = {}
+        self._robust: dict[float, float] = {}
+        """Per window (s): the robust σ of its drops alone (m/s), for the moves that let an alert go."""
         """Per window (s): the readings it spans and the robust σ of its drops (m/s)."""
         self._refits = Periodic(s.refit_s, phase)
         self.due: float | None = None
@@ -145,15 +171,20 @@ class SagCheck:
         t, r = self._hist.view(0), self._hist.view(1)
         if t.size < 2 or t[-1] - t[0] < self.settings.min_history_s:
             self.scales = {}
+            self._robust = {}
             return
         dt = float(np.median(np.diff(t)))
         out: dict[float, tuple[int, float]] = {}
+        robust: dict[float, float] = {}
         for w in self.settings.windows_s:
             lag = max(int(round(w / dt)), 1)
-            sc = drop_scale(t, r, lag, w)
+            mad = drop_scale(t, r, lag, w)
+            sc = max(mad, tail_scale(t, r, lag, w))  # both NaN below 20 pairs
             if math.isfinite(sc):
                 out[w] = (lag, sc)
+                robust[w] = mad
         self.scales = out
+        self._robust = robust
 
     @property
     def history_n(self) -> int:
@@ -207,23 +238,28 @@ class SagCheck:
 
     def moved(self, sign: float) -> float | None:
         """The reading's move now, with its residual, in the direction of ``sign`` (−1 down, +1 up)
-        beyond a sag's bar (``max(k σ_W, floor)``) in some window: the residual's move (m/s, signed), or
-        None. While another part's alert holds the airspeed (when :meth:`finding` judges nothing), a
-        move against that alert's offset is the reading leaving it."""
+        beyond a sag's bar (``max(k σ_W, floor)``, ``σ_W`` the robust σ) in some window: the residual's
+        move (m/s, signed), or None. While another part's alert holds the airspeed (when
+        :meth:`finding` judges nothing), a move against that alert's offset is the reading leaving it."""
         if not self.ready or not self._recent:
             return None
         best: float | None = None
-        for _, d, _, _, _ in self._beyond_bar(sign, -math.inf):
+        for _, d, _, _, _ in self._beyond_bar(sign, -math.inf, robust=True):
             if best is None or abs(d) > abs(best):
                 best = d
         return best
 
-    def _beyond_bar(self, sign: float, since: float) -> Iterator[tuple[float, float, float, float, float]]:
+    def _beyond_bar(self, sign: float, since: float,
+                    robust: bool = False) -> Iterator[tuple[float, float, float, float, float]]:
         """Per window (in the order of :attr:`scales`) whose readings begin at or after ``since`` (s), the
         residual's move and the reading's both at least the bar ``max(k σ_W, floor)`` in the direction of
-        ``sign``: ``(move / bar in that direction, the move, its level before, σ_W, the window in s)``."""
+        ``sign``: ``(move / bar in that direction, the move, its level before, σ_W, the window in s)``.
+        ``robust``: σ_W is the drops' robust σ alone (a move that lets an alert go, which raises
+        nothing, is judged against the bulk of the drops, not their tails)."""
         s = self.settings
         for w, (lag, sc) in self.scales.items():
+            if robust:
+                sc = self._robust.get(w, sc)
             got = self._drop(lag, w)
             if got is None or self._recent[-1 - lag][0] < since:
                 continue
