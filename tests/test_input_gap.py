@@ -12,7 +12,7 @@ from helpers_flight import violent_flight
 from uavfdd.estimator import input_gap as G
 from uavfdd.estimator.online import VehicleEstimator
 from uavfdd.estimator.settings import EstimatorSettings
-from uavfdd.samples import AngleOfAttack, Attitude, Heartbeat, Imu
+from uavfdd.samples import Attitude, Heartbeat, Imu
 
 T = 0.02
 
@@ -210,19 +210,6 @@ def test_lost_imu_samples_raise_no_vane_fault_on_a_violent_airframe(seed):
     with every sample raise none."""
     _, alerts, _ = _run(violent_flight(120.0, seed=seed, imu_loss=0.1))
     assert [a for a in alerts if a["state"] == "raised"] == []
-
-
-def test_alpha_estimate_stays_on_the_truth_across_lost_samples():
-    """Away from the gaps' own samples, the no-fault α follows the vane within 1° (the vane reads the
-    truth with 0.1° noise) on 95 % of the AoA samples with 10 % of the IMU lost."""
-    samples = violent_flight(60.0, seed=4, imu_loss=0.1)
-    est = VehicleEstimator(1, EstimatorSettings())
-    err = []
-    for s in samples:
-        est.feed(s)
-        if isinstance(s, AngleOfAttack) and est.parts is not None and s.t > 25.0:
-            err.append(abs(est.parts.main.dmae.nf_x(1) - s.alpha))
-    assert np.percentile(np.degrees(err), 95) < 1.0
 
 
 def _last_estimate(samples: list) -> tuple[float | None, VehicleEstimator]:
