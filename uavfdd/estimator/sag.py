@@ -51,18 +51,21 @@ from .sensors import MAD_TO_SIGMA
 from .settings import SagSettings
 
 
-def drop_scale(t: np.ndarray, r: np.ndarray, lag: int, window_s: float) -> float:
-    """Robust σ (``median|D| / 0.6745``) of the drops ``D_k = r_k − r_{k−lag}`` of a smoothed residual
-    ``r`` at times ``t`` (s), over the pairs no more than ``1.5 window_s`` apart (a gap in the readings
-    is no drop); NaN with fewer than 20 pairs."""
+def _drops(t: np.ndarray, r: np.ndarray, lag: int, window_s: float) -> np.ndarray | None:
+    """The drops ``D_k = r_k − r_{k−lag}`` of a smoothed residual ``r`` at times ``t`` (s), over the pairs
+    no more than ``1.5 window_s`` apart (a gap in the readings is no drop); None with fewer than 20."""
     if r.size <= lag:
-        return math.nan
+        return None
     d = r[lag:] - r[:-lag]
     ok = (t[lag:] - t[:-lag]) <= 1.5 * window_s
     d = d[ok & np.isfinite(d)]
-    if d.size < 20:
-        return math.nan
-    return float(np.median(np.abs(d)) * MAD_TO_SIGMA)
+    return d if d.size >= 20 else None
+
+
+def drop_scale(t: np.ndarray, r: np.ndarray, lag: int, window_s: float) -> float:
+    """Robust σ (``median|D| / 0.6745``) of the drops of :func:`_drops`; NaN with fewer than 20 pairs."""
+    d = _drops(t, r, lag, window_s)
+    return math.nan if d is None else float(np.median(np.abs(d)) * MAD_TO_SIGMA)
 
 
 TAIL_Q = 0.99
@@ -73,17 +76,11 @@ TAIL_Z = 2.5758293035489
 
 def tail_scale(t: np.ndarray, r: np.ndarray, lag: int, window_s: float) -> float:
     """The σ of a normal distribution with the same 99th percentile of ``|D|`` as the drops of
-    :func:`drop_scale` (same pairs): ``q₉₉(|D|) / 2.576``. Where the drops are normal it is the robust σ;
-    where their tails are heavier it is larger (on a real SITL loiter 1.3–2.2 times the robust σ, the
-    largest healthy drop 5–7 robust σ). NaN with fewer than 20 pairs."""
-    if r.size <= lag:
-        return math.nan
-    d = r[lag:] - r[:-lag]
-    ok = (t[lag:] - t[:-lag]) <= 1.5 * window_s
-    d = d[ok & np.isfinite(d)]
-    if d.size < 20:
-        return math.nan
-    return float(np.quantile(np.abs(d), TAIL_Q)) / TAIL_Z
+    :func:`_drops`: ``q₉₉(|D|) / 2.576``. Where the drops are normal it is the robust σ; where their
+    tails are heavier it is larger (on a real SITL loiter 1.3–2.2 times the robust σ, the largest
+    healthy drop 5–7 robust σ). NaN with fewer than 20 pairs."""
+    d = _drops(t, r, lag, window_s)
+    return math.nan if d is None else float(np.quantile(np.abs(d), TAIL_Q)) / TAIL_Z
 
 
 STALE_S = 1.0
