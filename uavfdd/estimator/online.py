@@ -59,6 +59,8 @@ from .stuck import StuckDetector
 from .vehicle_file import VehicleSettings
 from .wind import path_alpha
 
+Bridge = tuple[float, np.ndarray, float, np.ndarray]
+"""``(t0, u0, t1, u1)``: the IMU samples (s, input) either side of a gap in which samples were held."""
 MEASURED = (Attitude, Airspeed, AngleOfAttack, Sideslip, GroundVelocity)
 """The samples :meth:`VehicleEstimator.feed` fuses (or hands to the wind triangle) between IMU samples."""
 AIRSPEED_KEPT = ("airspeed below the floor with its alert raised: estimator idle, the airspeed alert stands "
@@ -149,8 +151,6 @@ class VehicleEstimator:
         """The IMU's period and input changes, and the stretches of input lost between its samples."""
         self._held: list[Any] = []
         """Measured samples that came while IMU samples were missing, fused when the next one comes."""
-        self._bridge: tuple[float, np.ndarray, float, np.ndarray] | None = None
-        """``(t0, u0, t1, u1)``: the IMU samples either side of the gap the held samples are fused in."""
         self.latest: dict[int, tuple[float, float]] = {}  # row -> (t, value): init, gating, the parts
         self.seen_channels: set[int] = set()
         self.v_down = (-math.inf, 0.0)
@@ -204,17 +204,18 @@ class VehicleEstimator:
         self._housekeeping(out)
         return out
 
-    def _measure(self, sample: Any, out: list[Output]) -> None:
-        """Fuse one measured sample (attitude, air data, ground velocity) and decide if its epoch is complete."""
+    def _measure(self, sample: Any, out: list[Output], bridge: Bridge | None = None) -> None:
+        """Fuse one measured sample (attitude, air data, ground velocity) and decide if its epoch is
+        complete; ``bridge``: the IMU samples either side of the gap it came in (see :meth:`_on_measurement`)."""
         t = sample.t
         if isinstance(sample, Attitude):
-            self._on_measurement(t, (3, 4, 5), (sample.roll, sample.pitch, sample.yaw), out)
+            self._on_measurement(t, (3, 4, 5), (sample.roll, sample.pitch, sample.yaw), out, bridge)
         elif isinstance(sample, Airspeed):
-            self._on_measurement(t, (0,), (sample.tas,), out)
+            self._on_measurement(t, (0,), (sample.tas,), out, bridge)
         elif isinstance(sample, AngleOfAttack):
-            self._on_measurement(t, (1,), (sample.alpha,), out)
+            self._on_measurement(t, (1,), (sample.alpha,), out, bridge)
         elif isinstance(sample, Sideslip):
-            self._on_measurement(t, (2,), (sample.beta,), out)
+            self._on_measurement(t, (2,), (sample.beta,), out, bridge)
         else:
             self._on_ground_velocity(sample)
         epochs = self.epochs
@@ -222,12 +223,12 @@ class VehicleEstimator:
         if self.parts is not None and epochs.complete():  # every input due at its time is in
             self._decide(out)
 
-    def _release_held(self, out: list[Output], until: float = math.inf) -> None:
-        """Fuse the samples held for the IMU, in order, up to time ``until`` (s): with :attr:`_bridge`
-        set, the input between the IMU samples either side is interpolated to each."""
+    def _release_held(self, out: list[Output], until: float = math.inf, bridge: Bridge | None = None) -> None:
+        """Fuse the samples held for the IMU, in order, up to time ``until`` (s): with a ``bridge``, the
+        input between the IMU samples either side is interpolated to each."""
         held = self._held
         while held and held[0].t <= until:
-            self._measure(held.pop(0), out)  # off the list first: a sample that raises is not retried
+            self._measure(held.pop(0), out, bridge)  # off the list first: a sample that raises is not retried
 
     def _housekeeping(self, out: list[Output]) -> None:
         """The periodic work that decides nothing — a sensor refit (one channel per call, 0.8–1.1 ms
@@ -507,11 +508,8 @@ class VehicleEstimator:
             self._try_start(out, t)
             return
         if self._held:  # samples that came while IMU samples were missing: the input is known both sides now
-            self._bridge = (t_prev, u_prev, t, u) if u_prev is not None and math.isfinite(t_prev) else None
-            try:
-                self._release_held(out, t)
-            finally:
-                self._bridge = None
+            bridge = (t_prev, u_prev, t, u) if u_prev is not None and math.isfinite(t_prev) else None
+            self._release_held(out, t, bridge)
             if self.parts is None:  # a restart on the way: the rest go in as they are
                 self.gaps.imu(t, u)
                 self._release_held(out)
@@ -525,7 +523,11 @@ class VehicleEstimator:
         self._propagate_to(t, u, out, u_start)
         self.gaps.imu(t, u)
 
-    def _on_measurement(self, t: float, rows: tuple[int, ...], values: tuple[float, ...], out: list[Output]) -> None:
+    def _on_measurement(self, t: float, rows: tuple[int, ...], values: tuple[float, ...], out: list[Output],
+                        bridge: Bridge | None = None) -> None:
+        """Fuse a measurement of ``rows`` at ``t``. The model moves to ``t`` with the latest IMU input held,
+        or, given a ``bridge`` ``(t0, u0, t1, u1)`` (the IMU samples either side of a gap the measurement
+        came in), with the input interpolated between them."""
         for v in values:
             if not math.isfinite(v):
                 self.counters.skipped_nonfinite += 1
@@ -561,7 +563,6 @@ class VehicleEstimator:
             self.counters.skipped_late += 1
             return
         if t > self.t_filter and self.u_last is not None:
-            bridge = self._bridge
             if bridge is None:
                 self._propagate_to(t, self.u_last, out)
             else:  # the input interpolated between the IMU samples either side of a gap

@@ -64,7 +64,10 @@ def _drops(t: np.ndarray, r: np.ndarray, lag: int, window_s: float) -> np.ndarra
 
 def drop_scale(t: np.ndarray, r: np.ndarray, lag: int, window_s: float) -> float:
     """Robust σ (``median|D| / 0.6745``) of the drops of :func:`_drops`; NaN with fewer than 20 pairs."""
-    d = _drops(t, r, lag, window_s)
+    return _robust_sigma(_drops(t, r, lag, window_s))
+
+
+def _robust_sigma(d: np.ndarray | None) -> float:
     return math.nan if d is None else float(np.median(np.abs(d)) * MAD_TO_SIGMA)
 
 
@@ -79,7 +82,10 @@ def tail_scale(t: np.ndarray, r: np.ndarray, lag: int, window_s: float) -> float
     :func:`_drops`: ``q₉₉(|D|) / 2.576``. Where the drops are normal it is the robust σ; where their
     tails are heavier it is larger (on a real SITL loiter 1.3–2.2 times the robust σ, the largest
     healthy drop 5–7 robust σ). NaN with fewer than 20 pairs."""
-    d = _drops(t, r, lag, window_s)
+    return _tail_sigma(_drops(t, r, lag, window_s))
+
+
+def _tail_sigma(d: np.ndarray | None) -> float:
     return math.nan if d is None else float(np.quantile(np.abs(d), TAIL_Q)) / TAIL_Z
 
 
@@ -175,8 +181,9 @@ class SagCheck:
         robust: dict[float, float] = {}
         for w in self.settings.windows_s:
             lag = max(int(round(w / dt)), 1)
-            mad = drop_scale(t, r, lag, w)
-            sc = max(mad, tail_scale(t, r, lag, w))  # both NaN below 20 pairs
+            d = _drops(t, r, lag, w)  # once per window, for both scales
+            mad = _robust_sigma(d)
+            sc = max(mad, _tail_sigma(d))  # both NaN below 20 pairs
             if math.isfinite(sc):
                 out[w] = (lag, sc)
                 robust[w] = mad
