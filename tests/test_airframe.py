@@ -15,6 +15,7 @@ from uavfdd.sim.airframe import (
     AirframeParams,
     AirframeStream,
     _foh,
+    altitude_loop,
     climb_rate,
     is_stable,
     respond,
@@ -226,3 +227,39 @@ def test_sim_settings_and_the_command_line_name_the_airframe():
         a for a in parser._subparsers._group_actions[0].choices["simulate"]._actions if a.dest == "airframe"
     ]
     assert tuple(action.choices) == AIRFRAMES and action.default == "kinematic"
+
+
+def test_the_pitch_limit_is_the_saturated_system():
+    # eq. (L6): past the limit the excess command is an input held over each step; against a fine
+    # integration of ẋ = A x + B g + b s(Δh) with s the command the limit takes away, under a steady
+    # downdraft that drives the altitude error far past it
+    from scipy.integrate import solve_ivp
+
+    A, B = system(22.0, np.radians(4.0), 1.21)
+    loop = altitude_loop(22.0, np.radians(4.0), 1.21)
+    dt, n = 0.002, 20_001
+    g = np.tile([0.0, 0.0, 6.0], (n, 1))  # w_g 6 m/s down the body z axis for 40 s
+    x, xd = respond(A, B, g, dt, loop=loop)
+
+    def rhs(_t, y):
+        return A @ y + B @ g[0] + loop.b * float(loop.excess(y[4]))
+
+    ref = solve_ivp(rhs, (0.0, (n - 1) * dt), np.zeros(10), t_eval=np.arange(n) * dt, rtol=1e-9, atol=1e-12,
+                    max_step=0.01).y.T
+    assert np.abs(loop.k_h * x[:, 4]).max() > 2.0 * loop.limit  # the limit acts
+    assert np.abs(x - ref).max(axis=0)[3] < 1e-3 * np.abs(ref[:, 3]).max()  # Δθ within 0.1 %
+    np.testing.assert_allclose(xd[-1], rhs(0.0, x[-1]), rtol=1e-9, atol=1e-12)
+    unlimited = respond(A, B, g, dt)[0]
+    assert np.abs(unlimited[:, 3] - ref[:, 3]).max() > 10.0 * np.abs(x[:, 3] - ref[:, 3]).max()
+    # within the limit nothing changes, bit for bit
+    small = np.tile([0.0, 0.0, 0.05], (2000, 1))
+    assert np.array_equal(respond(A, B, small, dt, loop=loop)[0], respond(A, B, small, dt)[0])
+
+
+@pytest.mark.parametrize("seed", [4, 106053])
+def test_severe_turbulence_leaves_the_linear_airframe_flying(seed):
+    # without the limit these downdrafts' altitude loss commanded ever more pitch: the speed bled to
+    # 7 m/s and the angle of attack passed 60° (154° with seed 106053) on an airframe that cannot stall
+    tr = generate_truth("uav", 150.0, "severe", seed=seed, rate_hz=50.0, airframe="linear")
+    assert np.degrees(np.abs(tr.x[:, 1])).max() < 20.0
+    assert tr.x[:, 0].min() > 14.0

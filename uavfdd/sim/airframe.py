@@ -17,11 +17,15 @@ aircraft over seconds. Longitudinal (eqs. L1–L5, body axes, level trim at ``θ
 
     Δu̇ = X_u (Δu − u_g) + X_w (Δw − w_g) − g cos θ₀ Δθ − k_V (Δu − u_g)          (L1)
     Δẇ = Z_u (Δu − u_g) + Z_w (Δw − w_g) + V₀ Δq − g sin θ₀ Δθ + Z_δe δe          (L2)
-    Δq̇ = M_w (Δw − w_g) + M_q Δq + M_δe δe,   δe = k_θ (Δθ + k_h Δh) + k_q Δq   (L3)
+    Δq̇ = M_w (Δw − w_g) + M_q Δq + M_δe δe,   δe = k_θ (Δθ − θ_c) + k_q Δq        (L3)
     Δθ̇ = Δq                                                                      (L4)
     Δḣ = sin θ₀ Δu − cos θ₀ Δw + V₀ Δθ                                           (L5)
 
-and lateral (eqs. T1–T5):
+with the altitude loop's pitch command ``θ_c = sat(−k_h Δh, ±θ_lim)`` (L6). Within the limit ``θ_c``
+is linear in ``Δh`` and part of ``A``; past it the excess ``s = −k_h Δh − θ_c`` is an input of its own
+(:class:`AltitudeLoop`), held over each step like the climb-rate correction below.
+
+And lateral (eqs. T1–T5):
 
     Δv̇ = Y_v (Δv − v_g) + g cos θ₀ Δφ − V₀ Δr                                     (T1)
     Δṗ = L_v (Δv − v_g) + L_p Δp + L_r Δr + L_δa δa,   δa = −k_φ (Δφ + k_ψ Δψ) − k_p Δp   (T2)
@@ -98,6 +102,11 @@ class AirframeParams:
     """rad of elevator per rad/s of pitch rate."""
     k_h: float = 0.05
     """rad of pitch command per m of altitude error."""
+    pitch_limit_deg: float = 15.0
+    """deg: the altitude loop's pitch command is limited to this about trim (an autopilot's pitch
+    limits: ArduPlane's ``LIM_PITCH_MAX`` is 20°, PX4's ``FW_P_LIM_MAX`` 30°). Unlimited, a severe
+    downdraft's altitude loss commanded pitch without bound; the speed bled away and the linear
+    airframe, which has no stall, went on to angles of attack past 90°."""
     k_V: float = 0.3
     """1/s: throttle on the airspeed error."""
     k_phi: float = 0.1
@@ -113,6 +122,7 @@ class AirframeParams:
         checks.finite(self, "airframe")
         checks.positive(self, "airframe", "mass", "Jx", "Jy", "Jz", "S", "b", "c", "oswald")
         checks.non_negative(self, "airframe", "k_theta", "k_q", "k_h", "k_V", "k_phi", "k_p", "k_psi", "k_r")
+        checks.positive(self, "airframe", "pitch_limit_deg")
 
 
 def check_airframe(name: str) -> str:
@@ -182,6 +192,40 @@ H = 4
 """Index of ``Δh`` in the state."""
 
 
+@dataclass(frozen=True)
+class AltitudeLoop:
+    """The altitude loop's pitch-command limit (eq. L6): ``b`` (10,) the state rates per rad of pitch
+    command beyond the limit (the elevator ``k_θ`` of it through ``Z_δe``, ``M_δe``), ``k_h`` (rad/m)
+    and ``limit`` (rad)."""
+
+    b: np.ndarray
+    k_h: float
+    limit: float
+
+    def excess(self, dh: np.ndarray | float) -> np.ndarray:
+        """``s = −k_h Δh − sat(−k_h Δh, ±limit)`` (rad): the command the limit takes away (0 within it)."""
+        c = -self.k_h * np.asarray(dh, dtype=float)
+        return c - np.clip(c, -self.limit, self.limit)
+
+
+def altitude_loop(V0: float, theta0: float, rho: float, p: AirframeParams = AirframeParams()) -> AltitudeLoop:
+    """The :class:`AltitudeLoop` of :func:`system` at the same trim."""
+    qS = 0.5 * rho * V0 * V0 * p.S
+    b = np.zeros(10)
+    b[1], b[2] = -p.CL_de * qS / p.mass * p.k_theta, p.Cm_de * qS * p.c / p.Jy * p.k_theta  # Z_δe k_θ, M_δe k_θ
+    return AltitudeLoop(b, p.k_h, math.radians(p.pitch_limit_deg))
+
+
+@lru_cache(maxsize=16)
+def _zoh(A_bytes: bytes, b_bytes: bytes, dt: float) -> np.ndarray:
+    """``Γ = ∫₀^Δt e^{As} ds b``: an input ``b`` (10,) held over a step of ``dt`` s."""
+    A = np.frombuffer(A_bytes).reshape(10, 10)
+    M = np.zeros((11, 11))
+    M[:10, :10] = A * dt
+    M[:10, 10] = np.frombuffer(b_bytes) * dt
+    return scipy.linalg.expm(M)[:10, 10].copy()
+
+
 @lru_cache(maxsize=16)
 def _foh(A_bytes: bytes, B_bytes: bytes, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """``(Φ, Γ₁ − Γ₂, Γ₂, Γ_h)`` of eqs. (H1), (H3), from one matrix exponential of the augmented system."""
@@ -229,7 +273,9 @@ class AirframeStream:
     includes ``r``.
     """
 
-    def __init__(self, A: np.ndarray, B: np.ndarray, dt: float) -> None:
+    def __init__(self, A: np.ndarray, B: np.ndarray, dt: float, loop: AltitudeLoop | None = None) -> None:
+        """``loop``: the altitude loop's pitch-command limit (eq. L6; None: unlimited)."""
+        self.loop = loop
         self.A = np.ascontiguousarray(A, dtype=float)
         self.B = np.ascontiguousarray(B, dtype=float)
         if self.A.shape != (10, 10) or self.B.shape != (10, 3):
@@ -263,9 +309,20 @@ class AirframeStream:
             drive = np.concatenate([self._g[None], g[:-1]]) @ Ga.T + g @ Gb.T
         PhiT = Phi.T
         r = np.zeros(n)
+        loop = self.loop
+        Gs = None if loop is None else _zoh(self.A.tobytes(), np.ascontiguousarray(loop.b, dtype=float).tobytes(), self.dt)
+
+        def limited(x_new: np.ndarray, x_old: np.ndarray) -> np.ndarray:
+            """The step from ``x_old`` with the command the limit took away at its start (eq. L6)."""
+            if Gs is None:
+                return x_new
+            assert loop is not None
+            sk = float(loop.excess(x_old[H]))
+            return x_new if sk == 0.0 else x_new + Gs * sk
+
         if nominal is None:
             for k in range(drive.shape[0]):
-                xk = xk @ PhiT + drive[k]
+                xk = limited(xk @ PhiT + drive[k], xk)
                 out[k] = xk
         else:
             phi, theta, v = (np.asarray(a, dtype=float) for a in nominal)
@@ -290,12 +347,14 @@ class AirframeStream:
                     rk = r_prev
                 else:
                     rk = r[i] = correction(i, xk)
-                xk = xk @ PhiT + drive[k] + Gh * rk
+                xk = limited(xk @ PhiT + drive[k] + Gh * rk, xk)
                 out[k] = xk
             r[-1] = correction(n - 1, xk)
         self._x, self._g, self._r = x[-1].copy(), g[-1].copy(), float(r[-1])
         xd = x @ self.A.T + g @ self.B.T
         xd[:, H] += r
+        if loop is not None:
+            xd += np.outer(loop.excess(x[:, H]), loop.b)
         return x, xd
 
 
@@ -305,10 +364,11 @@ def respond(
     g: np.ndarray,
     dt: float,
     nominal: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
+    loop: AltitudeLoop | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """The perturbation state ``x (n×10)`` from rest and its rate ``ẋ`` under the gust ``g (n×3)`` (m/s)
-    sampled every ``dt`` s (first-order hold, eq. H1; ``nominal``: see :class:`AirframeStream`)."""
-    return AirframeStream(A, B, dt).next(g, nominal)
+    sampled every ``dt`` s (first-order hold, eq. H1; ``nominal``, ``loop``: see :class:`AirframeStream`)."""
+    return AirframeStream(A, B, dt, loop).next(g, nominal)
 
 
 def is_stable(A: np.ndarray) -> bool:

@@ -40,7 +40,7 @@ import numpy as np
 from .. import atmosphere
 from ..channels import DEG_TO_RAD
 from ..estimator.model import G0, air_data_from_body_velocity, turbulence_term, wrap_angle
-from .airframe import AirframeStream, check_airframe, is_stable
+from .airframe import AirframeStream, altitude_loop, check_airframe, is_stable
 from .airframe import system as airframe_system
 from .turbulence import DrydenStream, resolve_turbulence, simulate_dryden_with_rate
 
@@ -275,7 +275,7 @@ def airframe_response(prof: Profile, rate: float) -> AirframeStream:
     A, B = airframe_system(float(prof.airspeed), prof.manoeuvre.alpha_trim_deg * DEG_TO_RAD, rho0)
     if not is_stable(A):
         raise ValueError(f"the linear airframe's closed loop is unstable at the trim of profile {prof.name!r}")
-    return AirframeStream(A, B, 1.0 / rate)
+    return AirframeStream(A, B, 1.0 / rate, altitude_loop(float(prof.airspeed), prof.manoeuvre.alpha_trim_deg * DEG_TO_RAD, rho0))
 
 
 @dataclass
