@@ -112,6 +112,8 @@ def test_airframe_params_are_checked():
         AirframeParams(mass=0.0)
     with pytest.raises(ValueError, match=r"\[airframe\]\.k_h"):
         AirframeParams(k_h=float("nan"))
+    with pytest.raises(ValueError, match=r"\[airframe\]\.pitch_limit_deg"):
+        AirframeParams(pitch_limit_deg=0.0)
     with pytest.raises(ValueError, match="trim"):
         system(0.0, 0.0, 1.2)
 
@@ -237,6 +239,8 @@ def test_the_pitch_limit_is_the_saturated_system():
 
     A, B = system(22.0, np.radians(4.0), 1.21)
     loop = altitude_loop(22.0, np.radians(4.0), 1.21)
+    # the excess enters as the altitude error's own elevator term does, per rad of command (eq. L3)
+    np.testing.assert_allclose(loop.b, A[:, 4] / loop.k_h, rtol=1e-12, atol=0)
     dt, n = 0.002, 20_001
     g = np.tile([0.0, 0.0, 6.0], (n, 1))  # w_g 6 m/s down the body z axis for 40 s
     x, xd = respond(A, B, g, dt, loop=loop)
@@ -263,3 +267,6 @@ def test_severe_turbulence_leaves_the_linear_airframe_flying(seed):
     tr = generate_truth("uav", 150.0, "severe", seed=seed, rate_hz=50.0, airframe="linear")
     assert np.degrees(np.abs(tr.x[:, 1])).max() < 20.0
     assert tr.x[:, 0].min() > 14.0
+    # with the limit acting, the flight built in segments is still the whole flight
+    parts = list(TruthStream("uav", 150.0, "severe", seed=seed, rate_hz=50.0, segment_s=7.0, airframe="linear"))
+    np.testing.assert_allclose(np.concatenate([p.x for p in parts]), tr.x, rtol=0, atol=1e-12)

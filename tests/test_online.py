@@ -89,6 +89,36 @@ def test_airspeed_only_vehicle_runs_with_one_fault_state() -> None:
     assert e["f"]["alpha"] is None and e["f"]["V"] is not None
 
 
+def _scenario_run(sid: str):
+    from uavfdd.evaluate import default_scenarios, run_estimator, simulate_samples
+
+    sc = next(s for s in default_scenarios(airframes=("kinematic", "linear")) if s.id == sid)
+    flight, samples, _ = simulate_samples(sc)
+    return sc, flight, run_estimator(samples, "dmae-uav")
+
+
+def test_a_gust_no_larger_than_the_bar_is_no_airspeed_fault() -> None:
+    """20 fault-free minutes of moderate turbulence on the airframe the gusts move, without vanes: the
+    main model twice took a gust for an airspeed bias of ±1.5 m/s, 1.9–2.0 of the sag check's 1 s
+    change scale (0.71–0.77 m/s), and held each 3–4 minutes. The bar (``gust_z`` = 2.576 of that
+    scale, measured on this flight) lets neither through, and nothing else is raised."""
+    _, _, run = _scenario_run("linear/as-only/moderate/fault_free_1")
+    assert run.counters.get("gust_bars", 0) > 0
+    assert not [a for a in run.alerts if a["state"] == "raised"]
+
+
+def test_a_step_past_the_bar_is_raised_at_onset_without_vanes() -> None:
+    """A +3 m/s step in the same turbulence and airframe is 3.9 of that scale: raised within 0.5 s, as a
+    bias of about its size, and cleared after its end."""
+    sc, flight, run = _scenario_run("linear/as-only/moderate/airspeed_step_+3")
+    t_on = sc.faults[0].t_on + flight.settings.boot_offset_s
+    t_off = sc.faults[0].t_off + flight.settings.boot_offset_s
+    assert [(a["sensor"], a["state"]) for a in run.alerts] == [("airspeed", "raised"), ("airspeed", "cleared")]
+    raised, cleared = run.alerts
+    assert 0.0 <= raised["t_boot"] - t_on <= 0.5 and raised["bias"] == pytest.approx(3.0, abs=0.6)
+    assert cleared["t_boot"] > t_off
+
+
 def test_bad_samples_are_counted_not_fatal() -> None:
     samples = uav_samples(10.0)
     bad = [Imu(105.0, 1, math.nan, 0, -9.8, 0, 0, 0), Airspeed(105.0, 1, math.inf), Attitude(math.nan, 1, 0, 0, 0),

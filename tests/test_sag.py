@@ -401,3 +401,15 @@ def test_alert_tracker_keeps_the_alerts_asked_for():
     out = tr.reset(1.0, keep=(0,))
     assert [e["sensor"] for e in out] == ["aoa"] and tr.raised(0) and not tr.raised(1)
     assert math.isnan(tr.mean_bias(1))
+
+
+def test_change_scale_is_the_shortest_windows_scale_of_the_smoothed_drops():
+    """White readings of σ = 0.35 m/s averaged over ``smooth`` = 3 and differenced over the 1 s window
+    (10 readings, so the two averages share none): N(0, 2σ²/3), a scale of σ √(2/3): within 10 %, as
+    the larger of the robust σ and the 99th percentile's of the last 300 s (3,000 readings) is biased
+    up by a few %. NaN until the scales are measured."""
+    check = SagCheck(SagSettings())
+    assert math.isnan(check.change_scale())
+    feed(check, healthy(12000, seed=4, walk=0.0))
+    assert check.change_scale() == check.scales[1.0][1]
+    assert check.change_scale() == pytest.approx(0.35 * math.sqrt(2.0 / 3.0), rel=0.10)

@@ -52,6 +52,7 @@ def test_a_bad_environment_variable_is_an_error_naming_it(env: dict[str, str], f
     ("[monitor]\nbogus = 1\n", "bogus"),
     ("[mcap]\nchunk_size = 10\n", "[mcap].chunk_size"),
     ("[estimator.heal]\nk = -1\n", "[estimator.heal].k"),
+    ("[estimator.airspeed_hypothesis]\ngust_z = -1\n", ".gust_z"),
 ])
 def test_a_bad_file_setting_is_an_error_naming_it(tmp_path: Path, toml: str, field: str) -> None:
     cfg = tmp_path / "bad.toml"

@@ -751,17 +751,23 @@ class VehicleEstimator:
             del findings[0]
 
     def _onset_gust(self, t: float, fd: Finding, rearm: Callable[[], None]) -> bool:
-        """Is the new airspeed bias ``fd`` one the reading has let go of (:meth:`onset_stands`): a gust,
-        not raised (counted ``onset_gusts``)? Let go for ``rearm_s``, ``rearm`` returns the model that
-        found it to no-fault (``onset_rearms``)."""
-        if fd.kind != "bias" or self.alerts.raised(0) or self.onset_stands(fd.bias):
+        """Is the new airspeed bias ``fd`` one the reading has let go of (:meth:`.OnsetAnchor.stands`, counted
+        ``onset_gusts``) or one no larger than a gust (:meth:`gust_bar`, ``gust_bars``): a gust, not raised?
+        Let go for ``rearm_s``, ``rearm`` returns the model that found it to no-fault (``onset_rearms``)."""
+        if fd.kind != "bias" or self.alerts.raised(0) or self.onset is None:  # without one every bias stands
             return False
-        self.counters.extra.add("onset_gusts")
-        assert self.onset is not None  # without one every bias stands
+        let_go = not self.onset.stands(fd.bias)
+        if let_go:
+            self.counters.extra.add("onset_gusts")
+        elif abs(fd.bias) <= self.gust_bar():
+            self.counters.extra.add("gust_bars")
+        else:
+            return False
         if self.onset.let_go_for(t) >= self.settings.airspeed_hypothesis.rearm_s:
             rearm()
-            self.onset.follow(False)
             self.counters.extra.add("onset_rearms")
+            if let_go:  # a barred bias still in the reading keeps its anchor: judged from before its onset
+                self.onset.follow(False)
         return True
 
     def _vanes_in_doubt(self, findings: dict[int, Finding]) -> None:
@@ -869,9 +875,14 @@ class VehicleEstimator:
         self.counters.extra.add("alert_returns")
         return True
 
-    def onset_stands(self, f: float) -> bool:
-        """An airspeed bias ``f`` being confirmed is still in the reading (:mod:`.onset`)."""
-        return self.onset is None or self.onset.stands(f)
+    def gust_bar(self) -> float:
+        """m/s: a new airspeed bias no larger than this is a gust: ``gust_z`` × the sag check's 1 s change
+        scale, measured on this vehicle (NaN before it is: no bar). The models that call the airspeed
+        cannot tell their airspeed from its bias, so a gust the IMU does not see, held for seconds, is a
+        bias to them: on the linear airframe's fault-free airspeed-only flight in moderate turbulence,
+        biases of 1.9–2.1 of that scale were raised and held for minutes."""
+        sc = self.sag.change_scale() if self.sag is not None else math.nan
+        return self.settings.airspeed_hypothesis.gust_z * sc
 
     def _confirm_extra(self) -> tuple[float, float, float]:
         """Per channel the lag used: a candidacy must outlast it (a spike the sensor spread over its

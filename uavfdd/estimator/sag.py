@@ -310,6 +310,14 @@ class SagCheck:
         sc = self._long_scale()
         return sc if math.isfinite(sc) else 0.0
 
+    def change_scale(self) -> float:
+        """The scale of the shortest window's drops (m/s; 1 s by default; tail-matched as the bar's, so
+        that 2.576 of it is at least the 99th percentile of the healthy drops; NaN while that window's
+        scale is not measured): how far the turbulence the IMU does not see moves the reading against
+        the model in that window."""
+        sc = self.scales.get(min(self.settings.windows_s))
+        return sc[1] if sc is not None else math.nan
+
     def _finding(self, d: float, sc: float, rise_s: float, kind: str) -> Finding:
         return Finding(0, kind, d, sc, {"drop": round(d, 3), "over_s": round(rise_s, 2),
                                         "drop_sigma": round(sc, 3), "k": self.settings.k})

@@ -53,6 +53,11 @@ class AirspeedHypothesisSettings:
     onset_window_s: float = 1.0
     """s: the readings before its win whose residual against the model anchors an onset being
     confirmed (:mod:`uavfdd.estimator.onset`)."""
+    gust_z: float = 2.576
+    """A new airspeed bias must exceed this many of the vehicle's own 1 s change scale of the reading
+    against the model (the sag check's, :meth:`~uavfdd.estimator.sag.SagCheck.change_scale`): 2.576
+    puts the bar at or above the 99th percentile of the healthy changes the turbulence makes unseen
+    by the IMU (0: no such bar)."""
 
     def __post_init__(self) -> None:
         checks.finite(self, "estimator.airspeed_hypothesis")
@@ -60,8 +65,8 @@ class AirspeedHypothesisSettings:
                         "onset_window_s")
         if not 0.0 < self.p_floor < 0.5:
             raise ValueError(f"[estimator.airspeed_hypothesis].p_floor must be in (0, 0.5), got {self.p_floor}")
-        if self.floor < 0 or self.attitude_s < 0:
-            raise ValueError("[estimator.airspeed_hypothesis].floor and .attitude_s must be >= 0")
+        if self.floor < 0 or self.attitude_s < 0 or self.gust_z < 0:
+            raise ValueError("[estimator.airspeed_hypothesis].floor, .attitude_s and .gust_z must be >= 0")
 
 
 @dataclass(frozen=True)
