@@ -238,7 +238,7 @@ def test_the_pitch_limit_is_the_saturated_system():
     from scipy.integrate import solve_ivp
 
     A, B = system(22.0, np.radians(4.0), 1.21)
-    loop = altitude_loop(22.0, np.radians(4.0), 1.21)
+    loop = altitude_loop(22.0, 1.21)
     # the excess enters as the altitude error's own elevator term does, per rad of command (eq. L3)
     np.testing.assert_allclose(loop.b, A[:, 4] / loop.k_h, rtol=1e-12, atol=0)
     dt, n = 0.002, 20_001

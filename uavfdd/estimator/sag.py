@@ -17,9 +17,9 @@ alert on the airspeed, not frozen) over the last ``history_s``: the larger of th
 (:func:`drop_scale`) and the σ that puts their 99th percentile where a normal distribution has it
 (:func:`tail_scale`). The drops of a real SITL loiter have heavier tails than a normal
 distribution's (the largest healthy drop 5–7 robust σ), and against the robust σ alone a −2.7 m/s
-healthy drop came within 0.13 m/s of the bar; the tails of the simulator's drops are normal. A sag is a drop ``D_W ≤ −max(k σ_W, floor)`` in any window, once ``min_history_s`` of
-readings are in, **of the reading itself as well**: a blocked pitot reads low while the aircraft
-flies on; where the reading holds and only the model moves (a manoeuvre the model gets wrong: 3.4 m/s
+healthy drop came within 0.13 m/s of the bar; the tails of the simulator's drops are normal. A sag
+is a drop ``D_W ≤ −max(k σ_W, floor)`` in any window, once ``min_history_s`` of readings are in,
+**of the reading itself as well**: a blocked pitot reads low while the aircraft flies on; where the reading holds and only the model moves (a manoeuvre the model gets wrong: 3.4 m/s
 in 3 s on a simulated vehicle without vanes, against a measured σ of 0.44 m/s), the fault, if any,
 is the model's.
 
@@ -110,9 +110,10 @@ class SagCheck:
         """(t, r̄) of the readings that may teach, over ``history_s``, for the scales (flat buffers: a
         refit reads them without a copy: 0.46 → 0.19 ms per refit of 3,000 readings)."""
         self.scales: dict[float, tuple[int, float]] = {}
+        """Per window (s): the readings it spans and the scale of its drops (m/s), the larger of their
+        robust σ and their tail-matched σ (:func:`tail_scale`)."""
         self._robust: dict[float, float] = {}
         """Per window (s): the robust σ of its drops alone (m/s), for the moves that let an alert go."""
-        """Per window (s): the readings it spans and the robust σ of its drops (m/s)."""
         self._refits = Periodic(s.refit_s, phase)
         self.due: float | None = None
         """Since when a refit of the scales is due (None: none is)."""

@@ -148,7 +148,7 @@ def system(
     Xu, Xw = -2.0 * CD * qS / mV, (CL0 - CD_alpha) * qS / mV
     Zu, Zw = -2.0 * CL0 * qS / mV, -(p.CL_alpha + CD) * qS / mV
     Mw, Mq = p.Cm_alpha * qS * p.c / (p.Jy * V0), p.Cm_q * qS * p.c * p.c / (2.0 * p.Jy * V0)
-    Zde, Mde = -p.CL_de * qS / p.mass, p.Cm_de * qS * p.c / p.Jy
+    Zde, Mde = _elevator(V0, rho, p)
     Yv = p.CY_beta * qS / mV
     lat = qS * p.b / V0
     Lv, Nv = p.Cl_beta * lat / p.Jx, p.Cn_beta * lat / p.Jz
@@ -208,11 +208,19 @@ class AltitudeLoop:
         return c - np.clip(c, -self.limit, self.limit)
 
 
-def altitude_loop(V0: float, theta0: float, rho: float, p: AirframeParams = AirframeParams()) -> AltitudeLoop:
-    """The :class:`AltitudeLoop` of :func:`system` at the same trim."""
+def _elevator(V0: float, rho: float, p: AirframeParams) -> tuple[float, float]:
+    """``(Z_δe, M_δe)``: the heave (m/s² per rad) and pitch (rad/s² per rad) rates of the elevator at
+    airspeed ``V0`` (m/s) and density ``rho`` (kg/m³)."""
     qS = 0.5 * rho * V0 * V0 * p.S
+    return -p.CL_de * qS / p.mass, p.Cm_de * qS * p.c / p.Jy
+
+
+def altitude_loop(V0: float, rho: float, p: AirframeParams = AirframeParams()) -> AltitudeLoop:
+    """The :class:`AltitudeLoop` of :func:`system` at airspeed ``V0`` (m/s) and density ``rho`` (kg/m³)
+    (the elevator's effect does not depend on the trim pitch)."""
+    Zde, Mde = _elevator(V0, rho, p)
     b = np.zeros(10)
-    b[1], b[2] = -p.CL_de * qS / p.mass * p.k_theta, p.Cm_de * qS * p.c / p.Jy * p.k_theta  # Z_δe k_θ, M_δe k_θ
+    b[1], b[2] = Zde * p.k_theta, Mde * p.k_theta
     return AltitudeLoop(b, p.k_h, math.radians(p.pitch_limit_deg))
 
 

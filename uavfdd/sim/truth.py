@@ -272,10 +272,11 @@ def airframe_response(prof: Profile, rate: float) -> AirframeStream:
     pitch ``θ₀ = α_trim``, ISA density at the profile's altitude), sampled at ``rate`` Hz. The trim is
     the flight's, not a segment's, so every segment integrates the same system."""
     rho0 = float(atmosphere.isa(atmosphere.geopotential_altitude(prof.altitude)).density)
-    A, B = airframe_system(float(prof.airspeed), prof.manoeuvre.alpha_trim_deg * DEG_TO_RAD, rho0)
+    V0 = float(prof.airspeed)
+    A, B = airframe_system(V0, prof.manoeuvre.alpha_trim_deg * DEG_TO_RAD, rho0)
     if not is_stable(A):
         raise ValueError(f"the linear airframe's closed loop is unstable at the trim of profile {prof.name!r}")
-    return AirframeStream(A, B, 1.0 / rate, altitude_loop(float(prof.airspeed), prof.manoeuvre.alpha_trim_deg * DEG_TO_RAD, rho0))
+    return AirframeStream(A, B, 1.0 / rate, altitude_loop(V0, rho0))
 
 
 @dataclass
