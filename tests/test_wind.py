@@ -460,33 +460,42 @@ def test_the_return_from_a_drift_is_judged_from_home_and_from_the_offset_now() -
 
 
 def test_the_home_learns_only_without_an_airspeed_alert_and_only_from_a_long_history() -> None:
-    """Circling at 22 m/s in a 5 m/s wind with a pitot that reads 1 m/s high: the home is the
-    triangle's +1 m/s, learnt from ``HOME_MIN_S`` of alert-free samples (an alert's span between
-    them does not count)."""
-    from uavfdd.estimator.drift import HOME_EVERY_S, HOME_MIN_S, DriftCheck
+    """Circling at 22 m/s in a 5 m/s wind with a pitot that reads 2 m/s low: the home is the
+    triangle's −2 m/s, learnt from ``HOME_MIN_S`` of alert-free samples (an alert's span between
+    them does not count). Until then the first ``HOME_EARLY_S`` of them give a second home for the
+    return test, which a missed fault after them does not move."""
+    from uavfdd.estimator.drift import HOME_EARLY_S, HOME_EVERY_S, HOME_MIN_S, DriftCheck
 
     dc = DriftCheck(WindCheckSettings(), 3.0, 0.5)
     rng = np.random.default_rng(5)
     wind = np.array([0.0, 5.0, 0.0])
     t = 0.0
 
-    def fly(seconds: float, teach: bool) -> None:
+    def fly(seconds: float, teach: bool, reads: float = 20.0) -> None:
         nonlocal t
         for _ in range(int(round(seconds / 0.1))):
             t += 0.1
             psi = 2.0 * math.pi * t / 30.0
             d = air_direction_ned(0.0, 0.0, psi, 0.0, 0.0)
-            dc.update(t, 22.0 * d + wind + rng.normal(0.0, 0.3, 3), 23.0, 0.0, 0.0, psi, 0.0, 0.0, teach)
+            dc.update(t, 22.0 * d + wind + rng.normal(0.0, 0.3, 3), reads, 0.0, 0.0, psi, 0.0, 0.0, teach)
 
     fly(60.0, True)
     assert dc.triangle.ready and dc.home == 0.0
+    first = [e for e in dc._hist][: round(HOME_EARLY_S / HOME_EVERY_S)]
+    assert dc.early == (float(np.median([e[1] for e in first])), float(np.median([e[2] for e in first])))
+    assert dc.early[0] == pytest.approx(-2.0, abs=0.5)
     n0 = len(dc._hist)
-    fly(400.0, False)  # an airspeed alert all along: nothing learnt, however long
+    fly(400.0, False, 23.0)  # an airspeed alert all along: nothing learnt, however long
     assert len(dc._hist) == n0 and dc.home == 0.0
-    fly(HOME_MIN_S - 90.0, True)
-    assert n0 < len(dc._hist) < HOME_MIN_S / HOME_EVERY_S and dc.home == 0.0
+    fly(60.0, True, 23.0)  # a +3 m/s fault missed after the early level: the triangle holds about +1
+    assert dc.triangle.bias[0] == pytest.approx(1.0, abs=0.5) and dc.early[0] == pytest.approx(-2.0, abs=0.5)
+    assert dc._returns_to(-3.0, 0.3, *dc.early) and not dc._returns_to(-3.0, 0.3, 0.0, None)
+    assert dc.ends_offset(-3.0, 0.3)  # the reading's return is no new fault, by the early level
+    assert not dc.ends_offset(3.0, 0.3)  # a step away from both homes is no return
+    fly(HOME_MIN_S - 120.0, True)
+    assert n0 < len(dc._hist) < HOME_MIN_S / HOME_EVERY_S and dc.home == 0.0 and dc.early is not None
     fly(120.0, True)
-    assert dc.home == pytest.approx(1.0, abs=0.3)
+    assert dc.home == pytest.approx(-2.0, abs=0.3) and dc.early is None
     assert dc.offset_now() == pytest.approx(0.0, abs=0.5)
 
 
@@ -502,6 +511,21 @@ def test_a_drift_alert_clears_when_the_reading_returns(scenario: str) -> None:
     assert row["detected"] == 1 and "drift" in row["per_fault"][0]["alert_kinds"]
     assert row["false_alarms"] == 0 and row["alerts_held"] == 0
     assert row["estimator_counters"].get("alert_returns", 0) >= 1
+
+
+@pytest.mark.parametrize("scenario", ["moderate/airspeed_blocked_sitl", "as-only/moderate/airspeed_trapped"])
+def test_a_missed_fault_in_the_first_minutes_ends_without_an_alert(scenario: str) -> None:
+    """The evaluation's moderate-turbulence SITL-like blockage (vanes) and trapped total pressure
+    (airspeed only), 60 s into the flight: both missed, and the triangle's offset from 0 too small to
+    vouch for the return (−2.5 m/s at σ_b 0.84 against a +4.9 m/s step); from its early level
+    (+1.2 m/s) it is the return, no new fault. Before, each end was raised as a new airspeed fault."""
+    from uavfdd.evaluate import default_scenarios, run_scenario
+
+    sc = next(s for s in default_scenarios() if s.id == scenario)
+    row = run_scenario(sc, ["dmae-uav"])[0]
+    assert row["false_alarms"] == 0 and row["end_alerts"] == 0 and row["alerts_raised"] == 0
+    c = row["estimator_counters"]  # healed as a return: by the airspeed hypothesis, or the main model
+    assert c.get("reference_heals", 0) + c.get("heals", 0) >= 1
 
 
 def test_a_new_vane_bias_waits_while_the_airspeed_is_in_doubt() -> None:

@@ -35,6 +35,10 @@ HOME_MIN_S = 300.0
 """s of alert-free history (counted in samples, not as a span) before the home is the median (before:
 0): a fault can hold a good part of a short history (a 40 s step in the first 100 s of a flight
 moved the median by 2.5 m/s)."""
+HOME_EARLY_S = 20.0
+"""s of the first alert-free history whose median is a second home for the return test
+(:meth:`DriftCheck.ends_offset`) until ``HOME_MIN_S`` are in: a fault that comes after them does not
+move it, and in turbulence the early triangle sits off 0 (−0.9 to +4.5 m/s on the evaluation's flights)."""
 HOME_REFIT_N = 10
 """The home is recomputed every this many history samples (a 600-sample median each second cost 3 %
 of the estimator's time on a 28-minute flight)."""
@@ -68,6 +72,10 @@ class DriftCheck:
         self.home = 0.0
         """m/s: the median of the triangle's bias over the last ``HOME_S`` (0 until ``HOME_MIN_S``)."""
         self._home_now = 0.0  # the same of the instantaneous biases
+        self.early: tuple[float, float] | None = None
+        """m/s: the medians of the first ``HOME_EARLY_S`` of history (bias, instantaneous bias) while the
+        home is not yet learnt (None before them and after)."""
+        self._learnt = False  # the home is the median of HOME_MIN_S of history
         self.last = (np.full(3, math.nan), np.full(3, math.nan))
         """The last sample's air direction ``d`` (NED unit vector) and the triangle's wind before it (m/s;
         NaN before it is ready), for the altimeter check (:mod:`.altimeter`)."""
@@ -98,22 +106,26 @@ class DriftCheck:
             h.append((t, float(w.x[3]), median([b for _, b in now])))
             while t - h[0][0] > HOME_S:
                 h.popleft()
-            if len(h) >= HOME_MIN_S / HOME_EVERY_S and len(h) % HOME_REFIT_N == 0:
+            n = len(h)
+            if n >= HOME_MIN_S / HOME_EVERY_S and n % HOME_REFIT_N == 0:
                 self.home = median([e[1] for e in h])
                 self._home_now = median([e[2] for e in h])
+                self.early, self._learnt = None, True
+            elif n == round(HOME_EARLY_S / HOME_EVERY_S) and not self._learnt:
+                self.early = (median([e[1] for e in h]), median([e[2] for e in h]))
 
     @property
     def home_now(self) -> float:
         """m/s: the home of the single-sample biases (0 before there is one)."""
         return self._home_now
 
-    def offset_now(self) -> float:
+    def offset_now(self, home_now: float | None = None) -> float:
         """m/s: the median of the last ``NOW_S`` of instantaneous triangle biases, from their home (0
-        before there is one): the offset the reading has now, without the filter's lag behind a drift
-        (NaN before the triangle is ready)."""
+        before there is one; or from ``home_now``): the offset the reading has now, without the
+        filter's lag behind a drift (NaN before the triangle is ready)."""
         if not self._now:
             return math.nan
-        return median([b for _, b in self._now]) - self._home_now
+        return median([b for _, b in self._now]) - (self._home_now if home_now is None else home_now)
 
     def returned(self) -> float:
         """The reading returned from a fault (a faster detector saw the step that undid it): the
@@ -147,17 +159,24 @@ class DriftCheck:
         Its offset from home ``o = b̂ − home`` (σ ``σ_b``) must be at least ``end_z σ_b``, of the sign
         opposite to ``f``, and ``f`` must bring it nearer home than half of it or within
         ``end_k √(sf² + σ_b²)``; or, as the filter lags a drift by metres per second, bring the offset
-        of the last seconds (:meth:`offset_now`) nearer home than half of it."""
+        of the last seconds (:meth:`offset_now`) nearer home than half of it. Until the home is learnt,
+        its early level (:attr:`early`) serves as a home too."""
+        if self._returns_to(f, sf, self.home, None):
+            return True
+        return self.early is not None and self._returns_to(f, sf, *self.early)
+
+    def _returns_to(self, f: float, sf: float, home: float, home_now: float | None) -> bool:
+        """:meth:`ends_offset` from this home (and home of the instantaneous biases, None: the learnt one)."""
         w, s = self.triangle, self.settings
         b, sb = w.bias
         if not (w.ready and math.isfinite(b) and math.isfinite(f) and math.isfinite(sf)):
             return False
-        o = b - self.home
+        o = b - home
         if not (abs(o) >= s.end_z * sb and o * f < 0.0):
             return False
         if abs(f + o) <= max(s.end_k * math.sqrt(sf * sf + sb * sb), 0.5 * abs(o)):
             return True
-        o_now = self.offset_now()
+        o_now = self.offset_now(home_now)
         return o_now * f < 0.0 and abs(f + o_now) <= 0.5 * abs(o_now)
 
     def eases(self, f: float, sf: float) -> bool:
