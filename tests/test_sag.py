@@ -351,6 +351,26 @@ def test_the_wind_triangle_keeps_a_sag_past_hold_s():
     assert all(h for _, h in held)
 
 
+def test_past_hold_s_the_finding_is_the_drop_as_found_not_the_models_drift():
+    """Kept past ``hold_s`` by the wind triangle, while the open-loop model drifts a further 0.5 m/s per
+    s: the finding follows the displacement while it is young, then stays the drop as found (before,
+    it went on with the drift: −9.1 m/s reported for a −3 m/s step held 40 s)."""
+    check, r, t = _held_check(19, hold_s=2.0)
+    down = float(np.mean(r[-5:]))
+    found = []
+    for k in range(100):
+        tk = t + (k + 1) / RATE_HZ
+        check.note(tk, down - 0.05 * k, False)
+        fd = check.finding(tk, 0.0, True, lambda f: f < 0)
+        assert fd is not None
+        found.append((tk - t, fd.bias))
+    late = [b for dt, b in found if dt > max(SagSettings().windows_s) + 0.5]
+    assert late and max(late) == min(late)  # frozen once the drop is found
+    level = float(np.mean(r[1100:1190]))  # before the drop
+    assert late[0] > (down - 0.05 * 99 - level) + 2.0  # the displacement drifted on, the finding did not
+    assert found[5][1] < found[0][1] - 0.2  # young, it follows the reading down
+
+
 def test_a_sag_on_stale_readings_is_let_go():
     check, _, t = _held_check(14)
     assert check.finding(t + 0.5) is not None

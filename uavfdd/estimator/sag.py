@@ -31,7 +31,8 @@ and the sensor's lag (``step_rise_s + 2.2 τ``) is a step (``bias``); one spread
 since the level before the drop, held while it is nearer the drop than none (as an onset,
 :func:`~uavfdd.estimator.onset.persists`), for at most ``hold_s``: the model's open-loop prediction
 drifts over tens of seconds (metres per second in 40 s on a simulated vehicle without vanes);
-past that only while the wind triangle holds an offset of the same sign (``confirms``). When the reading comes back, a new airspeed bias that
+past that only while the wind triangle holds an offset of the same sign (``confirms``), and the
+finding is then the drop as found, not the drifted displacement. When the reading comes back, a new airspeed bias that
 undoes the sag it held (:meth:`SagCheck.ends_offset`) is the sensor returning, not a new fault.
 """
 
@@ -293,8 +294,10 @@ class SagCheck:
             self._held = (self._held[0], level, d0, kind, rise)
         sc = self._long_scale()
         down = persists(d, d0) and t - t_last <= STALE_S
-        if down and (t - self._t_found <= self.settings.hold_s or (confirms is not None and confirms(d0))):
+        if down and t - self._t_found <= self.settings.hold_s:
             return self._finding(d, sc, rise, kind)
+        if down and confirms is not None and confirms(d0):  # the drop as found: the model has drifted since
+            return self._finding(d0, sc, rise, kind)
         # let go: still down (held too long) — its return may come any time; back up — it comes now
         self._held = None
         self._released = (t, d0, sc, self.settings.return_memory_s if down else RETURNING_S)
