@@ -354,7 +354,7 @@ def test_the_wind_triangle_keeps_a_sag_past_hold_s():
 def test_past_hold_s_the_finding_is_the_drop_as_found_not_the_models_drift():
     """Kept past ``hold_s`` by the wind triangle, while the open-loop model drifts a further 0.5 m/s per
     s: the finding follows the displacement while it is young, then stays the drop as found (before,
-    it went on with the drift: −9.1 m/s reported for a −3 m/s step held 40 s)."""
+    it went on with the drift: −9.1 m/s reported for a −3 m/s step held 41 s)."""
     check, r, t = _held_check(19, hold_s=2.0)
     down = float(np.mean(r[-5:]))
     found = []

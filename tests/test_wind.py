@@ -481,7 +481,7 @@ def test_the_home_learns_only_without_an_airspeed_alert_and_only_from_a_long_his
 
     fly(60.0, True)
     assert dc.triangle.ready and dc.home == 0.0
-    first = [e for e in dc._hist][: round(HOME_EARLY_S / HOME_EVERY_S)]
+    first = list(dc._hist)[: int(HOME_EARLY_S / HOME_EVERY_S)]
     assert dc.early == (float(np.median([e[1] for e in first])), float(np.median([e[2] for e in first])))
     assert dc.early[0] == pytest.approx(-2.0, abs=0.5)
     n0 = len(dc._hist)
@@ -497,6 +497,34 @@ def test_the_home_learns_only_without_an_airspeed_alert_and_only_from_a_long_his
     fly(120.0, True)
     assert dc.home == pytest.approx(-2.0, abs=0.3) and dc.early is None
     assert dc.offset_now() == pytest.approx(0.0, abs=0.5)
+
+
+def test_the_early_home_is_set_once_from_the_first_entries() -> None:
+    """An airspeed alert longer than ``HOME_S`` before the home is learnt empties the history at the
+    next alert-free sample; the early home stays what the first entries said, and a fault that
+    follows does not become it."""
+    from uavfdd.estimator.drift import HOME_EARLY_S, HOME_S, DriftCheck
+
+    dc = DriftCheck(WindCheckSettings(), 3.0, 0.5)
+    rng = np.random.default_rng(7)
+    t = 0.0
+
+    def fly(seconds: float, teach: bool, reads: float) -> None:
+        nonlocal t
+        for _ in range(int(round(seconds / 0.1))):
+            t += 0.1
+            psi = 2.0 * math.pi * t / 30.0
+            d = air_direction_ned(0.0, 0.0, psi, 0.0, 0.0)
+            dc.update(t, 22.0 * d + np.array([0.0, 5.0, 0.0]) + rng.normal(0.0, 0.3, 3), reads, 0.0, 0.0,
+                      psi, 0.0, 0.0, teach)
+
+    fly(HOME_EARLY_S + 40.0, True, 20.0)  # 2 m/s low
+    early = dc.early
+    assert early is not None and early[0] == pytest.approx(-2.0, abs=0.5)
+    fly(HOME_S + 100.0, False, 25.0)  # a long alert on a +3 m/s fault
+    fly(HOME_EARLY_S + 10.0, True, 25.0)  # the fault goes on, missed: the history is now all fault
+    assert len(dc._hist) <= HOME_EARLY_S + 11.0 and dc.triangle.bias[0] > 2.0
+    assert dc.early == early
 
 
 @pytest.mark.parametrize("scenario", ["light/airspeed_ramp_-0.1", "light/airspeed_icing"])
@@ -517,8 +545,9 @@ def test_a_drift_alert_clears_when_the_reading_returns(scenario: str) -> None:
 def test_a_missed_fault_in_the_first_minutes_ends_without_an_alert(scenario: str) -> None:
     """The evaluation's moderate-turbulence SITL-like blockage (vanes) and trapped total pressure
     (airspeed only), 60 s into the flight: both missed, and the triangle's offset from 0 too small to
-    vouch for the return (−2.5 m/s at σ_b 0.84 against a +4.9 m/s step); from its early level
-    (+1.2 m/s) it is the return, no new fault. Before, each end was raised as a new airspeed fault."""
+    vouch for the return (on the blockage −2.5 m/s at σ_b 0.84 against a +4.9 m/s step); from its
+    early level (+1.2 m/s there) it is the return, no new fault. Before, each end was raised as a new
+    airspeed fault."""
     from uavfdd.evaluate import default_scenarios, run_scenario
 
     sc = next(s for s in default_scenarios() if s.id == scenario)

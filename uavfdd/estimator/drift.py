@@ -38,7 +38,8 @@ moved the median by 2.5 m/s)."""
 HOME_EARLY_S = 20.0
 """s of the first alert-free history whose median is a second home for the return test
 (:meth:`DriftCheck.ends_offset`) until ``HOME_MIN_S`` are in: a fault that comes after them does not
-move it, and in turbulence the early triangle sits off 0 (−0.9 to +4.5 m/s on the evaluation's flights)."""
+move it, and in turbulence the early triangle sits off 0 (−0.9 to +4.5 m/s on the 12 evaluation
+flights whose airspeed end was raised before it was used). Set once, from the first entries."""
 HOME_REFIT_N = 10
 """The home is recomputed every this many history samples (a 600-sample median each second cost 3 %
 of the estimator's time on a 28-minute flight)."""
@@ -111,21 +112,22 @@ class DriftCheck:
                 self.home = median([e[1] for e in h])
                 self._home_now = median([e[2] for e in h])
                 self.early, self._learnt = None, True
-            elif n == round(HOME_EARLY_S / HOME_EVERY_S) and not self._learnt:
-                self.early = (median([e[1] for e in h]), median([e[2] for e in h]))
+            elif self.early is None and not self._learnt and n >= HOME_EARLY_S / HOME_EVERY_S:
+                first = list(h)[:int(HOME_EARLY_S / HOME_EVERY_S)]
+                self.early = (median([e[1] for e in first]), median([e[2] for e in first]))
 
     @property
     def home_now(self) -> float:
         """m/s: the home of the single-sample biases (0 before there is one)."""
         return self._home_now
 
-    def offset_now(self, home_now: float | None = None) -> float:
-        """m/s: the median of the last ``NOW_S`` of instantaneous triangle biases, from their home (0
-        before there is one; or from ``home_now``): the offset the reading has now, without the
-        filter's lag behind a drift (NaN before the triangle is ready)."""
+    def offset_now(self, home: float | None = None) -> float:
+        """m/s: the median of the last ``NOW_S`` of instantaneous triangle biases, from their home
+        (:attr:`home_now`, or ``home``): the offset the reading has now, without the filter's lag
+        behind a drift (NaN before the triangle is ready)."""
         if not self._now:
             return math.nan
-        return median([b for _, b in self._now]) - (self._home_now if home_now is None else home_now)
+        return median([b for _, b in self._now]) - (self._home_now if home is None else home)
 
     def returned(self) -> float:
         """The reading returned from a fault (a faster detector saw the step that undid it): the
@@ -160,13 +162,14 @@ class DriftCheck:
         opposite to ``f``, and ``f`` must bring it nearer home than half of it or within
         ``end_k √(sf² + σ_b²)``; or, as the filter lags a drift by metres per second, bring the offset
         of the last seconds (:meth:`offset_now`) nearer home than half of it. Until the home is learnt,
-        its early level (:attr:`early`) serves as a home too."""
+        its early level (:attr:`early`) serves as a home too (:meth:`returned` still goes to the
+        learnt home, 0 until then, its variance widened by the offset held)."""
         if self._returns_to(f, sf, self.home, None):
             return True
         return self.early is not None and self._returns_to(f, sf, *self.early)
 
     def _returns_to(self, f: float, sf: float, home: float, home_now: float | None) -> bool:
-        """:meth:`ends_offset` from this home (and home of the instantaneous biases, None: the learnt one)."""
+        """:meth:`ends_offset` from this home, and this home of the instantaneous biases (None: the learnt one)."""
         w, s = self.triangle, self.settings
         b, sb = w.bias
         if not (w.ready and math.isfinite(b) and math.isfinite(f) and math.isfinite(sf)):
