@@ -489,7 +489,7 @@ def test_the_home_learns_only_without_an_airspeed_alert_and_only_from_a_long_his
     assert len(dc._hist) == n0 and dc.home == 0.0
     fly(60.0, True, 23.0)  # a +3 m/s fault missed after the early level: the triangle holds about +1
     assert dc.triangle.bias[0] == pytest.approx(1.0, abs=0.5) and dc.early[0] == pytest.approx(-2.0, abs=0.5)
-    assert dc._returns_to(-3.0, 0.3, *dc.early) and not dc._returns_to(-3.0, 0.3, 0.0, None)
+    assert dc._returns_to(-3.0, 0.3, *dc.early) and not dc._returns_to(-3.0, 0.3, 0.0, dc.home_now)
     assert dc.ends_offset(-3.0, 0.3)  # the reading's return is no new fault, by the early level
     assert not dc.ends_offset(3.0, 0.3)  # a step away from both homes is no return
     fly(HOME_MIN_S - 120.0, True)

@@ -45,8 +45,15 @@ HOME_REFIT_N = 10
 of the estimator's time on a 28-minute flight)."""
 HOME_EVERY_S = 1.0
 """s between the bias samples of the history."""
+HOME_EARLY_N = int(HOME_EARLY_S / HOME_EVERY_S)
+"""History entries of the early home."""
 NOW_S = 5.0
 """s of instantaneous triangle biases whose median is the offset now (:meth:`DriftCheck.offset_now`)."""
+
+
+def _homes(entries) -> tuple[float, float]:
+    """The medians of the bias and of the instantaneous bias of history entries ``(t, b̂, b_now)``."""
+    return median([e[1] for e in entries]), median([e[2] for e in entries])
 
 
 class DriftCheck:
@@ -109,12 +116,10 @@ class DriftCheck:
                 h.popleft()
             n = len(h)
             if n >= HOME_MIN_S / HOME_EVERY_S and n % HOME_REFIT_N == 0:
-                self.home = median([e[1] for e in h])
-                self._home_now = median([e[2] for e in h])
+                self.home, self._home_now = _homes(h)
                 self.early, self._learnt = None, True
-            elif self.early is None and not self._learnt and n >= HOME_EARLY_S / HOME_EVERY_S:
-                first = list(h)[:int(HOME_EARLY_S / HOME_EVERY_S)]
-                self.early = (median([e[1] for e in first]), median([e[2] for e in first]))
+            elif self.early is None and not self._learnt and n >= HOME_EARLY_N:
+                self.early = _homes(list(h)[:HOME_EARLY_N])
 
     @property
     def home_now(self) -> float:
@@ -164,12 +169,12 @@ class DriftCheck:
         of the last seconds (:meth:`offset_now`) nearer home than half of it. Until the home is learnt,
         its early level (:attr:`early`) serves as a home too (:meth:`returned` still goes to the
         learnt home, 0 until then, its variance widened by the offset held)."""
-        if self._returns_to(f, sf, self.home, None):
+        if self._returns_to(f, sf, self.home, self._home_now):
             return True
         return self.early is not None and self._returns_to(f, sf, *self.early)
 
-    def _returns_to(self, f: float, sf: float, home: float, home_now: float | None) -> bool:
-        """:meth:`ends_offset` from this home, and this home of the instantaneous biases (None: the learnt one)."""
+    def _returns_to(self, f: float, sf: float, home: float, home_now: float) -> bool:
+        """:meth:`ends_offset` from this home, and this home of the instantaneous biases."""
         w, s = self.triangle, self.settings
         b, sb = w.bias
         if not (w.ready and math.isfinite(b) and math.isfinite(f) and math.isfinite(sf)):

@@ -19,9 +19,9 @@ alert on the airspeed, not frozen) over the last ``history_s``: the larger of th
 distribution's (the largest healthy drop 5–7 robust σ), and against the robust σ alone a −2.7 m/s
 healthy drop came within 0.13 m/s of the bar; the tails of the simulator's drops are normal. A sag
 is a drop ``D_W ≤ −max(k σ_W, floor)`` in any window, once ``min_history_s`` of readings are in,
-**of the reading itself as well**: a blocked pitot reads low while the aircraft flies on; where the reading holds and only the model moves (a manoeuvre the model gets wrong: 3.4 m/s
-in 3 s on a simulated vehicle without vanes, against a measured σ of 0.44 m/s), the fault, if any,
-is the model's.
+**of the reading itself as well**: a blocked pitot reads low while the aircraft flies on; where the
+reading holds and only the model moves (a manoeuvre the model gets wrong: 3.4 m/s in 3 s on a
+simulated vehicle without vanes, against a measured σ of 0.44 m/s), the fault, if any, is the model's.
 
 **Named by its shape.** A drop whose 10–90 % rise is no longer than a step's through the smoothing
 and the sensor's lag (``step_rise_s + 2.2 τ``) is a step (``bias``); one spread over longer is a
@@ -32,8 +32,9 @@ since the level before the drop, held while it is nearer the drop than none (as 
 :func:`~uavfdd.estimator.onset.persists`), for at most ``hold_s``: the model's open-loop prediction
 drifts over tens of seconds (metres per second in 40 s on a simulated vehicle without vanes);
 past that only while the wind triangle holds an offset of the same sign (``confirms``), and the
-finding is then the drop as found, not the drifted displacement. When the reading comes back, a new airspeed bias that
-undoes the sag it held (:meth:`SagCheck.ends_offset`) is the sensor returning, not a new fault.
+finding is then the drop as found, not the drifted displacement. When the reading comes back, a new
+airspeed bias that undoes the sag it held (:meth:`SagCheck.ends_offset`) is the sensor returning, not
+a new fault.
 """
 
 from __future__ import annotations
