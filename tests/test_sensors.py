@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import math
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -19,6 +20,7 @@ from uavfdd.estimator.online import VehicleEstimator
 from uavfdd.estimator.sensors import (
     LAG_WINDOW_S,
     TAUS,
+    Learned,
     SensorLearner,
     fit_lag,
     fit_sensor,
@@ -26,12 +28,14 @@ from uavfdd.estimator.sensors import (
     lagged,
     merge_copies,
     moving_sum,
+    own_noise,
     resolution,
     robust_var,
     trimmed_ms,
     variogram_fit,
 )
-from uavfdd.estimator.settings import EstimatorSettings
+from uavfdd.estimator.settings import EstimatorSettings, StuckSettings
+from uavfdd.estimator.stuck import judge
 from uavfdd.estimator.vehicle_file import SensorSpec, VehicleSettings, to_toml
 from uavfdd.samples import Airspeed, AngleOfAttack, Attitude, Heartbeat, Imu, Sideslip
 from uavfdd.settings import read_vehicle
@@ -62,6 +66,38 @@ def test_variogram_separates_white_noise_from_the_walk() -> None:
     assert math.sqrt(s2) == pytest.approx(0.3, rel=0.1) and math.sqrt(g) == pytest.approx(0.2, rel=0.1)
     s2, g = variogram_fit(_walk_plus_noise(20000, 0.0, 0.04))
     assert math.sqrt(s2) < 0.05 and math.sqrt(g) == pytest.approx(0.2, rel=0.1)
+
+
+def test_own_noise_bounds_the_white_noise_from_the_reading_alone() -> None:
+    """Var(Δ²y) = 6σ² + 2g for white noise σ on a walk of g per step, so the bound is √(σ² + g/3)
+    (within 5 %, 20,000 increments, seed fixed): never below σ, and small for a smooth reading
+    whatever its disagreement with a model."""
+    sigma, g = 0.3, 0.2**2
+    own = own_noise(_walk_plus_noise(20000, sigma, g))
+    assert own == pytest.approx(math.sqrt(sigma**2 + g / 3.0), rel=0.05) and own >= sigma
+    smooth = lfilter([1 - 0.72], [1, -0.72], np.cumsum(RNG.standard_normal(20001) * 0.01))  # a lagged walk
+    assert own_noise(np.diff(smooth)) < 0.01
+    assert math.isnan(own_noise(np.zeros(5)))
+
+
+def _window(y: np.ndarray) -> list[tuple[float, float, float]]:
+    """A stuck-test window of readings ``y`` at 10 Hz against a still model."""
+    return [(0.1 * k, float(v), 0.0) for k, v in enumerate(y)]
+
+
+def test_the_roughness_test_looks_for_the_noise_the_reading_itself_carries() -> None:
+    """A smooth AoA (0.01° steps, a calm second) whose noise against the model is 0.38° (the model's
+    own fast error on an airframe moving with the gusts) is not frozen when its second differences
+    allow only 0.05°; a noisy reading that stops moving still is."""
+    d = DEG_TO_RAD
+    calm = np.round(np.linspace(2.0, 2.03, 11) / 0.01) * 0.01 * d
+    smooth = Learned(500, 10.0, 10.0, 0.38 * d, 0.1 * d, 0.01 * d, 0.3, 0.9, 1.0)
+    assert judge(_window(calm), smooth, StuckSettings(), True).quiet  # the learned noise alone: "frozen"
+    assert not judge(_window(calm), replace(smooth, own_noise=0.05 * d), StuckSettings(), True).quiet
+    noisy = Learned(500, 10.0, 10.0, 0.3 * d, 0.1 * d, 0.01 * d, 0.0, 0.0, 1.0, 0.31 * d)
+    assert judge(_window(np.full(11, 2.0 * d)), noisy, StuckSettings(), True).quiet
+    live = 2.0 * d + RNG.standard_normal(11) * 0.3 * d
+    assert not judge(_window(live), noisy, StuckSettings(), True).quiet
 
 
 def test_resolution_is_the_smallest_step() -> None:
@@ -223,6 +259,10 @@ def test_vehicle_file_round_trip(tmp_path) -> None:
     assert read_vehicle(path) == _vehicle()
     start = _vehicle().start()
     assert start[2] is None and start[1].noise == pytest.approx(0.05 * DEG_TO_RAD)
+    assert math.isnan(start[0].own_noise)  # not in the file: not known
+    with_own = replace(_vehicle(), airspeed=replace(_vehicle().airspeed, own_noise=0.04))
+    path.write_text(to_toml(with_own))
+    assert read_vehicle(path) == with_own and with_own.start()[0].own_noise == pytest.approx(0.04)
 
 
 @pytest.mark.parametrize("edit,field", [

@@ -203,7 +203,7 @@ def calibrate(logs: list[str], settings: EstimatorSettings | None = None, segmen
             return float(x * scale) if math.isfinite(x) else 0.0
 
         specs[ch.sensor] = SensorSpec(unit=ch.unit, noise=f(fit.noise, k), walk=f(fit.walk, k),
-                                      resolution=f(fit.resolution, k),
+                                      resolution=f(fit.resolution, k), own_noise=f(fit.own_noise, k),
                                       rate_hz=f(float(np.median(rates[c])) if rates[c] else math.nan),
                                       update_hz=f(fit.update_hz), lag_s=f(fit.lag_s), lag_info=f(fit.lag_info),
                                       offset_s=f(offset), readings=int(np.count_nonzero(mdy)))

@@ -98,6 +98,20 @@ def variogram_fit(e: np.ndarray, lags: Sequence[int] = LAGS, a: float = 0.0) -> 
     return max(float(s2), 0.0), max(float(g), 0.0)
 
 
+def own_noise(dy: np.ndarray) -> float:
+    """The most white noise σ a reading with increments ``dy`` can carry: ``√(robust_var(Δ²y) / 6)``.
+    White noise of σ gives its second differences a variance of ``6σ²`` whatever the reading does,
+    and the aircraft's motion only adds to it, so this bounds the noise from above. The noise the
+    variogram measures against the model (:func:`variogram_fit`) holds the model's own fast error
+    too: an air-data computer's smoothed AoA on an airframe that moves with the gusts measured
+    0.38–0.62° against the model, when its second differences allowed 0.08–0.12° (NaN with fewer
+    than 8 increments)."""
+    dy = np.asarray(dy, dtype=float)
+    if dy.size < 8:
+        return math.nan
+    return math.sqrt(robust_var(np.diff(dy)) / 6.0)
+
+
 def resolution(dy: np.ndarray) -> float:
     """The smallest step a reading takes: the 2nd percentile of its non-zero ``|Δy|`` (so a rare
     rounding artefact does not set it; NaN if it never moved)."""
@@ -241,6 +255,10 @@ class Learned:
     """Share of the reading's movement the lagged model explains (0–1): how well the lag is identified."""
     settled: float
     """0 (nothing learned) … 1 (settled): ``min(n / n_full, 1)``, the weight the learned values get."""
+    own_noise: float = math.nan
+    """The most white noise σ the reading's own second differences allow, ``√(robust Var(Δ²y) / 6)``
+    (:func:`own_noise`): white noise cannot leave a reading smoother than that, while the noise
+    against the model can also be the model's (NaN: not measured)."""
 
     def as_dict(self, scale: float = 1.0) -> dict[str, float | int | None]:
         """For the status payload, in display units (``scale`` per SI unit)."""
@@ -251,7 +269,7 @@ class Learned:
         return {"n": int(self.n), "rate_hz": v(self.rate_hz), "update_hz": v(self.update_hz),
                 "noise": v(self.noise, scale), "walk": v(self.walk, scale),
                 "resolution": v(self.resolution, scale), "lag_s": v(self.lag_s), "lag_info": v(self.lag_info),
-                "settled": v(self.settled)}
+                "settled": v(self.settled), "own_noise": v(self.own_noise, scale)}
 
 
 UNKNOWN = Learned(0, math.nan, math.nan, math.nan, math.nan, math.nan, 0.0, 0.0, 0.0)
@@ -346,7 +364,7 @@ class SensorLearner:
         if out.lag_info >= self._lag[1]:  # the lag is the sensor's: the best-identified fit says it
             self._lag = (out.lag_s, out.lag_info)
         return Learned(self.n, rate, out.update_hz, out.noise, out.walk, out.resolution, self._lag[0],
-                       self._lag[1], min(self.n / self.n_full, 1.0))
+                       self._lag[1], min(self.n / self.n_full, 1.0), out.own_noise)
 
 
 def merge_copies(dy: np.ndarray, dm: np.ndarray, h: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -386,7 +404,7 @@ def fit_sensor(dy: np.ndarray, dm: np.ndarray, h: np.ndarray,
     if math.isfinite(res) and copies is False:
         s2 = max(s2, res * res / 12.0)  # quantisation is noise too
     return Learned(0, math.nan, 1.0 / hm, math.sqrt(s2) if math.isfinite(s2) else math.nan,
-                   math.sqrt(g) if math.isfinite(g) else math.nan, res, tau, info, 0.0), copies
+                   math.sqrt(g) if math.isfinite(g) else math.nan, res, tau, info, 0.0, own_noise(dy)), copies
 
 
 class SensorBank:
@@ -517,4 +535,5 @@ def _mix(start: Learned, learned: Learned) -> Learned:
 
     return Learned(learned.n, learned.rate_hz, learned.update_hz, g(start.noise, learned.noise),
                    g(start.walk, learned.walk), learned.resolution if math.isfinite(learned.resolution) else start.resolution,
-                   (1 - w) * start.lag_s + w * learned.lag_s, max(start.lag_info, learned.lag_info), 1.0)
+                   (1 - w) * start.lag_s + w * learned.lag_s, max(start.lag_info, learned.lag_info), 1.0,
+                   learned.own_noise if math.isfinite(learned.own_noise) else start.own_noise)

@@ -8,8 +8,10 @@ makes) the reading is **stuck** when either
 - **its noise vanished**: its roughness, the sum of squared second differences ``O₂ = Σ (Δ²y)²``,
   falls below ``tol²`` of what its white noise alone gives, ``E₂ = 6 σ² (n − 1)``, where that
   noise is more than its resolution allows (``σ ≥ k_res · resolution``) and makes most of the
-  reading's roughness (``6σ² ≥ 2w²``). A smooth sensor (σ small: an air-data computer's filtered
-  output, whose roughness follows the flight, not the sensor) is never judged this way; or
+  reading's roughness (``6σ² ≥ 2w²``); σ here is the learned noise, but no more than the reading's
+  own second differences allow (:func:`quiet_noise`). A smooth sensor (σ small: an air-data
+  computer's filtered output, whose roughness follows the flight, not the sensor) is never judged
+  this way; or
 - **the model says it moved**: the model's predicted change over the window, lagged like the
   sensor (``D = ℓ_last − ℓ_first``), exceeds ``k_sigma`` σ of the model's prediction over the window,
   ``σ_D = √(n (w² + 2σ²))``, plus ``k_res`` resolution steps, while the reading's range stays below
@@ -77,6 +79,16 @@ def live_range(noise: float, sigma_d: float, res: float, tol: float, k_sigma: fl
     return max(k_sigma * math.sqrt(2.0) * noise, tol * k_sigma * sigma_d, k_res * res)
 
 
+def quiet_noise(sensor: Learned) -> float:
+    """The white noise σ whose vanishing the roughness test looks for: the learned noise, but no more
+    than the reading's own second differences allow (:attr:`~.sensors.Learned.own_noise`). The noise
+    against the model holds the model's fast error too; taken for the sensor's, a smooth reading in a
+    calm second looked frozen (an air-data computer's AoA on an airframe moving with the gusts:
+    two alerts in 45 evaluation flights)."""
+    own = sensor.own_noise
+    return own if own < sensor.noise else sensor.noise
+
+
 def judge(h: Sequence[tuple[float, float, float]], sensor: Learned, s: StuckSettings, model_ok: bool) -> Window:
     """The window ``h`` of ``(t, reading, lagged model)`` of a learned sensor (module docstring)."""
     span = h[-1][0] - h[0][0]
@@ -87,8 +99,9 @@ def judge(h: Sequence[tuple[float, float, float]], sensor: Learned, s: StuckSett
     s2 = sensor.noise ** 2
     walk = sensor.walk if math.isfinite(sensor.walk) else 0.0
     o2 = roughness(y)
-    e2 = 6.0 * s2 * (steps - 1)
-    noisy = steps >= 5 and sensor.noise >= s.k_res * res and 3.0 * s2 >= walk * walk and e2 > 0
+    q = quiet_noise(sensor)
+    e2 = 6.0 * q * q * (steps - 1)
+    noisy = steps >= 5 and q >= s.k_res * res and 3.0 * q * q >= walk * walk and e2 > 0
     quiet = noisy and o2 <= s.tol ** 2 * e2
     d, dy = h[-1][2] - h[0][2], y[-1] - y[0]
     sigma_d = math.sqrt(steps * (walk * walk + 2.0 * s2))

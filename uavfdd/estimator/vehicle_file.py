@@ -10,6 +10,7 @@ there. Values are in display units (m/s, deg, s, Hz), each channel's table says 
     [vehicle.airspeed]
     unit = "m/s"
     noise = 0.05                     # white noise σ against the model
+    own_noise = 0.04                 # the most white noise the reading's own changes allow
     walk = 0.3                       # σ per reading of the turbulence the IMU does not see
     resolution = 0.01
     update_hz = 10.0
@@ -44,6 +45,8 @@ class SensorSpec:
     """The pure delay that best aligns the reading with the model (reported, not used)."""
     readings: int = 0
     """New readings it was learned from (0: nothing known of this sensor)."""
+    own_noise: float = 0.0
+    """The most white noise σ the reading's own second differences allow (0: not known)."""
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -103,7 +106,7 @@ class VehicleSettings:
             k = 1.0 / ch.scale
             out.append(Learned(s.readings, s.rate_hz or math.nan, s.update_hz or math.nan, s.noise * k,
                                s.walk * k, s.resolution * k if s.resolution > 0 else math.nan, s.lag_s,
-                               s.lag_info, 1.0))
+                               s.lag_info, 1.0, s.own_noise * k if s.own_noise > 0 else math.nan))
         return out[0], out[1], out[2]
 
     def mismatch(self, present: tuple[str, ...]) -> str | None:
