@@ -69,14 +69,16 @@ def test_variogram_separates_white_noise_from_the_walk() -> None:
 
 
 def test_own_noise_bounds_the_white_noise_from_the_reading_alone() -> None:
-    """Var(Δ²y) = 6σ² + 2g for white noise σ on a walk of g per step, so the bound is √(σ² + g/3)
-    (within 5 %, 20,000 increments, seed fixed): never below σ, and small for a smooth reading
-    whatever its disagreement with a model."""
+    """Var(Δ²y) = 6σ² + 2g for white noise σ on a walk of g per step, so the estimate is √(σ² + g/3)
+    (within 5 %: its sd is about 1 % at 20,000 increments, seed fixed), √(g/3) for a walk alone (a
+    first difference's √(Var(Δy)/2) would give √(g/2), 22 % more); never below σ, and small for a
+    smooth reading (a lagged walk: 0.0012 expected)."""
     sigma, g = 0.3, 0.2**2
     own = own_noise(_walk_plus_noise(20000, sigma, g))
     assert own == pytest.approx(math.sqrt(sigma**2 + g / 3.0), rel=0.05) and own >= sigma
+    assert own_noise(_walk_plus_noise(20000, 0.0, g)) == pytest.approx(math.sqrt(g / 3.0), rel=0.05)
     smooth = lfilter([1 - 0.72], [1, -0.72], np.cumsum(RNG.standard_normal(20001) * 0.01))  # a lagged walk
-    assert own_noise(np.diff(smooth)) < 0.01
+    assert own_noise(np.diff(smooth)) < 0.0025
     assert math.isnan(own_noise(np.zeros(5)))
 
 
@@ -86,16 +88,19 @@ def _window(y: np.ndarray) -> list[tuple[float, float, float]]:
 
 
 def test_the_roughness_test_looks_for_the_noise_the_reading_itself_carries() -> None:
-    """A smooth AoA (0.01° steps, a calm second) whose noise against the model is 0.38° (the model's
-    own fast error on an airframe moving with the gusts) is not frozen when its second differences
-    allow only 0.05°; a noisy reading that stops moving still is."""
+    """A smooth AoA in a calm second (0.02° up and down, 0.01° steps) whose noise against the model is
+    0.38° (the model's own fast error on an airframe moving with the gusts) is not frozen when its
+    second differences allow 0.08°: its roughness, 0.0144 deg² over the window, is below 1 % of
+    what 0.38° gives (0.078) and above 1 % of what 0.08° gives (0.0035), the walk gate passing in
+    both (3 · 0.08² ≥ 0.1²). A reading that stops moving is frozen whichever noise is the smaller."""
     d = DEG_TO_RAD
-    calm = np.round(np.linspace(2.0, 2.03, 11) / 0.01) * 0.01 * d
+    calm = (2.0 + 0.02 * (np.arange(11) % 2)) * d
     smooth = Learned(500, 10.0, 10.0, 0.38 * d, 0.1 * d, 0.01 * d, 0.3, 0.9, 1.0)
     assert judge(_window(calm), smooth, StuckSettings(), True).quiet  # the learned noise alone: "frozen"
-    assert not judge(_window(calm), replace(smooth, own_noise=0.05 * d), StuckSettings(), True).quiet
+    assert not judge(_window(calm), replace(smooth, own_noise=0.08 * d), StuckSettings(), True).quiet
     noisy = Learned(500, 10.0, 10.0, 0.3 * d, 0.1 * d, 0.01 * d, 0.0, 0.0, 1.0, 0.31 * d)
-    assert judge(_window(np.full(11, 2.0 * d)), noisy, StuckSettings(), True).quiet
+    for sensor in (noisy, replace(noisy, own_noise=0.2 * d)):
+        assert judge(_window(np.full(11, 2.0 * d)), sensor, StuckSettings(), True).quiet
     live = 2.0 * d + RNG.standard_normal(11) * 0.3 * d
     assert not judge(_window(live), noisy, StuckSettings(), True).quiet
 

@@ -65,7 +65,8 @@ class Calibration:
             s: SensorSpec = getattr(v, ch.sensor)
             segs = self.segments.get(ch.sensor, [])
             bad = [g for g in segs if g.why]
-            lines.append(f"  {ch.sensor}: noise {s.noise:.4g} {ch.unit}, walk {s.walk:.4g} {ch.unit}/reading, "
+            lines.append(f"  {ch.sensor}: noise {s.noise:.4g} {ch.unit} (its own changes allow {s.own_noise:.4g}), "
+                         f"walk {s.walk:.4g} {ch.unit}/reading, "
                          f"resolution {s.resolution:.3g} {ch.unit}, {s.rate_hz:.1f} Hz ({s.update_hz:.1f} Hz new values), "
                          f"lag {s.lag_s:.3f} s (explains {100 * s.lag_info:.0f} % of the movement), "
                          f"offset {s.offset_s:.2f} s; {s.readings} readings, {len(segs) - len(bad)}/{len(segs)} "

@@ -99,13 +99,16 @@ def variogram_fit(e: np.ndarray, lags: Sequence[int] = LAGS, a: float = 0.0) -> 
 
 
 def own_noise(dy: np.ndarray) -> float:
-    """The most white noise σ a reading with increments ``dy`` can carry: ``√(robust_var(Δ²y) / 6)``.
-    White noise of σ gives its second differences a variance of ``6σ²`` whatever the reading does,
-    and the aircraft's motion only adds to it, so this bounds the noise from above. The noise the
-    variogram measures against the model (:func:`variogram_fit`) holds the model's own fast error
-    too: an air-data computer's smoothed AoA on an airframe that moves with the gusts measured
-    0.38–0.62° against the model, when its second differences allowed 0.08–0.12° (NaN with fewer
-    than 8 increments)."""
+    """The white noise σ a reading with increments ``dy`` can carry, judged from the reading alone:
+    ``√(robust_var(Δ²y) / 6)``. White noise of σ gives its second differences a variance of ``6σ²``
+    whatever the reading does, and motion independent of it adds to that, so for continuous,
+    symmetric noise this is the noise or more. It is a robust (median-based) estimate, not a strict
+    bound: from 100 readings it spreads over 0.8–1.3 σ (5th–95th percentile), a heavy-tailed noise
+    reads low (0.86 of a Laplace noise's σ) and a coarsely quantised reading's second differences are
+    mostly 0 (the caller floors it as it floors the noise). The noise the variogram measures against
+    the model (:func:`variogram_fit`) holds the model's own fast error too: an air-data computer's
+    smoothed AoA on an airframe that moves with the gusts measured 0.38–0.62° against the model, when
+    its second differences allowed 0.08–0.12° (NaN with fewer than 8 increments)."""
     dy = np.asarray(dy, dtype=float)
     if dy.size < 8:
         return math.nan
@@ -256,7 +259,7 @@ class Learned:
     settled: float
     """0 (nothing learned) … 1 (settled): ``min(n / n_full, 1)``, the weight the learned values get."""
     own_noise: float = math.nan
-    """The most white noise σ the reading's own second differences allow, ``√(robust Var(Δ²y) / 6)``
+    """The white noise σ the reading's own second differences allow, ``√(robust Var(Δ²y) / 6)``
     (:func:`own_noise`): white noise cannot leave a reading smoother than that, while the noise
     against the model can also be the model's (NaN: not measured)."""
 
@@ -401,10 +404,12 @@ def fit_sensor(dy: np.ndarray, dm: np.ndarray, h: np.ndarray,
     if tau >= taus[-1]:  # the best fit at the longest lag compared: a drift of the model, not a lag
         tau, info = 0.0, 0.0
     s2, g = variogram_fit(dy - lagged(dm, hm, tau), a=float(lag_coefficient(hm, tau)))
+    own = own_noise(dy)
     if math.isfinite(res) and copies is False:
         s2 = max(s2, res * res / 12.0)  # quantisation is noise too
+        own = max(own, res / math.sqrt(12.0))
     return Learned(0, math.nan, 1.0 / hm, math.sqrt(s2) if math.isfinite(s2) else math.nan,
-                   math.sqrt(g) if math.isfinite(g) else math.nan, res, tau, info, 0.0, own_noise(dy)), copies
+                   math.sqrt(g) if math.isfinite(g) else math.nan, res, tau, info, 0.0, own), copies
 
 
 class SensorBank:
@@ -522,8 +527,8 @@ class SensorBank:
 
 
 def _mix(start: Learned, learned: Learned) -> Learned:
-    """Start values moved towards the learned ones by the learned values' settledness (noise and walk
-    geometrically), reported as settled."""
+    """Start values moved towards the learned ones by the learned values' settledness (noise, walk and
+    own noise geometrically), reported as settled."""
     w = learned.settled
 
     def g(a: float, b: float) -> float:
@@ -536,4 +541,4 @@ def _mix(start: Learned, learned: Learned) -> Learned:
     return Learned(learned.n, learned.rate_hz, learned.update_hz, g(start.noise, learned.noise),
                    g(start.walk, learned.walk), learned.resolution if math.isfinite(learned.resolution) else start.resolution,
                    (1 - w) * start.lag_s + w * learned.lag_s, max(start.lag_info, learned.lag_info), 1.0,
-                   learned.own_noise if math.isfinite(learned.own_noise) else start.own_noise)
+                   g(start.own_noise, learned.own_noise))

@@ -83,8 +83,8 @@ def quiet_noise(sensor: Learned) -> float:
     """The white noise σ whose vanishing the roughness test looks for: the learned noise, but no more
     than the reading's own second differences allow (:attr:`~.sensors.Learned.own_noise`). The noise
     against the model holds the model's fast error too; taken for the sensor's, a smooth reading in a
-    calm second looked frozen (an air-data computer's AoA on an airframe moving with the gusts:
-    two alerts in 45 evaluation flights)."""
+    calm second looked frozen (an air-data computer's AoA on an airframe moving with the gusts: two
+    alerts on healthy vanes in the evaluation's 288 flights)."""
     own = sensor.own_noise
     return own if own < sensor.noise else sensor.noise
 
@@ -112,8 +112,9 @@ def judge(h: Sequence[tuple[float, float, float]], sensor: Learned, s: StuckSett
     live = followed or rng > live_range(sensor.noise, sigma_d, res, s.tol, s.k_sigma, s.k_res)
     evidence: dict[str, float] = {}
     if quiet or moved:
+        n2 = q * q if quiet and not moved else s2  # the noise the test that fired judged with
         evidence = {"predicted_change": d, "observed_change": dy, "predicted_sigma": sigma_d,
-                    "expected_rms": math.sqrt(2.0 * s2 + walk * walk + d * d / steps / steps),
+                    "expected_rms": math.sqrt(2.0 * n2 + walk * walk + d * d / steps / steps),
                     "observed_rms": math.sqrt(sum((b - a) ** 2 for a, b in zip(y[:-1], y[1:], strict=True)) / steps),
                     "window_s": span}
     return Window(quiet, moved, noisy and not quiet, live, evidence)
