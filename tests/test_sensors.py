@@ -125,6 +125,21 @@ def test_lag_recovered_from_manoeuvres() -> None:
     assert fit_lag(np.diff(x + RNG.standard_normal(t.size) * 0.05), np.diff(x), h)[0] < 0.05  # no lag
 
 
+def test_the_compiled_lag_gives_scipys_numbers() -> None:
+    """lagged (a compiled loop, so the monitor need not import scipy.signal) against lfilter: the same
+    numbers to the last bit, bad data included (seed fixed)."""
+    r = np.random.default_rng(7)
+    for n, h, tau in ((1, 0.1, 0.3), (40, 0.1, 0.3), (3000, 0.1, 1.7), (777, 0.05, 0.05)):
+        dm = r.standard_normal(n) * 0.05
+        a = math.exp(-h / tau)
+        assert np.array_equal(lagged(dm, h, tau), lfilter([1 - a], [1, -a], dm))
+    dm[280:290] = [np.inf, -np.inf, np.nan, 0.0, np.inf, 1.0, np.nan, np.inf, -np.inf, 0.0]
+    a = math.exp(-0.05 / 0.05)
+    with np.errstate(invalid="ignore"):
+        assert np.array_equal(lagged(dm, 0.05, 0.05), lfilter([1 - a], [1, -a], dm), equal_nan=True)
+    assert lagged(np.zeros(0), 0.1, 0.3).size == 0
+
+
 def test_all_lags_at_once_give_the_numbers_of_one_lag_at_a_time() -> None:
     """The compiled pass over every τ (lag_costs) against lagged, moving_sum and trimmed_ms per τ:
     the same numbers to the last bit, on four sizes and rates (seed fixed)."""

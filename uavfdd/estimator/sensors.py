@@ -41,7 +41,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from numba import njit
-from scipy.signal import lfilter
 
 from .columns import Columns
 from .periodic import Periodic
@@ -136,7 +135,23 @@ def lagged(dm: np.ndarray, h: float, tau: float) -> np.ndarray:
     a = float(lag_coefficient(h, tau))
     if a == 0.0:
         return np.asarray(dm, dtype=float)
-    return lfilter([1.0 - a], [1.0, -a], np.asarray(dm, dtype=float))
+    return lag_filter(np.ascontiguousarray(dm, dtype=float), a)
+
+
+@njit(cache=True)
+def lag_filter(dm: np.ndarray, a: float) -> np.ndarray:
+    """``l_k = a l_{k−1} + (1 − a) dm_k`` from ``l_{−1} = 0``: ``scipy.signal.lfilter([1 − a], [1, −a], dm)``
+    to the last bit, its operations in its order (state ``z = 0·dm_k + a·l_k``, so an infinite ``dm``
+    leaves NaN behind, as there), compiled: importing ``scipy.signal`` for it cost every run of the
+    monitor ~0.5 s of CPU."""
+    out = np.empty(dm.size)
+    b = 1.0 - a
+    z = 0.0
+    for k in range(dm.size):
+        y = b * dm[k] + z
+        z = 0.0 * dm[k] + a * y
+        out[k] = y
+    return out
 
 
 def trimmed_ms(r: np.ndarray, trim: float = 0.02) -> float:

@@ -23,14 +23,14 @@ import numpy as np
 
 from ..estimator.alerts import AlertSettings
 from ..estimator.fleet import build_estimator
-from ..estimator.sensors import fit_lag
+from ..estimator.sensors import fit_lag, lagged
 from ..estimator.settings import EstimatorSettings
 from ..samples import Airspeed, AngleOfAttack, Attitude, Heartbeat, Imu
 from .notices import ERROR, Notice, NoticeBoard
 
 ONLINE_KERNELS = ("init_state", "make_work", "predict1", "update1", "decide_step", "_reinit_af")
 """The kernels the online estimator calls (their callees are compiled, and cached, with them)."""
-SENSOR_KERNELS = ("lag_windows",)
+SENSOR_KERNELS = ("lag_windows", "lag_filter")
 """The kernels of :mod:`uavfdd.estimator.sensors`, which a sensor refit calls (minutes into a flight:
 compiled there, they would stall the estimates for a second)."""
 COMPILE_TIMEOUT_S = 1800.0
@@ -55,7 +55,8 @@ def warm_up_estimator(settings: EstimatorSettings, alerts: AlertSettings | None 
             est.feed(Airspeed(t, 255, v))
             est.feed(AngleOfAttack(t, 255, 0.0))
     est.flush()
-    fit_lag(np.zeros(64), np.zeros(64), 0.1)  # the sensor refits' kernel (no refit comes in 1.5 s)
+    fit_lag(np.zeros(64), np.zeros(64), 0.1)  # the sensor refits' kernels (no refit comes in 1.5 s)
+    lagged(np.zeros(4), 0.1, 0.3)
     return est.counters.epochs
 
 
