@@ -100,6 +100,9 @@ READING_KINDS: dict[type, tuple[str, str]] = {Airspeed: ("airspeed", "tas"), Ang
 """Sample type → (sensor, attribute holding the SI value)."""
 SAMPLE_TYPES = (Position, *READING_KINDS)
 """The typed samples the topics take (everything else a sink is given is ignored)."""
+_READINGS = {kind: (sensor, attr, next(c for c in CHANNELS if c.sensor == sensor))
+             for kind, (sensor, attr) in READING_KINDS.items()}
+"""Sample type → (sensor, attribute holding the SI value, its channel): looked up once, not per sample."""
 
 
 def alert_level(payload: dict[str, Any]) -> LogLevel:
@@ -259,7 +262,10 @@ class Topics:
         except (ValueError, TypeError):
             self.stats["encode_errors"] += 1
             return
-        self._put(channel, data, t_ns)
+        # the bytes straight to the SDK's channel, as :meth:`raw` does: its Python ``log`` only asks the
+        # channel's encoding (a call into the SDK) and the message's type before doing the same
+        channel.base.log(data, t_ns)
+        self.stats["messages"] += 1
 
     # -- what the sinks are given -------------------------------------------------------------
     def estimate(self, payload: dict[str, Any]) -> None:
@@ -303,14 +309,13 @@ class Topics:
                 self._put(self._position, LocationFix(timestamp=_timestamp(t_ns), frame_id=vehicle,
                                                       latitude=sample.lat, longitude=sample.lon, altitude=alt), t_ns)
             return
-        reading = READING_KINDS.get(kind)
+        reading = _READINGS.get(kind)
         if reading is None:
             return
-        sensor, attr = reading
+        sensor, attr, ch = reading
         t_ns = self._time(sample.t)
         if t_ns is None:
             return
-        ch = CHANNELS[[c.sensor for c in CHANNELS].index(sensor)]
         value = _display(getattr(sample, attr), ch.scale)
         if value is None:
             return
