@@ -65,7 +65,7 @@ class Calibration:
             s: SensorSpec = getattr(v, ch.sensor)
             segs = self.segments.get(ch.sensor, [])
             bad = [g for g in segs if g.why]
-            lines.append(f"  {ch.sensor}: noise {s.noise:.4g} {ch.unit} (its own changes allow {s.own_noise:.4g}), "
+            lines.append(f"  {ch.sensor}: noise {s.noise:.4g} {ch.unit} (its own changes allow {s.own_noise:.4g} {ch.unit}), "
                          f"walk {s.walk:.4g} {ch.unit}/reading, "
                          f"resolution {s.resolution:.3g} {ch.unit}, {s.rate_hz:.1f} Hz ({s.update_hz:.1f} Hz new values), "
                          f"lag {s.lag_s:.3f} s (explains {100 * s.lag_info:.0f} % of the movement), "

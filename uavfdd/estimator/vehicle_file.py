@@ -10,7 +10,7 @@ there. Values are in display units (m/s, deg, s, Hz), each channel's table says 
     [vehicle.airspeed]
     unit = "m/s"
     noise = 0.05                     # white noise σ against the model
-    own_noise = 0.04                 # the most white noise the reading's own changes allow
+    own_noise = 0.04                 # the white noise its own second differences allow
     walk = 0.3                       # σ per reading of the turbulence the IMU does not see
     resolution = 0.01
     update_hz = 10.0
@@ -46,7 +46,7 @@ class SensorSpec:
     readings: int = 0
     """New readings it was learned from (0: nothing known of this sensor)."""
     own_noise: float = 0.0
-    """The most white noise σ the reading's own second differences allow (0: not known)."""
+    """The white noise σ the reading's own second differences allow (``Learned.own_noise``; 0: not known)."""
 
     def __post_init__(self) -> None:
         for f in fields(self):
