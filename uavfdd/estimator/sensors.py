@@ -143,7 +143,7 @@ def lag_filter(dm: np.ndarray, a: float) -> np.ndarray:
     """``l_k = a l_{k−1} + (1 − a) dm_k`` from ``l_{−1} = 0``: ``scipy.signal.lfilter([1 − a], [1, −a], dm)``
     to the last bit, its operations in its order (state ``z = 0·dm_k + a·l_k``, so an infinite ``dm``
     leaves NaN behind, as there), compiled: importing ``scipy.signal`` for it cost every run of the
-    monitor ~0.5 s of CPU."""
+    monitor 0.6–1.0 s of CPU."""
     out = np.empty(dm.size)
     b = 1.0 - a
     z = 0.0
@@ -175,24 +175,18 @@ def moving_sum(x: np.ndarray, L: int) -> np.ndarray:
 @njit(cache=True)
 def lag_windows(dy: np.ndarray, dm: np.ndarray, a: np.ndarray, L: int) -> np.ndarray:
     """Per lag coefficient ``a_j``: the squared changes over ``L`` readings of the reading against the
-    lagged model, ``(Σ_L (Δy − l))²`` with ``l_k = a_j l_{k−1} + (1 − a_j) Δm_k`` (``Δm`` itself where
+    lagged model, ``(Σ_L (Δy − l))²`` with ``l`` = :func:`lag_filter` of ``Δm`` (``Δm`` itself where
     ``a_j = 0``): :func:`lagged`, :func:`moving_sum` and the square, the same operations in the same
-    order, in one compiled pass for all the lags a refit compares. Row ``j``, ``len(dy) − L + 1`` values."""
+    order, compiled, for all the lags a refit compares. Row ``j``, ``len(dy) − L + 1`` values."""
     n = dy.size
     out = np.empty((a.size, max(n - L + 1, 0)))
     c = np.empty(n + 1)
     for j in range(a.size):
         aj = a[j]
-        b = 1.0 - aj
-        z = 0.0  # lfilter's state: z = 0·Δm + a·l (so an infinite Δm leaves NaN behind, as there)
+        el = dm if aj == 0.0 else lag_filter(dm, aj)
         c[0] = 0.0
         for k in range(n):
-            if aj == 0.0:
-                y = dm[k]
-            else:
-                y = b * dm[k] + z
-                z = 0.0 * dm[k] + aj * y
-            c[k + 1] = c[k] + (dy[k] - y)
+            c[k + 1] = c[k] + (dy[k] - el[k])
         for k in range(n - L + 1):
             r = c[k + L] - c[k]
             out[j, k] = r * r
