@@ -77,6 +77,12 @@ def _message(sensor: str, state: str, kind: str, bias: float, sigma: float,
                        f" and the reading changed {format_value(sensor, ev['observed_change'])}; it moved"
                        f" {format_value(sensor, ev['observed_rms'], signed=False, digits=3)} RMS per reading against"
                        f" {format_value(sensor, ev['expected_rms'], signed=False, digits=3)} expected)")
+            elif "model_rms" in ev:  # the still test (uavfdd/estimator/still.py)
+                why = (f" (over {ev['window_s']:.1f} s the model moved"
+                       f" {format_value(sensor, ev['model_rms'], signed=False, digits=3)} RMS per {ev['span_s']:g} s"
+                       f" and the reading {format_value(sensor, ev['reading_rms'], signed=False, digits=3)} beyond its"
+                       f" noise of {format_value(sensor, ev['noise'], signed=False, digits=3)})")
+                return f"{sensor} stuck: reading held with its noise on, {format_value(sensor, bias)} off the estimate{why}"
             return f"{sensor} stuck: reading frozen, {format_value(sensor, bias)} off the estimate{why}"
         return f"{sensor} stuck cleared: reading moving again (mean offset {format_value(sensor, bias)})"
     if kind == "drift":

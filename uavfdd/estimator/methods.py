@@ -15,6 +15,8 @@ part                   what it does (module)
 ``late_join``          a channel joins a running fault late only above its minimum detectable fault
                        (:mod:`.late_join`)
 ``stuck``              a frozen reading is not fused and is alerted as stuck (:mod:`.stuck`)
+``still_check``        with ``stuck``: a reading that stopped following the model while its noise goes on,
+                       as behind an air-data computer, is stuck too (:mod:`.still`)
 ``sensors``            each sensor's noise, resolution, rate and lag learned from the flight and used
                        for ``R``, the lag and the stuck test (:mod:`.sensors`)
 ``wind_check``         the GNSS wind triangle checks the airspeed for slow drifts (:mod:`.drift`)
@@ -44,8 +46,8 @@ if TYPE_CHECKING:
     from .settings import EstimatorSettings
     from .vehicle_file import VehicleSettings
 
-PARTS = ("vane_epochs", "airspeed_hypothesis", "main_vanes_only", "heal", "late_join", "stuck", "sensors", "wind_check",
-         "sag_check", "altimeter_check")
+PARTS = ("vane_epochs", "airspeed_hypothesis", "main_vanes_only", "heal", "late_join", "stuck", "still_check", "sensors",
+         "wind_check", "sag_check", "altimeter_check")
 """Every part a method can have."""
 
 

@@ -55,6 +55,7 @@ from .periodic import phase_of
 from .sag import SagCheck
 from .sensors import UNKNOWN, SensorBank
 from .settings import EstimatorSettings
+from .still import StillTest
 from .stuck import StuckDetector
 from .vehicle_file import VehicleSettings
 from .wind import path_alpha
@@ -119,7 +120,8 @@ class VehicleEstimator:
         self.learn = s.has("sensors")
         self.phase = phase_of(sysid)
         """This vehicle's share of each period of its refits and looks (:mod:`.periodic`)."""
-        self.stuck = StuckDetector(s.stuck, self.counters.extra) if s.has("stuck") else None
+        self.stuck = StuckDetector(s.stuck, self.counters.extra,
+                                   StillTest(s.still) if s.has("still_check") else None) if s.has("stuck") else None
         self.vehicle_file = vehicle_file or VehicleSettings()
         self.vehicle_note = ""
         """Why the vehicle file is not used (empty while it is, or there is none)."""
@@ -578,6 +580,7 @@ class VehicleEstimator:
             frozen, copy, value = self._sense(c, t, values[0])
             if frozen:  # a frozen reading is not fused (a copy of one included)
                 self.counters.extra.add("stuck_samples")
+                self._unseen(c)
             if copy:  # a copy of the last reading is no new measurement
                 self.counters.extra.add("copies")
                 return
@@ -598,6 +601,24 @@ class VehicleEstimator:
             # next airspeed epoch, unless the airspeed has been silent for epoch_timeout_s
             self.epochs.open(t, self.t_filter)
 
+    def _unseen(self, c: int) -> None:
+        """A reading of channel ``c`` not fused (frozen, or a vane's return settling): the models grow
+        uncertain in that channel by what the IMU does not see (:attr:`~.stuck.StuckDetector.unseen`,
+        counted ``unseen_charges``). Without it the model's variance grew by its process noise alone (an
+        AoA at 2.2° σ after 50 s) while the true angle wandered with the gusts it does not see, and the
+        returning reading of an air-data computer's vane stuck in severe turbulence (−3.5 → −11.5°)
+        was 3.5σ off: the fault filter took 2.3° of it as a bias and held the stuck alert 10 s past the
+        fault's end."""
+        assert self.stuck is not None and self.parts is not None
+        v = self.stuck.unseen[c]
+        if v > 0.0:
+            var = np.zeros(6)
+            var[c] = v
+            self.parts.main.dmae.add_process_noise(var)
+            if c == 0 and self.parts.airspeed is not None:
+                self.parts.airspeed.dmae.add_process_noise(var)
+            self.counters.extra.add("unseen_charges")
+
     def _angles(self) -> tuple[float, float] | None:
         """The main model's no-fault α, β for the airspeed hypothesis (``airspeed_hypothesis.pin_angles``)."""
         p = self.parts
@@ -613,7 +634,8 @@ class VehicleEstimator:
         assert bank is not None
         sensor = bank.sensor(c) if self.learn else UNKNOWN
         others_idle = all(self.alerts.idle(o) for o in self.fault_channels if o != c)
-        frozen = self.stuck is not None and self.stuck.observe(c, t, y, bank.m[c], sensor, others_idle)
+        frozen = self.stuck is not None and self.stuck.observe(c, t, y, bank.m[c], sensor, others_idle,
+                                                               self.alerts.idle(c))
         copy, value = bank.reading(c, t, y, use=not frozen and self.alerts.idle(c))
         if c == 0 and not copy and not frozen:
             r = y - bank.ell[0]  # the reading against the model lagged like the sensor

@@ -82,10 +82,68 @@ class StuckSettings:
     """... and what they say is more than this many resolution steps."""
     k_sigma: float = 5.0
     """The model's predicted change must exceed this many σ of its own prediction over the window."""
+    settle_z: float = 5.0
+    """A vane's reading found frozen that moves again (no longer stuck) is fused once a change between
+    two readings is within this many σ of its own noise (its return through the sensor's lag has
+    settled) ..."""
+    settle_max_s: float = 1.0
+    """s: ... or once it has moved for this long."""
 
     def __post_init__(self) -> None:
         checks.finite(self, "estimator.stuck")
-        checks.positive(self, "estimator.stuck", "window_s", "tol", "k_res", "k_sigma")
+        checks.positive(self, "estimator.stuck", "window_s", "tol", "k_res", "k_sigma", "settle_z", "settle_max_s")
+
+
+@dataclass(frozen=True)
+class StillSettings:
+    """``[estimator.still]``: the still-reading test, a stuck reading with its noise on
+    (:mod:`uavfdd.estimator.still`)."""
+
+    window_s: float = 10.0
+    """s of readings each judgement looks at."""
+    span_s: float = 1.0
+    """s: the increments compared, the reading's and the model's, span this long."""
+    every_s: float = 1.0
+    """s of vehicle time between judgements of a channel."""
+    gate: float = 4.0
+    """A window is judged where the model's movement, as a variance, is this many times the noise's
+    (``2q² + res²``) or more."""
+    tol: float = 0.1
+    """Still: the reading's movement beyond its noise is at most this share of the model's (variances)."""
+    noise_k: float = 1.0
+    """... and its movement beyond its noise is at most this many times the noise's (variances)."""
+    release: float = 0.3
+    """A still reading moves again at this share; a channel is judged only where its healthy windows'
+    low quantile reaches it."""
+    confirm_s: float = 5.0
+    """s: the window judged this much earlier must have been still too."""
+    release_s: float = 2.0
+    """s: a still reading's last readings over which it is judged moving again."""
+    follow: float = 0.5
+    """... moving again: its increments' regression slope on the model's is at least this."""
+    step_z: float = 5.0
+    """A still reading moves again when the mean of its last ``span_s`` of readings is this many σ of the
+    held noise's mean from the mean of the ``span_s`` before."""
+    q_low: float = 0.5
+    """The quantile of the healthy windows' share that must reach ``release`` (the median: the few windows
+    of a fault's onset that teach, before it is found, do not move it)."""
+    min_windows: int = 10
+    """Healthy windows measured before a channel is judged."""
+    keep_windows: int = 120
+    """Healthy windows kept per channel (the latest)."""
+
+    def __post_init__(self) -> None:
+        checks.finite(self, "estimator.still")
+        checks.positive(self, "estimator.still", "window_s", "span_s", "every_s", "gate", "tol", "noise_k", "release",
+                        "step_z", "confirm_s", "release_s", "follow", "min_windows", "keep_windows")
+        if not self.tol < self.release:
+            raise ValueError(f"[estimator.still].tol ({self.tol}) must be below .release ({self.release})")
+        if not 0.0 <= self.q_low < 1.0:
+            raise ValueError(f"[estimator.still].q_low must be in [0, 1), got {self.q_low}")
+        if self.span_s * 3 > self.window_s:
+            raise ValueError("[estimator.still].window_s must hold at least 3 spans (span_s)")
+        if self.confirm_s >= self.window_s:
+            raise ValueError("[estimator.still].confirm_s must be shorter than window_s")
 
 
 @dataclass(frozen=True)
@@ -275,6 +333,7 @@ class EstimatorSettings:
     """Emit every k-th estimate (decisions still run every epoch)."""
     airspeed_hypothesis: AirspeedHypothesisSettings = field(default_factory=AirspeedHypothesisSettings)
     stuck: StuckSettings = field(default_factory=StuckSettings)
+    still: StillSettings = field(default_factory=StillSettings)
     sensors: SensorsSettings = field(default_factory=SensorsSettings)
     wind_check: WindCheckSettings = field(default_factory=WindCheckSettings)
     sag: SagSettings = field(default_factory=SagSettings)

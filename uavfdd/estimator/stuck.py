@@ -25,6 +25,16 @@ model-moved test can only judge while the model moves; let go when the model is 
 reading was fused again and the airspeed hypothesis, which cannot tell its airspeed from its bias
 without the vanes, learned the frozen value as the airspeed and held a bias past the fault's end.
 
+A reading that stops following the model while its noise goes on (a stuck vane or a trapped
+pressure behind an air-data computer, which keeps adding its own noise) is found by the still test
+of :mod:`.still`, where the method has it (part ``still_check``); it is stuck until that test lets
+it go.
+
+While a reading is not fused the model is charged for what the IMU does not see in that channel
+(:attr:`StuckDetector.unseen`), and a vane's reading that moves again is fused once its return
+through the sensor's lag has settled (:func:`settled`): it is no longer stuck, and its alert can
+clear, in the meantime.
+
 Until the sensor has been learned (its first fit) the test does not judge: the uncertainty of the
 model's prediction is unknown. A frozen reading is no longer fused (the estimator follows the IMU
 instead); the finding carries the evidence: the predicted and the observed change over the window,
@@ -42,6 +52,7 @@ from .counters import Tally
 from .findings import Finding
 from .sensors import Learned
 from .settings import StuckSettings
+from .still import StillTest
 
 
 def roughness(y: Sequence[float]) -> float:
@@ -77,6 +88,19 @@ def live_range(noise: float, sigma_d: float, res: float, tol: float, k_sigma: fl
     and than the resolution allows. A frozen value that drifts by a conversion (TAS from a stuck EAS
     as the altitude changes) or keeps the sensor's noise stays within it."""
     return max(k_sigma * math.sqrt(2.0) * noise, tol * k_sigma * sigma_d, k_res * res)
+
+
+def settled(dy: float, sensor: Learned, s: StuckSettings, since_s: float) -> bool:
+    """Has the return of a vane's reading that was frozen settled? Its latest change ``dy`` is within
+    ``settle_z`` σ of its own noise between two readings (``√2`` :attr:`~.sensors.Learned.own_noise`,
+    at least ``k_res`` resolution steps), or it has moved for ``settle_max_s``. A lagged sensor (an
+    air-data computer's) comes back over several readings; fused at its first, the model's variance,
+    grown while the reading was not fused, went to the first value and the rest of the return (2.3°
+    of a vane's 8°) was taken for a new bias."""
+    noise = sensor.own_noise if math.isfinite(sensor.own_noise) else sensor.noise
+    res = sensor.resolution if math.isfinite(sensor.resolution) else 0.0
+    bar = max(s.settle_z * math.sqrt(2.0) * noise if math.isfinite(noise) else 0.0, s.k_res * res)
+    return abs(dy) <= bar or since_s >= s.settle_max_s
 
 
 def quiet_noise(sensor: Learned) -> float:
@@ -123,9 +147,19 @@ def judge(h: Sequence[tuple[float, float, float]], sensor: Learned, s: StuckSett
 class StuckDetector:
     """Frozen-reading test of the air-data channels of one vehicle (it lives as long as the vehicle)."""
 
-    def __init__(self, settings: StuckSettings, tally: Tally) -> None:
+    def __init__(self, settings: StuckSettings, tally: Tally, still: StillTest | None = None) -> None:
+        """``still``: the still-reading test, where the method has it."""
         self.settings = settings
         self.tally = tally
+        self.still = still
+        self.unseen = [0.0, 0.0, 0.0]
+        """Per channel: the variance (units²) the truth may have moved by, unseen, since the last
+        observation, while the reading was not fused: the learned walk per reading, ``w²``, times the
+        new values a live sensor gives in that time (0 while it is fused)."""
+        self._t_obs = [math.nan, math.nan, math.nan]
+        self._t_moved = [math.nan, math.nan, math.nan]  # when a frozen reading moved again (settling)
+        self._by_still = [False, False, False]  # found by the still test alone
+        self._held = [False, False, False]  # not fused at the last observation (frozen or settling)
         self.stuck = [False, False, False]
         self.evidence: list[dict[str, float]] = [{}, {}, {}]
         self.released: list[bool] = [False, False, False]
@@ -139,11 +173,20 @@ class StuckDetector:
             h.clear()
         self.stuck = [False, False, False]
         self.released = [False, False, False]
+        self.unseen = [0.0, 0.0, 0.0]
+        self._t_obs = [math.nan, math.nan, math.nan]
+        self._t_moved = [math.nan, math.nan, math.nan]  # when a frozen reading moved again (settling)
+        self._by_still = [False, False, False]  # found by the still test alone
+        self._held = [False, False, False]  # not fused at the last observation (frozen or settling)
+        if self.still is not None:
+            self.still.restart()
 
-    def observe(self, c: int, t: float, y: float, m: float, sensor: Learned, model_ok: bool = True) -> bool:
+    def observe(self, c: int, t: float, y: float, m: float, sensor: Learned, model_ok: bool = True,
+                idle: bool = True) -> bool:
         """A reading ``y`` of channel ``c`` at ``t`` (copies of the last one included) with the model's
-        running prediction ``m``, the channel's learned sensor, and whether the model's prediction
-        may be trusted (no other channel alerting); returns whether the channel is frozen now."""
+        running prediction ``m``, the channel's learned sensor, whether the model's prediction may be
+        trusted (no other channel alerting) and whether the channel has no alert (``idle``); returns
+        whether the channel is frozen now."""
         h = self._hist[c]
         w = self.settings.window_s
         # the model lagged like the sensor: ℓ_k = a ℓ_{k−1} + (1 − a) m_k
@@ -165,13 +208,45 @@ class StuckDetector:
                 self.evidence[c] = win.evidence
         else:
             frozen = self.stuck[c]
+        if self.still is not None and sensor.n > 0:  # still: stuck until the still test lets it go
+            still = self.still.observe(c, t, y, ell, sensor.resolution, sensor.update_hz, model_ok,
+                                       idle and not self.stuck[c])
+            if still and not frozen and not self.stuck[c]:  # found by the still test alone
+                self._by_noise[c] = False
+                self._by_still[c] = True
+                self.evidence[c] = dict(self.still.evidence[c])
+            # found by it alone, the still test lets it go: the range test would hold a reading whose
+            # noise is on and whose return is small (0.2 m/s) until its range passed 5√2 σ
+            frozen = still if self._by_still[c] else frozen or still
+        self._by_still[c] = self._by_still[c] and frozen
+        if self.stuck[c] and not frozen and c != 0:
+            # a vane moving again: not fused until its return has settled. The airspeed's return is fused
+            # as it comes, for the wind triangle and the sag check to judge (a stuck pitot's alert clears
+            # when the return undoes the triangle's offset; with the return taken in unseen, the offset and
+            # the alert stood to the end of a real SITL flight)
+            self._t_moved[c] = t
+        elif frozen:
+            self._t_moved[c] = math.nan
+        settling = math.isfinite(self._t_moved[c])
+        if settling and len(h) > 1:
+            settling = not settled(y - h[-2][1], sensor, self.settings, t - self._t_moved[c])
+            if not settling:
+                self._t_moved[c] = math.nan
+        held = frozen or settling
+        self.unseen[c] = 0.0
+        if held and self._held[c] and t > self._t_obs[c]:
+            w, rate = sensor.walk, sensor.update_hz
+            if math.isfinite(w) and math.isfinite(rate):
+                self.unseen[c] = w * w * (t - self._t_obs[c]) * rate
+        self._t_obs[c] = t
+        self._held[c] = held
         if frozen and not self.stuck[c]:
             self.tally.add("stuck_detected")
         self.released[c] = self.stuck[c] and not frozen
         if self.released[c]:
             self.tally.add("stuck_released")
         self.stuck[c] = frozen
-        return frozen
+        return held
 
     def findings(self, latest: Mapping[int, tuple[float, float]], x: Sequence[float],
                  innovation_var: Sequence[float]) -> dict[int, Finding]:
