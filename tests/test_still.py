@@ -158,8 +158,9 @@ def test_a_frozen_reading_is_not_fused_until_its_return_settles() -> None:
 
 
 def _held_then_live(c: int) -> list[tuple[bool, bool, float]]:
-    """Channel ``c`` frozen after 1 s while the model moves (the model-moved test finds it), then following
-    the model again: per observation after that, (not fused, stuck, charged)."""
+    """Channel ``c`` frozen after 1 s while the model moves (the model-moved test finds it), then its
+    return through a lag (three changes, then still): per observation after that, (not fused, stuck,
+    charged)."""
     det = StuckDetector(StuckSettings(), Tally())
     held = [det.observe(c, 0.1 * k, 0.03 * k if k < 10 else 0.3, 0.12 * k, SENSOR) for k in range(40)]
     assert held[-1] and det.stuck[c]
@@ -183,13 +184,36 @@ def test_a_vane_that_moves_again_clears_at_once_and_is_fused_once_settled() -> N
     assert not any(h or u for h, _, u in out[first_live:first_live + 3])
 
 
+def test_the_stuck_detector_raises_lets_go_and_restarts_the_still_test() -> None:
+    """Wired into the stuck detector: a reading held with its noise on is stuck (evidence from the still
+    test, the roughness and range tests finding nothing), stays stuck although its range passes the
+    range test's live bar, is let go when it moves again, and a restart forgets the windows."""
+    rng = np.random.default_rng(8)
+    det = StuckDetector(StuckSettings(), Tally(), StillTest(StillSettings()))
+    ell = _walk(rng, 0.1, 1500)
+    y = ell + rng.normal(0.0, SIGMA, 1500)
+    y[600:1000] = y[599] + rng.normal(0.0, SIGMA, 400)
+    sensor = replace(SENSOR, noise=0.005)  # the learned noise of a smoothed reading: a live range of 0.035
+    got = [det.observe(0, 0.1 * k, float(y[k]), float(ell[k]), sensor) for k in range(1000)]
+    first = got.index(True)
+    assert 700 < first <= 770 and all(got[first:1000]) and "model_rms" in det.evidence[0]
+    after = [det.observe(0, 0.1 * k, float(y[k] + 0.5), float(ell[k]), sensor) for k in range(1000, 1020)]
+    assert not after[-1] and not det.stuck[0]
+    det.restart()
+    assert not any(det.still.still) and not any(len(h) for h in det.still._hist)
+
+
 def test_still_settings_are_checked() -> None:
     with pytest.raises(ValueError, match="release"):
         StillSettings(tol=0.3, release=0.3)
     with pytest.raises(ValueError, match="q_low"):
         StillSettings(q_low=1.0)
-    with pytest.raises(ValueError, match="window_s"):
-        StillSettings(window_s=2.0, span_s=1.0)
+    with pytest.raises(ValueError, match="3 spans"):
+        StillSettings(window_s=2.5, span_s=1.0, confirm_s=1.0)
+    with pytest.raises(ValueError, match="confirm_s"):
+        StillSettings(confirm_s=10.0)
+    with pytest.raises(ValueError, match="keep_windows"):
+        StillSettings(keep_windows=5)
     with pytest.raises(ValueError, match="gate"):
         StillSettings(gate=0.0)
 

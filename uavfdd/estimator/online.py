@@ -635,7 +635,7 @@ class VehicleEstimator:
         sensor = bank.sensor(c) if self.learn else UNKNOWN
         others_idle = all(self.alerts.idle(o) for o in self.fault_channels if o != c)
         frozen = self.stuck is not None and self.stuck.observe(c, t, y, bank.m[c], sensor, others_idle,
-                                                               self.alerts.idle(c))
+                                                               self.alerts.idle(c), bank.is_copy(c, y))
         copy, value = bank.reading(c, t, y, use=not frozen and self.alerts.idle(c))
         if c == 0 and not copy and not frozen:
             r = y - bank.ell[0]  # the reading against the model lagged like the sensor

@@ -491,6 +491,10 @@ class SensorBank:
     def lag_used(self, c: int) -> bool:
         return self.lag(c) > 0
 
+    def is_copy(self, c: int, y: float) -> bool:
+        """Is ``y`` a copy of channel ``c``'s last reading (an exact repeat, where repeats are copies)?"""
+        return self.learners[c].copy_of(y)
+
     def reading(self, c: int, t: float, y: float, use: bool) -> tuple[bool, float]:
         """A reading of channel ``c``: ``(copy, value to fuse)``. A copy of the last reading is not
         fused. Where the lag is used the value is the reading plus the lag error the model predicts,

@@ -113,8 +113,8 @@ class StillSettings:
     noise_k: float = 1.0
     """... and its movement beyond its noise is at most this many times the noise's (variances)."""
     release: float = 0.3
-    """A still reading moves again at this share; a channel is judged only where its healthy windows'
-    low quantile reaches it."""
+    """A channel is judged only where its healthy windows' ``S`` reaches this (their ``q_low`` quantile):
+    its reading follows its model here."""
     confirm_s: float = 5.0
     """s: the window judged this much earlier must have been still too."""
     release_s: float = 2.0
@@ -144,6 +144,8 @@ class StillSettings:
             raise ValueError("[estimator.still].window_s must hold at least 3 spans (span_s)")
         if self.confirm_s >= self.window_s:
             raise ValueError("[estimator.still].confirm_s must be shorter than window_s")
+        if self.keep_windows < self.min_windows:
+            raise ValueError("[estimator.still].keep_windows must hold min_windows")
 
 
 @dataclass(frozen=True)

@@ -168,8 +168,8 @@ class StillTest:
         return self.still[c]
 
     def _teach(self, c: int, t: float, S: float) -> None:
-        """A healthy window's ``S`` above ``tol`` waits ``window_s + confirm_s`` (every window a fault's
-        onset spans, and its confirmation), then counts for the channel's tracking; a low one never
+        """A healthy window's ``S`` above ``tol`` waits ``window_s + confirm_s + every_s`` (every window a
+        fault's onset spans, and its confirmation), then counts for the channel's tracking; a low one never
         does (a held reading not yet judged, or one whose confirmation failed, would teach that the
         channel never moves: on a simulated stuck pitot its onset's windows, 0.12–0.3, took the channel's
         10th percentile below ``release`` and the test stopped judging)."""
@@ -200,8 +200,8 @@ class StillTest:
         self._t_judged[c] = t
         recent = [e for e in h if t - e[0] <= s.release_s]
         Lr = max(1, L // 2)
-        if len(recent) < 3 * Lr:
-            return False
+        if len(recent) < 3 * Lr or self._t_doubt[c] >= recent[0][0]:
+            return False  # too few readings, or the model was not trusted in them
         a = np.array(recent, dtype=float)
         slope, vl = follow_slope(a[:, 1], a[:, 2], Lr)
         return vl >= s.gate * (2.0 * self._found_q2[c] + res * res) and slope >= s.follow

@@ -160,6 +160,7 @@ class StuckDetector:
         self._t_moved = [math.nan, math.nan, math.nan]  # when a frozen reading moved again (settling)
         self._by_still = [False, False, False]  # found by the still test alone
         self._held = [False, False, False]  # not fused at the last observation (frozen or settling)
+        self._y_new = [math.nan, math.nan, math.nan]  # the latest new value (copies aside)
         self.stuck = [False, False, False]
         self.evidence: list[dict[str, float]] = [{}, {}, {}]
         self.released: list[bool] = [False, False, False]
@@ -178,15 +179,18 @@ class StuckDetector:
         self._t_moved = [math.nan, math.nan, math.nan]  # when a frozen reading moved again (settling)
         self._by_still = [False, False, False]  # found by the still test alone
         self._held = [False, False, False]  # not fused at the last observation (frozen or settling)
+        self._y_new = [math.nan, math.nan, math.nan]  # the latest new value (copies aside)
         if self.still is not None:
             self.still.restart()
 
     def observe(self, c: int, t: float, y: float, m: float, sensor: Learned, model_ok: bool = True,
-                idle: bool = True) -> bool:
-        """A reading ``y`` of channel ``c`` at ``t`` (copies of the last one included) with the model's
-        running prediction ``m``, the channel's learned sensor, whether the model's prediction may be
-        trusted (no other channel alerting) and whether the channel has no alert (``idle``); returns
-        whether the channel is frozen now."""
+                idle: bool = True, copy: bool = False) -> bool:
+        """A reading ``y`` of channel ``c`` at ``t`` (copies of the last one included, flagged ``copy``) with
+        the model's running prediction ``m``, the channel's learned sensor, whether the model's
+        prediction may be trusted (no other channel alerting) and whether the channel has no alert
+        (``idle``); returns whether the reading is held back from the model now (frozen, or a vane's
+        return settling). The still test and the settling see new values only: a copy would shorten
+        their spans and read as no noise and no change."""
         h = self._hist[c]
         w = self.settings.window_s
         # the model lagged like the sensor: ℓ_k = a ℓ_{k−1} + (1 − a) m_k
@@ -209,8 +213,8 @@ class StuckDetector:
         else:
             frozen = self.stuck[c]
         if self.still is not None and sensor.n > 0:  # still: stuck until the still test lets it go
-            still = self.still.observe(c, t, y, ell, sensor.resolution, sensor.update_hz, model_ok,
-                                       idle and not self.stuck[c])
+            still = self.still.still[c] if copy else self.still.observe(
+                c, t, y, ell, sensor.resolution, sensor.update_hz, model_ok, idle and not self.stuck[c])
             if still and not frozen and not self.stuck[c]:  # found by the still test alone
                 self._by_noise[c] = False
                 self._by_still[c] = True
@@ -228,16 +232,18 @@ class StuckDetector:
         elif frozen:
             self._t_moved[c] = math.nan
         settling = math.isfinite(self._t_moved[c])
-        if settling and len(h) > 1:
-            settling = not settled(y - h[-2][1], sensor, self.settings, t - self._t_moved[c])
+        if settling and len(h) > 1 and not copy:
+            settling = not settled(y - self._y_new[c], sensor, self.settings, t - self._t_moved[c])
             if not settling:
                 self._t_moved[c] = math.nan
         held = frozen or settling
+        if not copy:
+            self._y_new[c] = y
         self.unseen[c] = 0.0
         if held and self._held[c] and t > self._t_obs[c]:
-            w, rate = sensor.walk, sensor.update_hz
-            if math.isfinite(w) and math.isfinite(rate):
-                self.unseen[c] = w * w * (t - self._t_obs[c]) * rate
+            walk, rate = sensor.walk, sensor.update_hz
+            if math.isfinite(walk) and math.isfinite(rate):
+                self.unseen[c] = walk * walk * (t - self._t_obs[c]) * rate
         self._t_obs[c] = t
         self._held[c] = held
         if frozen and not self.stuck[c]:
