@@ -165,7 +165,7 @@ def _held_then_live(c: int) -> list[tuple[bool, bool, float]]:
     held = [det.observe(c, 0.1 * k, 0.03 * k if k < 10 else 0.3, 0.12 * k, SENSOR) for k in range(40)]
     assert held[-1] and det.stuck[c]
     back = 0.3 + np.cumsum([0.5, 0.5, 0.4, 0.02] + [0.0] * 16)  # through a lag: 3 readings of return, then still
-    return [(det.observe(c, 0.1 * k, float(back[k - 40]), 0.12 * k, SENSOR), det.stuck[c], det.unseen[c])
+    return [(det.observe(c, 0.1 * k, float(back[k - 40]), 0.12 * k, SENSOR), det.stuck[c], det.held_back.unseen[c])
             for k in range(40, 60)]
 
 

@@ -603,14 +603,14 @@ class VehicleEstimator:
 
     def _unseen(self, c: int) -> None:
         """A reading of channel ``c`` not fused (frozen, or a vane's return settling): the models grow
-        uncertain in that channel by what the IMU does not see (:attr:`~.stuck.StuckDetector.unseen`,
+        uncertain in that channel by what the IMU does not see (:attr:`~.stuck.HeldBack.unseen`,
         counted ``unseen_charges``). Without it the model's variance grew by its process noise alone (an
         AoA at 2.2° σ after 50 s) while the true angle wandered with the gusts it does not see, and the
         returning reading of an air-data computer's vane stuck in severe turbulence (−3.5 → −11.5°)
         was 3.5σ off: the fault filter took 2.3° of it as a bias and held the stuck alert 10 s past the
         fault's end."""
         assert self.stuck is not None and self.parts is not None
-        v = self.stuck.unseen[c]
+        v = self.stuck.held_back.unseen[c]
         if v > 0.0:
             var = np.zeros(6)
             var[c] = v

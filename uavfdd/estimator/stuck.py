@@ -31,7 +31,7 @@ of :mod:`.still`, where the method has it (part ``still_check``); it is stuck un
 it go.
 
 While a reading is not fused the model is charged for what the IMU does not see in that channel
-(:attr:`StuckDetector.unseen`), and a vane's reading that moves again is fused once its return
+(:attr:`HeldBack.unseen`), and a vane's reading that moves again is fused once its return
 through the sensor's lag has settled (:func:`settled`): it is no longer stuck, and its alert can
 clear, in the meantime.
 
@@ -144,6 +144,55 @@ def judge(h: Sequence[tuple[float, float, float]], sensor: Learned, s: StuckSett
     return Window(quiet, moved, noisy and not quiet, live, evidence)
 
 
+class HeldBack:
+    """The readings held back from the model, per channel: a vane's return settling after a frozen spell
+    (:func:`settled`), and the variance the model is charged for what it did not see meanwhile."""
+
+    def __init__(self, settings: StuckSettings) -> None:
+        self.settings = settings
+        self.restart()
+
+    def restart(self) -> None:
+        """The model starts anew: nothing is held back."""
+        self.unseen = [0.0, 0.0, 0.0]
+        """Per channel: the variance (units²) the truth may have moved by, unseen, since the last
+        observation, while the reading was not fused: the learned walk per reading, ``w²``, times the
+        new values a live sensor gives in that time (0 while it is fused)."""
+        self._t_obs = [math.nan, math.nan, math.nan]
+        self._t_moved = [math.nan, math.nan, math.nan]  # when a frozen reading moved again (settling)
+        self._held = [False, False, False]  # not fused at the last observation (frozen or settling)
+        self._y_new = [math.nan, math.nan, math.nan]  # the latest new value (copies aside)
+
+    def step(self, c: int, t: float, y: float, frozen: bool, released: bool, copy: bool, sensor: Learned) -> bool:
+        """A reading ``y`` of channel ``c`` at ``t``, ``frozen`` now or ``released`` at it (frozen until it),
+        flagged ``copy``: is it held back from the model (frozen, or a vane's return settling)? Sets
+        :attr:`unseen` for it."""
+        if released and c != 0:
+            # a vane moving again: not fused until its return has settled. The airspeed's return is fused
+            # as it comes, for the wind triangle and the sag check to judge (a stuck pitot's alert clears
+            # when the return undoes the triangle's offset; with the return taken in unseen, the offset and
+            # the alert stood to the end of a real SITL flight)
+            self._t_moved[c] = t
+        elif frozen:
+            self._t_moved[c] = math.nan
+        settling = math.isfinite(self._t_moved[c])
+        if settling and not copy:
+            settling = not settled(y - self._y_new[c], sensor, self.settings, t - self._t_moved[c])
+            if not settling:
+                self._t_moved[c] = math.nan
+        held = frozen or settling
+        if not copy:
+            self._y_new[c] = y
+        self.unseen[c] = 0.0
+        if held and self._held[c] and t > self._t_obs[c]:
+            walk, rate = sensor.walk, sensor.update_hz
+            if math.isfinite(walk) and math.isfinite(rate):
+                self.unseen[c] = walk * walk * (t - self._t_obs[c]) * rate
+        self._t_obs[c] = t
+        self._held[c] = held
+        return held
+
+
 class StuckDetector:
     """Frozen-reading test of the air-data channels of one vehicle (it lives as long as the vehicle)."""
 
@@ -152,15 +201,9 @@ class StuckDetector:
         self.settings = settings
         self.tally = tally
         self.still = still
-        self.unseen = [0.0, 0.0, 0.0]
-        """Per channel: the variance (units²) the truth may have moved by, unseen, since the last
-        observation, while the reading was not fused: the learned walk per reading, ``w²``, times the
-        new values a live sensor gives in that time (0 while it is fused)."""
-        self._t_obs = [math.nan, math.nan, math.nan]
-        self._t_moved = [math.nan, math.nan, math.nan]  # when a frozen reading moved again (settling)
+        self.held_back = HeldBack(settings)
+        """The readings held back from the model: a vane's return settling, what the model did not see."""
         self._by_still = [False, False, False]  # found by the still test alone
-        self._held = [False, False, False]  # not fused at the last observation (frozen or settling)
-        self._y_new = [math.nan, math.nan, math.nan]  # the latest new value (copies aside)
         self.stuck = [False, False, False]
         self.evidence: list[dict[str, float]] = [{}, {}, {}]
         self.released: list[bool] = [False, False, False]
@@ -174,12 +217,8 @@ class StuckDetector:
             h.clear()
         self.stuck = [False, False, False]
         self.released = [False, False, False]
-        self.unseen = [0.0, 0.0, 0.0]
-        self._t_obs = [math.nan, math.nan, math.nan]
-        self._t_moved = [math.nan, math.nan, math.nan]  # when a frozen reading moved again (settling)
-        self._by_still = [False, False, False]  # found by the still test alone
-        self._held = [False, False, False]  # not fused at the last observation (frozen or settling)
-        self._y_new = [math.nan, math.nan, math.nan]  # the latest new value (copies aside)
+        self._by_still = [False, False, False]
+        self.held_back.restart()
         if self.still is not None:
             self.still.restart()
 
@@ -223,29 +262,7 @@ class StuckDetector:
             # noise is on and whose return is small (0.2 m/s) until its range passed 5√2 σ
             frozen = still if self._by_still[c] else frozen or still
         self._by_still[c] = self._by_still[c] and frozen
-        if self.stuck[c] and not frozen and c != 0:
-            # a vane moving again: not fused until its return has settled. The airspeed's return is fused
-            # as it comes, for the wind triangle and the sag check to judge (a stuck pitot's alert clears
-            # when the return undoes the triangle's offset; with the return taken in unseen, the offset and
-            # the alert stood to the end of a real SITL flight)
-            self._t_moved[c] = t
-        elif frozen:
-            self._t_moved[c] = math.nan
-        settling = math.isfinite(self._t_moved[c])
-        if settling and len(h) > 1 and not copy:
-            settling = not settled(y - self._y_new[c], sensor, self.settings, t - self._t_moved[c])
-            if not settling:
-                self._t_moved[c] = math.nan
-        held = frozen or settling
-        if not copy:
-            self._y_new[c] = y
-        self.unseen[c] = 0.0
-        if held and self._held[c] and t > self._t_obs[c]:
-            walk, rate = sensor.walk, sensor.update_hz
-            if math.isfinite(walk) and math.isfinite(rate):
-                self.unseen[c] = walk * walk * (t - self._t_obs[c]) * rate
-        self._t_obs[c] = t
-        self._held[c] = held
+        held = self.held_back.step(c, t, y, frozen, self.stuck[c] and not frozen, copy, sensor)
         if frozen and not self.stuck[c]:
             self.tally.add("stuck_detected")
         self.released[c] = self.stuck[c] and not frozen
