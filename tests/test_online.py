@@ -141,6 +141,41 @@ def test_reboot_and_imu_gap_restart_cleanly() -> None:
     assert est2.counters.imu_gaps == 1
 
 
+@pytest.mark.parametrize("V, alpha_deg", [(100.0, 8.0), (22.0, 4.0)])
+def test_a_filter_fresh_from_p0_moves_on_its_own(V: float, alpha_deg: float) -> None:
+    """Why the model is not trusted in its warm-up: at trim (the input that holds the state, from
+    eqs. 13–18) a filter started with ``P₀ = I`` moves α by itself, as the unscented mean of the
+    kinematics over sigma points 57° apart (−0.8° in 0.2 s at 100 m/s, −3.8° at 22 m/s); with a
+    converged covariance it stays within 10⁻⁶°."""
+    from uavfdd.estimator.core import Dmae
+    from uavfdd.estimator.model import G_matrix, f_bar
+
+    x0 = np.array([V, math.radians(alpha_deg), 0.0, 0.0, math.radians(alpha_deg), 0.0])
+    u = np.linalg.solve(G_matrix(x0[None])[0], f_bar(x0[None], np.zeros((1, 6)))[0])
+    moved = []
+    for converged in (False, True):
+        dm = Dmae()
+        dm.reset(x0)
+        if converged:
+            dm.Pn[:] = np.eye(6) * 1e-8
+            dm.Pa[:] = np.eye(9) * 1e-8
+        for _ in range(10):
+            assert dm.predict(u, 0.02)
+        moved.append(abs(math.degrees(dm.air_x()[1]) - alpha_deg))
+    assert moved[0] > 0.5 and moved[1] < 1e-6
+
+
+def test_the_model_judges_readings_only_after_its_warm_up() -> None:
+    """After every (re)start the stuck test's window must lie past the models' warm-up before the
+    model's prediction may judge a reading (:meth:`VehicleEstimator._model_trusted`)."""
+    est, _ = run(uav_samples(10.0, t0=100.0) + uav_samples(20.0, t0=200.0, seed=3))  # a gap: restart
+    s = est.settings
+    t0 = est.t_started
+    assert est.counters.imu_gaps == 1 and 200.0 <= t0 < 201.0
+    bar = t0 + s.warmup_s + s.stuck.window_s
+    assert not est._model_trusted(bar - 0.05) and est._model_trusted(bar)
+
+
 def test_gating_idles_on_the_ground() -> None:
     samples = [s if not isinstance(s, Airspeed) else Airspeed(s.t, 1, 3.0) for s in uav_samples(5.0)]
     est, outs = run(samples)

@@ -147,6 +147,8 @@ class VehicleEstimator:
         self.t_filter = math.nan
         self.t_last = -math.inf  # latest vehicle time seen
         self.t_first = math.nan
+        self.t_started = math.nan
+        """s: when the estimator last (re)started its models."""
         self.t_imu = math.nan
         self.u_last: np.ndarray | None = None
         self.gaps = InputGaps()
@@ -397,6 +399,7 @@ class VehicleEstimator:
         if self.altimeter is not None:
             self.altimeter.restart()
         self.t_filter = t
+        self.t_started = t
         self.epochs.cancel()
         self.state = "active"
         self.message = "estimating (" + ", ".join(SENSORS[c] for c in self.fault_channels) + ")"
@@ -633,8 +636,8 @@ class VehicleEstimator:
         bank = self.sensors
         assert bank is not None
         sensor = bank.sensor(c) if self.learn else UNKNOWN
-        others_idle = all(self.alerts.idle(o) for o in self.fault_channels if o != c)
-        frozen = self.stuck is not None and self.stuck.observe(c, t, y, bank.m[c], sensor, others_idle,
+        trusted = self._model_trusted(t) and all(self.alerts.idle(o) for o in self.fault_channels if o != c)
+        frozen = self.stuck is not None and self.stuck.observe(c, t, y, bank.m[c], sensor, trusted,
                                                                self.alerts.idle(c), bank.is_copy(c, y))
         copy, value = bank.reading(c, t, y, use=not frozen and self.alerts.idle(c))
         if c == 0 and not copy and not frozen:
@@ -648,6 +651,15 @@ class VehicleEstimator:
         if t - self._t_noise >= self.settings.sensors.every_s:
             self._use_noise(t)
         return frozen, copy, value
+
+    def _model_trusted(self, t: float) -> bool:
+        """May the model's running prediction judge a reading at ``t`` (s)? Not until every reading of the
+        stuck test's window came after the warm-up (``warmup_s``) of the models' last start: started
+        from ``P₀`` (an angle's σ 57°), the unscented prediction's mean moves on its own for the first
+        tenths of a second (an AoA by −0.3° within 0.2 s of a restart after a 3 s link loss on a real
+        Citation II, 6σ of what the stuck test allows), and a steady vane was raised as stuck."""
+        s = self.settings
+        return t - self.t_started >= s.warmup_s + s.stuck.window_s
 
     def _use_noise(self, t: float) -> None:
         """The sensors' learned noise into both models' ``R``."""
