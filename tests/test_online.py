@@ -176,6 +176,28 @@ def test_the_model_judges_readings_only_after_its_warm_up() -> None:
     assert not est._model_trusted(bar - 0.05) and est._model_trusted(bar)
 
 
+def test_a_vane_bias_while_the_airspeed_is_stuck_waits_and_the_model_goes_back_to_no_fault() -> None:
+    """While a ``stuck`` alert is up on the airspeed its reading is not fused, and a new vane bias the
+    main model finds then is no evidence: it is not raised and the main model returns to no-fault
+    (:meth:`VehicleEstimator._vanes_in_doubt`); a stuck vane is never held back."""
+    from uavfdd.estimator import kernel as K
+    from uavfdd.estimator.findings import Finding
+
+    est, _ = run(uav_samples(40.0, stuck_from=20.0))
+    assert est.alerts.raised(0) and est.alerts.kind(0) == "stuck"
+    dm = est.parts.main.dmae
+    dm.S[K.LOGP:K.LOGP + 2] = math.log(0.01), math.log(0.99)  # as if the fault filter had won
+    findings = {1: Finding(1, "bias", 0.05, 0.005), 2: Finding(2, "stuck", 0.01, 0.002)}
+    est._vanes_in_doubt(findings)
+    assert list(findings) == [2]  # the stuck vane stands, the bias waits
+    assert est.counters.extra.get("vane_doubts") == 1 and est.counters.extra.get("vane_doubt_rearms") == 1
+    assert dm.probabilities[1] == pytest.approx(dm.params.p0_af)
+    est2, _ = run(uav_samples(40.0))  # no airspeed alert (and no triangle doubt): the bias is raised
+    kept = {1: Finding(1, "bias", 0.05, 0.005)}
+    est2._vanes_in_doubt(kept)
+    assert list(kept) == [1] and not est2.counters.extra.get("vane_doubt_rearms")
+
+
 def test_gating_idles_on_the_ground() -> None:
     samples = [s if not isinstance(s, Airspeed) else Airspeed(s.t, 1, 3.0) for s in uav_samples(5.0)]
     est, outs = run(samples)

@@ -756,8 +756,7 @@ class VehicleEstimator:
             p.main.dmae.rearm(*p.main.dmae.on_measurement({0: (f[0], fs[0])}))
         if p.airspeed is None and 0 in self.fault_channels:
             self._main_onset(t, m.fault, findings)
-        if p.drift is not None:
-            self._vanes_in_doubt(findings)
+        self._vanes_in_doubt(findings)
         for c, fd in others.items():
             findings.setdefault(c, fd)
         alerts = self.alerts.update(t, findings, prob, self._confirm_extra())
@@ -814,20 +813,41 @@ class VehicleEstimator:
         at −0.8°, and a drift alert on the airspeed did not stop it). Once the airspeed hypothesis
         calls a bias, the main model has let its bias go (it serves the vanes) and a vane fault is
         raised as before; during a drift, blockage or stuck airspeed alert in a loiter it waits. A vane
-        alert already raised goes on; a stuck vane is its own evidence and is never held back."""
+        alert already raised goes on; a stuck vane is its own evidence and is never held back.
+
+        While the airspeed has a ``stuck`` alert up, a vane's new bias waits too, triangle or not: the
+        reading is not fused, the model's V is the IMU's alone, and the angles move with it
+        (``α̇ ≈ q + a_z / V``); when the reading comes back the model's V jumps by the fault's size,
+        and the fault filter took part of the jump for a vane's bias (−6.5° on a healthy AoA, raised
+        0.5 s after a real SITL pitot stuck for 20 s came back, in a log that starts in flight). Such
+        a bias is no evidence: the main model goes back to no-fault (``vane_doubt_rearms``), else
+        it held it and raised it the moment the stuck alert cleared."""
         p = self.parts
-        assert p is not None and p.drift is not None
+        assert p is not None
         doubt = None
         for c in (1, 2):
             fd = findings.get(c)
             if fd is None or fd.kind != "bias" or self.alerts.raised(c):
                 continue
             if doubt is None:
-                called = self.alerts.raised(0) and self.alerts.kind(0) == "bias"
-                doubt = not called and p.drift.doubts()
+                doubt = self._airspeed_in_doubt()
             if doubt:
                 del findings[c]
                 self.counters.extra.add("vane_doubts")
+        if doubt and self.alerts.raised(0) and self.alerts.kind(0) == "stuck":
+            dm = p.main.dmae  # a bias the stuck pitot's return put there: no evidence to keep
+            dm.rearm(*dm.nf_state())
+            self.counters.extra.add("vane_doubt_rearms")
+
+    def _airspeed_in_doubt(self) -> bool:
+        """Is the airspeed the vanes' model runs on in doubt (:meth:`_vanes_in_doubt`)? A ``stuck`` alert
+        is up on it, or the wind triangle doubts it while no model calls it a ``bias``."""
+        p = self.parts
+        assert p is not None
+        if not self.alerts.raised(0):
+            return p.drift is not None and p.drift.doubts()
+        kind = self.alerts.kind(0)
+        return kind == "stuck" or (kind != "bias" and p.drift is not None and p.drift.doubts())
 
     def _sag_leaves(self, t: float, drift: DriftCheck) -> None:
         """A drift or stuck airspeed alert stands on the wind triangle's offset, and the reading moves
