@@ -247,3 +247,81 @@ def test_a_disarm_while_samples_wait_does_not_stall_the_estimator():
     last, est = _last_estimate(out)
     assert est.status()["counters"]["held_for_imu"] >= 1
     assert last is not None and last > 59.0 and not est._held
+
+
+# ---- the input between samples ----------------------------------------------------------------
+def _brownian(n: int, fine: int, D: float, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """A Brownian input of diffusion ``D`` (units²/s) on a grid ``fine`` times finer than ``T``: its
+    samples every ``T`` (``(n + 1, 6)``) and its exact integral over each interval (``(n, 6)``, by the
+    trapezoid on the fine grid, whose own error is ``fine²`` times smaller)."""
+    rng = np.random.default_rng(seed)
+    h = T / fine
+    path = np.concatenate((np.zeros((1, 6)), np.cumsum(rng.normal(0.0, math.sqrt(D * h), (n * fine, 6)), axis=0)))
+    c = np.concatenate((np.zeros((1, 6)), np.cumsum(0.5 * h * (path[1:] + path[:-1]), axis=0)))
+    return path[::fine], c[fine::fine] - c[:-fine:fine]
+
+
+def test_between_is_a_brownian_inputs_bridge_miss():
+    """Between two samples of a Brownian input the trapezoid misses its integral by ``D T³ / 12``; the
+    miss across one sample, ``D T³ / 2``, gives it as ``between_intensity · T`` (50,000 intervals:
+    within 4 %, the estimate's σ about 1 %)."""
+    D = 40.0
+    u, exact = _brownian(50_000, 40, D, seed=3)
+    miss = exact - 0.5 * T * (u[1:] + u[:-1])
+    assert (miss * miss).mean(axis=0) == pytest.approx(np.full(6, D * T**3 / 12), rel=0.04)
+    mid = G.interpolation_miss(u, np.ones(len(u) - 1, dtype=bool), 1, T)
+    assert (mid * mid).mean(axis=0) == pytest.approx(np.full(6, D * T**3 / 2), rel=0.04)
+    got = G.between_intensity((mid * mid).mean(axis=0), T) * T
+    assert got == pytest.approx((miss * miss).mean(axis=0), rel=0.05)
+
+
+def test_between_is_measured_online_and_follows_rough_air_at_once():
+    """Online, on a Brownian input: the intensity's median over 5,000 samples is the closed form within
+    15 % (seen: 1.00–1.09 on three seeds), its mean above it by what the 5-sample mean adds when it is
+    the larger (1.14–1.27 seen; asked: 1.0–1.4)."""
+    D = 40.0
+    u, _ = _brownian(6000, 8, D, seed=4)
+    g = G.InputGaps()
+    seen = []
+    for k, row in enumerate(u):
+        g.imu(10.0 + k * T, row)
+        if k > 1000:
+            seen.append(g.between.copy())
+    want = D * T**2 / 12  # intensity: the bridge's variance D T³ / 12 per T
+    seen = np.array(seen) / want
+    assert np.median(seen, axis=0) == pytest.approx(np.ones(6), abs=0.15)
+    assert np.all((seen.mean(axis=0) >= 1.0) & (seen.mean(axis=0) <= 1.4))
+    calm = g.between.copy()
+    rng = np.random.default_rng(5)
+    t = 10.0 + (len(u) - 1) * T
+    for _ in range(G.BETWEEN_FAST_SAMPLES):  # rough: samples independent, 30 units apart
+        t += T
+        g.imu(t, u[-1] + rng.normal(0.0, 30.0, 6))
+    assert np.all(g.between > 20 * calm)
+    g.imu(t + 3 * T, u[-1])  # across two lost samples: no interval of it teaches the input between
+    before = g.between.copy()
+    g.imu(t + 4 * T, u[-1])
+    assert np.array_equal(g.between, before)
+
+
+def test_the_input_between_samples_goes_into_the_models_q():
+    """The main model's IMU noise is the parameters' plus what the input does between samples."""
+    s = violent_flight(40.0, seed=2)
+    est = VehicleEstimator(1, EstimatorSettings())
+    for x in s:
+        est.feed(x)
+    dm = est.parts.main.dmae
+    q = dm.Pm[:6]
+    assert q == pytest.approx(np.asarray(dm.params.Q) + est.gaps.between, rel=1e-12)
+    assert np.all(est.gaps.between > 0.0)
+
+
+@pytest.mark.parametrize("seed", [3, 4, 7, 9])
+def test_rough_air_from_calm_with_the_imu_at_half_rate_raises_no_vane_fault(seed):
+    """Calm until 30 s, then motion up to 12 Hz (twice the amplitudes), the IMU streamed at 25 Hz: the
+    input moves between its samples by more than the model's IMU noise says. Before the input between
+    samples was charged, 6 of seeds 1–13 raised AoA or sideslip faults (these four within 0.6 s of the
+    onset); with it, none of the 13."""
+    _, alerts, _ = _run(violent_flight(60.0, seed=seed, f_max=12.0, scale=2.0, onset_s=30.0, imu_every=2,
+                                       n_freqs=12))
+    assert [a for a in alerts if a["state"] == "raised"] == []

@@ -82,6 +82,7 @@ class Dmae:
     def __init__(self, params: DmaeParams | None = None):
         self.params = params or DmaeParams()
         self.Pm, self._I0 = pack_params(self.params)
+        self._q0 = self.Pm[K.P_Q:K.P_Q + 6].copy()
         self.S = np.zeros(K.S_SIZE)
         self.Pn = np.eye(6)
         self.Pa = np.eye(9)
@@ -180,6 +181,12 @@ class Dmae:
             if v is not None:
                 S[K.XNF + i] += k * (v - S[K.XNF + i])
                 S[K.XAF + i] += k * (v - S[K.XAF + i])
+
+    def set_input_noise(self, extra: np.ndarray) -> None:
+        """The IMU's noise intensity ``Q`` of eq. (41) from now on: the parameters' plus ``extra`` (6:
+        ``a_x, a_y, a_z`` in m²/s³, ``p, q, r`` in rad²/s), what the input does between its samples
+        (:attr:`~.input_gap.InputGaps.between`)."""
+        np.add(self._q0, extra, out=self.Pm[K.P_Q:K.P_Q + 6])
 
     def add_process_noise(self, var: np.ndarray) -> None:
         """Add ``var`` (6: V in m²/s², α, β, φ, θ, ψ in rad²) to both filters' kinematic state

@@ -9,6 +9,12 @@ fault, to a model that takes its own prediction as exact. So the model says it d
 stretch not covered by the IMU it adds the variance of the missed integral to the states it drives
 (README, "Lost samples").
 
+The same holds, on a smaller scale, between any two samples that did come: the input goes on moving
+between them, and an input that moves a lot from one sample to the next (the IMU streamed at half
+its rate, or a real SITL airframe whose accelerations jump by tens of m/s² per sample) moves a lot
+between them too. :attr:`InputGaps.between` is that miss as input noise, for the model's ``Q``
+(:func:`between_intensity`).
+
 The miss is measured, not assumed: :class:`InputGaps` keeps the vehicle's recent IMU samples, and for
 a gap of ``k`` lost samples takes the variance of the miss that interpolating across ``k`` of them
 would have made on those samples (:func:`miss_variance`). For an input whose samples are independent
@@ -22,6 +28,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numba import njit
 
 from .epochs import median
 
@@ -39,6 +46,13 @@ FAST_SAMPLES = 25
 """...and over the last this many gaps' worth (0.5 s at 50 Hz), the larger of the two taken: when the
 air turns rough (on the SITL flight the accelerometers' change per sample went from 0.08 to 21 m/s²
 rms within a second, 45 s after boot), a lost sample is charged for the input as it is, not as it was."""
+BETWEEN_FAST_SAMPLES = 5
+"""The input between samples (:attr:`InputGaps.between`) is measured as the larger of its running means
+over about :data:`LEARN_SAMPLES` and over about this many (0.1 s at 50 Hz): the model must loosen
+before the next air-data reading, not a second later. Where the real SITL airframe's accelerations
+jump from calm to tens of m/s² per sample, with 30 % of the frames lost, a 25-sample mean let a
+healthy AoA be raised at +2.4°, 0.6 s in; on the tests' calm-to-rough flights with the IMU at half
+rate and motion to 20 Hz it left 4 alerts in 5 flights, this 1."""
 MAX_RUN = 50
 """Lost samples in a row the miss is measured for; a longer run is charged as this many, scaled up
 with the square of its length (as a white input's miss grows)."""
@@ -95,6 +109,43 @@ def miss_variance(u: np.ndarray, nominal: np.ndarray, k: int, period: float) -> 
     return np.maximum(m.mean(axis=0), m[-FAST_SAMPLES:].mean(axis=0))
 
 
+def between_intensity(mid_var: np.ndarray, period: float) -> np.ndarray:
+    """Noise intensity (6: m²/s³ for accelerations, rad²/s for rates) of what the input does between two
+    samples ``period`` (s) apart, from the variance ``mid_var`` of the miss across one lost sample
+    (:func:`interpolation_miss` with ``k = 1``, ``T (u₁ − (u₀ + u₂)/2)``).
+
+    The input between its samples is taken as a Brownian path of the diffusion its samples show. Over
+    an interval ``L`` the linear interpolation of such a path misses its integral by the integral of a
+    Brownian bridge, of variance ``D L³ / 12``; the miss across one lost sample is ``D T³ / 2`` (the
+    midpoint's bridge variance ``D T / 2`` times ``T²``). So an interval ``T`` between two samples misses
+    ``mid_var / 6``: as input noise of intensity ``mid_var / (6 T)``, which the time update (eq. 41)
+    takes through ``G Q Gᵀ Δt``. A gap of ``k`` lost samples then holds ``k + 1`` such intervals and the
+    miss across the gap itself (:meth:`InputGaps.variance`); the two add up to the path's ``D L³ / 12``
+    with ``L = (k + 1) T``. For an input whose samples are independent (white sensor noise) it is
+    ``T σ_Δ² / 8``, more than a white input misses: conservative there."""
+    return np.asarray(mid_var, dtype=float) / (6.0 * period)
+
+
+@njit(cache=True)
+def _learn_between(t, u, i, period, tol, acc, n_slow, n_fast, out):  # pragma: no cover - compiled
+    """The miss across the middle one of samples ``i − 2, i − 1, i`` of the rings ``t``, ``u`` (their
+    two intervals nominal) into the running means ``acc`` (rows: slow, fast; ``acc[2, 0]``: how many),
+    and :func:`between_intensity` of their larger into ``out``. False where an interval is not nominal."""
+    if abs(t[i - 1] - t[i - 2] - period) > tol or abs(t[i] - t[i - 1] - period) > tol:
+        return False
+    acc[2, 0] += 1.0
+    c = acc[2, 0]
+    ws = 1.0 / min(c, n_slow)
+    wf = 1.0 / min(c, n_fast)
+    for j in range(6):
+        m = period * (u[i - 1, j] - 0.5 * (u[i - 2, j] + u[i, j]))
+        m *= m
+        acc[0, j] += ws * (m - acc[0, j])
+        acc[1, j] += wf * (m - acc[1, j])
+        out[j] = max(acc[0, j], acc[1, j]) / (6.0 * period)
+    return True
+
+
 def missing_input_variance(miss_var: np.ndarray, v: float) -> np.ndarray:
     """Variance (6: V in m²/s², α, β, φ, θ, ψ in rad²) that a miss of the integrated input of variance
     ``miss_var`` (6: ``a_x, a_y, a_z`` in m²/s², ``p, q, r`` in rad²) adds to the kinematic state at
@@ -132,6 +183,12 @@ class InputGaps:
         """The miss's variance per run of lost samples, measured once per gap."""
         self.lost_s = 0.0
         """s: the time not covered by the IMU charged so far."""
+        self._between = np.zeros((3, 6))  # running means of the miss across one sample: slow, fast; count
+        self.between = np.zeros(6)
+        """Noise intensity (6: m²/s³, rad²/s) of what the input does between its samples
+        (:func:`between_intensity` of the miss across one sample: the larger of its running means over
+        about the last :data:`LEARN_SAMPLES` and the last :data:`BETWEEN_FAST_SAMPLES`); zeros until
+        measured."""
 
     @property
     def period(self) -> float | None:
@@ -144,6 +201,8 @@ class InputGaps:
             self._count = 0
             self._period = None
             self._charged = t
+            self._between[:] = 0.0
+            self.between[:] = 0.0
         n = self._size
         k = self._newest = (self._newest + 1) % n
         self._t[k] = self._t[k + n] = t
@@ -154,6 +213,9 @@ class InputGaps:
             times, _ = self._window(INTERVALS + 1)
             self._period = nominal_period(np.diff(times).tolist())
             self._since_period = 0
+        if self._period is not None and self._count >= 3:
+            _learn_between(self._t, self._u, k + n, self._period, NOMINAL_WITHIN * self._period, self._between,
+                           LEARN_SAMPLES, BETWEEN_FAST_SAMPLES, self.between)
         self.t_last = t
         if not self._charged > t:
             self._charged = t

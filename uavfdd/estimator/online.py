@@ -527,6 +527,8 @@ class VehicleEstimator:
             u_start = u_prev + (u - u_prev) * w
         self._propagate_to(t, u, out, u_start)
         self.gaps.imu(t, u)
+        if self.parts is not None:  # the input between this sample and the next, as the model's IMU noise
+            self.parts.main.dmae.set_input_noise(self.gaps.between)
 
     def _on_measurement(self, t: float, rows: tuple[int, ...], values: tuple[float, ...], out: list[Output],
                         bridge: Bridge | None = None) -> None:
