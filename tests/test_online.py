@@ -198,6 +198,86 @@ def test_a_vane_bias_while_the_airspeed_is_stuck_waits_and_the_model_goes_back_t
     assert list(kept) == [1] and not est2.counters.extra.get("vane_doubt_rearms")
 
 
+def test_a_new_vane_bias_must_stay_in_the_reading() -> None:
+    """A vane bias the main model has just found stands while the reading against the model's open-loop
+    prediction holds it (``d f > f²/2`` since the reading before the win); one the reading has let go
+    of is not raised, and let go for ``rearm_s`` the main model returns to no-fault."""
+    from uavfdd.estimator import kernel as K
+    from uavfdd.estimator.findings import Finding
+
+    est, _ = run(uav_samples(40.0))
+    dm, anchor = est.parts.main.dmae, est.vane_onsets[1]
+    t = est.t_filter
+    f = math.radians(3.0)
+    for shape, r_now in (("step", 0.8 * f), ("gust", 0.3 * f)):
+        anchor.restart()
+        for k in range(20):
+            anchor.note(t + 0.05 * k, 0.0)
+        anchor.note(t + 1.0, r_now)
+        kept = {1: Finding(1, "bias", f, 0.1 * f)}
+        est._vane_onsets(t + 1.0, True, kept)
+        assert (list(kept) == [1]) is (shape == "step")
+    assert est.counters.extra.get("vane_onset_gusts") == 1 and not est.counters.extra.get("vane_onset_rearms")
+    dm.S[K.LOGP:K.LOGP + 2] = math.log(0.01), math.log(0.99)  # the fault filter holds the gust's bias
+    rearm_s = est.settings.vane_onset.rearm_s
+    anchor.note(t + 1.0 + rearm_s, 0.3 * f)
+    later = {1: Finding(1, "bias", f, 0.1 * f)}
+    alpha_af = dm.x_af[1]
+    est._vane_onsets(t + 1.0 + rearm_s, True, later)
+    assert later == {} and est.counters.extra.get("vane_onset_rearms") == 1
+    assert dm.probabilities[1] == pytest.approx(dm.params.p0_af)
+    assert dm.nf_x(1) == pytest.approx(alpha_af + f)  # back onto the reading, which was right
+    assert math.isnan(anchor.r0)
+
+
+def test_a_vane_onset_is_anchored_when_its_own_bias_is_found_and_a_standing_fault_keeps_the_model() -> None:
+    """While the main model's win is another channel's, a vane's anchor waits for that vane's own bias;
+    a bias the reading let go of does not rearm the main model while another vane's bias stands."""
+    from uavfdd.estimator import kernel as K
+    from uavfdd.estimator.findings import Finding
+
+    est, _ = run(uav_samples(40.0))
+    dm = est.parts.main.dmae
+    t = est.t_filter
+    f = math.radians(3.0)
+    for c in (1, 2):
+        est.vane_onsets[c].restart()
+        for k in range(20):
+            est.vane_onsets[c].note(t + 0.05 * k, 0.0)
+    est._vane_onsets(t + 1.0, True, {})  # the model wins on no vane's bias: no anchor
+    assert math.isnan(est.vane_onsets[1].r0) and math.isnan(est.vane_onsets[2].r0)
+    dm.S[K.LOGP:K.LOGP + 2] = math.log(0.01), math.log(0.99)
+    est.vane_onsets[1].note(t + 1.05, 0.3 * f)  # the AoA's reading let go of its bias
+    est.vane_onsets[2].note(t + 1.05, 0.9 * f)  # the sideslip's holds its own
+    est._vane_onsets(t + 1.05, True, {1: Finding(1, "bias", f, 0.1 * f), 2: Finding(2, "bias", f, 0.1 * f)})
+    rearm_s = est.settings.vane_onset.rearm_s
+    findings = {1: Finding(1, "bias", f, 0.1 * f), 2: Finding(2, "bias", f, 0.1 * f)}
+    est._vane_onsets(t + 1.05 + rearm_s, True, findings)
+    assert list(findings) == [2] and not est.counters.extra.get("vane_onset_rearms")
+    assert dm.probabilities[1] == pytest.approx(0.99)
+
+
+def test_the_stuck_test_gets_the_model_only_after_the_warm_up() -> None:
+    """The readings after a restart reach the stuck test with the model not trusted until the whole
+    window lies past the warm-up (:meth:`VehicleEstimator._model_trusted`), then trusted."""
+    samples = uav_samples(10.0, t0=100.0) + uav_samples(20.0, t0=200.0, seed=3)  # a gap: restart
+    est = VehicleEstimator(1, estimator_settings())
+    seen = []
+    observe = est.stuck.observe
+
+    def spy(c, t, y, m, sensor, model_ok=True, idle=True, copy=False):
+        seen.append((t, model_ok))
+        return observe(c, t, y, m, sensor, model_ok, idle, copy)
+
+    est.stuck.observe = spy
+    for x in samples:
+        est.feed(x)
+    bar = est.t_started + est.settings.warmup_s + est.settings.stuck.window_s
+    after = [(t, ok) for t, ok in seen if t >= est.t_started]
+    assert after and all(not ok for t, ok in after if t < bar)
+    assert any(ok for t, ok in after if t >= bar)
+
+
 def test_gating_idles_on_the_ground() -> None:
     samples = [s if not isinstance(s, Airspeed) else Airspeed(s.t, 1, 3.0) for s in uav_samples(5.0)]
     est, outs = run(samples)

@@ -23,7 +23,7 @@ from uavfdd.estimator.heal import HealMemory, kept_near, near_miss, undoes
 from uavfdd.estimator.late_join import LateJoin
 from uavfdd.estimator.main import MainModel
 from uavfdd.estimator.methods import METHODS, PARTS, get_method
-from uavfdd.estimator.onset import OnsetAnchor, persists
+from uavfdd.estimator.onset import OnsetAnchor, anchor_length, persists
 from uavfdd.estimator.sensors import UNKNOWN, Learned
 from uavfdd.estimator.settings import (
     AirspeedHypothesisSettings,
@@ -175,6 +175,38 @@ def test_the_time_a_reading_has_let_go_of_an_onset_counts_from_the_first_time() 
     assert math.isnan(anchor.t_let_go) and anchor.let_go_for(3.0) == 0.0
     anchor.restart()
     assert math.isnan(anchor.t_let_go)
+
+
+@pytest.mark.parametrize("sigma, walk, want", [(0.2, 0.2, 1), (0.5, 0.2, 4), (1.0, 0.5, 3), (0.0, 1.0, 1)])
+def test_an_onsets_anchor_length_is_root_two_sigma_over_walk_from_the_residuals_variogram(sigma, walk, want) -> None:
+    """``anchor_length``: ``√2 σ / w`` from the variogram at lags 1 and 2 of residuals that are a walk
+    of ``w`` per reading plus white noise of ``σ`` (4,000 readings, seed fixed; within one reading on
+    seeds 0–9 where ``σ ≤ 2.5 w``: beyond that ``w²`` is the small difference of two large terms and
+    the estimate may say anything from several readings to all, which is then about as good), 1 for
+    a walk alone; all of them for a residual that rings from reading to reading; None under 4."""
+    rng = np.random.default_rng(7)
+    n = 4000
+    r = np.cumsum(rng.normal(0.0, walk, n)) + rng.normal(0.0, sigma, n) if walk else rng.normal(0.0, sigma, n)
+    assert abs(anchor_length(r.tolist()) - want) <= 1
+    assert anchor_length([(-1.0) ** k for k in range(20)]) == 20
+    assert anchor_length([0.0, 1.0, 2.0]) is None
+
+
+def test_an_onset_anchored_on_its_last_readings_takes_their_median() -> None:
+    """``follow(True, last=n)``: the median of the ``n`` residuals before the latest; a reading that
+    wandered over the window (a vane in gusts the IMU does not see) is judged from where it was."""
+    anchor = OnsetAnchor(1.0)
+    for k, r in enumerate([3.0] * 15 + [1.0, 1.2, 0.8, 1.1]):
+        anchor.note(0.05 * k, r)
+    anchor.note(1.0, 3.0)  # the onset: +2 from where the reading was
+    anchor.follow(True, last=3)
+    assert anchor.r0 == pytest.approx(1.1) and anchor.stands(2.0)
+    whole = OnsetAnchor(1.0)
+    for k, r in enumerate([3.0] * 15 + [1.0, 1.2, 0.8, 1.1]):
+        whole.note(0.05 * k, r)
+    whole.note(1.0, 3.0)
+    whole.follow(True)
+    assert whole.r0 == pytest.approx(3.0) and not whole.stands(2.0)
 
 
 # ---- heal memory -----------------------------------------------------------------------------------

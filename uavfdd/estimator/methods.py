@@ -24,6 +24,10 @@ part                   what it does (module)
                        such drops measured on the flight: a blocked pitot (:mod:`.sag`)
 ``altimeter_check``    an airspeed whose error follows the height climbed, as a blocked static port or a
                        sealed pitot line makes it: a GLR against the wind triangle (:mod:`.altimeter`)
+``input_between``      what the IMU's input does between its samples, measured, goes into the model's
+                       IMU noise ``Q`` (:mod:`.input_gap`)
+``vane_onset``         with ``sensors``: a new vane bias stands only while the reading holds it against
+                       the model's open-loop prediction (:mod:`.onset`)
 =====================  ==============================================================================
 
 A method also says which per-vehicle estimator it builds (:attr:`Method.estimator`): the DMAE
@@ -47,7 +51,7 @@ if TYPE_CHECKING:
     from .vehicle_file import VehicleSettings
 
 PARTS = ("vane_epochs", "airspeed_hypothesis", "main_vanes_only", "heal", "late_join", "stuck", "still_check", "sensors",
-         "wind_check", "sag_check", "altimeter_check")
+         "wind_check", "sag_check", "altimeter_check", "input_between", "vane_onset")
 """Every part a method can have."""
 
 

@@ -129,6 +129,9 @@ class VehicleEstimator:
         """The sensors learned from this vehicle's data, and the model's running prediction."""
         self.onset = OnsetAnchor(s.airspeed_hypothesis.onset_window_s) if self.learn else None
         """The airspeed's residual against the model before an onset the airspeed hypothesis confirms."""
+        self.vane_onsets = {1: OnsetAnchor(s.vane_onset.window_s),
+                            2: OnsetAnchor(s.vane_onset.window_s)} if self.learn and s.has("vane_onset") else None
+        """Per vane the residual against the model before an onset the main model confirms."""
         self.sag = SagCheck(s.sag, self.phase) if self.learn and s.has("sag_check") else None
         """The airspeed's drops against the model, and the spread of them measured on this flight."""
         self.altimeter = AltimeterCheck(s.altimeter, self.phase) if s.has("altimeter_check") and s.has("wind_check") else None
@@ -394,6 +397,8 @@ class VehicleEstimator:
             self.stuck.restart()
         if self.onset is not None:
             self.onset.restart()
+        for anchor in (self.vane_onsets or {}).values():
+            anchor.restart()
         if self.sag is not None:
             self.sag.restart()
         if self.altimeter is not None:
@@ -527,7 +532,7 @@ class VehicleEstimator:
             u_start = u_prev + (u - u_prev) * w
         self._propagate_to(t, u, out, u_start)
         self.gaps.imu(t, u)
-        if self.parts is not None:  # the input between this sample and the next, as the model's IMU noise
+        if self.parts is not None and self.settings.has("input_between"):  # as the model's IMU noise
             self.parts.main.dmae.set_input_noise(self.gaps.between)
 
     def _on_measurement(self, t: float, rows: tuple[int, ...], values: tuple[float, ...], out: list[Output],
@@ -648,6 +653,8 @@ class VehicleEstimator:
                 self.onset.note(t, r)
             if self.sag is not None:
                 self.sag.note(t, r, self.alerts.idle(0), y)
+        elif c in (1, 2) and not copy and not frozen and self.vane_onsets is not None:
+            self.vane_onsets[c].note(t, y - bank.ell[c])
         if not self.learn:
             value = y
         if t - self._t_noise >= self.settings.sensors.every_s:
@@ -759,6 +766,7 @@ class VehicleEstimator:
         if p.airspeed is None and 0 in self.fault_channels:
             self._main_onset(t, m.fault, findings)
         self._vanes_in_doubt(findings)
+        self._vane_onsets(t, m.fault, findings)
         for c, fd in others.items():
             findings.setdefault(c, fd)
         alerts = self.alerts.update(t, findings, prob, self._confirm_extra())
@@ -805,6 +813,43 @@ class VehicleEstimator:
                 self.onset.follow(False)
         return True
 
+    def _vane_onsets(self, t: float, won: bool, findings: dict[int, Finding]) -> None:
+        """A new vane bias the main model finds must stay in the reading (:mod:`.onset`), as a new airspeed
+        bias must: its fault filter cannot tell the angle from its bias either (the kinematics see the
+        angle only through ``α̇ ≈ q + a_z / V``), and once it has won, the no-fault filter, reinitialised
+        from it at each decision, keeps what it took. On a real SITL airframe whose accelerations jump
+        by tens of m/s² per sample, one reading of 7σ as the air turned rough, with a tenth of the IMU
+        frames lost, won the AoA's fault filter +4.4°, and the alert stood 36 s, while the reading
+        against the model's open-loop prediction went back within 0.05 s. A bias the reading has let
+        go of is not raised (``vane_onset_gusts``); let go for ``rearm_s`` with no vane alert up, the
+        main model returns to no-fault (``vane_onset_rearms``). ``won``: the main model's fault
+        hypothesis holds at this decision."""
+        if self.vane_onsets is None:
+            return
+        p = self.parts
+        assert p is not None
+        raised = self.alerts.raised
+        back: dict[int, tuple[float, float]] = {}  # let go for rearm_s: the reading is right
+        for c, anchor in self.vane_onsets.items():
+            fd = findings.get(c)
+            new_bias = fd is not None and fd.kind == "bias" and not raised(c)
+            # anchored at the first decision of the win that finds this vane's bias (a win another
+            # channel holds can be minutes old), forgotten when the win ends
+            anchor.follow(won and (new_bias or not math.isnan(anchor.r0)), 0)
+            if not new_bias or anchor.stands(fd.bias):
+                continue
+            del findings[c]
+            self.counters.extra.add("vane_onset_gusts")
+            if anchor.let_go_for(t) >= self.settings.vane_onset.rearm_s:
+                back[c] = (fd.bias, fd.sigma)
+        standing = any(c in findings or raised(c) for c in (1, 2))  # another vane's fault goes on
+        if back and not standing and not (p.airspeed is None and raised(0)):
+            dm = p.main.dmae  # onto the readings the model took for biased, the others as they are
+            dm.rearm(*dm.on_measurement(back))
+            for c in back:
+                self.vane_onsets[c].follow(False)
+            self.counters.extra.add("vane_onset_rearms")
+
     def _vanes_in_doubt(self, findings: dict[int, Finding]) -> None:
         """While the GNSS wind triangle doubts the airspeed (it holds an offset from home while the
         aircraft circles, :meth:`~.drift.DriftCheck.doubts`) and no airspeed ``bias`` alert is up, the
@@ -823,7 +868,8 @@ class VehicleEstimator:
         and the fault filter took part of the jump for a vane's bias (−6.5° on a healthy AoA, raised
         0.5 s after a real SITL pitot stuck for 20 s came back, in a log that starts in flight). Such
         a bias is no evidence: the main model goes back to no-fault (``vane_doubt_rearms``), else
-        it held it and raised it the moment the stuck alert cleared."""
+        it held it and raised it the moment the stuck alert cleared; not while a vane alert is up,
+        whose bias is the model's too."""
         p = self.parts
         assert p is not None
         doubt = None
@@ -836,7 +882,8 @@ class VehicleEstimator:
             if doubt:
                 del findings[c]
                 self.counters.extra.add("vane_doubts")
-        if doubt and self.alerts.raised(0) and self.alerts.kind(0) == "stuck":
+        if doubt and self.alerts.raised(0) and self.alerts.kind(0) == "stuck" and not (
+                self.alerts.raised(1) or self.alerts.raised(2)):  # a vane alert up keeps its model
             dm = p.main.dmae  # a bias the stuck pitot's return put there: no evidence to keep
             dm.rearm(*dm.nf_state())
             self.counters.extra.add("vane_doubt_rearms")

@@ -14,6 +14,10 @@ random walk over the few readings of a confirmation only. A bias the reading has
 ``rearm_s`` returns the hypothesis to no-fault, as an insignificant one does: left to win, the
 fault filter holds the gust's bias for seconds while the turbulence carries ``d`` across ``f/2``
 now and then, and one such streak raised it (``sitl_nofault.tlog``'s loiter: +2.0 m/s, 4.4 s).
+
+The same holds for a vane's new bias in the main model (part ``vane_onset``): its fault filter cannot
+tell an angle from its bias either, and one anchor per vane judges it the same way
+(:meth:`~uavfdd.estimator.online.VehicleEstimator._vane_onsets`).
 """
 
 from __future__ import annotations
@@ -21,11 +25,35 @@ from __future__ import annotations
 import math
 import statistics
 from collections import deque
+from collections.abc import Sequence
 
 
 def persists(d: float, f: float) -> bool:
     """The displacement ``d`` since the onset is nearer the fault estimate ``f`` than none: ``d f > f²/2``."""
     return d * f > 0.5 * f * f
+
+
+def anchor_length(r: Sequence[float]) -> int | None:
+    """How many of the latest residuals ``r`` (oldest first) an onset's anchor takes: their median misses
+    the level at the onset by about ``σ²/n`` of the residual's white part and ``w² n / 2`` of its walk
+    per reading, least at ``n = √2 σ / w`` (at least 1, at most all). ``σ²`` and ``w²`` come from the
+    residuals themselves, their variogram at lags 1 and 2: ``γ₁ = 2σ² + w²``, ``γ₂ = 2σ² + 2w²``, so the
+    anchor follows the air as it is (a vane in gusts the IMU does not see wanders: the last readings;
+    one in a model ringing from reading to reading jitters: all of them). A rough estimate on the
+    second's readings: where ``σ ≫ w``, ``w²`` is the small difference of two large terms and it may
+    say anything from several readings to all, which is then about as good. None with fewer than 4."""
+    n = len(r)
+    if n < 4:
+        return None
+    g1 = sum((b - a) ** 2 for a, b in zip(r[:-1], r[1:], strict=True)) / (n - 1)
+    g2 = sum((b - a) ** 2 for a, b in zip(r[:-2], r[2:], strict=True)) / (n - 2)
+    w2 = g2 - g1
+    s2 = 0.5 * (2.0 * g1 - g2)
+    if w2 <= 0.0:
+        return n
+    if s2 <= 0.0:
+        return 1
+    return max(1, min(n, round(math.sqrt(2.0 * s2 / w2))))
 
 
 class OnsetAnchor:
@@ -45,14 +73,18 @@ class OnsetAnchor:
         while len(self._r) > 2 and t - self._r[1][0] >= self.window_s:
             self._r.popleft()
 
-    def follow(self, winning: bool) -> None:
+    def follow(self, winning: bool, last: int | None = None) -> None:
         """The model that calls the channel wins (its fault hypothesis) at this decision: anchor at the
-        first such decision, forget the anchor when it lets go."""
+        first such decision (the median of the residuals before the latest, or of the ``last`` of
+        them; ``last = 0``: as many as :func:`anchor_length` says), forget the anchor when it lets go."""
         if not winning:
             self.r0 = math.nan
             self.t_let_go = math.nan
         elif math.isnan(self.r0) and len(self._r) >= 2:
-            self.r0 = statistics.median(r for _, r in list(self._r)[:-1])
+            before = [r for _, r in list(self._r)[:-1]]
+            if last == 0:
+                last = anchor_length(before)
+            self.r0 = statistics.median(before[-last:] if last else before)
 
     def stands(self, f: float) -> bool:
         """A bias finding ``f`` stands: no anchor to judge by, or the reading still holds it."""

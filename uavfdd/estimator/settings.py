@@ -298,6 +298,20 @@ class LateJoinSettings:
 
 
 @dataclass(frozen=True)
+class VaneOnsetSettings:
+    """``[estimator.vane_onset]``: a new vane bias must stay in the reading (:mod:`.onset`)."""
+
+    window_s: float = 1.0
+    """s: the residuals before a win whose median anchors the onset."""
+    rearm_s: float = 1.0
+    """s: a bias the reading has let go of this long returns the main model to no-fault."""
+
+    def __post_init__(self) -> None:
+        checks.finite(self, "estimator.vane_onset")
+        checks.positive(self, "estimator.vane_onset", "window_s", "rearm_s")
+
+
+@dataclass(frozen=True)
 class EstimatorSettings:
     """``[estimator]``: the method, its noise, and how telemetry is turned into decisions."""
 
@@ -342,6 +356,7 @@ class EstimatorSettings:
     altimeter: AltimeterSettings = field(default_factory=AltimeterSettings)
     heal: HealSettings = field(default_factory=HealSettings)
     late_join: LateJoinSettings = field(default_factory=LateJoinSettings)
+    vane_onset: VaneOnsetSettings = field(default_factory=VaneOnsetSettings)
     px4: Px4Settings = field(default_factory=Px4Settings)
     """The ``px4`` baseline's parameters (PX4's defaults)."""
     ardupilot: ArduPilotSettings = field(default_factory=ArduPilotSettings)
