@@ -15,6 +15,7 @@ import pytest
 from uavfdd.config import ConfigError, load
 from uavfdd.estimator.airspeed import AirspeedHypothesis
 from uavfdd.estimator.alerts import AlertSettings, AlertTracker
+from uavfdd.estimator.core import Dmae
 from uavfdd.estimator.counters import Tally
 from uavfdd.estimator.drift import DriftCheck
 from uavfdd.estimator.epochs import EpochClock, rate_hz
@@ -402,6 +403,29 @@ def test_airspeed_hypothesis_finds_a_step_and_releases_it_when_it_ends() -> None
     releases = [a.release for a in after if a.release is not None]
     assert releases and releases[0] == pytest.approx(25.0, rel=0.2)
     assert after[-1].finding is None and tally["airspeed_onsets"] == 1
+
+
+def test_airspeed_hypothesis_integrates_the_input_it_was_given_between_its_steps() -> None:
+    """Over one epoch of five IMU steps whose ``a_x`` jumps from sample to sample (as a real SITL
+    airframe's does), the airspeed hypothesis's one time update moves V as the main model's five do,
+    within 1 mm/s: it takes the steps' mean input, not the line from the first to the last sample
+    (both 0 here: that line missed all of ``Σ Δt ā_x`` = 0.26 m/s)."""
+    s = EstimatorSettings()
+    x0 = np.array([22.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+    hyp = AirspeedHypothesis(s.airspeed_params(10.0), AirspeedHypothesisSettings(), 3.0, None, Tally())
+    hyp.reset(x0, 0.0)
+    main = Dmae(s.airspeed_params(10.0))
+    main.reset(x0, 0.0)
+    for dm in (hyp.dmae, main):  # converged: the unscented mean is the mean's own motion (not P₀'s)
+        dm.Pn[:] = np.eye(6) * 1e-8
+        dm.Pa[:] = np.eye(9) * 1e-8
+    ax = [0.0, 6.0, -2.0, 5.0, 4.0, 0.0]  # m/s² at the six samples bounding five steps
+    for a, b in zip(ax[:-1], ax[1:], strict=True):
+        u0, u1 = U_LEVEL + [a, 0, 0, 0, 0, 0], U_LEVEL + [b, 0, 0, 0, 0, 0]
+        assert hyp.follow(0.02, u0, u1) and main.predict(u1, 0.02, u0)
+    assert hyp._predict()
+    assert hyp.dmae.nf_x(0) == pytest.approx(main.nf_x(0), abs=1e-3)
+    assert main.nf_x(0) - 22.0 == pytest.approx(0.02 * sum(0.5 * (a + b) for a, b in zip(ax[:-1], ax[1:], strict=True)), abs=2e-3)
 
 
 def test_airspeed_hypothesis_heals_a_step_its_reference_calls_the_sensor_returning() -> None:

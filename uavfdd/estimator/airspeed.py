@@ -89,21 +89,25 @@ class AirspeedHypothesis:
         return self._dt <= self.settings.max_dt_s or self._predict()
 
     def _predict(self) -> bool:
-        """One time update over the steps since its last one, the input linear from the first step's
-        start to the last step's end."""
+        """One time update over the steps since its last one, with their mean input (the trapezoid's
+        over every step): the integral of the input the main model was given. The line from the first
+        step's start to the last step's end missed what the input did in between, which on an
+        airframe whose accelerations jump from sample to sample (a real SITL one's) is not small."""
         if not self._steps:
             return True
-        dt, u0, u1 = self._dt, self._steps[0][1], self._steps[-1][2]
+        dt = self._dt
+        u = sum(h * (a + b) for h, a, b in self._steps) * (0.5 / dt) if dt > 0 else self._steps[-1][2]
         self._steps.clear()
         self._dt = 0.0
-        return self.dmae.predict(u1, dt, u0)
+        return self.dmae.predict(u, dt, u)
 
     def step(self, t: float, latest: Mapping[int, tuple[float, float]],
              angles: tuple[float, float] | None = None) -> bool:
         """At an airspeed sample: one time update over the interval since its last step (one air-data
         epoch, 0.1 s at 10 Hz), then the airspeed with the latest attitude if it is within
         ``attitude_s``. A fifth of the cost of following every IMU sample; what it leaves out (the
-        IMU noise and the manoeuvre inside one epoch) moves V by millimetres per second against
+        IMU noise and how the manoeuvre inside one epoch couples with the state; the input's mean it
+        takes, :meth:`_predict`) moves V by millimetres per second against
         0.35 m/s of airspeed noise. ``angles``: the main model's no-fault α, β, which this model
         takes over before it predicts (it observes neither, and integrated freely they drift: 0.5° to
         27° in 1 s in a real autopilot's turn). False on a numerical failure."""

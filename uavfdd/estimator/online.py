@@ -456,6 +456,8 @@ class VehicleEstimator:
         lost = self.gaps.variance(t, p.main.dmae.nf_x(0))
         if lost is not None:  # IMU samples lost on the way here: the main model did not see that input
             p.main.dmae.add_process_noise(lost)
+            if p.airspeed is not None:  # and neither did the airspeed hypothesis, which follows it
+                p.airspeed.dmae.add_process_noise(lost)
             self.counters.extra.add("imu_lost_charges")
 
     def _pin_absent_angles(self, t: float) -> None:
