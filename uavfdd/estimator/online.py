@@ -50,7 +50,7 @@ from .heal import HealMemory
 from .input_gap import InputGaps
 from .late_join import LateJoin
 from .main import MainModel
-from .onset import OnsetAnchor
+from .onset import OnsetAnchor, VaneAnchor
 from .periodic import phase_of
 from .sag import SagCheck
 from .sensors import UNKNOWN, SensorBank
@@ -118,6 +118,8 @@ class VehicleEstimator:
         self.R0 = self.settings.noise()[1]
         s = self.settings
         self.learn = s.has("sensors")
+        self.input_between = s.has("input_between")
+        """The input between IMU samples goes into the main model's ``Q`` (part ``input_between``)."""
         self.phase = phase_of(sysid)
         """This vehicle's share of each period of its refits and looks (:mod:`.periodic`)."""
         self.stuck = StuckDetector(s.stuck, self.counters.extra,
@@ -129,8 +131,8 @@ class VehicleEstimator:
         """The sensors learned from this vehicle's data, and the model's running prediction."""
         self.onset = OnsetAnchor(s.airspeed_hypothesis.onset_window_s) if self.learn else None
         """The airspeed's residual against the model before an onset the airspeed hypothesis confirms."""
-        self.vane_onsets = {1: OnsetAnchor(s.vane_onset.window_s),
-                            2: OnsetAnchor(s.vane_onset.window_s)} if self.learn and s.has("vane_onset") else None
+        self.vane_onsets = {1: VaneAnchor(s.vane_onset.window_s),
+                            2: VaneAnchor(s.vane_onset.window_s)} if self.learn and s.has("vane_onset") else None
         """Per vane the residual against the model before an onset the main model confirms."""
         self.sag = SagCheck(s.sag, self.phase) if self.learn and s.has("sag_check") else None
         """The airspeed's drops against the model, and the spread of them measured on this flight."""
@@ -534,7 +536,7 @@ class VehicleEstimator:
             u_start = u_prev + (u - u_prev) * w
         self._propagate_to(t, u, out, u_start)
         self.gaps.imu(t, u)
-        if self.parts is not None and self.settings.has("input_between"):  # as the model's IMU noise
+        if self.parts is not None and self.input_between:  # as the model's IMU noise
             self.parts.main.dmae.set_input_noise(self.gaps.between)
 
     def _on_measurement(self, t: float, rows: tuple[int, ...], values: tuple[float, ...], out: list[Output],
@@ -837,7 +839,7 @@ class VehicleEstimator:
             new_bias = fd is not None and fd.kind == "bias" and not raised(c)
             # anchored at the first decision of the win that finds this vane's bias (a win another
             # channel holds can be minutes old), forgotten when the win ends
-            anchor.follow(won and (new_bias or not math.isnan(anchor.r0)), 0)
+            anchor.follow(won and (new_bias or not math.isnan(anchor.r0)))
             if not new_bias or anchor.stands(fd.bias):
                 continue
             del findings[c]

@@ -76,15 +76,19 @@ class OnsetAnchor:
     def follow(self, winning: bool, last: int | None = None) -> None:
         """The model that calls the channel wins (its fault hypothesis) at this decision: anchor at the
         first such decision (the median of the residuals before the latest, or of the ``last`` of
-        them; ``last = 0``: as many as :func:`anchor_length` says), forget the anchor when it lets go."""
+        them; by default as many as :meth:`anchor_readings` says), forget the anchor when it lets go."""
         if not winning:
             self.r0 = math.nan
             self.t_let_go = math.nan
         elif math.isnan(self.r0) and len(self._r) >= 2:
             before = [r for _, r in list(self._r)[:-1]]
-            if last == 0:
-                last = anchor_length(before)
+            if last is None:
+                last = self.anchor_readings(before)
             self.r0 = statistics.median(before[-last:] if last else before)
+
+    def anchor_readings(self, before: Sequence[float]) -> int | None:
+        """How many of the residuals ``before`` an onset the anchor takes: all of them (None)."""
+        return None
 
     def stands(self, f: float) -> bool:
         """A bias finding ``f`` stands: no anchor to judge by, or the reading still holds it."""
@@ -105,3 +109,11 @@ class OnsetAnchor:
         self._r.clear()
         self.r0 = math.nan
         self.t_let_go = math.nan
+
+
+class VaneAnchor(OnsetAnchor):
+    """A vane's onset anchor: on as many of the residuals before the onset as their own variogram asks
+    (:func:`anchor_length`), for a vane wanders against the model with the gusts the IMU does not see."""
+
+    def anchor_readings(self, before: Sequence[float]) -> int | None:
+        return anchor_length(before)
