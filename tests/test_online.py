@@ -23,8 +23,11 @@ UAV = PROFILES["uav"]
 
 def uav_samples(duration: float = 40.0, seed: int = 0, t0: float = 100.0, aoa: bool = True,
                 airspeed_bias: tuple[float, float, float] | None = None, stuck_from: float | None = None,
-                aoa_bias: tuple[float, float, float] | None = None, turbulence: tuple[float, float] = (200.0, 0.5)):
-    """Samples at telemetry rates: IMU/attitude 50 Hz, airspeed 10 Hz, AoA/sideslip 20 Hz."""
+                aoa_bias: tuple[float, float, float] | None = None, turbulence: tuple[float, float] = (200.0, 0.5),
+                stuck: tuple[float, float, float] | None = None, air_gap: tuple[float, float] | None = None):
+    """Samples at telemetry rates: IMU/attitude 50 Hz, airspeed 10 Hz, AoA/sideslip 20 Hz. ``stuck``
+    ``(from, to, value)``: the airspeed reads ``value`` (m/s) in that span; ``air_gap`` ``(from, to)``:
+    no air data then (flight seconds)."""
     tr = generate_truth(UAV, duration, turbulence=turbulence, seed=seed)
     um, y = measure(tr, UAV, np.random.default_rng(seed + 1))
     out = [Heartbeat(t0, 1, 1, 3, True)]
@@ -33,8 +36,12 @@ def uav_samples(duration: float = 40.0, seed: int = 0, t0: float = 100.0, aoa: b
         tb = t0 + t
         out.append(Imu(tb, 1, *um[k]))
         out.append(Attitude(tb, 1, *y[k, 3:]))
+        if air_gap and air_gap[0] <= t < air_gap[1]:
+            continue
         if k % 5 == 0:
             v = y[k, 0]
+            if stuck and stuck[0] <= t < stuck[1]:
+                v = stuck[2]
             if airspeed_bias and airspeed_bias[0] <= t < airspeed_bias[1]:
                 v += airspeed_bias[2]
             if stuck_from is not None and t >= stuck_from:
@@ -174,6 +181,19 @@ def test_the_model_judges_readings_only_after_its_warm_up() -> None:
     assert est.counters.imu_gaps == 1 and 200.0 <= t0 < 201.0
     bar = t0 + s.warmup_s + s.stuck.window_s
     assert not est._model_trusted(bar - 0.05) and est._model_trusted(bar)
+
+
+def test_a_stuck_airspeed_that_comes_back_after_an_air_data_gap_is_healthy_again() -> None:
+    """A pitot frozen at a low value (the airspeed hypothesis calls the fall a bias, the tracker turns
+    it into a stuck alert) whose healthy return comes after 15 s without air data: the stuck alert
+    clears within 2 s of the return and no airspeed alert stands at the end; the hypothesis went back
+    to no-fault at the release (:meth:`VehicleEstimator._stuck_airspeed_ends`)."""
+    est, outs = run(uav_samples(70.0, stuck=(15.0, 40.0, 12.0), air_gap=(30.0, 45.0)))
+    alerts = [(p["t_boot"] - 100.0, p["state"], p["kind"]) for k, p in outs if k == "alert" and p["sensor"] == "airspeed"]
+    assert any(s == "raised" and kind == "stuck" and 15.0 < t < 18.0 for t, s, kind in alerts), alerts
+    assert alerts[-1][1] == "cleared" and 45.0 < alerts[-1][0] < 47.0, alerts
+    assert not est.alerts.raised(0)
+    assert est.counters.extra.get("stuck_rearms") == 1
 
 
 def test_a_vane_bias_while_the_airspeed_is_stuck_waits_and_the_model_goes_back_to_no_fault() -> None:

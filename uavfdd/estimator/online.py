@@ -598,6 +598,8 @@ class VehicleEstimator:
             if copy:  # a copy of the last reading is no new measurement
                 self.counters.extra.add("copies")
                 return
+            if c == 0 and self.stuck is not None and self.stuck.released[0]:
+                self._stuck_airspeed_ends()
             if value != values[0]:
                 values = (value,)
         if not frozen:
@@ -614,6 +616,21 @@ class VehicleEstimator:
             # airspeed opens the epoch; AoA/sideslip open their own (vane_epochs) or fold into the
             # next airspeed epoch, unless the airspeed has been silent for epoch_timeout_s
             self.epochs.open(t, self.t_filter)
+
+    def _stuck_airspeed_ends(self) -> None:
+        """The airspeed reading moves again after it was frozen: the bias the airspeed hypothesis holds
+        is the stuck onset's (the reading's fall to the frozen value, which the alert tracker turned
+        into the stuck alert), no evidence about the reading that comes back. It goes back to
+        no-fault from the main model's no-fault state, before either fuses the return (counted
+        ``stuck_rearms``). Held instead, the return after a frozen spell of tens of seconds met a
+        hypothesis whose V had waited at the onset's value as much as its bias: both moved together
+        to the returning reading and the bias (−2.9 m/s, the onset's) was held as an alert to the end
+        of a real SITL flight whose pitot had come back healthy."""
+        p = self.parts
+        assert p is not None
+        if p.airspeed is not None and p.airspeed.winning:
+            p.airspeed.rearm(*p.main.nf_state())
+            self.counters.extra.add("stuck_rearms")
 
     def _unseen(self, c: int) -> None:
         """A reading of channel ``c`` not fused (frozen, or a vane's return settling): the models grow
