@@ -183,17 +183,47 @@ def test_the_model_judges_readings_only_after_its_warm_up() -> None:
     assert not est._model_trusted(bar - 0.05) and est._model_trusted(bar)
 
 
-def test_a_stuck_airspeed_that_comes_back_after_an_air_data_gap_is_healthy_again() -> None:
-    """A pitot frozen at a low value (the airspeed hypothesis calls the fall a bias, the tracker turns
-    it into a stuck alert) whose healthy return comes after 15 s without air data: the stuck alert
-    clears within 2 s of the return and no airspeed alert stands at the end; the hypothesis went back
-    to no-fault at the release (:meth:`VehicleEstimator._stuck_airspeed_ends`)."""
-    est, outs = run(uav_samples(70.0, stuck=(15.0, 40.0, 12.0), air_gap=(30.0, 45.0)))
+@pytest.mark.parametrize("vanes", [True, False])
+@pytest.mark.parametrize("gap", [(30.0, 45.0), None])
+def test_a_stuck_airspeed_that_comes_back_is_healthy_again(vanes: bool, gap: tuple[float, float] | None) -> None:
+    """A pitot frozen at a low value (the model that calls the airspeed takes the fall for a bias, the
+    tracker turns it into a stuck alert), whose healthy return comes as it is or after 15 s without
+    air data: the stuck alert clears within 2 s of the return and no airspeed alert stands at the end.
+    The model that calls the airspeed let go of the onset's bias while the reading moved again under
+    the alert (:meth:`VehicleEstimator._stuck_airspeed_returns`): with vanes the airspeed hypothesis
+    follows the main model, without them the main model takes the reading as the airspeed."""
+    est, outs = run(uav_samples(70.0, aoa=vanes, stuck=(15.0, 40.0, 12.0), air_gap=gap))
     alerts = [(p["t_boot"] - 100.0, p["state"], p["kind"]) for k, p in outs if k == "alert" and p["sensor"] == "airspeed"]
+    back = gap[1] if gap else 40.0
     assert any(s == "raised" and kind == "stuck" and 15.0 < t < 18.0 for t, s, kind in alerts), alerts
-    assert alerts[-1][1] == "cleared" and 45.0 < alerts[-1][0] < 47.0, alerts
+    assert alerts[-1][1] == "cleared" and back < alerts[-1][0] < back + 2.0, alerts
     assert not est.alerts.raised(0)
-    assert est.counters.extra.get("stuck_rearms") == 1
+    # the models let go of the onset's bias within return_s of the release only (20 decisions per s at most)
+    follows = est.counters.extra.get("stuck_return_follows" if vanes else "stuck_return_absorbs", 0)
+    assert 1 <= follows <= 20 * est.settings.stuck.return_s + 1
+
+
+def test_the_wind_triangle_lets_go_of_a_stuck_airspeeds_offset_when_the_reading_moves_again() -> None:
+    """At the release of a stuck pitot under its alert, the drift check is told once, with the alert's
+    mean offset squared (:meth:`VehicleEstimator._stuck_airspeed_released`)."""
+    est = VehicleEstimator(1, estimator_settings())
+    calls: list[tuple[float, float, float]] = []
+    now = [0.0]
+    spied = set()
+    for smp in uav_samples(50.0, stuck=(15.0, 40.0, 12.0)):
+        drift = est.parts.drift if est.parts is not None else None
+        if drift is not None and id(drift) not in spied:
+            spied.add(id(drift))
+
+            def release(var: float, orig=drift.release) -> None:
+                calls.append((now[0] - 100.0, var, est.alerts.mean_bias(0)))
+                orig(var)
+            drift.release = release
+        now[0] = smp.t
+        est.feed(smp)
+    assert est.counters.extra.get("stuck_releases") == 1
+    released = [c for c in calls if 39.9 < c[0] < 41.0]
+    assert len(released) == 1 and released[0][1] == pytest.approx(released[0][2] ** 2)
 
 
 def test_a_vane_bias_while_the_airspeed_is_stuck_waits_and_the_model_goes_back_to_no_fault() -> None:

@@ -154,6 +154,7 @@ class VehicleEstimator:
         self.t_first = math.nan
         self.t_started = math.nan
         """s: when the estimator last (re)started its models."""
+        self._t_stuck_return = -math.inf  # s: when a stuck airspeed's reading last moved again under its alert
         self.t_imu = math.nan
         self.u_last: np.ndarray | None = None
         self.gaps = InputGaps()
@@ -595,11 +596,11 @@ class VehicleEstimator:
             if frozen:  # a frozen reading is not fused (a copy of one included)
                 self.counters.extra.add("stuck_samples")
                 self._unseen(c)
+            if c == 0 and self.stuck is not None and self.stuck.released[0]:
+                self._stuck_airspeed_released(t)
             if copy:  # a copy of the last reading is no new measurement
                 self.counters.extra.add("copies")
                 return
-            if c == 0 and self.stuck is not None and self.stuck.released[0]:
-                self._stuck_airspeed_ends()
             if value != values[0]:
                 values = (value,)
         if not frozen:
@@ -616,21 +617,6 @@ class VehicleEstimator:
             # airspeed opens the epoch; AoA/sideslip open their own (vane_epochs) or fold into the
             # next airspeed epoch, unless the airspeed has been silent for epoch_timeout_s
             self.epochs.open(t, self.t_filter)
-
-    def _stuck_airspeed_ends(self) -> None:
-        """The airspeed reading moves again after it was frozen: the bias the airspeed hypothesis holds
-        is the stuck onset's (the reading's fall to the frozen value, which the alert tracker turned
-        into the stuck alert), no evidence about the reading that comes back. It goes back to
-        no-fault from the main model's no-fault state, before either fuses the return (counted
-        ``stuck_rearms``). Held instead, the return after a frozen spell of tens of seconds met a
-        hypothesis whose V had waited at the onset's value as much as its bias: both moved together
-        to the returning reading and the bias (−2.9 m/s, the onset's) was held as an alert to the end
-        of a real SITL flight whose pitot had come back healthy."""
-        p = self.parts
-        assert p is not None
-        if p.airspeed is not None and p.airspeed.winning:
-            p.airspeed.rearm(*p.main.nf_state())
-            self.counters.extra.add("stuck_rearms")
 
     def _unseen(self, c: int) -> None:
         """A reading of channel ``c`` not fused (frozen, or a vane's return settling): the models grow
@@ -740,9 +726,13 @@ class VehicleEstimator:
         if p.drift is not None and p.airspeed is None:  # the main model calls the airspeed
             p.drift.follow(m.fault, m.healed, f[0], fs[0])
         prob = [m.p_af, m.p_af, m.p_af]  # per channel: the fault probability of the model that calls it
-        others: dict[int, Finding] = self.stuck.findings(self.latest, x, self.innovation_var) if self.stuck else {}
+        frozen: dict[int, Finding] = self.stuck.findings(self.latest, x, self.innovation_var) if self.stuck else {}
+        others = dict(frozen)
         f_alert = f
         if p.airspeed is not None:
+            if self._stuck_airspeed_returns():
+                p.airspeed.rearm(*p.main.nf_state())
+                self.counters.extra.add("stuck_return_follows")
             a = p.airspeed.verdict(t, p.main.nf_state, idle)
             if a.release is not None and p.drift is not None:
                 p.drift.release(a.release)
@@ -781,7 +771,7 @@ class VehicleEstimator:
             if d is not None:
                 others.setdefault(0, d)
         findings = isolate(m.fault, f_alert, fs, p.main.z, p.main.floors)
-        if p.airspeed is None and 0 in findings and self._returns(t, findings[0]):
+        if p.airspeed is None and 0 in findings and (self._returns(t, findings[0]) or self._stuck_returns_main()):
             del findings[0]  # the main model calls the airspeed: back to no-fault with the return
             p.main.dmae.rearm(*p.main.dmae.on_measurement({0: (f[0], fs[0])}))
         if p.airspeed is None and 0 in self.fault_channels:
@@ -790,6 +780,7 @@ class VehicleEstimator:
         self._vane_onsets(t, m.fault, findings)
         for c, fd in others.items():
             findings.setdefault(c, fd)
+        findings.update(frozen)  # a frozen reading's bias says nothing: it is stuck, whatever a model found
         alerts = self.alerts.update(t, findings, prob, self._confirm_extra())
         fw = [pc * fc for pc, fc in zip(prob, f, strict=True)]
         if self.counters.epochs % self.settings.estimate_every == 0:
@@ -797,6 +788,55 @@ class VehicleEstimator:
         for a in alerts:
             self.counters.alerts += 1
             out.append(("alert", a))
+
+    def _stuck_airspeed_returns(self) -> bool:
+        """Is the airspeed reading moving again under its ``stuck`` alert? Then the airspeed hypothesis
+        follows the main model (it goes back to no-fault from the main model's no-fault state at each
+        decision, counted ``stuck_return_follows``) until the alert clears. What it holds is no
+        evidence about the reading that comes back: its bias is the stuck onset's (the reading's fall
+        to the frozen value, which the alert tracker turned into the stuck alert), and its V waited at
+        the onset's value while the reading was not fused. Held, the return met a hypothesis whose V
+        and bias then moved together to the returning reading, and the onset's bias (−2.9 m/s) was
+        held as an alert to the end of a real SITL flight whose pitot had come back healthy after an
+        air-data gap. Returned to no-fault once, at the release, from the main model's V (its IMU's
+        alone over the frozen spell, 8 m/s from the lagged reading coming back), it took that for a
+        new bias as readily. The main model, whose V grew uncertain while the reading was not fused
+        (:meth:`_unseen`), moves onto the returning reading as it comes.
+
+        For ``[estimator.stuck] return_s`` after the release at most: a pitot that comes back still
+        biased then shows no step to the models (they took the reading as it came back), and is left
+        to the wind triangle; an alert that another check holds up past it keeps its models as before."""
+        st = self.stuck
+        return (st is not None and not st.stuck[0] and self.alerts.raised(0) and self.alerts.kind(0) == "stuck"
+                and self.t_filter - self._t_stuck_return <= self.settings.stuck.return_s)
+
+    def _stuck_airspeed_released(self, t: float) -> None:
+        """The airspeed reading moves again at ``t`` after it was frozen, under its ``stuck`` alert: the
+        return begins (:meth:`_stuck_airspeed_returns`), and the wind triangle, which took in the frozen
+        reading, lets go of the offset the alert stands for (its bias variance widened by the alert's
+        mean offset squared, counted ``stuck_releases``), as it does when a model lets go of a bias it
+        held. Without it the triangle's offset (−20 m/s at a real SITL pitot's return) kept a
+        ``drift`` finding up for a second after the reading was back."""
+        p = self.parts
+        if p is None or not (self.alerts.raised(0) and self.alerts.kind(0) == "stuck"):
+            return
+        self._t_stuck_return = t
+        mb = self.alerts.mean_bias(0)
+        if p.drift is not None and math.isfinite(mb):
+            p.drift.release(mb * mb)
+            self.counters.extra.add("stuck_releases")
+
+    def _stuck_returns_main(self) -> bool:
+        """Where the main model calls the airspeed (no airspeed hypothesis): the reading moves again under
+        its ``stuck`` alert, so the bias the model finds is the stuck spell's
+        (:meth:`_stuck_airspeed_returns`), and it returns to no-fault with the reading taken as the
+        airspeed (counted ``stuck_return_absorbs``); not while a vane alert is up, whose bias is the
+        model's too. Before, its fault filter held the onset's bias through the return and the alert
+        stood to the end of the flight."""
+        if not self._stuck_airspeed_returns() or any(self.alerts.raised(c) for c in self.fault_channels if c > 0):
+            return False
+        self.counters.extra.add("stuck_return_absorbs")
+        return True
 
     def _main_onset(self, t: float, won: bool, findings: dict[int, Finding]) -> None:
         """Where the main model calls the airspeed (a vehicle without vanes), a new airspeed bias it

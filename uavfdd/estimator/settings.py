@@ -88,10 +88,15 @@ class StuckSettings:
     settled) ..."""
     settle_max_s: float = 1.0
     """s: ... or once it has moved for this long."""
+    return_s: float = 2.0
+    """s: once a frozen airspeed reading moves again under its ``stuck`` alert, the model that calls the
+    airspeed lets go of the bias it holds for this long at most, while the alert stands (its return
+    through the sensor's lag, then the alert's confirmation to clear)."""
 
     def __post_init__(self) -> None:
         checks.finite(self, "estimator.stuck")
-        checks.positive(self, "estimator.stuck", "window_s", "tol", "k_res", "k_sigma", "settle_z", "settle_max_s")
+        checks.positive(self, "estimator.stuck", "window_s", "tol", "k_res", "k_sigma", "settle_z", "settle_max_s",
+                        "return_s")
 
 
 @dataclass(frozen=True)
