@@ -197,10 +197,24 @@ def test_a_stuck_airspeed_that_comes_back_is_healthy_again(vanes: bool, gap: tup
     back = gap[1] if gap else 40.0
     assert any(s == "raised" and kind == "stuck" and 15.0 < t < 18.0 for t, s, kind in alerts), alerts
     assert alerts[-1][1] == "cleared" and back < alerts[-1][0] < back + 2.0, alerts
-    assert not est.alerts.raised(0)
+    assert not est.alerts.raised(0) and est.counters.resets == 0
     # the models let go of the onset's bias within return_s of the release only (20 decisions per s at most)
     follows = est.counters.extra.get("stuck_return_follows" if vanes else "stuck_return_absorbs", 0)
     assert 1 <= follows <= 20 * est.settings.stuck.return_s + 1
+
+
+def test_the_models_let_go_of_a_stuck_airspeeds_bias_for_return_s_after_the_release_only() -> None:
+    """The return rule holds while the reading moves again under its raised ``stuck`` alert, for
+    ``return_s`` after the release, and not once that has passed (an alert another check holds up
+    keeps its models), nor while the reading is still frozen."""
+    est, _ = run(uav_samples(40.3, stuck=(15.0, 40.0, 12.0)))  # ends 0.3 s into the return
+    assert est.alerts.raised(0) and est.alerts.kind(0) == "stuck" and not est.stuck.stuck[0]
+    t_release = est._t_stuck_return
+    assert 40.0 <= t_release - 100.0 < 40.3 and est._stuck_airspeed_returns()
+    est._t_stuck_return = est.t_filter - est.settings.stuck.return_s - 0.01
+    assert not est._stuck_airspeed_returns()
+    est2, _ = run(uav_samples(35.0, stuck=(15.0, 40.0, 12.0)))  # still frozen: no release, no return
+    assert est2.stuck.stuck[0] and est2._t_stuck_return == -math.inf and not est2._stuck_airspeed_returns()
 
 
 def test_the_wind_triangle_lets_go_of_a_stuck_airspeeds_offset_when_the_reading_moves_again() -> None:

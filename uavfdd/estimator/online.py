@@ -398,6 +398,7 @@ class VehicleEstimator:
             self._use_noise(t)
         if self.stuck is not None:
             self.stuck.restart()
+        self._t_stuck_return = -math.inf  # a return is judged against the models it began with
         if self.onset is not None:
             self.onset.restart()
         for anchor in (self.vane_onsets or {}).values():
@@ -831,9 +832,9 @@ class VehicleEstimator:
         its ``stuck`` alert, so the bias the model finds is the stuck spell's
         (:meth:`_stuck_airspeed_returns`), and it returns to no-fault with the reading taken as the
         airspeed (counted ``stuck_return_absorbs``); not while a vane alert is up, whose bias is the
-        model's too. Before, its fault filter held the onset's bias through the return and the alert
-        stood to the end of the flight."""
-        if not self._stuck_airspeed_returns() or any(self.alerts.raised(c) for c in self.fault_channels if c > 0):
+        model's too, nor while a vane candidacy runs. Before, its fault filter held the onset's bias
+        through the return and the alert stood to the end of the flight."""
+        if not self._stuck_airspeed_returns() or not all(self.alerts.idle(c) for c in self.fault_channels if c > 0):
             return False
         self.counters.extra.add("stuck_return_absorbs")
         return True
