@@ -194,13 +194,19 @@ def test_an_onsets_anchor_length_is_root_two_sigma_over_walk_from_the_residuals_
 
 
 def test_an_onset_anchored_on_its_last_readings_takes_their_median() -> None:
-    """``follow(True, last=n)``: the median of the ``n`` residuals before the latest; a reading that
-    wandered over the window (a vane in gusts the IMU does not see) is judged from where it was."""
-    anchor = OnsetAnchor(1.0)
+    """An anchor whose :meth:`~OnsetAnchor.anchor_readings` says ``n`` takes the median of the ``n``
+    residuals before the latest; a reading that wandered over the window (a vane in gusts the IMU
+    does not see) is judged from where it was."""
+
+    class LastThree(OnsetAnchor):
+        def anchor_readings(self, before):
+            return 3
+
+    anchor = LastThree(1.0)
     for k, r in enumerate([3.0] * 15 + [1.0, 1.2, 0.8, 1.1]):
         anchor.note(0.05 * k, r)
     anchor.note(1.0, 3.0)  # the onset: +2 from where the reading was
-    anchor.follow(True, last=3)
+    anchor.follow(True)
     assert anchor.r0 == pytest.approx(1.1) and anchor.stands(2.0)
     whole = OnsetAnchor(1.0)
     for k, r in enumerate([3.0] * 15 + [1.0, 1.2, 0.8, 1.1]):

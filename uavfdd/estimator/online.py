@@ -728,7 +728,7 @@ class VehicleEstimator:
             p.drift.follow(m.fault, m.healed, f[0], fs[0])
         prob = [m.p_af, m.p_af, m.p_af]  # per channel: the fault probability of the model that calls it
         frozen: dict[int, Finding] = self.stuck.findings(self.latest, x, self.innovation_var) if self.stuck else {}
-        others = dict(frozen)
+        others: dict[int, Finding] = {}
         f_alert = f
         if p.airspeed is not None:
             if self._stuck_airspeed_returns():
@@ -808,8 +808,12 @@ class VehicleEstimator:
         biased then shows no step to the models (they took the reading as it came back), and is left
         to the wind triangle; an alert that another check holds up past it keeps its models as before."""
         st = self.stuck
-        return (st is not None and not st.stuck[0] and self.alerts.raised(0) and self.alerts.kind(0) == "stuck"
+        return (st is not None and not st.stuck[0] and self._airspeed_stuck_alert()
                 and self.t_filter - self._t_stuck_return <= self.settings.stuck.return_s)
+
+    def _airspeed_stuck_alert(self) -> bool:
+        """A ``stuck`` alert is up on the airspeed."""
+        return self.alerts.raised(0) and self.alerts.kind(0) == "stuck"
 
     def _stuck_airspeed_released(self, t: float) -> None:
         """The airspeed reading moves again at ``t`` after it was frozen, under its ``stuck`` alert: the
@@ -819,7 +823,7 @@ class VehicleEstimator:
         held. Without it the triangle's offset (−20 m/s at a real SITL pitot's return) kept a
         ``drift`` finding up for a second after the reading was back."""
         p = self.parts
-        if p is None or not (self.alerts.raised(0) and self.alerts.kind(0) == "stuck"):
+        if p is None or not self._airspeed_stuck_alert():
             return
         self._t_stuck_return = t
         mb = self.alerts.mean_bias(0)
@@ -944,7 +948,7 @@ class VehicleEstimator:
             if doubt:
                 del findings[c]
                 self.counters.extra.add("vane_doubts")
-        if doubt and self.alerts.raised(0) and self.alerts.kind(0) == "stuck" and not (
+        if doubt and self._airspeed_stuck_alert() and not (
                 self.alerts.raised(1) or self.alerts.raised(2)):  # a vane alert up keeps its model
             dm = p.main.dmae  # a bias the stuck pitot's return put there: no evidence to keep
             dm.rearm(*dm.nf_state())

@@ -73,17 +73,16 @@ class OnsetAnchor:
         while len(self._r) > 2 and t - self._r[1][0] >= self.window_s:
             self._r.popleft()
 
-    def follow(self, winning: bool, last: int | None = None) -> None:
+    def follow(self, winning: bool) -> None:
         """The model that calls the channel wins (its fault hypothesis) at this decision: anchor at the
-        first such decision (the median of the residuals before the latest, or of the ``last`` of
-        them; by default as many as :meth:`anchor_readings` says), forget the anchor when it lets go."""
+        first such decision (the median of the last :meth:`anchor_readings` residuals before the
+        latest), forget the anchor when it lets go."""
         if not winning:
             self.r0 = math.nan
             self.t_let_go = math.nan
         elif math.isnan(self.r0) and len(self._r) >= 2:
             before = [r for _, r in list(self._r)[:-1]]
-            if last is None:
-                last = self.anchor_readings(before)
+            last = self.anchor_readings(before)
             self.r0 = statistics.median(before[-last:] if last else before)
 
     def anchor_readings(self, before: Sequence[float]) -> int | None:
