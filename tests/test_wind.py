@@ -71,7 +71,7 @@ def test_noise_is_measured_along_the_air_direction_where_it_has_no_gust_angles()
     sigma, V, w = 1.2, 22.0, np.array([2.0, -3.0, 0.0])
     rms = {}
     for vanes in (True, False):
-        tri = WindTriangle(gust_angles=vanes, window=4000)
+        tri = WindTriangle(gust_angles=vanes, window_s=400.0)
         loose = []
         for k in range(3000):
             d = air_direction_ned(0.3, 0.05, 0.02 * k, 0.03, 0.0)
@@ -311,7 +311,7 @@ def test_slow_residual_rms_is_a_running_then_exponential_mean() -> None:
     with that time constant; after 200 s of 1 m/s residuals per axis it is 1 m/s within 10 %, and a
     step to 3 m/s moves it by ``1 − e^(−1)`` of the way in one time constant (within 20 %)."""
     rng = np.random.default_rng(3)
-    w = WindTriangle(min_samples=20, window=20, rms_tau_s=10.0)
+    w = WindTriangle(min_samples=20, window_s=2.0, rms_tau_s=10.0)
     d = air_direction_ned(0, 0, 0, 0, 0)
     t, t0, m = 0.0, math.nan, math.nan
     for k in range(2100):  # 1 m/s per axis for 200 s, then 3 m/s for 10 s
@@ -430,6 +430,40 @@ def test_the_triangle_circles_only_while_the_heading_goes_round_and_doubts_only_
     assert not tri.circling
     tri.x[3] = dc.home + 2.5 * tri.bias[1]
     assert dc.holds_offset() and not dc.doubts()  # on a straight leg the offset is the filter's memory
+
+
+def test_the_heading_goes_round_whether_or_not_the_samples_teach() -> None:
+    """Under an airspeed alert the samples do not teach (no fit, no home), but the heading still goes
+    round: ``circling`` is the geometry of every sample's air direction, so it holds through 60 s of
+    loiter that teaches nothing (it ended 20 s after the last taught window, and with it the vanes'
+    doubt of a drifting pitot)."""
+    rng = np.random.default_rng(5)
+    w_true, V = np.array([0.0, 6.0, 0.0]), 22.0
+    tri = WindTriangle()
+    z, d = _circle(1200, rng, w_true, 0.0, 0.5, turns=4.0)  # 120 s of loiter at 10 Hz
+    t = 0.0
+    for k in range(z.shape[0]):
+        t += 0.1
+        tri.update(t, z[k] + V * d[k], V, d[k], teach=k < 600)
+    assert tri.circling and tri.circled_t >= t - tri.fit_every_s
+    assert tri.reseeds == 0  # nothing to mend, and nothing judged on the untaught minute
+
+
+@pytest.mark.parametrize("rate_hz", [1.0, 10.0])
+def test_the_noise_window_is_a_span_whatever_the_gnss_rate(rate_hz: float) -> None:
+    """The residual variance behind ``R`` is the mean over the last ``window_s`` seconds: 200 s of calm
+    air (σ 0.3 m/s per axis) and then 40 s of rough (σ 2 m/s), at 1 Hz as at 10 Hz, leave a residual RMS
+    of the rough air alone (with 150 samples, at 1 Hz the window still held 110 s of calm air). Each
+    rate's RMS is that of the rough samples within 25 % (40 looks at 1 Hz, over 3 axes)."""
+    rng = np.random.default_rng(9)
+    w_true, V = np.array([2.0, 5.0, 0.0]), 22.0
+    tri = WindTriangle()
+    n_calm, n_rough = int(200 * rate_hz), int(40 * rate_hz)
+    z, d = _circle(n_calm + n_rough, rng, w_true, 0.0, 1.0, turns=4.0)
+    z = w_true + (z - w_true) * np.where(np.arange(z.shape[0]) < n_calm, 0.3, 2.0)[:, None]
+    for k in range(z.shape[0]):
+        tri.update((k + 1) / rate_hz, z[k] + V * d[k], V, d[k])
+    assert tri.residual_rms == pytest.approx(2.0, rel=0.25)
 
 
 def test_the_return_from_a_drift_is_judged_from_home_and_from_the_offset_now() -> None:

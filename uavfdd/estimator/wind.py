@@ -110,16 +110,10 @@ def wind_fit(z: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, np.ndarray, floa
     axis ``Σ|z − H x|² / 3n`` (m²/s²) and the condition number of ``H`` (``√(λmax/λmin)`` of ``HᵀH``):
     near 1 when the heading went round, large when it held (wind and bias not separable)."""
     n = z.shape[0]
-    sd = d.sum(axis=0)
-    A = np.empty((4, 4))
-    A[:3, :3] = n * _EYE3
-    A[:3, 3] = A[3, :3] = -sd
-    A[3, 3] = float(np.einsum("ij,ij->", d, d))
+    A, cond = normal_matrix(d)
     rhs = np.empty(4)
     rhs[:3] = z.sum(axis=0)
     rhs[3] = -float(np.einsum("ij,ij->", d, z))
-    lam = np.linalg.eigvalsh(A)
-    cond = math.sqrt(lam[-1] / lam[0]) if lam[0] > 0.0 else math.inf
     if not math.isfinite(cond):
         return np.full(4, math.nan), np.full((4, 4), math.nan), math.nan, cond
     x = np.linalg.solve(A, rhs)
@@ -127,9 +121,25 @@ def wind_fit(z: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, np.ndarray, floa
     return x, np.linalg.inv(A), float(np.einsum("ij,ij->", r, r)) / (3 * n), cond
 
 
+def normal_matrix(d: np.ndarray) -> tuple[np.ndarray, float]:
+    """``HᵀH`` of :func:`wind_fit` for the air directions ``d`` ``(n, 3)`` and ``H``'s condition number
+    ``√(λmax/λmin)``: how far the heading went round over them, whatever the winds measured."""
+    A = np.empty((4, 4))
+    A[:3, :3] = d.shape[0] * _EYE3
+    A[:3, 3] = A[3, :3] = -d.sum(axis=0)
+    A[3, 3] = float(np.einsum("ij,ij->", d, d))
+    lam = np.linalg.eigvalsh(A)
+    return A, (math.sqrt(lam[-1] / lam[0]) if lam[0] > 0.0 else math.inf)
+
+
 def residuals(z: np.ndarray, d: np.ndarray, x: np.ndarray) -> np.ndarray:
     """The apparent-wind residuals ``z − (w − b d)`` ``(n, 3)`` (m/s) of the state ``x = [w, b]``."""
     return z - (x[:3] - d * x[3])
+
+
+def _spans(q: deque, span_s: float) -> bool:
+    """Does a window of ``(t, ...)`` entries hold enough to judge: 20 of them over 80 % of ``span_s``?"""
+    return len(q) >= 20 and q[-1][0] - q[0][0] >= 0.8 * span_s
 
 
 @dataclass
@@ -143,7 +153,12 @@ class WindTriangle:
     """Random walk of the steady wind (m²/s³)."""
     q_bias: float = 0.2**2
     """Random walk of the airspeed bias (m²/s³): loose enough to follow a drifting pitot."""
-    window: int = 150
+    window_s: float = 30.0
+    """s of residuals whose mean square is the noise variance behind ``R``. A span, not a count: the
+    turbulence it measures is a matter of seconds, and the GNSS rate is the vehicle's (150 samples were
+    15 s on a 10 Hz SITL, 75 s on a real Citation II's 2 Hz, 225 s on a third of that: there the
+    variance of a 30 s turn, 3 m/s RMS on the Citation, was averaged with minutes of straight leg and
+    the bias taken for 5σ, a false drift alert)."""
     min_samples: int = 150
     rms_tau_s: float = 180.0
     """Time constant of the slow residual RMS (:attr:`turbulence`): a running mean from the moment
@@ -174,13 +189,17 @@ class WindTriangle:
         self.P = np.diag([25.0, 25.0, 4.0, 1.0])
         self.t = math.nan
         self.n = 0
-        self._res: list[float] = []
+        self._res: deque[float] = deque()
+        """The samples' noise variances (m²/s²) over ``window_s``, at the times ``_res_t``."""
+        self._res_t: deque[float] = deque()
         self.initialised = False
         self._mean_sq = math.nan  # windowed residual variance (m²/s²)
         self._slow = math.nan  # its slow mean
         self._t_slow = math.nan  # when it started
         self._window: deque[tuple[float, np.ndarray, np.ndarray, float]] = deque()
         """(t, z, d, the filter's residual mean square before the sample) over the fit window."""
+        self._dirs: deque[tuple[float, np.ndarray]] = deque()
+        """(t, d) of every sample over the fit window, taught or not: whether the heading went round."""
         self._t_fit = math.nan
         self.circled_t = -math.inf
         """s: when the last fit window's heading went round (``H``'s condition number ≤ ``fit_cond_max``)."""
@@ -203,10 +222,13 @@ class WindTriangle:
         self.t = t
         # windowed residual variance of the apparent wind about the current estimate
         r = z - (self.x[:3] - self.x[3] * d)
-        self._res.append(noise_sq(r, d, self.gust_angles))
-        if len(self._res) > self.window:
-            del self._res[0]
-        self._mean_sq = mean_sq = sum(self._res) / len(self._res)
+        res, res_t = self._res, self._res_t
+        res.append(noise_sq(r, d, self.gust_angles))
+        res_t.append(t)
+        while t - res_t[0] > self.window_s:
+            res.popleft()
+            res_t.popleft()
+        self._mean_sq = mean_sq = sum(res) / len(res)
         var = max(mean_sq, 0.05)
         R = var * 2.0 * self.tau_s / dt  # coloured noise: one sample is worth dt/(2τ) of an independent one
         self.x, self.P, _ = kf_step(self.x, self.P, z, d, R, self._q, dt)
@@ -218,8 +240,10 @@ class WindTriangle:
                 self._slow += dt / min(self.rms_tau_s, max(t - self._t_slow, dt)) * (mean_sq - self._slow)
         if teach:
             self._window.append((t, z, d, float(r @ r) / 3.0))
-        while self._window and t - self._window[0][0] > self.fit_window_s:
-            self._window.popleft()
+        self._dirs.append((t, d))
+        for q in (self._window, self._dirs):
+            while q and t - q[0][0] > self.fit_window_s:
+                q.popleft()
         if not t - self._t_fit < self.fit_every_s:
             self._t_fit = t
             self._check_fit(t)
@@ -227,6 +251,11 @@ class WindTriangle:
     def _check_fit(self, t: float) -> None:
         """Re-seed the filter from a least-squares fit of the last ``fit_window_s`` where the fit explains
         the window far better (``fit_ratio``) and the heading went round (``fit_cond_max``).
+
+        Whether the heading went round (:attr:`circling`) is judged first, on every sample's direction:
+        it is the geometry, not the data, so an airspeed alert, whose samples are not taught, does not
+        end it (it did, 20 s after a drift alert was raised, and a vane bias the drifting pitot caused
+        was raised under that alert on a real SITL loiter).
 
         A random-walk filter whose wind converged on wrong data stays wrong: on a takeoff roll the
         aircraft cannot crab, so the air direction from heading and sideslip is not the air's, and
@@ -236,15 +265,17 @@ class WindTriangle:
         before its sample was taken in), so a filter that followed a bias step is not judged on the
         step; and the winds must differ, as a wrong wind is what it mends. On a consistent filter the
         fit changes nothing."""
+        dirs = self._dirs
+        if _spans(dirs, self.fit_window_s) and normal_matrix(np.array([e[1] for e in dirs]))[1] <= self.fit_cond_max:
+            self.circled_t = t
         w = self._window
-        if len(w) < 20 or w[-1][0] - w[0][0] < 0.8 * self.fit_window_s:
+        if not _spans(w, self.fit_window_s):
             return
         z = np.array([e[1] for e in w])
         d = np.array([e[2] for e in w])
         x, A_inv, ms, cond = wind_fit(z, d)
         if not (cond <= self.fit_cond_max and ms >= 0.0):
             return
-        self.circled_t = t
         own = sum(e[3] for e in w) / len(w)
         if own <= self.fit_ratio**2 * max(ms, 0.05) or np.linalg.norm(x[:3] - self.x[:3]) < self.fit_wind_diff:
             return
@@ -263,7 +294,9 @@ class WindTriangle:
             ms = float(np.mean(res))
         # the fit is of the window's mean; the random walks move the state over half the window since
         self.P = A_inv * (max(ms, 0.05) * 2.0 * self.tau_s / dt) + np.diag(self._q * (0.5 * span))
-        self._res = [float(v) for v in res[-self.window:]]
+        keep = [k for k, e in enumerate(w) if t - e[0] <= self.window_s]
+        self._res = deque(float(res[k]) for k in keep)
+        self._res_t = deque(w[k][0] for k in keep)
         self._mean_sq = sum(self._res) / len(self._res)
         if self.n >= self.min_samples:
             self._slow, self._t_slow = ms, t
