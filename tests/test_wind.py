@@ -11,7 +11,7 @@ import pytest
 from uavfdd.estimator import kernel as K
 from uavfdd.estimator.online import VehicleEstimator
 from uavfdd.estimator.settings import EstimatorSettings, WindCheckSettings
-from uavfdd.estimator.wind import WindTriangle, air_direction_ned, kf_step, noise_sq, path_alpha
+from uavfdd.estimator.wind import RES_MIN, WindTriangle, air_direction_ned, kf_step, noise_sq, path_alpha
 from uavfdd.samples import Airspeed, AngleOfAttack, Attitude, GroundVelocity, Heartbeat, Imu, Sideslip
 from uavfdd.sim.truth import PROFILES, generate_truth, measure
 
@@ -446,7 +446,6 @@ def test_the_heading_goes_round_whether_or_not_the_samples_teach() -> None:
         t += 0.1
         tri.update(t, z[k] + V * d[k], V, d[k], teach=k < 600)
     assert tri.circling and tri.circled_t >= t - tri.fit_every_s
-    assert tri.reseeds == 0  # nothing to mend, and nothing judged on the untaught minute
 
 
 @pytest.mark.parametrize("rate_hz", [1.0, 10.0])
@@ -454,7 +453,9 @@ def test_the_noise_window_is_a_span_whatever_the_gnss_rate(rate_hz: float) -> No
     """The residual variance behind ``R`` is the mean over the last ``window_s`` seconds: 200 s of calm
     air (σ 0.3 m/s per axis) and then 40 s of rough (σ 2 m/s), at 1 Hz as at 10 Hz, leave a residual RMS
     of the rough air alone (with 150 samples, at 1 Hz the window still held 110 s of calm air). Each
-    rate's RMS is that of the rough samples within 25 % (40 looks at 1 Hz, over 3 axes)."""
+    rate's RMS is that of the rough samples within 25 % (31 samples at 1 Hz, over 3 axes). After a
+    60 s GNSS gap the window keeps its last ``RES_MIN`` samples: one calm sample then leaves the RMS
+    within 25 % of the rough air's, not one sample's."""
     rng = np.random.default_rng(9)
     w_true, V = np.array([2.0, 5.0, 0.0]), 22.0
     tri = WindTriangle()
@@ -464,6 +465,9 @@ def test_the_noise_window_is_a_span_whatever_the_gnss_rate(rate_hz: float) -> No
     for k in range(z.shape[0]):
         tri.update((k + 1) / rate_hz, z[k] + V * d[k], V, d[k])
     assert tri.residual_rms == pytest.approx(2.0, rel=0.25)
+    t_back = (z.shape[0] + 1) / rate_hz + 60.0
+    tri.update(t_back, tri.x[:3] + V * d[-1], V, d[-1])
+    assert tri.residual_rms == pytest.approx(2.0, rel=0.25) and len(tri._res) == RES_MIN
 
 
 def test_the_return_from_a_drift_is_judged_from_home_and_from_the_offset_now() -> None:

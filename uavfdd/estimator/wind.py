@@ -137,6 +137,11 @@ def residuals(z: np.ndarray, d: np.ndarray, x: np.ndarray) -> np.ndarray:
     return z - (x[:3] - d * x[3])
 
 
+RES_MIN = 20
+"""Samples the noise window (``WindTriangle.window_s``) keeps however old: after a GNSS gap, and at rates
+below ``RES_MIN / window_s``."""
+
+
 def _spans(q: deque, span_s: float) -> bool:
     """Does a window of ``(t, ...)`` entries hold enough to judge: 20 of them over 80 % of ``span_s``?"""
     return len(q) >= 20 and q[-1][0] - q[0][0] >= 0.8 * span_s
@@ -157,8 +162,9 @@ class WindTriangle:
     """s of residuals whose mean square is the noise variance behind ``R``. A span, not a count: the
     turbulence it measures is a matter of seconds, and the GNSS rate is the vehicle's (150 samples were
     15 s on a 10 Hz SITL, 75 s on a real Citation II's 2 Hz, 225 s on a third of that: there the
-    variance of a 30 s turn, 3 m/s RMS on the Citation, was averaged with minutes of straight leg and
-    the bias taken for 5σ, a false drift alert)."""
+    variance of a 180° turn, 3 m/s RMS on the Citation, was averaged with minutes of straight leg and
+    the bias taken for 6.2σ against a level of 4.6, a false drift alert). At least ``RES_MIN``
+    samples stay in it, so after a GNSS gap longer than it the noise is not one sample's."""
     min_samples: int = 150
     rms_tau_s: float = 180.0
     """Time constant of the slow residual RMS (:attr:`turbulence`): a running mean from the moment
@@ -202,7 +208,8 @@ class WindTriangle:
         """(t, d) of every sample over the fit window, taught or not: whether the heading went round."""
         self._t_fit = math.nan
         self.circled_t = -math.inf
-        """s: when the last fit window's heading went round (``H``'s condition number ≤ ``fit_cond_max``)."""
+        """s: when the air directions of the last fit window went round (``H``'s condition number ≤
+        ``fit_cond_max``, :func:`normal_matrix`)."""
         self.reseeds = 0
         """Times the filter was re-seeded from the least-squares fit (:meth:`_check_fit`)."""
 
@@ -225,7 +232,7 @@ class WindTriangle:
         res, res_t = self._res, self._res_t
         res.append(noise_sq(r, d, self.gust_angles))
         res_t.append(t)
-        while t - res_t[0] > self.window_s:
+        while t - res_t[0] > self.window_s and len(res) > RES_MIN:
             res.popleft()
             res_t.popleft()
         self._mean_sq = mean_sq = sum(res) / len(res)
@@ -237,7 +244,7 @@ class WindTriangle:
             if math.isnan(self._slow):
                 self._slow, self._t_slow = mean_sq, t
             else:
-                self._slow += dt / min(self.rms_tau_s, max(t - self._t_slow, dt)) * (mean_sq - self._slow)
+                self._slow += min(1.0, dt / min(self.rms_tau_s, max(t - self._t_slow, dt))) * (mean_sq - self._slow)
         if teach:
             self._window.append((t, z, d, float(r @ r) / 3.0))
         self._dirs.append((t, d))
@@ -294,7 +301,7 @@ class WindTriangle:
             ms = float(np.mean(res))
         # the fit is of the window's mean; the random walks move the state over half the window since
         self.P = A_inv * (max(ms, 0.05) * 2.0 * self.tau_s / dt) + np.diag(self._q * (0.5 * span))
-        keep = [k for k, e in enumerate(w) if t - e[0] <= self.window_s]
+        keep = [k for k, e in enumerate(w) if t - e[0] <= self.window_s] or list(range(len(w)))[-RES_MIN:]
         self._res = deque(float(res[k]) for k in keep)
         self._res_t = deque(w[k][0] for k in keep)
         self._mean_sq = sum(self._res) / len(self._res)
