@@ -565,6 +565,40 @@ def test_the_early_home_is_set_once_from_the_first_entries() -> None:
     assert dc.early == early
 
 
+def test_a_bias_alert_its_model_let_go_of_ends_with_the_triangle() -> None:
+    """A ``bias`` alert whose model let go of its bias (+2.8 m/s raised; the triangle holds +3.0 ± 0.7):
+    a new bias of the other sign that undoes the triangle's offset (−2.75 m/s) is the return, and the
+    triangle goes home. One of the same sign, one the triangle does not hold, or one that only eases
+    the offset (the looser test, kept for alerts that stand on the triangle from the start) is not."""
+    from uavfdd.estimator.findings import Finding
+
+    est = VehicleEstimator(1, EstimatorSettings())
+    for smp in _samples(60.0, seed=4):
+        est.feed(smp)
+    dr = est.parts.drift
+    assert dr is not None and dr.triangle.ready
+
+    def raise_bias(b: float) -> None:
+        est.alerts = type(est.alerts)(est.alerts.settings)
+        for k in range(40):
+            est.alerts.update(100.0 + 0.05 * k, {0: Finding(0, "bias", b, 0.45)}, [0.99, 0.0, 0.0])
+        assert est.alerts.kind(0) == "bias"
+
+    def hold(b: float, sb: float) -> None:
+        dr.home, dr.triangle.x[3], dr.triangle.P[3, 3] = 0.0, b, sb * sb
+
+    ret = Finding(0, "bias", -2.75, 0.44)
+    raise_bias(2.8)
+    hold(3.0, 0.7)
+    assert est._drift_returns(Finding(0, "bias", 2.75, 0.44)) is False  # same sign: the model's own
+    assert est._drift_returns(ret) is True and dr.triangle.x[3] == 0.0  # the triangle went home
+    hold(0.6, 0.7)
+    assert est._drift_returns(ret) is False  # the triangle holds no offset
+    hold(7.0, 0.7)  # eased (|f + o| < |o| + ...), not undone (|f + o| = 4.25 > max(end_k σ, |o|/2))
+    assert dr.eases(ret.bias, ret.sigma) and not dr.ends_offset(ret.bias, ret.sigma)
+    assert est._drift_returns(ret) is False
+
+
 @pytest.mark.parametrize("scenario", ["light/airspeed_ramp_-0.1", "light/airspeed_icing"])
 def test_a_drift_alert_clears_when_the_reading_returns(scenario: str) -> None:
     """The evaluation's light-turbulence ramp and icing (vanes): raised as drift by the wind triangle,

@@ -1025,7 +1025,7 @@ class VehicleEstimator:
 
     def _drift_returns(self, fd: Finding) -> bool:
         """A new airspeed bias undoes the airspeed alert raised (a drift or a stuck one, of the other
-        sign; the sag check has its own return, a bias alert its model's), as the wind
+        sign; the sag check has its own return, a bias alert its model's, see below), as the wind
         triangle's offset from home says (:meth:`~.drift.DriftCheck.ends_offset`, or, the alert being
         raised already, the looser :meth:`~.drift.DriftCheck.eases`: through a lagged sensor the model
         finds the first part of the return only): the reading returns,
@@ -1033,12 +1033,24 @@ class VehicleEstimator:
         as it lets go (counted ``alert_returns``). Before, the model that calls the airspeed, which had
         not fused the reading while the alert stood, held the return as a new bias of the other sign
         and kept the alert up long past the fault's end (a drift alert, or a blockage that had become
-        stuck)."""
+        stuck).
+
+        A ``bias`` alert's return is its model's, while the model holds the bias: the bias then goes
+        away, and no bias of the other sign is found. One of the other sign means the model let go of
+        it while the alert stood on the triangle (a +3 m/s step on a real SITL loiter: the airspeed
+        hypothesis's bias leaked into its V over 18 s, it went back to no-fault on the biased reading,
+        and its return was held as a −2.75 m/s bias to the end of the flight); then the strict test,
+        :meth:`~.drift.DriftCheck.ends_offset`, is the return."""
         p = self.parts
         assert p is not None
-        if (p.drift is None or fd.kind != "bias" or self.alerts.kind(0) not in RETURNABLE
-                or not self.alerts.mean_bias(0) * fd.bias < 0.0
-                or not (p.drift.ends_offset(fd.bias, fd.sigma) or p.drift.eases(fd.bias, fd.sigma))):
+        kind = self.alerts.kind(0)
+        if p.drift is None or fd.kind != "bias" or not self.alerts.mean_bias(0) * fd.bias < 0.0:
+            return False
+        if kind in RETURNABLE:
+            ends = p.drift.ends_offset(fd.bias, fd.sigma) or p.drift.eases(fd.bias, fd.sigma)
+        else:
+            ends = kind == "bias" and p.drift.ends_offset(fd.bias, fd.sigma)
+        if not ends:
             return False
         p.drift.returned()
         self.counters.extra.add("alert_returns")
