@@ -35,7 +35,7 @@ from uavfdd.estimator.sensors import (
     variogram_fit,
 )
 from uavfdd.estimator.settings import EstimatorSettings, StuckSettings
-from uavfdd.estimator.stuck import judge
+from uavfdd.estimator.stuck import ERRORS_MIN, PredictionErrors, judge
 from uavfdd.estimator.vehicle_file import SensorSpec, VehicleSettings, to_toml
 from uavfdd.samples import Airspeed, AngleOfAttack, Attitude, Heartbeat, Imu, Sideslip
 from uavfdd.settings import read_vehicle
@@ -103,6 +103,31 @@ def test_the_roughness_test_looks_for_the_noise_the_reading_itself_carries() -> 
         assert judge(_window(np.full(11, 2.0 * d)), sensor, StuckSettings(), True).quiet
     live = 2.0 * d + RNG.standard_normal(11) * 0.3 * d
     assert not judge(_window(live), noisy, StuckSettings(), True).quiet
+
+
+def test_the_model_moved_test_takes_the_error_the_vehicle_shows() -> None:
+    """``PredictionErrors``: once per window, ``|D − Δy|`` of a healthy window; its σ is the normal σ
+    with the same 99th percentile: for normal errors of σ 0.3° over 600 windows within 15 %, NaN
+    before ``ERRORS_MIN`` windows, and a second window within ``window_s`` is not taken. A smooth
+    vane that holds still while the model predicts 0.3° (5σ_D is 0.16°, from a walk of 0.01° per
+    reading over 10 steps) is stuck against the learned walk, and not against a measured σ of 0.1°
+    (bar 0.5°); a reading that stops moving while the model predicts 1° is stuck either way."""
+    d = DEG_TO_RAD
+    errs = PredictionErrors(1.0)
+    rng = np.random.default_rng(21)
+    for k in range(600):
+        e = rng.normal(0.0, 0.3 * d)
+        errs.note(1, float(k), [(k - 1.0, 0.0, 0.0), (float(k), 0.0, e)])
+        errs.note(1, k + 0.5, [(k - 0.5, 0.0, 0.0), (k + 0.5, 0.0, 10.0)])  # within the window: not taken
+        if k == ERRORS_MIN - 2:
+            assert math.isnan(errs.sigma[1])
+    assert errs.sigma[1] == pytest.approx(0.3 * d, rel=0.15) and math.isnan(errs.sigma[0])
+    smooth = Learned(500, 10.0, 10.0, 0.0, 0.01 * d, 0.0, 0.0, 0.0, 1.0, 0.0)
+    still = [(0.1 * k, 2.0 * d, 0.03 * d * k) for k in range(11)]  # the model moves 0.3°, the vane 0
+    assert judge(still, smooth, StuckSettings(), True).moved
+    assert not judge(still, smooth, StuckSettings(), True, 0.1 * d).moved
+    far = [(0.1 * k, 2.0 * d, 0.1 * d * k) for k in range(11)]
+    assert judge(far, smooth, StuckSettings(), True, 0.1 * d).moved
 
 
 def test_resolution_is_the_smallest_step() -> None:

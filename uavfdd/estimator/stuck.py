@@ -48,8 +48,11 @@ from collections import deque
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
+import numpy as np
+
 from .counters import Tally
 from .findings import Finding
+from .sag import TAIL_Q, TAIL_Z
 from .sensors import Learned
 from .settings import StuckSettings
 from .still import StillTest
@@ -113,8 +116,11 @@ def quiet_noise(sensor: Learned) -> float:
     return own if own < sensor.noise else sensor.noise
 
 
-def judge(h: Sequence[tuple[float, float, float]], sensor: Learned, s: StuckSettings, model_ok: bool) -> Window:
-    """The window ``h`` of ``(t, reading, lagged model)`` of a learned sensor (module docstring)."""
+def judge(h: Sequence[tuple[float, float, float]], sensor: Learned, s: StuckSettings, model_ok: bool,
+          sigma_seen: float = math.nan) -> Window:
+    """The window ``h`` of ``(t, reading, lagged model)`` of a learned sensor (module docstring).
+    ``sigma_seen``: the σ of the model's error over a window measured on this vehicle
+    (:class:`PredictionErrors`); the model-moved test takes the larger of it and ``σ_D``."""
     span = h[-1][0] - h[0][0]
     rate = sensor.update_hz if math.isfinite(sensor.update_hz) else len(h) / max(span, 1e-3)
     steps = min(len(h) - 1, int(round(span * rate)))  # the new values a live sensor gives (copies aside)
@@ -130,18 +136,55 @@ def judge(h: Sequence[tuple[float, float, float]], sensor: Learned, s: StuckSett
     d, dy = h[-1][2] - h[0][2], y[-1] - y[0]
     sigma_d = math.sqrt(steps * (walk * walk + 2.0 * s2))
     rng = max(y) - min(y)
-    called = model_ok and abs(d) >= s.k_sigma * sigma_d + s.k_res * res
+    sigma_call = sigma_d if not sigma_seen > sigma_d else sigma_seen
+    called = model_ok and abs(d) >= s.k_sigma * sigma_call + s.k_res * res
     moved = called and rng <= s.tol * abs(d)
     followed = called and dy * d > 0.5 * d * d  # its change nearer the model's than none
     live = followed or rng > live_range(sensor.noise, sigma_d, res, s.tol, s.k_sigma, s.k_res)
     evidence: dict[str, float] = {}
     if quiet or moved:
         n2 = q * q if quiet and not moved else s2  # the noise the test that fired judged with
-        evidence = {"predicted_change": d, "observed_change": dy, "predicted_sigma": sigma_d,
+        evidence = {"predicted_change": d, "observed_change": dy, "predicted_sigma": sigma_call,
                     "expected_rms": math.sqrt(2.0 * n2 + walk * walk + d * d / steps / steps),
                     "observed_rms": math.sqrt(sum((b - a) ** 2 for a, b in zip(y[:-1], y[1:], strict=True)) / steps),
                     "window_s": span}
     return Window(quiet, moved, noisy and not quiet, live, evidence)
+
+
+ERRORS_N = 600
+"""Windows of model error :class:`PredictionErrors` keeps per channel (10 minutes of 1 s windows)."""
+ERRORS_MIN = 60
+"""Windows it needs before its σ counts."""
+
+
+class PredictionErrors:
+    """What the model's prediction over a stuck window misses on this vehicle, per channel.
+
+    The model-moved test's ``σ_D`` assumes the model's error over the window is the learned walk per
+    reading, summed as a random walk. On a real Citation II the error's 99th percentile over 1 s windows
+    was 2.1–2.2 times that σ (for the airspeed and the AoA vane alike; on a real SITL loiter 0.6–0.7
+    times), and healthy windows reached 11–15 σ_D: a smooth vane in a calm second,
+    while the model predicted 0.2–0.3° of change, was raised as stuck. So the error is measured
+    here: once per window, on a healthy channel the model may be trusted for (no alert, not frozen),
+    ``|D − Δy|``, the predicted change less the reading's; its σ is the normal one with the same 99th
+    percentile (as the sag check's drops, :func:`~.sag.tail_scale`), over the last ``ERRORS_N`` windows."""
+
+    def __init__(self, window_s: float) -> None:
+        self.window_s = window_s
+        self._e: list[deque[float]] = [deque(maxlen=ERRORS_N) for _ in range(3)]
+        self._t = [-math.inf, -math.inf, -math.inf]
+        self.sigma = [math.nan, math.nan, math.nan]
+        """Per channel: the σ the errors' 99th percentile gives (NaN before ``ERRORS_MIN`` windows)."""
+
+    def note(self, c: int, t: float, h: Sequence[tuple[float, float, float]]) -> None:
+        """A healthy window ``h`` of channel ``c`` ending at ``t`` (taken once per ``window_s``)."""
+        if t - self._t[c] < self.window_s:
+            return
+        self._t[c] = t
+        e = self._e[c]
+        e.append(abs((h[-1][2] - h[0][2]) - (h[-1][1] - h[0][1])))
+        if len(e) >= ERRORS_MIN and len(e) % 10 == 0:
+            self.sigma[c] = float(np.quantile(np.fromiter(e, float, len(e)), TAIL_Q)) / TAIL_Z
 
 
 class HeldBack:
@@ -210,6 +253,8 @@ class StuckDetector:
         """Per channel: its reading moved again at the last observation, after it was frozen."""
         self._by_noise = [False, False, False]  # found frozen by its noise vanishing (else by the model)
         self._hist: list[deque[tuple[float, float, float]]] = [deque(), deque(), deque()]
+        self.errors = PredictionErrors(settings.window_s)
+        """What the model's prediction misses over a window on this vehicle (kept across restarts)."""
 
     def restart(self) -> None:
         """The model's running prediction starts anew: forget the readings against the old one."""
@@ -242,13 +287,15 @@ class StuckDetector:
             h.popleft()
         frozen = False
         if t - h[0][0] >= 0.9 * w and len(h) >= 5 and sensor.n > 0 and math.isfinite(sensor.noise):
-            win = judge(h, sensor, self.settings, model_ok)
+            win = judge(h, sensor, self.settings, model_ok, self.errors.sigma[c])
             if self.stuck[c]:  # frozen until it moves again: the model need not keep predicting a change
                 frozen = not (win.live or (self._by_noise[c] and win.noise_back))
             else:
                 frozen = win.quiet or win.moved
                 self._by_noise[c] = win.quiet
                 self.evidence[c] = win.evidence
+                if not frozen and model_ok and idle and not copy:
+                    self.errors.note(c, t, h)
         else:
             frozen = self.stuck[c]
         if self.still is not None and sensor.n > 0:  # still: stuck until the still test lets it go
