@@ -14,7 +14,8 @@ makes) the reading is **stuck** when either
   this way; or
 - **the model says it moved**: the model's predicted change over the window, lagged like the
   sensor (``D = ℓ_last − ℓ_first``), exceeds ``k_sigma`` σ of the model's prediction over the window,
-  ``σ_D = √(n (w² + 2σ²))``, plus ``k_res`` resolution steps, while the reading's range stays below
+  ``σ_D = √(n (w² + 2σ²))`` or, where it is larger, the σ of that error measured on the vehicle
+  (:class:`PredictionErrors`), plus ``k_res`` resolution steps, while the reading's range stays below
   ``tol |D|``, and no other air-data channel is alerting (a faulty sensor fused elsewhere makes the
   model's prediction of this one wrong). A smooth sensor that tracks the model is healthy.
 
@@ -163,11 +164,16 @@ class PredictionErrors:
     The model-moved test's ``σ_D`` assumes the model's error over the window is the learned walk per
     reading, summed as a random walk. On a real Citation II the error's 99th percentile over 1 s windows
     was 2.1–2.2 times that σ (for the airspeed and the AoA vane alike; on a real SITL loiter 0.6–0.7
-    times), and healthy windows reached 11–15 σ_D: a smooth vane in a calm second,
-    while the model predicted 0.2–0.3° of change, was raised as stuck. So the error is measured
-    here: once per window, on a healthy channel the model may be trusted for (no alert, not frozen),
+    times), and healthy windows reached 11–15 σ_D. With a pitot ramp injected into that flight, a smooth
+    healthy vane in a calm second, while the model predicted 0.2–0.3° of change, was raised as stuck
+    three times (the flight as recorded raised none). So the error is measured here: once per window,
+    on a channel the model may be trusted for (no other channel alerting, past the warm-up), with no
+    alert or candidacy, not found frozen by the roughness or the model-moved test, and a new reading,
     ``|D − Δy|``, the predicted change less the reading's; its σ is the normal one with the same 99th
-    percentile (as the sag check's drops, :func:`~.sag.tail_scale`), over the last ``ERRORS_N`` windows."""
+    percentile (as the sag check's drops, :func:`~.sag.tail_scale`), over the last ``ERRORS_N`` windows
+    (recomputed every 10 windows, then every window once they are all in). A fault no test calls is
+    taken in too: over the injected ramp the σ rose by up to 80 % for the minutes after it, a higher
+    bar, not a lower one."""
 
     def __init__(self, window_s: float) -> None:
         self.window_s = window_s
