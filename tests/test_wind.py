@@ -11,7 +11,15 @@ import pytest
 from uavfdd.estimator import kernel as K
 from uavfdd.estimator.online import VehicleEstimator
 from uavfdd.estimator.settings import EstimatorSettings, WindCheckSettings
-from uavfdd.estimator.wind import RES_MIN, WindTriangle, air_direction_ned, kf_step, noise_sq, path_alpha
+from uavfdd.estimator.wind import (
+    RES_MIN,
+    WindTriangle,
+    air_direction_ned,
+    body_y_ned,
+    kf_step,
+    noise_sq,
+    path_alpha,
+)
 from uavfdd.samples import Airspeed, AngleOfAttack, Attitude, GroundVelocity, Heartbeat, Imu, Sideslip
 from uavfdd.sim.truth import PROFILES, generate_truth, measure
 
@@ -187,6 +195,74 @@ def test_kf_without_process_noise_is_weighted_least_squares() -> None:
     sol = np.linalg.lstsq(np.vstack(A), np.concatenate(Z), rcond=None)[0]
     np.testing.assert_allclose(x, sol, atol=1e-4)
     assert x[3] == pytest.approx(b, abs=0.2)
+
+
+def test_kf_leaves_out_what_a_sideslip_no_vane_measures() -> None:
+    """``kf_step``'s ``lateral``: with ``R_lat = 0`` it is the isotropic step; with a very large one the
+    apparent wind's component along ``l`` moves nothing (the step of ``z + c l`` is the step of ``z``)."""
+    rng = np.random.default_rng(8)
+    x0, P0 = np.array([3.0, -1.0, 0.2, 0.5]), np.diag([4.0, 4.0, 1.0, 0.5])
+    for _ in range(20):
+        phi, theta, psi = rng.uniform(-0.5, 0.5), rng.uniform(-0.2, 0.2), rng.uniform(-3, 3)
+        d = air_direction_ned(phi, theta, psi, 0.05, 0.0)
+        lat = body_y_ned(phi, theta, psi)
+        np.testing.assert_allclose(lat, (air_direction_ned(phi, theta, psi, 0.05, 1e-6) - d) / 1e-6, atol=1e-5)  # ∂d/∂β
+        z = rng.normal(0.0, 3.0, 3)
+        iso = kf_step(x0, P0, z, d, 2.0, np.zeros(4), 0.2)
+        same = kf_step(x0, P0, z, d, 2.0, np.zeros(4), 0.2, lat, 0.0)
+        np.testing.assert_allclose(same[0], iso[0], atol=1e-12)
+        a = kf_step(x0, P0, z, d, 2.0, np.zeros(4), 0.2, lat, 1e10)[0]
+        b = kf_step(x0, P0, z + 7.0 * lat, d, 2.0, np.zeros(4), 0.2, lat, 1e10)[0]
+        np.testing.assert_allclose(a, b, atol=1e-6)
+
+
+def _legs(dc, seed: int, beta_in, heading_err_deg: float = 0.0, duration: float = 900.0) -> float:
+    """A 55 m/s aircraft with a healthy pitot flying 90° turns every 70 s in a (5, −3) m/s wind, GNSS
+    at 5 Hz, into ``dc`` (a DriftCheck); ``beta_in(t)``: the β (rad) the estimator would hand it; the
+    air's true heading is off the reported one by a per-leg error within ``±heading_err_deg``. Returns
+    the largest ``|b̂| / σ_b`` once the triangle is ready."""
+    rng = np.random.default_rng(seed)
+    w, V, dt, psi, zmax = np.array([5.0, -3.0, 0.0]), 55.0, 0.2, 0.0, 0.0
+    errs = np.radians(heading_err_deg) * rng.uniform(-1.0, 1.0, 100)
+    for k in range(int(duration / dt)):
+        t = k * dt
+        leg = int(t // 70.0)
+        rate = math.radians(9.0) if t - 70.0 * leg < 10.0 else 0.0
+        psi = (psi + rate * dt + math.pi) % (2 * math.pi) - math.pi
+        phi = math.atan(V * rate / 9.81)
+        vg = w + V * air_direction_ned(phi, 0.03, psi + errs[leg], 0.03, 0.0) + rng.normal(0.0, 0.7, 3)
+        dc.update(t, vg, V + rng.normal(0.0, 0.3), phi, 0.03, psi, 0.03, beta_in(t))
+        if dc.triangle.ready:
+            b, sb = dc.triangle.bias
+            zmax = max(zmax, abs(b) / sb)
+    return zmax
+
+
+def test_without_a_sideslip_vane_the_triangle_takes_beta_zero_give_or_take() -> None:
+    """An AoA vane but no sideslip vane: the kinematic model's β is unobserved and wanders (−12° on a
+    JSBSim Cessna 172 whose β stayed within ±2°: a false drift alert at +6.4 m/s), so the triangle takes
+    β = 0, and the component of the apparent wind a sideslip moves is worth ``V σ_β`` less (a real
+    Citation II's heading and sideslip were ~2° off: with plain β = 0 four false drift alerts)."""
+    from uavfdd.estimator.drift import DriftCheck
+
+    def wander(t: float) -> float:
+        return math.radians(10.0) * math.sin(2.0 * math.pi * t / 400.0)
+
+    def zero(t: float) -> float:
+        return 0.0
+
+    vaned = _legs(DriftCheck(WindCheckSettings(), 3.0, 1.0, vanes=(True, True)), 0, wander)
+    novane = _legs(DriftCheck(WindCheckSettings(), 3.0, 1.0, vanes=(True, False)), 0, wander)
+    calm = _legs(DriftCheck(WindCheckSettings(), 3.0, 1.0, vanes=(True, False)), 0, zero)
+    assert vaned > 2.0  # the control: a β 10° off turns the air direction 10° and biases the triangle
+    assert novane == calm < 1.0  # the β handed in is not used
+    plain, kept = [], []
+    for seed in range(4):  # the heading off by up to 3° per leg
+        dc = DriftCheck(WindCheckSettings(), 3.0, 1.0, vanes=(True, False))
+        dc.triangle.sideslip_sigma = 0.0
+        plain.append(_legs(dc, seed, zero, 3.0))
+        kept.append(_legs(DriftCheck(WindCheckSettings(), 3.0, 1.0, vanes=(True, False)), seed, zero, 3.0))
+    assert max(kept) < 1.6 and np.mean(kept) < 0.6 * np.mean(plain), (kept, plain)
 
 
 def _samples(duration: float, ramp: float = 0.0, t_ramp: float = 30.0, seed: int = 0,

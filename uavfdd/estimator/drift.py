@@ -27,7 +27,7 @@ from ..payloads import finite
 from .epochs import median
 from .findings import Finding, significant
 from .settings import WindCheckSettings
-from .wind import WindTriangle, air_direction_ned, path_alpha
+from .wind import WindTriangle, air_direction_ned, body_y_ned, path_alpha
 
 HOME_S = 600.0
 """s of the triangle's bias history whose median is its home (:attr:`DriftCheck.home`)."""
@@ -94,11 +94,15 @@ class DriftCheck:
         estimator's α, β (rad) at its time (the ones of an absent vane are not used). ``teach``: the
         airspeed has no alert, so the sample may go into the home's history."""
         w = self.triangle
+        lateral = None
         if not self.vanes[0]:  # the climb angle against the triangle's airspeed, not the reading it judges
             V = float(np.linalg.norm(v_ground - w.x[:3])) if w.ready else airspeed
             alpha = path_alpha(phi, theta, float(v_ground[2]), V)
             if not self.vanes[1]:
                 beta = 0.0
+        elif not self.vanes[1]:  # β = 0 ± the triangle's sideslip_sigma, along the body y axis
+            beta = 0.0
+            lateral = body_y_ned(phi, theta, psi)
         d = air_direction_ned(phi, theta, psi, alpha, beta)
         now = self._now
         self.last = (d, w.x[:3].copy() if w.ready else np.full(3, math.nan))
@@ -108,7 +112,7 @@ class DriftCheck:
                 now.append((t, b_now))
                 while t - now[0][0] > NOW_S:
                     now.popleft()
-        w.update(t, v_ground, airspeed, d, teach)
+        w.update(t, v_ground, airspeed, d, teach, lateral)
         h = self._hist
         if teach and w.ready and now and (not h or t - h[-1][0] >= HOME_EVERY_S):
             h.append((t, float(w.x[3]), median([b for _, b in now])))

@@ -37,6 +37,12 @@ def air_direction_ned(phi: float, theta: float, psi: float, alpha: float, beta: 
     return R @ b
 
 
+def body_y_ned(phi: float, theta: float, psi: float) -> np.ndarray:
+    """The body y axis in NED, ``R_nb(φ, θ, ψ) [0, 1, 0]``: ``∂d/∂β`` of :func:`air_direction_ned` at β = 0."""
+    cf, sf, ct, st, cp, sp = math.cos(phi), math.sin(phi), math.cos(theta), math.sin(theta), math.cos(psi), math.sin(psi)
+    return np.array([sf * st * cp - cf * sp, sf * st * sp + cf * cp, sf * ct])
+
+
 def path_alpha(phi: float, theta: float, v_down: float, V: float) -> float:
     """Angle of attack (rad) from attitude and the flight path, for a vehicle without an AoA vane.
 
@@ -78,8 +84,11 @@ def noise_sq(r: np.ndarray, d: np.ndarray, gust_angles: bool) -> Any:
 
 
 def kf_step(x: np.ndarray, P: np.ndarray, z: np.ndarray, d: np.ndarray, R: float, q: np.ndarray,
-            dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Random-walk prediction and update of ``[w (3), b]`` with ``z = w − b d + n``, ``n ~ N(0, R I₃)``.
+            dt: float, lateral: np.ndarray | None = None,
+            R_lat: float = 0.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Random-walk prediction and update of ``[w (3), b]`` with ``z = w − b d + n``, ``n ~ N(0, R I₃)``,
+    or ``n ~ N(0, R I₃ + R_lat l lᵀ)`` with ``lateral`` = ``l`` (unit, NED): the direction an error of
+    the sideslip moves ``V d`` (``∂d/∂β``, the body y axis at β = 0), for a sideslip no vane measures.
 
     Returns the new state, covariance and innovation (Cholesky solve; short form kept symmetric).
     """
@@ -91,6 +100,8 @@ def kf_step(x: np.ndarray, P: np.ndarray, z: np.ndarray, d: np.ndarray, R: float
     HP = H @ P
     S = HP @ H.T
     S.flat[::4] += R
+    if lateral is not None:
+        S += R_lat * np.outer(lateral, lateral)
     L = np.linalg.cholesky(S)
     K = np.linalg.solve(L.T, np.linalg.solve(L, HP)).T
     x = x + K @ gamma
@@ -186,6 +197,12 @@ class WindTriangle:
     them, :func:`noise_sq`, while the re-seed test of :meth:`_check_fit` compares all three axes, as
     a fit absorbs the along-``d`` part of a long gust into its bias)."""
 
+    sideslip_sigma: float = math.radians(5.0)
+    """rad: how far the sideslip may be from the 0 taken for it where no vane measures it (a
+    coordinated fixed wing's gust sideslip of a degree or two, and the heading's own error, which turns
+    ``d`` the same way): the apparent wind's component along ``∂d/∂β`` then carries ``(V σ_β)²`` more
+    variance (:func:`kf_step`'s ``lateral``)."""
+
     def __post_init__(self) -> None:
         self._q = np.array([self.q_wind] * 3 + [self.q_bias])
         self.reset()
@@ -213,8 +230,10 @@ class WindTriangle:
         self.reseeds = 0
         """Times the filter was re-seeded from the least-squares fit (:meth:`_check_fit`)."""
 
-    def update(self, t: float, v_g: np.ndarray, V_m: float, d: np.ndarray, teach: bool = True) -> None:
-        """One apparent-wind sample; ``teach``: no airspeed alert, so it may go into the fit's window."""
+    def update(self, t: float, v_g: np.ndarray, V_m: float, d: np.ndarray, teach: bool = True,
+               lateral: np.ndarray | None = None) -> None:
+        """One apparent-wind sample; ``teach``: no airspeed alert, so it may go into the fit's window;
+        ``lateral``: ``∂d/∂β`` (unit, NED) where no vane measures the sideslip (``d`` taken at β = 0)."""
         z = v_g - V_m * d
         if not np.all(np.isfinite(z)):
             return
@@ -238,7 +257,8 @@ class WindTriangle:
         self._mean_sq = mean_sq = sum(res) / len(res)
         var = max(mean_sq, 0.05)
         R = var * 2.0 * self.tau_s / dt  # coloured noise: one sample is worth dt/(2τ) of an independent one
-        self.x, self.P, _ = kf_step(self.x, self.P, z, d, R, self._q, dt)
+        R_lat = (V_m * self.sideslip_sigma) ** 2 * 2.0 * self.tau_s / dt
+        self.x, self.P, _ = kf_step(self.x, self.P, z, d, R, self._q, dt, lateral, R_lat)
         self.n += 1
         if self.n >= self.min_samples:
             if math.isnan(self._slow):
