@@ -104,6 +104,15 @@ def _scenario_run(sid: str):
     return sc, flight, run_estimator(samples, "dmae-uav")
 
 
+def test_the_gust_bar_starts_conservative() -> None:
+    """Before the sag check has ``early_history_s`` of readings the bar is infinite (no new airspeed bias
+    raised before the monitor has seen the air move the reading); without the sag check there is none."""
+    from uavfdd.estimator.settings import EstimatorSettings
+
+    assert VehicleEstimator(1, EstimatorSettings()).gust_bar() == math.inf
+    assert math.isnan(VehicleEstimator(1, EstimatorSettings(method="dmae")).gust_bar())  # the paper's: no sag check
+
+
 def test_a_gust_no_larger_than_the_bar_is_no_airspeed_fault() -> None:
     """20 fault-free minutes of moderate turbulence on the airframe the gusts move, without vanes: the
     main model twice took a gust for an airspeed bias of ±1.5 m/s, 1.9–2.0 of the sag check's 1 s

@@ -139,6 +139,30 @@ def test_no_judging_before_the_scales_are_measured():
     assert fd is None
 
 
+def test_the_change_scale_is_provisional_from_the_early_history_and_nan_before_it():
+    """The 1 s change scale behind the gust bar: NaN under ``early_history_s`` of readings, then measured
+    provisionally from what is in (the same rule), then the scale proper from ``min_history_s``. Smoothed
+    over 3 readings, white noise of σ drops over 10 readings by ``√2 σ / √3``: the provisional scale
+    (20 s, ~180 pairs) is within 30 % of it, the measured one (10 min) within 10 %, tail-matched
+    (``max(robust, q₉₉ / 2.576)``, so not below it)."""
+    check = SagCheck(SagSettings())
+    rng = np.random.default_rng(12)
+    sigma = 0.4
+    expect = math.sqrt(2.0 / 3.0) * sigma
+    seen = {}
+    for k in range(6000):
+        t = k / RATE_HZ
+        check.note(t, float(rng.normal(0.0, sigma)), True)
+        if check.due is not None:
+            check.refit()
+        for mark in (8.0, 20.0, 600.0 - 0.1):
+            if abs(t - mark) < 1e-9 or (mark not in seen and t >= mark):
+                seen[mark] = (check.change_scale(), check.ready)
+    assert math.isnan(seen[8.0][0]) and not seen[8.0][1]
+    assert seen[20.0][0] == pytest.approx(expect, rel=0.3) and not seen[20.0][1]
+    assert seen[600.0 - 0.1][1] and expect * 0.97 <= seen[600.0 - 0.1][0] <= expect * 1.1
+
+
 def test_a_drop_that_began_while_the_airspeed_was_busy_is_its_alerts_end():
     """The end of a fault read high is a drop: it is not judged while that alert runs, nor after."""
     check = SagCheck(SagSettings())

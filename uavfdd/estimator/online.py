@@ -1058,12 +1058,17 @@ class VehicleEstimator:
 
     def gust_bar(self) -> float:
         """m/s: a new airspeed bias no larger than this is a gust: ``gust_z`` × the sag check's 1 s change
-        scale, measured on this vehicle (NaN before it is: no bar). The models that call the airspeed
+        scale, measured on this vehicle (provisionally before ``min_history_s`` of history; infinite before
+        ``early_history_s``: a monitor that has not yet seen the air move the reading starts conservative,
+        where a JSBSim Cessna 172 in severe turbulence had a −3.6 m/s gust raised and held 74 s, 36 s
+        into the flight, against a bar of 10.5 m/s once measured; NaN without a sag check). The models that call the airspeed
         cannot tell their airspeed from its bias, so a gust the IMU does not see, held for seconds, is a
         bias to them: on the linear airframe's fault-free airspeed-only flight in moderate turbulence,
         biases of 1.9–2.1 of that scale were raised and held for minutes."""
-        sc = self.sag.change_scale() if self.sag is not None else math.nan
-        return self.settings.airspeed_hypothesis.gust_z * sc
+        if self.sag is None:
+            return math.nan
+        sc = self.sag.change_scale()
+        return self.settings.airspeed_hypothesis.gust_z * sc if math.isfinite(sc) else math.inf
 
     def _confirm_extra(self) -> tuple[float, float, float]:
         """Per channel the lag used: a candidacy must outlast it (a spike the sensor spread over its

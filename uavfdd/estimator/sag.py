@@ -116,6 +116,8 @@ class SagCheck:
         robust σ and their tail-matched σ (:func:`tail_scale`)."""
         self._robust: dict[float, float] = {}
         """Per window (s): the robust σ of its drops alone (m/s), for the moves that let an alert go."""
+        self._early = math.nan
+        """m/s: the shortest window's provisional scale while the history is under ``min_history_s``."""
         self._refits = Periodic(s.refit_s, phase)
         self.due: float | None = None
         """Since when a refit of the scales is due (None: none is)."""
@@ -175,9 +177,15 @@ class SagCheck:
         self.due = None
         self._payload = None
         t, r = self._hist.view(0), self._hist.view(1)
-        if t.size < 2 or t[-1] - t[0] < self.settings.min_history_s:
+        span = float(t[-1] - t[0]) if t.size >= 2 else 0.0
+        self._early = math.nan
+        if span < self.settings.min_history_s:
             self.scales = {}
             self._robust = {}
+            if span >= self.settings.early_history_s:  # provisional, for the gust bar
+                w = min(self.settings.windows_s)
+                d = _drops(t, r, max(int(round(w / float(np.median(np.diff(t))))), 1), w)
+                self._early = max(_robust_sigma(d), _tail_sigma(d))
             return
         dt = float(np.median(np.diff(t)))
         out: dict[float, tuple[int, float]] = {}
@@ -319,9 +327,10 @@ class SagCheck:
         """The scale of the shortest window's drops (m/s; 1 s by default; tail-matched as the bar's, so
         that 2.576 of it is at least the 99th percentile of the healthy drops; NaN while that window's
         scale is not measured): how far the turbulence the IMU does not see moves the reading against
-        the model in that window."""
+        the model in that window. Before ``min_history_s`` it is the provisional scale of the history
+        since ``early_history_s``, NaN before that."""
         sc = self.scales.get(min(self.settings.windows_s))
-        return sc[1] if sc is not None else math.nan
+        return sc[1] if sc is not None else self._early
 
     def _finding(self, d: float, sc: float, rise_s: float, kind: str) -> Finding:
         return Finding(0, kind, d, sc, {"drop": round(d, 3), "over_s": round(rise_s, 2),

@@ -253,6 +253,11 @@ class SagSettings:
     """s: the readings whose drops give the scales."""
     min_history_s: float = 45.0
     """s: no judging before this much history (the scales are not yet measured)."""
+    early_history_s: float = 10.0
+    """s: from this much history until ``min_history_s`` the shortest window's scale is measured
+    provisionally, for the gust bar only (:meth:`~uavfdd.estimator.sag.SagCheck.change_scale`); before
+    it the bar is infinite: no new airspeed bias is raised before the monitor has seen how the air moves
+    the reading on this vehicle."""
     refit_s: float = 10.0
     """s of vehicle time between refits of the scales."""
     hold_s: float = 10.0
@@ -271,6 +276,8 @@ class SagSettings:
             raise ValueError(f"[estimator.sag].windows_s must be positive seconds, got {self.windows_s!r}")
         if not self.floor > 0 or not self.min_history_s > 0 or self.step_rise_s < 0:
             raise ValueError("[estimator.sag]: need floor > 0, min_history_s > 0, step_rise_s >= 0")
+        if not 0 < self.early_history_s <= self.min_history_s:
+            raise ValueError("[estimator.sag].early_history_s must be > 0 and at most min_history_s")
         if self.min_history_s > self.history_s:
             raise ValueError("[estimator.sag].min_history_s must not exceed history_s")
 
