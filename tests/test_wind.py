@@ -265,6 +265,46 @@ def test_without_a_sideslip_vane_the_triangle_takes_beta_zero_give_or_take() -> 
     assert max(kept) < 1.6 and np.mean(kept) < 0.6 * np.mean(plain), (kept, plain)
 
 
+def _let_go_times(t_end: float, seed: int = 1) -> tuple[float | None, bool]:
+    """A +3 m/s pitot bias from 200 s to ``t_end`` on the flight of :func:`_legs` (healthy AoA and sideslip
+    vanes), its ``bias`` alert standing throughout with the model's +2.9 ± 0.6 m/s: when the triangle
+    first lets go of it (None: never), and whether it agreed with it before."""
+    from uavfdd.estimator.drift import DriftCheck
+
+    rng = np.random.default_rng(seed)
+    dc = DriftCheck(WindCheckSettings(), 3.0, 1.0)
+    w, V, dt, psi = np.array([5.0, -3.0, 0.0]), 55.0, 0.2, 0.0
+    agreed = False
+    for k in range(int(900.0 / dt)):
+        t = k * dt
+        rate = math.radians(9.0) if t % 70.0 < 10.0 else 0.0
+        psi = (psi + rate * dt + math.pi) % (2 * math.pi) - math.pi
+        phi = math.atan(V * rate / 9.81)
+        vg = w + V * air_direction_ned(phi, 0.03, psi, 0.03, 0.0) + rng.normal(0.0, 0.7, 3)
+        bias = 3.0 if 200.0 <= t < t_end else 0.0
+        dc.update(t, vg, V + bias + rng.normal(0.0, 0.3), phi, 0.03, psi, 0.03, 0.0, teach=t < 200.0)
+        if t >= 200.0:
+            dc.watch(2.9)
+            agreed = agreed or dc.agrees(2.9)
+            if dc.let_go(2.9, 0.6):
+                return t, agreed
+    return None, agreed
+
+
+def test_the_triangle_lets_go_of_a_bias_alert_it_agreed_with_once_the_reading_is_back() -> None:
+    """:meth:`DriftCheck.let_go`: a bias alert whose model took the reading's return into its airspeed
+    ends on the triangle's word, once it had agreed with the alert and is back home; while the bias
+    lasts it never lets go (the control), and an alert it never agreed with it does not judge."""
+    from uavfdd.estimator.drift import DriftCheck
+
+    t, agreed = _let_go_times(320.0)
+    assert agreed and t is not None and 320.0 < t < 420.0, t
+    assert _let_go_times(2000.0) == (None, True)  # the bias outlasts the flight: held throughout
+    dc = DriftCheck(WindCheckSettings(), 3.0, 1.0)
+    dc.watch(2.9)
+    assert not dc.let_go(2.9, 0.6)  # not ready, never agreed
+
+
 def _samples(duration: float, ramp: float = 0.0, t_ramp: float = 30.0, seed: int = 0,
              step: tuple[float, float, float] | None = None, vanes: bool = True, sideslip: bool = True,
              truth: list | None = None):

@@ -84,6 +84,7 @@ class DriftCheck:
         """m/s: the medians of the first ``HOME_EARLY_S`` of history (bias, instantaneous bias) while the
         home is not yet learnt (None before them and after)."""
         self._learnt = False  # the home is the median of HOME_MIN_S of history
+        self._confirmed = False  # the triangle agreed with the standing bias alert (watch)
         self.last = (np.full(3, math.nan), np.full(3, math.nan))
         """The last sample's air direction ``d`` (NED unit vector) and the triangle's wind before it (m/s;
         NaN before it is ready), for the altimeter check (:mod:`.altimeter`)."""
@@ -203,6 +204,27 @@ class DriftCheck:
         b, sb = self.triangle.bias
         o = b - self.home
         return o * f < 0.0 and abs(f + o) < abs(o) + self.settings.end_k * math.sqrt(sf * sf + sb * sb)
+
+    def watch(self, bias: float) -> None:
+        """Each decision: the mean bias (m/s) of the ``bias`` alert the airspeed has (NaN: none). Whether the
+        triangle has agreed with it since it was raised (:meth:`agrees`) is remembered for :meth:`let_go`."""
+        if not math.isfinite(bias):
+            self._confirmed = False
+        elif not self._confirmed and self.agrees(bias):
+            self._confirmed = True
+
+    def let_go(self, f: float, sf: float) -> bool:
+        """Has the triangle, which agreed with the standing ``bias`` alert (:meth:`watch`), let go of it: it
+        holds no offset from home now (under ``end_z σ_b``) and rejects the model's bias ``f ± sf`` (m/s),
+        ``|f − o| ≥ end_k √(sf² + σ_b²)``? A model that cannot tell its airspeed from its bias can take the
+        reading's return into its airspeed (on a JSBSim Cessna 172 in light turbulence the airspeed
+        hypothesis's V dropped with the reading at a +3 m/s step's end and its bias stood 174 s past it,
+        while the triangle, at +3.1 m/s at the end, was back within 1σ of home 60 s later)."""
+        w, s = self.triangle, self.settings
+        if not (self._confirmed and w.ready and math.isfinite(f) and math.isfinite(sf)) or self.holds_offset():
+            return False
+        b, sb = w.bias
+        return abs(f - (b - self.home)) >= s.end_k * math.sqrt(sf * sf + sb * sb)
 
     def agrees(self, f: float) -> bool:
         """The triangle holds an airspeed offset from home of the sign of ``f``, at least ``end_z σ_b``."""

@@ -737,6 +737,13 @@ class VehicleEstimator:
             a = p.airspeed.verdict(t, p.main.nf_state, idle)
             if a.release is not None and p.drift is not None:
                 p.drift.release(a.release)
+            if p.drift is not None:
+                p.drift.watch(self.alerts.mean_bias(0) if self.alerts.kind(0) == "bias" else math.nan)
+                if a.finding is not None and self.alerts.kind(0) == "bias" and p.drift.let_go(a.finding.bias,
+                                                                                              a.finding.sigma):
+                    p.airspeed.rearm(*p.main.nf_state())  # the triangle let go of the bias: so does the model
+                    self.counters.extra.add("triangle_let_go")
+                    a = p.airspeed.verdict(t, p.main.nf_state, idle)
             if self.onset is not None:
                 self.onset.follow(p.airspeed.winning)
             if a.finding is not None and self._returns(t, a.finding):
