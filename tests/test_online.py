@@ -111,6 +111,11 @@ def test_the_gust_bar_starts_conservative() -> None:
 
     assert VehicleEstimator(1, EstimatorSettings()).gust_bar() == math.inf
     assert math.isnan(VehicleEstimator(1, EstimatorSettings(method="dmae")).gust_bar())  # the paper's: no sag check
+    from dataclasses import replace
+
+    s = EstimatorSettings()
+    off = replace(s, airspeed_hypothesis=replace(s.airspeed_hypothesis, gust_z=0.0))
+    assert math.isnan(VehicleEstimator(1, off).gust_bar())  # gust_z = 0: no bar
 
 
 def test_a_gust_no_larger_than_the_bar_is_no_airspeed_fault() -> None:

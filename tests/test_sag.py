@@ -157,10 +157,33 @@ def test_the_change_scale_is_provisional_from_the_early_history_and_nan_before_i
             check.refit()
         for mark in (8.0, 20.0, 600.0 - 0.1):
             if abs(t - mark) < 1e-9 or (mark not in seen and t >= mark):
-                seen[mark] = (check.change_scale(), check.ready)
-    assert math.isnan(seen[8.0][0]) and not seen[8.0][1]
+                seen[mark] = (check.change_scale(), check.ready, check.early)
+    assert math.isnan(seen[8.0][0]) and not seen[8.0][1] and seen[8.0][2]
+    assert not seen[20.0][2]
     assert seen[20.0][0] == pytest.approx(expect, rel=0.3) and not seen[20.0][1]
     assert seen[600.0 - 0.1][1] and expect * 0.97 <= seen[600.0 - 0.1][0] <= expect * 1.1
+
+
+def test_the_provisional_scale_is_not_set_by_a_step_in_it_nor_blocked_by_slow_readings():
+    """A +4 m/s step 3 s in, taught as the reading it is (a barred onset is not an alert): the provisional
+    scale at 20 s is the noise's robust σ, not the step's size. At 0.5 Hz no 1 s window holds a pair: the
+    scale stays NaN, but the check is not ``early`` once its history spans ``early_history_s`` (the gust
+    bar is then none, as without a sag check, not an infinite one)."""
+    check = SagCheck(SagSettings())
+    r = np.random.default_rng(13).normal(0.0, 0.3, 200)
+    r[30:] += 4.0
+    for k, rk in enumerate(r):
+        check.note(k / RATE_HZ, float(rk), True)
+        if check.due is not None:
+            check.refit()
+    assert check.change_scale() == pytest.approx(math.sqrt(2.0 / 3.0) * 0.3, rel=0.3)
+    slow = SagCheck(SagSettings())
+    assert slow.early
+    for k in range(40):
+        slow.note(2.0 * k, 0.1 * (k % 3), True)
+        if slow.due is not None:
+            slow.refit()
+    assert not slow.early and math.isnan(slow.change_scale())
 
 
 def test_a_drop_that_began_while_the_airspeed_was_busy_is_its_alerts_end():

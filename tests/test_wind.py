@@ -301,8 +301,13 @@ def test_the_triangle_lets_go_of_a_bias_alert_it_agreed_with_once_the_reading_is
     assert agreed and t is not None and 320.0 < t < 420.0, t
     assert _let_go_times(2000.0) == (None, True)  # the bias outlasts the flight: held throughout
     dc = DriftCheck(WindCheckSettings(), 3.0, 1.0)
-    dc.watch(2.9)
-    assert not dc.let_go(2.9, 0.6)  # not ready, never agreed
+    _legs(dc, 1, lambda t: 0.0, duration=300.0)  # ready, at home
+    dc.watch(2.9)  # an alert the triangle does not agree with
+    b, sb = dc.triangle.bias
+    assert dc.triangle.ready and not dc.holds_offset() and abs(2.9 - b) >= 2.0 * math.hypot(0.6, sb)
+    assert not dc.let_go(2.9, 0.6)  # it never agreed: not judged
+    dc._confirmed = True  # had it agreed, the same numbers are a let-go
+    assert dc.let_go(2.9, 0.6)
 
 
 def _samples(duration: float, ramp: float = 0.0, t_ramp: float = 30.0, seed: int = 0,

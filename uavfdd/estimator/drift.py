@@ -65,8 +65,9 @@ class DriftCheck:
         ``vanes``: the vehicle's AoA and sideslip vanes are fused. Without the AoA vane the air
         direction takes α from the flight path (:func:`~.wind.path_alpha`) and, without the sideslip
         vane too, β = 0 (coordinated flight); the triangle then measures its noise along that
-        direction. A vehicle with an AoA vane keeps the model's β (see ``_pin_absent_angles`` of
-        the estimator)."""
+        direction. A vehicle with an AoA vane but none for sideslip takes β = 0 too, and the triangle
+        weighs the apparent wind's component along the body y axis less
+        (:attr:`~.wind.WindTriangle.sideslip_sigma`): the model's β, which no vane corrects, wanders."""
         self.settings = settings
         self.vanes = (bool(vanes[0]), bool(vanes[1]))
         self.triangle = WindTriangle(q_wind=0.01**2, q_bias=0.2**2, gust_angles=self.vanes[0])

@@ -1065,17 +1065,22 @@ class VehicleEstimator:
 
     def gust_bar(self) -> float:
         """m/s: a new airspeed bias no larger than this is a gust: ``gust_z`` × the sag check's 1 s change
-        scale, measured on this vehicle (provisionally before ``min_history_s`` of history; infinite before
-        ``early_history_s``: a monitor that has not yet seen the air move the reading starts conservative,
+        scale, measured on this vehicle (provisionally, their robust σ, while the history spans less than
+        ``min_history_s``; infinite while it spans less than ``early_history_s``, as of the sag check's
+        last refit: a monitor that has not yet seen the air move the reading bars every new airspeed bias,
         where a JSBSim Cessna 172 in severe turbulence had a −3.6 m/s gust raised and held 74 s, 36 s
-        into the flight, against a bar of 10.5 m/s once measured; NaN without a sag check). The models that call the airspeed
+        into the flight, against a bar of 10.5 m/s once measured; NaN, no bar, without a sag check, with
+        ``gust_z`` = 0, or where the scale cannot be measured, readings slower than 1.5 windows). The models that call the airspeed
         cannot tell their airspeed from its bias, so a gust the IMU does not see, held for seconds, is a
         bias to them: on the linear airframe's fault-free airspeed-only flight in moderate turbulence,
         biases of 1.9–2.1 of that scale were raised and held for minutes."""
-        if self.sag is None:
+        gz = self.settings.airspeed_hypothesis.gust_z
+        if self.sag is None or gz == 0.0:
             return math.nan
         sc = self.sag.change_scale()
-        return self.settings.airspeed_hypothesis.gust_z * sc if math.isfinite(sc) else math.inf
+        if math.isfinite(sc):
+            return gz * sc
+        return math.inf if self.sag.early else math.nan  # not yet seen, or never measurable (slow readings)
 
     def _confirm_extra(self) -> tuple[float, float, float]:
         """Per channel the lag used: a candidacy must outlast it (a spike the sensor spread over its

@@ -117,7 +117,9 @@ class SagCheck:
         self._robust: dict[float, float] = {}
         """Per window (s): the robust σ of its drops alone (m/s), for the moves that let an alert go."""
         self._early = math.nan
-        """m/s: the shortest window's provisional scale while the history is under ``min_history_s``."""
+        """m/s: the shortest window's provisional scale (robust σ) while the history is under ``min_history_s``."""
+        self._span = 0.0
+        """s: the span of the history at the last refit."""
         self._refits = Periodic(s.refit_s, phase)
         self.due: float | None = None
         """Since when a refit of the scales is due (None: none is)."""
@@ -179,15 +181,19 @@ class SagCheck:
         t, r = self._hist.view(0), self._hist.view(1)
         span = float(t[-1] - t[0]) if t.size >= 2 else 0.0
         self._early = math.nan
-        if span < self.settings.min_history_s:
+        self._span = span
+        steps = np.diff(t)
+        steps = steps[steps > 0.0]
+        if span < self.settings.min_history_s or not steps.size:
             self.scales = {}
             self._robust = {}
-            if span >= self.settings.early_history_s:  # provisional, for the gust bar
+            if span >= self.settings.early_history_s and steps.size:  # provisional, for the gust bar
                 w = min(self.settings.windows_s)
-                d = _drops(t, r, max(int(round(w / float(np.median(np.diff(t))))), 1), w)
-                self._early = max(_robust_sigma(d), _tail_sigma(d))
+                # the robust σ alone: a fault in the first seconds, barred as a gust and so taught, is one
+                # drop among a hundred or two, and would set a tail-matched bar at its own size
+                self._early = _robust_sigma(_drops(t, r, max(int(round(w / float(np.median(steps)))), 1), w))
             return
-        dt = float(np.median(np.diff(t)))
+        dt = float(np.median(steps))
         out: dict[float, tuple[int, float]] = {}
         robust: dict[float, float] = {}
         for w in self.settings.windows_s:
@@ -327,10 +333,17 @@ class SagCheck:
         """The scale of the shortest window's drops (m/s; 1 s by default; tail-matched as the bar's, so
         that 2.576 of it is at least the 99th percentile of the healthy drops; NaN while that window's
         scale is not measured): how far the turbulence the IMU does not see moves the reading against
-        the model in that window. Before ``min_history_s`` it is the provisional scale of the history
-        since ``early_history_s``, NaN before that."""
+        the model in that window. Before ``min_history_s`` of history it is a provisional one (their
+        robust σ) from ``early_history_s`` on, NaN before that (and wherever the window holds too few
+        pairs: readings slower than its 1.5 windows)."""
         sc = self.scales.get(min(self.settings.windows_s))
         return sc[1] if sc is not None else self._early
+
+    @property
+    def early(self) -> bool:
+        """The history spans less than ``early_history_s`` (or no refit has measured it since): the
+        vehicle's air has not been seen for long enough to measure even a provisional scale."""
+        return self._span < self.settings.early_history_s
 
     def _finding(self, d: float, sc: float, rise_s: float, kind: str) -> Finding:
         return Finding(0, kind, d, sc, {"drop": round(d, 3), "over_s": round(rise_s, 2),
