@@ -206,10 +206,13 @@ def _live_settings(**monitor: Any) -> MonitorSettings:
 
 
 def test_link_gap_reports_lost_and_regained(free_udp_port: int) -> None:
+    """One gap in the telemetry, held until the monitor says the link is lost: one gap counted, lost then
+    regained. ``link_gap_s`` is 1 s, not less: the sender shares the process with the monitor, and on a
+    loaded machine a 0.4 s bar saw a second, real, gap while the sender thread waited (2 counted)."""
     frames, hb = _frames(16.0)
     half = len(frames) // 2
     rec = Recorder()
-    s = _live_settings(link_gap_s=0.4, drop_when_full=False)
+    s = _live_settings(link_gap_s=1.0, drop_when_full=False)
     stop = threading.Event()
     tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     result: dict[str, Any] = {}
