@@ -30,7 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from uavfdd.sim.faults import parse_fault
-from uavfdd.sim.truth import Truth, get_profile
+from uavfdd.sim.truth import Truth, _rot_bn, get_profile
 from uavfdd.sim.vehicle import (
     SimSettings,
     _Segment,
@@ -128,15 +128,6 @@ def fly(duration: float, severity: int, seed: int, model: str = "c172p", alt_ft:
         fdm.run()
     arr = np.array(rows)
     return {k: arr[:, i] for i, k in enumerate(keys)}
-
-
-def _rot_bn(phi: np.ndarray, th: np.ndarray, psi: np.ndarray) -> np.ndarray:
-    cf, sf, ct, st, cp, sp = np.cos(phi), np.sin(phi), np.cos(th), np.sin(th), np.cos(psi), np.sin(psi)
-    R = np.empty((len(phi), 3, 3))
-    R[:, 0] = np.column_stack([ct * cp, ct * sp, -st])
-    R[:, 1] = np.column_stack([sf * st * cp - cf * sp, sf * st * sp + cf * cp, sf * ct])
-    R[:, 2] = np.column_stack([cf * st * cp + sf * sp, cf * st * sp - sf * cp, cf * ct])
-    return R
 
 
 def truth(c: dict[str, np.ndarray], rate_hz: int, seed: int) -> Truth:

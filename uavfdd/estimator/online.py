@@ -738,9 +738,9 @@ class VehicleEstimator:
             if a.release is not None and p.drift is not None:
                 p.drift.release(a.release)
             if p.drift is not None:
-                p.drift.watch(self.alerts.mean_bias(0) if self.alerts.kind(0) == "bias" else math.nan)
-                if a.finding is not None and self.alerts.kind(0) == "bias" and p.drift.let_go(a.finding.bias,
-                                                                                              a.finding.sigma):
+                bias_alert = self.alerts.kind(0) == "bias"
+                p.drift.watch(self.alerts.mean_bias(0) if bias_alert else math.nan)
+                if bias_alert and a.finding is not None and p.drift.let_go(a.finding.bias, a.finding.sigma):
                     p.airspeed.rearm(*p.main.nf_state())  # the triangle let go of the bias: so does the model
                     self.counters.extra.add("triangle_let_go")
                     a = p.airspeed.verdict(t, p.main.nf_state, idle)

@@ -73,6 +73,11 @@ def _robust_sigma(d: np.ndarray | None) -> float:
     return math.nan if d is None else float(np.median(np.abs(d)) * MAD_TO_SIGMA)
 
 
+def _lag(window_s: float, dt: float) -> int:
+    """Readings a window spans at the median spacing ``dt`` (s), at least 1."""
+    return max(int(round(window_s / dt)), 1)
+
+
 TAIL_Q = 0.99
 """The drops' quantile :func:`tail_scale` matches; a normal distribution puts it at ``TAIL_Z σ``."""
 TAIL_Z = 2.5758293035489
@@ -84,10 +89,11 @@ def tail_scale(t: np.ndarray, r: np.ndarray, lag: int, window_s: float) -> float
     :func:`_drops`: ``q₉₉(|D|) / 2.576``. Where the drops are normal it is the robust σ; where their
     tails are heavier it is larger (on a real SITL loiter 1.3–2.2 times the robust σ, the largest
     healthy drop 5–7 robust σ). NaN with fewer than 20 pairs."""
-    return _tail_sigma(_drops(t, r, lag, window_s))
+    return tail_sigma(_drops(t, r, lag, window_s))
 
 
-def _tail_sigma(d: np.ndarray | None) -> float:
+def tail_sigma(d: np.ndarray | None) -> float:
+    """The σ of a normal distribution with the 99th percentile of ``|d|`` (NaN for None)."""
     return math.nan if d is None else float(np.quantile(np.abs(d), TAIL_Q)) / TAIL_Z
 
 
@@ -183,24 +189,24 @@ class SagCheck:
         self._early = math.nan
         self._span = span
         steps = np.diff(t)
-        steps = steps[steps > 0.0]
-        if span < self.settings.min_history_s or not steps.size:
+        steps = steps[steps > 0.0]  # readings may share a time; none positive only where the span is 0
+        dt = float(np.median(steps)) if steps.size else math.nan
+        if span < self.settings.min_history_s:
             self.scales = {}
             self._robust = {}
-            if span >= self.settings.early_history_s and steps.size:  # provisional, for the gust bar
+            if span >= self.settings.early_history_s:  # provisional, for the gust bar
                 w = min(self.settings.windows_s)
                 # the robust σ alone: a fault in the first seconds, barred as a gust and so taught, is one
                 # drop among a hundred or two, and would set a tail-matched bar at its own size
-                self._early = _robust_sigma(_drops(t, r, max(int(round(w / float(np.median(steps)))), 1), w))
+                self._early = _robust_sigma(_drops(t, r, _lag(w, dt), w))
             return
-        dt = float(np.median(steps))
         out: dict[float, tuple[int, float]] = {}
         robust: dict[float, float] = {}
         for w in self.settings.windows_s:
-            lag = max(int(round(w / dt)), 1)
+            lag = _lag(w, dt)
             d = _drops(t, r, lag, w)  # once per window, for both scales
             mad = _robust_sigma(d)
-            sc = max(mad, _tail_sigma(d))  # both NaN below 20 pairs
+            sc = max(mad, tail_sigma(d))  # both NaN below 20 pairs
             if math.isfinite(sc):
                 out[w] = (lag, sc)
                 robust[w] = mad

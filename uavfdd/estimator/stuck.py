@@ -53,7 +53,7 @@ import numpy as np
 
 from .counters import Tally
 from .findings import Finding
-from .sag import TAIL_Q, TAIL_Z
+from .sag import tail_sigma
 from .sensors import Learned
 from .settings import StuckSettings
 from .still import StillTest
@@ -190,7 +190,7 @@ class PredictionErrors:
         e = self._e[c]
         e.append(abs((h[-1][2] - h[0][2]) - (h[-1][1] - h[0][1])))
         if len(e) >= ERRORS_MIN and len(e) % 10 == 0:
-            self.sigma[c] = float(np.quantile(np.fromiter(e, float, len(e)), TAIL_Q)) / TAIL_Z
+            self.sigma[c] = tail_sigma(np.fromiter(e, float, len(e)))
 
 
 class HeldBack:

@@ -24,23 +24,25 @@ from typing import Any
 import numpy as np
 
 
-def air_direction_ned(phi: float, theta: float, psi: float, alpha: float, beta: float) -> np.ndarray:
-    """Unit air-velocity direction in NED: ``R_nb(φ, θ, ψ) [cα cβ, sβ, sα cβ]``."""
-    ca, sa, cb, sb = math.cos(alpha), math.sin(alpha), math.cos(beta), math.sin(beta)
-    b = np.array([ca * cb, sb, sa * cb])
+def rot_nb(phi: float, theta: float, psi: float) -> np.ndarray:
+    """Body → NED rotation ``R_nb(φ, θ, ψ)`` (3×3)."""
     cf, sf, ct, st, cp, sp = math.cos(phi), math.sin(phi), math.cos(theta), math.sin(theta), math.cos(psi), math.sin(psi)
-    R = np.array([
+    return np.array([
         [ct * cp, sf * st * cp - cf * sp, cf * st * cp + sf * sp],
         [ct * sp, sf * st * sp + cf * cp, cf * st * sp - sf * cp],
         [-st, sf * ct, cf * ct],
     ])
-    return R @ b
+
+
+def air_direction_ned(phi: float, theta: float, psi: float, alpha: float, beta: float) -> np.ndarray:
+    """Unit air-velocity direction in NED: ``R_nb(φ, θ, ψ) [cα cβ, sβ, sα cβ]``."""
+    ca, sa, cb, sb = math.cos(alpha), math.sin(alpha), math.cos(beta), math.sin(beta)
+    return rot_nb(phi, theta, psi) @ np.array([ca * cb, sb, sa * cb])
 
 
 def body_y_ned(phi: float, theta: float, psi: float) -> np.ndarray:
     """The body y axis in NED, ``R_nb(φ, θ, ψ) [0, 1, 0]``: ``∂d/∂β`` of :func:`air_direction_ned` at β = 0."""
-    cf, sf, ct, st, cp, sp = math.cos(phi), math.sin(phi), math.cos(theta), math.sin(theta), math.cos(psi), math.sin(psi)
-    return np.array([sf * st * cp - cf * sp, sf * st * sp + cf * cp, sf * ct])
+    return rot_nb(phi, theta, psi)[:, 1]
 
 
 def path_alpha(phi: float, theta: float, v_down: float, V: float) -> float:
